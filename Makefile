@@ -1,0 +1,40 @@
+# The two commands: `make demo` and `make test`. Both build .venv on first use.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+PACKAGES := $(sort $(wildcard src/ispace_*))
+SETUPS := $(foreach p,$(PACKAGES),$(p)/setup.py)
+STAMP := $(VENV)/.installed
+
+.PHONY: all install test lint demo bench clean
+
+all: test
+
+$(BIN)/python:
+	@$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 10), "Python 3.10+ is needed"'
+	@$(PYTHON) -m venv $(VENV) || { rm -rf $(VENV); \
+	  echo 'Python lacks venv/ensurepip: on Debian/Ubuntu run apt-get install python3-venv'; \
+	  exit 1; }
+
+$(STAMP): $(BIN)/python requirements.txt $(SETUPS)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
+	  --no-build-isolation $(foreach p,$(PACKAGES),-e $(p))
+	@touch $@
+
+install: $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+test: lint
+	$(BIN)/python -m pytest
+
+demo: $(STAMP)
+	$(BIN)/ispace demo
+
+bench: $(STAMP)
+	$(BIN)/python bench/run.py
+
+clean:
+	rm -rf $(VENV) results build install log

@@ -1,0 +1,1 @@
+"""System launcher, parameter files and the ispace command-line tool."""

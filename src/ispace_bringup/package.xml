@@ -1,0 +1,27 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ispace_bringup</name>
+  <version>0.1.0</version>
+  <description>System launcher, parameter files and the ispace command-line tool.</description>
+  <maintainer email="dev@ispace.invalid">ispace developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ispace_common</exec_depend>
+  <exec_depend>ispace_sim</exec_depend>
+  <exec_depend>ispace_camera</exec_depend>
+  <exec_depend>ispace_perception</exec_depend>
+  <exec_depend>ispace_planner</exec_depend>
+  <exec_depend>ispace_control</exec_depend>
+  <exec_depend>ispace_delay</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

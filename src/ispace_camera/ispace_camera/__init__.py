@@ -1,0 +1,3 @@
+"""Overhead camera of the iSpace: renders the simulated floor, or reads a real camera through
+cv2.VideoCapture.
+"""

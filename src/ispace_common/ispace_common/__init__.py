@@ -1,0 +1,3 @@
+"""Shared conventions of the iSpace packages: message <-> numpy conversions, QoS profiles,
+parameter declaration, robot marker geometry.
+"""

@@ -1,0 +1,173 @@
+"""Message <-> numpy conversions for images, occupancy grids, guidance fields and poses.
+
+Reads are zero-copy views of the message buffer (``np.frombuffer``); writes fill the message
+from ``array.array`` so rclpy takes the bytes without a per-element check, as
+``sensor_msgs_py.point_cloud2`` does. Index conventions are those of
+``ispace_common.geometry``: images top row first, grids and fields bottom row first.
+Every reader raises ``ValueError`` with one clear sentence on a malformed message.
+"""
+
+from __future__ import annotations
+
+import array
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Pose, PoseStamped
+from nav_msgs.msg import MapMetaData, OccupancyGrid
+from numpy.typing import NDArray
+from sensor_msgs.msg import Image
+from std_msgs.msg import Header
+
+from ispace_common.geometry import quaternion_to_yaw, yaw_to_quaternion
+
+# encoding -> (numpy dtype, channels)
+IMAGE_ENCODINGS: dict[str, tuple[np.dtype, int]] = {
+    'bgr8': (np.dtype(np.uint8), 3),
+    'rgb8': (np.dtype(np.uint8), 3),
+    'mono8': (np.dtype(np.uint8), 1),
+    '32FC1': (np.dtype(np.float32), 1),
+    '32FC2': (np.dtype(np.float32), 2),
+}
+
+
+def image_to_array(msg: Image, encoding: str | None = None) -> NDArray:
+    """A read-only view of an Image's pixels, shape (H, W) or (H, W, C), top row first.
+
+    :param encoding: the encoding required; ``None`` accepts any known one.
+    :raises ValueError: unknown or unexpected encoding, big-endian data, or a ``step`` or
+        data length that does not match the size.
+    """
+    if encoding is not None and msg.encoding != encoding:
+        raise ValueError(f'image encoding is {msg.encoding!r}, expected {encoding!r}')
+    if msg.encoding not in IMAGE_ENCODINGS:
+        raise ValueError(f'unsupported image encoding {msg.encoding!r}')
+    dtype, channels = IMAGE_ENCODINGS[msg.encoding]
+    if msg.is_bigendian and dtype.itemsize > 1:
+        raise ValueError('big-endian image data is not supported')
+    h, w = int(msg.height), int(msg.width)
+    row_bytes = w * channels * dtype.itemsize
+    if h == 0 or w == 0:
+        raise ValueError(f'empty image ({w} x {h})')
+    if msg.step < row_bytes:
+        raise ValueError(f'image step {msg.step} is less than width x pixel size {row_bytes}')
+    if len(msg.data) != msg.step * h:
+        raise ValueError(f'image data has {len(msg.data)} bytes, step x height is {msg.step * h}')
+    raw = np.frombuffer(msg.data, dtype=np.uint8).reshape(h, msg.step)[:, :row_bytes]
+    pixels = raw.view(dtype) if msg.step == row_bytes else raw.copy().view(dtype)
+    shape = (h, w) if channels == 1 else (h, w, channels)
+    return pixels.reshape(shape)
+
+
+def array_to_image(pixels: NDArray, encoding: str, header: Header | None = None) -> Image:
+    """An Image message holding ``pixels`` (top row first) in ``encoding``."""
+    dtype, channels = IMAGE_ENCODINGS[encoding]
+    data = np.ascontiguousarray(pixels, dtype=dtype)
+    h, w = data.shape[:2]
+    if (data.shape[2] if data.ndim == 3 else 1) != channels:
+        raise ValueError(f'{encoding} needs {channels} channel(s), got shape {data.shape}')
+    msg = Image()
+    if header is not None:
+        msg.header = header
+    msg.height, msg.width = h, w
+    msg.encoding = encoding
+    msg.is_bigendian = 0
+    msg.step = w * channels * dtype.itemsize
+    msg.data = array.array('B', data.tobytes())
+    return msg
+
+
+def occupancy_grid_to_array(msg: OccupancyGrid) -> NDArray[np.int8]:
+    """A read-only int8 view (H, W) of a grid: row r is map row r (bottom row first).
+
+    :raises ValueError: when the data length is not width x height.
+    """
+    h, w = int(msg.info.height), int(msg.info.width)
+    if h == 0 or w == 0 or len(msg.data) != h * w:
+        raise ValueError(f'grid data has {len(msg.data)} cells, width x height is {w * h}')
+    return np.frombuffer(msg.data, dtype=np.int8).reshape(h, w)
+
+
+def array_to_occupancy_grid(
+    cells: NDArray, resolution: float, header: Header | None = None, stamp: Time | None = None
+) -> OccupancyGrid:
+    """An OccupancyGrid of ``cells`` (int8-compatible, bottom row first), origin (0, 0)."""
+    data = np.ascontiguousarray(cells, dtype=np.int8)
+    msg = OccupancyGrid()
+    if header is not None:
+        msg.header = header
+    msg.info = make_map_info(data.shape[0], data.shape[1], resolution, stamp)
+    msg.data = array.array('b', data.tobytes())
+    return msg
+
+
+def make_map_info(
+    height: int, width: int, resolution: float, stamp: Time | None = None
+) -> MapMetaData:
+    """MapMetaData of a grid whose bottom-left corner is the map origin."""
+    info = MapMetaData()
+    info.height, info.width = int(height), int(width)
+    info.resolution = float(resolution)
+    info.origin.orientation.w = 1.0
+    if stamp is not None:
+        info.map_load_time = stamp
+    return info
+
+
+def same_grid(a: MapMetaData, b: MapMetaData) -> bool:
+    """Whether two MapMetaData describe the same cells (size, resolution and origin)."""
+    return (
+        a.width == b.width
+        and a.height == b.height
+        and abs(a.resolution - b.resolution) < 1e-9
+        and abs(a.origin.position.x - b.origin.position.x) < 1e-9
+        and abs(a.origin.position.y - b.origin.position.y) < 1e-9
+    )
+
+
+def field_to_image(vx: NDArray, vy: NDArray, header: Header | None = None) -> Image:
+    """A ``32FC2`` Image of a guidance field: channel 0 along map x, 1 along map y.
+
+    ``vx``, ``vy`` are (H, W) and stored as given: bottom row first, like the grid.
+    """
+    return array_to_image(np.stack([vx, vy], axis=-1), '32FC2', header)
+
+
+def image_to_field(msg: Image) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """(vx, vy) views of a ``32FC2`` guidance field, bottom row first like its grid."""
+    data = image_to_array(msg, '32FC2')
+    return data[..., 0], data[..., 1]
+
+
+def pose_to_xyyaw(pose: Pose) -> tuple[float, float, float]:
+    """(x [m], y [m], yaw [rad]) of a Pose."""
+    q = pose.orientation
+    return pose.position.x, pose.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)
+
+
+def xyyaw_to_pose(x: float, y: float, yaw: float) -> Pose:
+    """A Pose at (x, y) [m] with heading ``yaw`` [rad] about +z."""
+    pose = Pose()
+    pose.position.x, pose.position.y = float(x), float(y)
+    q = yaw_to_quaternion(yaw)
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
+    return pose
+
+
+def make_pose_stamped(x: float, y: float, yaw: float, header: Header) -> PoseStamped:
+    """A PoseStamped in ``header``'s frame at (x, y, yaw)."""
+    msg = PoseStamped()
+    msg.header = header
+    msg.pose = xyyaw_to_pose(x, y, yaw)
+    return msg
+
+
+def stamp_to_sec(stamp: Time) -> float:
+    """A builtin_interfaces/Time in seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def sec_to_stamp(t: float) -> Time:
+    """Seconds as a builtin_interfaces/Time (rounded to the nanosecond)."""
+    ns = round(t * 1e9)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)

@@ -1,0 +1,160 @@
+"""Declare a node's parameters once, with descriptions and ranges, and fail fast.
+
+A node lists its parameters as ``Param`` specs, calls ``declare_params`` in its constructor
+and builds the frozen dataclass its algorithm takes from the returned values. A bad value
+(out of range, not one of the choices, failing a check) raises ``ParameterError`` naming the
+parameter at start, and is refused with the same message when set while the node runs
+(``reject_bad_changes``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+
+class ParameterError(ValueError):
+    """A parameter value that the node refuses; the message names the parameter."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: name, default (its type fixes the parameter's type), meaning, bounds.
+
+    :param low: inclusive lower bound for numbers (``None``: unbounded).
+    :param high: inclusive upper bound for numbers (``None``: unbounded).
+    :param choices: the allowed values of a string parameter.
+    :param check: a predicate on the value, with ``check_text`` saying what it requires.
+    :param read_only: cannot be changed after start.
+    """
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] | None = None
+    check: Callable[[Any], bool] | None = None
+    check_text: str = ''
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        """The ParameterDescriptor with the description and range that tools show."""
+        desc = ParameterDescriptor(description=self.description, read_only=self.read_only)
+        constraints = []
+        bounded = self.low is not None or self.high is not None
+        if isinstance(self.default, bool) or not bounded:
+            pass
+        elif isinstance(self.default, int):
+            desc.integer_range = [
+                IntegerRange(
+                    from_value=int(self.low if self.low is not None else -(2**63)),
+                    to_value=int(self.high if self.high is not None else 2**63 - 1),
+                    step=0,
+                )
+            ]
+        elif isinstance(self.default, float):
+            desc.floating_point_range = [
+                FloatingPointRange(
+                    from_value=float(self.low if self.low is not None else -math.inf),
+                    to_value=float(self.high if self.high is not None else math.inf),
+                    step=0.0,
+                )
+            ]
+        if self.choices:
+            constraints.append('one of: ' + ', '.join(self.choices))
+        if self.check_text:
+            constraints.append(self.check_text)
+        desc.additional_constraints = '; '.join(constraints)
+        return desc
+
+    def validate(self, value: Any) -> None:
+        """Raise ParameterError when ``value`` is not acceptable."""
+        if isinstance(value, float) and math.isnan(value):
+            raise ParameterError(f'parameter {self.name!r}: NaN is not a valid value')
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if self.low is not None and value < self.low:
+                raise ParameterError(f'parameter {self.name!r}: {value} is below {self.low}')
+            if self.high is not None and value > self.high:
+                raise ParameterError(f'parameter {self.name!r}: {value} is above {self.high}')
+        if self.choices is not None and value not in self.choices:
+            raise ParameterError(
+                f'parameter {self.name!r}: {value!r} is not one of {", ".join(self.choices)}'
+            )
+        if self.check is not None and not self.check(value):
+            raise ParameterError(f'parameter {self.name!r}: {value!r}: {self.check_text}')
+
+
+def declare_params(node: Node, specs: Sequence[Param]) -> dict[str, Any]:
+    """Declare every spec on ``node`` and return the values, validated.
+
+    :raises ParameterError: the first bad value, with the parameter's name.
+    """
+    values: dict[str, Any] = {}
+    for spec in specs:
+        try:
+            node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        except Exception as exc:  # rclpy's type and range errors, reworded with the name
+            raise ParameterError(f'parameter {spec.name!r}: {exc}') from exc
+        value = node.get_parameter(spec.name).value
+        spec.validate(value)
+        values[spec.name] = value
+    return values
+
+
+def reject_bad_changes(
+    node: Node,
+    specs: Iterable[Param],
+    extra_check: Callable[[dict[str, Any]], str | None] | None = None,
+) -> None:
+    """Refuse, at set time, any change that fails a spec (the reason names the parameter).
+
+    :param extra_check: sees the whole would-be parameter set and returns a reason to refuse
+        a combination of values, or ``None``.
+    """
+    by_name = {spec.name: spec for spec in specs}
+
+    def on_set(params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            spec = by_name.get(p.name)
+            if spec is None:
+                continue
+            try:
+                spec.validate(p.value)
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        if extra_check is not None:
+            merged = {name: node.get_parameter(name).value for name in by_name}
+            merged.update({p.name: p.value for p in params})
+            reason = extra_check(merged)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+
+
+def params_table(specs: Iterable[Param]) -> str:
+    """A Markdown table of the specs, for README.md (name, default, range, description)."""
+    rows = ['| parameter | default | range | description |', '|---|---|---|---|']
+    for s in specs:
+        if s.choices:
+            rng = ', '.join(s.choices)
+        elif s.low is not None or s.high is not None:
+            rng = f'[{s.low if s.low is not None else "-inf"}, '
+            rng += f'{s.high if s.high is not None else "inf"}]'
+        else:
+            rng = s.check_text
+        rows.append(f'| `{s.name}` | `{s.default!r}` | {rng} | {s.description} |')
+    return '\n'.join(rows)

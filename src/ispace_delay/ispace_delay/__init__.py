@@ -1,0 +1,3 @@
+"""Topic-level network impairment relay (netem semantics): delay, jitter, loss, duplication,
+reordering, rate, deadline.
+"""

@@ -1,0 +1,1 @@
+"""Harmonic potential field planner on the raw edge map, and the fast marching baseline."""

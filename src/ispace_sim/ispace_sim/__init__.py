@@ -1,0 +1,3 @@
+"""pymunk simulator of the iSpace floor: differential-drive UGVs among static obstacles, sim
+time on /clock.
+"""
