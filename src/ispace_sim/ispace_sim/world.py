@@ -1,0 +1,325 @@
+"""World files: the workspace, its static obstacles and its robots (no ROS imports).
+
+A world file is YAML (see README.md, "World files"). Lengths are metres, angles radians,
+colours RGB 0-255 in the file and BGR in memory (OpenCV's order). ``load_world`` validates
+every field and raises ``WorldError`` naming the first bad one, so nothing starts half-built.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from ispace_common.markers import MAX_ROBOTS
+from numpy.typing import NDArray
+
+WORLDS_DIR = Path(__file__).resolve().parent.parent / 'worlds'
+WORLD_NAMES = ('default', 'barrier', 'cluttered', 'empty')
+
+COLOR_NAMES_RGB: dict[str, tuple[int, int, int]] = {
+    'red': (200, 40, 40),
+    'green': (40, 160, 60),
+    'blue': (40, 70, 200),
+    'yellow': (220, 200, 40),
+    'orange': (230, 130, 30),
+    'purple': (120, 50, 160),
+    'brown': (120, 80, 40),
+    'grey': (110, 110, 110),
+    'gray': (110, 110, 110),
+    'black': (20, 20, 20),
+    'white': (245, 245, 245),
+    'teal': (30, 140, 140),
+}
+
+
+class WorldError(ValueError):
+    """A world file that cannot be used; the message names the field."""
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A static obstacle: a convex or concave polygon, or a circle (``radius`` > 0).
+
+    :param vertices: polygon corners [m], counter-clockwise, shape (N, 2); empty for circles.
+    """
+
+    kind: str  # 'rectangle', 'polygon' or 'circle'
+    color_bgr: tuple[int, int, int]
+    vertices: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    center: tuple[float, float] = (0.0, 0.0)  # [m]
+    radius: float = 0.0  # [m], circles only
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A differential-drive UGV (paper Fig. 5, eq. 1)."""
+
+    id: str
+    marker_id: int
+    start: tuple[float, float, float]  # x [m], y [m], theta [rad]
+    body_radius: float = 0.12  # [m]
+    wheel_radius: float = 0.03  # r [m]
+    track_width: float = 0.2  # W [m]
+    max_wheel_speed: float = 15.0  # [rad/s]
+    max_wheel_accel: float = 40.0  # [rad/s^2]
+    mass: float = 2.0  # [kg]
+    goal: tuple[float, float] | None = None  # a default goal for runs [m]
+
+
+@dataclass(frozen=True)
+class World:
+    """A workspace of ``width`` x ``height`` metres, origin at its bottom-left corner."""
+
+    name: str
+    width: float  # [m]
+    height: float  # [m]
+    floor_bgr: tuple[int, int, int]
+    floor_texture: float  # relative amplitude of the floor's texture, 0 = plain
+    obstacles: tuple[Obstacle, ...]
+    robots: tuple[RobotSpec, ...]
+
+    def robot(self, robot_id: str) -> RobotSpec:
+        """The robot with this id; KeyError if there is none."""
+        for r in self.robots:
+            if r.id == robot_id:
+                return r
+        raise KeyError(f'world {self.name!r} has no robot {robot_id!r}')
+
+
+def world_path(name_or_path: str | Path) -> Path:
+    """The file of a packaged world name (``default``, ...) or the path given."""
+    p = Path(name_or_path)
+    if p.suffix in ('.yaml', '.yml') or p.exists():
+        return p
+    for directory in _world_dirs():
+        candidate = directory / f'{name_or_path}.yaml'
+        if candidate.exists():
+            return candidate
+    raise WorldError(f'no world named {name_or_path!r} (packaged: {", ".join(WORLD_NAMES)})')
+
+
+def _world_dirs() -> list[Path]:
+    dirs = [WORLDS_DIR]
+    try:  # an installed colcon workspace keeps the worlds in share/
+        from ament_index_python.packages import get_package_share_directory
+
+        dirs.append(Path(get_package_share_directory('ispace_sim')) / 'worlds')
+    except Exception:
+        pass
+    return dirs
+
+
+def load_world(name_or_path: str | Path) -> World:
+    """Read and validate a world file (a packaged name or a path).
+
+    :raises WorldError: naming the file and the first missing or bad field.
+    """
+    path = world_path(name_or_path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise WorldError(f'world {path}: cannot read: {exc}') from exc
+    try:
+        return parse_world(data, default_name=path.stem)
+    except WorldError as exc:
+        raise WorldError(f'world {path}: {exc}') from None
+
+
+def parse_world(data: Any, default_name: str = 'world') -> World:
+    """Validate a world document (the parsed YAML) into a World."""
+    doc = _Fields(data, '')
+    name = doc.get('name', str, default_name)
+    ws = doc.section('workspace')
+    width = ws.number('width', low=0.1)
+    height = ws.number('height', low=0.1)
+    floor = doc.section('floor', optional=True)
+    floor_bgr = floor.color('color', (200, 195, 185))
+    texture = floor.number('texture', low=0.0, high=1.0, default=0.04)
+
+    obstacles = tuple(
+        _parse_obstacle(item, f'obstacles[{i}]', width, height)
+        for i, item in enumerate(doc.get('obstacles', list, []))
+    )
+    robots_doc = doc.get('robots', list, [])
+    robots = tuple(
+        _parse_robot(item, f'robots[{i}]', i, width, height) for i, item in enumerate(robots_doc)
+    )
+    if len(robots) > MAX_ROBOTS:
+        raise WorldError(f'robots: at most {MAX_ROBOTS} robots, got {len(robots)}')
+    ids = [r.id for r in robots]
+    if len(set(ids)) != len(ids):
+        raise WorldError(f'robots: ids must be unique, got {ids}')
+    marker_ids = [r.marker_id for r in robots]
+    if len(set(marker_ids)) != len(marker_ids):
+        raise WorldError(f'robots: marker_id must be unique, got {marker_ids}')
+    doc.reject_unknown()
+    return World(name, width, height, floor_bgr, texture, obstacles, robots)
+
+
+def _parse_obstacle(item: Any, where: str, width: float, height: float) -> Obstacle:
+    f = _Fields(item, where)
+    kind = f.get('type', str)
+    color = f.color('color')
+    if kind == 'circle':
+        cx, cy = f.point('center')
+        radius = f.number('radius', low=1e-3)
+        f.reject_unknown()
+        return Obstacle('circle', color, center=(cx, cy), radius=radius)
+    if kind == 'rectangle':
+        cx, cy = f.point('center')
+        sx, sy = f.point('size', low=1e-3)
+        yaw = f.number('yaw', default=0.0)
+        f.reject_unknown()
+        c, s = math.cos(yaw), math.sin(yaw)
+        corners = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) / 2.0
+        rot = np.array([[c, -s], [s, c]])
+        return Obstacle('rectangle', color, corners @ rot.T + (cx, cy), center=(cx, cy))
+    if kind == 'polygon':
+        pts = f.get('points', list)
+        if len(pts) < 3:
+            raise WorldError(f'{where}.points: a polygon needs at least 3 points')
+        verts = np.array([_as_point(p, f'{where}.points[{i}]') for i, p in enumerate(pts)])
+        f.reject_unknown()
+        # Shoelace area: make the winding counter-clockwise, as pymunk and the docs expect.
+        x, y = verts[:, 0], verts[:, 1]
+        area = 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+        if abs(area) < 1e-9:
+            raise WorldError(f'{where}.points: the polygon has no area')
+        if area < 0:
+            verts = verts[::-1].copy()
+        return Obstacle('polygon', color, verts, center=tuple(verts.mean(axis=0)))
+    raise WorldError(f'{where}.type: {kind!r} is not one of circle, rectangle, polygon')
+
+
+def _parse_robot(item: Any, where: str, index: int, width: float, height: float) -> RobotSpec:
+    f = _Fields(item, where)
+    robot_id = f.get('id', str)
+    if not robot_id.isidentifier():
+        raise WorldError(f'{where}.id: {robot_id!r} is not a valid ROS name (letters, digits, _)')
+    marker_id = f.get('marker_id', int, index)
+    if not 0 <= marker_id < MAX_ROBOTS:
+        raise WorldError(f'{where}.marker_id: {marker_id} is not in 0..{MAX_ROBOTS - 1}')
+    start = f.get('start', list)
+    if len(start) != 3:
+        raise WorldError(f'{where}.start: expected [x, y, theta], got {start!r}')
+    sx, sy, st = (_as_number(v, f'{where}.start') for v in start)
+    radius = f.number('body_radius', low=0.01, high=1.0, default=0.12)
+    if not (radius <= sx <= width - radius and radius <= sy <= height - radius):
+        raise WorldError(f'{where}.start: ({sx}, {sy}) puts the body outside the workspace')
+    goal = f.get('goal', list, None)
+    goal_xy = None if goal is None else _as_point(goal, f'{where}.goal')
+    spec = RobotSpec(
+        id=robot_id,
+        marker_id=marker_id,
+        start=(sx, sy, st),
+        body_radius=radius,
+        wheel_radius=f.number('wheel_radius', low=1e-3, high=1.0, default=0.03),
+        track_width=f.number('track_width', low=1e-3, high=2.0, default=0.2),
+        max_wheel_speed=f.number('max_wheel_speed', low=0.01, high=1e3, default=15.0),
+        max_wheel_accel=f.number('max_wheel_accel', low=0.01, high=1e5, default=40.0),
+        mass=f.number('mass', low=0.01, high=1e3, default=2.0),
+        goal=goal_xy,
+    )
+    f.reject_unknown()
+    return spec
+
+
+def _as_number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise WorldError(f'{where}: expected a finite number, got {value!r}')
+    return float(value)
+
+
+def _as_point(value: Any, where: str) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise WorldError(f'{where}: expected [x, y], got {value!r}')
+    return _as_number(value[0], where), _as_number(value[1], where)
+
+
+class _Fields:
+    """Typed access to one mapping of the world document, with the path for messages."""
+
+    _MISSING = object()
+
+    def __init__(self, data: Any, where: str) -> None:
+        if data is None:
+            data = {}
+        if not isinstance(data, Mapping):
+            raise WorldError(f'{where or "document"}: expected a mapping, got {data!r}')
+        self.data, self.where, self.used = data, where, set()
+
+    def _key(self, key: str) -> str:
+        return f'{self.where}.{key}' if self.where else key
+
+    def get(self, key: str, kind: type, default: Any = _MISSING) -> Any:
+        self.used.add(key)
+        if key not in self.data or self.data[key] is None:
+            if default is self._MISSING:
+                raise WorldError(f'{self._key(key)}: missing')
+            return default
+        value = self.data[key]
+        if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
+            raise WorldError(f'{self._key(key)}: expected an integer, got {value!r}')
+        if not isinstance(value, kind):
+            raise WorldError(f'{self._key(key)}: expected {kind.__name__}, got {value!r}')
+        return value
+
+    def section(self, key: str, optional: bool = False) -> _Fields:
+        value = self.get(key, dict, {} if optional else self._MISSING)
+        return _Fields(value, self._key(key))
+
+    def number(
+        self,
+        key: str,
+        low: float | None = None,
+        high: float | None = None,
+        default: Any = _MISSING,
+    ) -> float:
+        self.used.add(key)
+        if key not in self.data:
+            if default is self._MISSING:
+                raise WorldError(f'{self._key(key)}: missing')
+            return float(default)
+        value = _as_number(self.data[key], self._key(key))
+        if (low is not None and value < low) or (high is not None and value > high):
+            raise WorldError(f'{self._key(key)}: {value} is not in [{low}, {high}]')
+        return value
+
+    def point(self, key: str, low: float | None = None) -> tuple[float, float]:
+        value = _as_point(self.get(key, list), self._key(key))
+        if low is not None and min(value) < low:
+            raise WorldError(f'{self._key(key)}: both values must be at least {low}')
+        return value
+
+    def color(self, key: str, default: Any = _MISSING) -> tuple[int, int, int]:
+        self.used.add(key)
+        if key not in self.data:
+            if default is self._MISSING:
+                raise WorldError(f'{self._key(key)}: missing')
+            rgb = default
+        else:
+            value = self.data[key]
+            if isinstance(value, str):
+                if value not in COLOR_NAMES_RGB:
+                    names = ', '.join(sorted(COLOR_NAMES_RGB))
+                    raise WorldError(f'{self._key(key)}: unknown colour {value!r} ({names})')
+                rgb = COLOR_NAMES_RGB[value]
+            elif (
+                isinstance(value, list)
+                and len(value) == 3
+                and all(isinstance(c, int) and 0 <= c <= 255 for c in value)
+            ):
+                rgb = tuple(value)
+            else:
+                raise WorldError(f'{self._key(key)}: expected a colour name or [r, g, b] 0-255')
+        return int(rgb[2]), int(rgb[1]), int(rgb[0])
+
+    def reject_unknown(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise WorldError(f'{self._key(unknown[0])}: unknown field')
