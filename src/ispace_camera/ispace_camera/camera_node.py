@@ -1,0 +1,149 @@
+"""ROS glue of the overhead camera: renders the sim's world state, or reads a real camera."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import cv2
+import numpy as np
+from ispace_common.conversions import array_to_image, pose_to_xyyaw, stamp_to_sec
+from ispace_common.node_main import run_node
+from ispace_common.params import Param, ParameterError, declare_params, reject_bad_changes
+from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
+from ispace_sim.world import World
+from ispace_sim.world_msgs import markers_to_world
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import CompressedImage, Image
+from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
+
+from ispace_camera.render import RenderConfig, encode_jpeg, render_overhead
+from ispace_camera.sources import open_source
+
+PARAMS = (
+    Param('rate', 5.0, 'Frames per second [Hz of ROS time] (paper Table 1: 5)',
+          low=0.1, high=240.0, read_only=True),
+    Param('width_px', 320, 'Image width [px]', low=16, high=4096, read_only=True),
+    Param('height_px', 240, 'Image height [px]', low=16, high=4096, read_only=True),
+    Param('gain', 1.0, 'Lighting gain (paper Case 5: 0.5 to 1.5)', low=0.0, high=10.0),
+    Param('gamma', 1.0, 'Lighting gamma (paper Case 5: 0.6 to 1.6)', low=0.05, high=10.0),
+    Param('gradient', 0.0, 'Left-to-right brightness change, as a fraction of the gain',
+          low=-2.0, high=2.0),
+    Param('blur_sigma', 0.0, 'Optical blur, Gaussian sigma [px]', low=0.0, high=20.0),
+    Param('noise_std', 0.0, 'Sensor noise, Gaussian std [grey levels]', low=0.0, high=128.0),
+    Param('jpeg_quality', 75, 'JPEG quality of camera/image_raw/compressed', low=1, high=100),
+    Param('publish_raw', True, 'Publish camera/image_raw (bgr8)', read_only=True),
+    Param('publish_compressed', True, 'Publish camera/image_raw/compressed (jpeg)',
+          read_only=True),
+    Param('frame_id', 'overhead_camera', 'header.frame_id of the images', read_only=True),
+    Param('seed', 0, 'Seed of the sensor noise', low=0, high=2**31 - 1, read_only=True),
+    Param('source', '', 'Empty: render the simulated world. Else a V4L2 device index, a video '
+          'file, an image folder or a stream URL read with cv2.VideoCapture', read_only=True),
+    Param('loop', True, 'Restart a video file or image folder at its end', read_only=True),
+)
+
+
+class CameraNode(Node):
+    """Publishes the overhead image at ``rate``, stamped with its capture time."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('camera', **kwargs)
+        p = declare_params(self, PARAMS)
+        reject_bad_changes(self, PARAMS)
+        self.p = p
+        self.frames = 0
+        self.world: World | None = None
+        self._odom: dict[str, Odometry] = {}
+        self._subscribed: set[str] = set()
+        self._rng = np.random.default_rng(p['seed'])
+        self._source = None
+        if p['source']:
+            try:
+                self._source = open_source(p['source'], p['loop'])
+            except ValueError as exc:
+                raise ParameterError(f"parameter 'source': {exc}") from exc
+        else:
+            # World markers are latched by the sim: a camera started later still gets them.
+            self.create_subscription(MarkerArray, 'world_markers', self._on_markers, LATCHED_QOS)
+        self._raw_pub = (self.create_publisher(Image, 'camera/image_raw', SENSOR_QOS)
+                         if p['publish_raw'] else None)
+        self._jpeg_pub = (
+            self.create_publisher(CompressedImage, 'camera/image_raw/compressed', SENSOR_QOS)
+            if p['publish_compressed'] else None)
+        self._timer = self.create_timer(1.0 / p['rate'], self.capture)
+
+    def _on_markers(self, msg: MarkerArray) -> None:
+        try:
+            world = markers_to_world(msg)
+        except ValueError as exc:
+            self.get_logger().warning(f'world_markers ignored: {exc}', throttle_duration_sec=5.0)
+            return
+        for robot in world.robots:
+            if robot.id not in self._subscribed:
+                self._subscribed.add(robot.id)
+                self.create_subscription(
+                    Odometry, f'{robot.id}/ground_truth',
+                    lambda m, rid=robot.id: self._odom.__setitem__(rid, m), 10)
+        self.world = world
+
+    def render_config(self) -> RenderConfig:
+        """The current rendering settings (lighting parameters may change while running)."""
+        g = self.get_parameter
+        return RenderConfig(
+            width_px=self.p['width_px'], height_px=self.p['height_px'],
+            gain=g('gain').value, gamma=g('gamma').value, gradient=g('gradient').value,
+            blur_sigma=g('blur_sigma').value, noise_std=g('noise_std').value)
+
+    def poses_at(self, t: float) -> dict[str, tuple[float, float, float]]:
+        """Each robot's pose extrapolated from its last ground truth to time ``t`` [s]."""
+        poses = {}
+        for rid, odom in self._odom.items():
+            x, y, theta = pose_to_xyyaw(odom.pose.pose)
+            dt = t - stamp_to_sec(odom.header.stamp)
+            if 0.0 < dt < 0.5:  # ground truth comes at 50 Hz: bridge the gap to the shutter
+                v, omega = odom.twist.twist.linear.x, odom.twist.twist.angular.z
+                x += v * dt * math.cos(theta + 0.5 * omega * dt)
+                y += v * dt * math.sin(theta + 0.5 * omega * dt)
+                theta += omega * dt
+            poses[rid] = (x, y, theta)
+        return poses
+
+    def capture(self) -> None:
+        """Take one frame now and publish it (the timer's callback)."""
+        now = self.get_clock().now()
+        if self._source is not None:
+            frame = self._source.read()
+            if frame is None:
+                return
+            cfg = self.render_config()
+            if (frame.shape[1], frame.shape[0]) != (cfg.width_px, cfg.height_px):
+                frame = cv2.resize(frame, (cfg.width_px, cfg.height_px),
+                                   interpolation=cv2.INTER_AREA)
+        elif self.world is None:
+            return
+        else:
+            frame = render_overhead(self.world, self.poses_at(now.nanoseconds * 1e-9),
+                                    self.render_config(), self._rng)
+        header = Header(stamp=now.to_msg(), frame_id=self.p['frame_id'])
+        self.publish_frame(frame, header)
+
+    def publish_frame(self, frame: np.ndarray, header: Header) -> None:
+        """Publish a BGR frame on the raw and the compressed topic."""
+        if self._raw_pub is not None:
+            self._raw_pub.publish(array_to_image(frame, 'bgr8', header))
+        if self._jpeg_pub is not None:
+            msg = CompressedImage(header=header, format='jpeg')
+            msg.data = encode_jpeg(frame, self.get_parameter('jpeg_quality').value)
+            self._jpeg_pub.publish(msg)
+        self.frames += 1
+
+    def destroy_node(self) -> None:
+        if self._source is not None:
+            self._source.release()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(CameraNode, args))

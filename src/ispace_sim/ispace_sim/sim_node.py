@@ -1,0 +1,148 @@
+"""ROS glue of the simulator: /clock, ground truth, world markers, cmd_vel, collisions."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from geometry_msgs.msg import PointStamped, Twist, TwistStamped
+from ispace_common.conversions import sec_to_stamp, xyyaw_to_pose
+from ispace_common.node_main import run_node
+from ispace_common.params import Param, ParameterError, declare_params
+from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import UInt32
+from visualization_msgs.msg import MarkerArray
+
+from ispace_sim.physics import SimConfig, Simulation
+from ispace_sim.world import WorldError, load_world
+from ispace_sim.world_msgs import world_to_markers
+
+PARAMS = (
+    Param('world', 'default', 'World name (default, barrier, cluttered, empty) or YAML path',
+          read_only=True),
+    Param('time_step', 0.005, 'Physics step [s]', low=0.0005, high=0.05, read_only=True),
+    Param('real_time_factor', 1.0,
+          'Sim seconds per wall second: 1 paces to the wall clock, 0 runs as fast as possible',
+          low=0.0, high=1000.0, read_only=True),
+    Param('cmd_timeout', 0.5, 'Brake the wheels to zero after this long without a command '
+          '[s of sim time]', low=0.01, high=3600.0, read_only=True),
+    Param('ground_truth_rate', 50.0, 'Rate of ground_truth per robot [Hz of sim time]',
+          low=1.0, high=1000.0, read_only=True),
+    Param('use_stamped_cmd_vel', False, 'Subscribe cmd_vel as TwistStamped instead of Twist',
+          read_only=True),
+)
+
+
+class SimNode(Node):
+    """Steps the pymunk world and publishes sim time; see README.md for topics."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('sim', **kwargs)
+        if self.get_parameter('use_sim_time').value:
+            raise ParameterError("parameter 'use_sim_time': the sim makes /clock; leave it off")
+        p = declare_params(self, PARAMS)
+        try:
+            self.world = load_world(p['world'])
+        except WorldError as exc:
+            raise ParameterError(f"parameter 'world': {exc}") from exc
+        self.sim = Simulation(self.world, SimConfig(time_step=p['time_step'],
+                                                    cmd_timeout=p['cmd_timeout']))
+        self.real_time_factor: float = p['real_time_factor']
+        self._gt_every = max(1, round(1.0 / (p['ground_truth_rate'] * p['time_step'])))
+        self._reported_events = 0
+        self._counts = dict.fromkeys(self.sim.robots, 0)
+
+        # /clock: default QoS, as every ROS 2 simulator publishes it.
+        self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10)
+        self._markers_pub = self.create_publisher(MarkerArray, 'world_markers', LATCHED_QOS)
+        self._gt_pubs = {}
+        self._collision_pubs = {}
+        self._count_pubs = {}
+        cmd_type = TwistStamped if p['use_stamped_cmd_vel'] else Twist
+        for rid in self.sim.robots:
+            # Ground truth: reliable, so the evaluation sees every sample it is sent.
+            self._gt_pubs[rid] = self.create_publisher(Odometry, f'{rid}/ground_truth', 10)
+            self._collision_pubs[rid] = self.create_publisher(
+                PointStamped, f'{rid}/collision', EVENT_QOS)
+            self._count_pubs[rid] = self.create_publisher(
+                UInt32, f'{rid}/collision_count', LATCHED_QOS)
+            self.create_subscription(
+                cmd_type, f'{rid}/cmd_vel', lambda msg, rid=rid: self._on_cmd(rid, msg),
+                COMMAND_QOS)
+        self._markers_pub.publish(world_to_markers(self.world, sec_to_stamp(0.0)))
+        for rid in self.sim.robots:
+            self._count_pubs[rid].publish(UInt32(data=0))
+        self._publish_state()
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._wall0 = time.monotonic()
+        self._sim0 = self.sim.time
+        period = 0.0 if self.real_time_factor == 0 else p['time_step'] / self.real_time_factor
+        # The pacing timer runs on the steady clock: the sim is the source of ROS time.
+        self._timer = self.create_timer(max(period, 0.0), self._on_timer, clock=steady)
+
+    def _on_cmd(self, rid: str, msg: Twist | TwistStamped) -> None:
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        try:
+            self.sim.set_command(rid, twist.linear.x, twist.angular.z)
+        except ValueError as exc:
+            self.get_logger().warning(f'{exc}: command ignored', throttle_duration_sec=5.0)
+
+    def _on_timer(self) -> None:
+        if self.real_time_factor == 0:
+            self.advance(1)
+            return
+        target = self._sim0 + (time.monotonic() - self._wall0) * self.real_time_factor
+        behind = int((target - self.sim.time) / self.sim.config.time_step)
+        # Catch up in one go, but never more than 0.1 s of sim time per call: a stalled
+        # process resumes at the wall clock instead of racing to make up the gap.
+        if behind > 0:
+            self.advance(min(behind, max(1, round(0.1 / self.sim.config.time_step))))
+
+    def advance(self, steps: int) -> None:
+        """Step the physics ``steps`` times, publishing /clock and state as it goes."""
+        for _ in range(steps):
+            self.sim.step()
+            self._clock_pub.publish(ClockMsg(clock=sec_to_stamp(self.sim.time)))
+            if self.sim.steps % self._gt_every == 0:
+                self._publish_state()
+        self._publish_collisions()
+
+    def _publish_state(self) -> None:
+        stamp = sec_to_stamp(self.sim.time)
+        for rid in self.sim.robots:
+            x, y, theta = self.sim.pose(rid)
+            v, v_lat, omega = self.sim.twist(rid)
+            odom = Odometry()
+            odom.header.stamp = stamp
+            odom.header.frame_id = 'map'
+            odom.child_frame_id = f'{rid}/base_link'
+            odom.pose.pose = xyyaw_to_pose(x, y, theta)
+            odom.twist.twist.linear.x = v
+            odom.twist.twist.linear.y = v_lat
+            odom.twist.twist.angular.z = omega
+            self._gt_pubs[rid].publish(odom)
+
+    def _publish_collisions(self) -> None:
+        events = self.sim.events[self._reported_events:]
+        if not events:
+            return
+        self._reported_events = len(self.sim.events)
+        for ev in events:
+            msg = PointStamped()
+            msg.header.stamp = sec_to_stamp(ev.time)
+            msg.header.frame_id = 'map'
+            msg.point.x, msg.point.y = ev.point
+            self._collision_pubs[ev.robot_id].publish(msg)
+            self.get_logger().info(f'{ev.robot_id} hit {ev.other} at t={ev.time:.2f} s')
+            self._counts[ev.robot_id] += 1
+        for rid in {ev.robot_id for ev in events}:
+            self._count_pubs[rid].publish(UInt32(data=self._counts[rid]))
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(SimNode, args))

@@ -1,0 +1,118 @@
+"""World <-> visualization_msgs/MarkerArray, the form in which the sim shares its world.
+
+Encoding (frame ``map``, z up, heights only for 3-D viewers):
+
+- ns ``floor``, id 0: CUBE covering the workspace (scale x, y = width, height [m]), colour
+  the floor's; ``text`` holds the floor texture amplitude.
+- ns ``obstacles``, id = index: a circle is a CYLINDER (scale x = y = diameter), a
+  rectangle a CUBE (pose = centre and yaw, scale = size), a polygon a closed LINE_STRIP of
+  its vertices.
+- ns ``robots``, id = marker id: a CYLINDER at the start pose, scale x = y = body diameter,
+  colour the id colour, ``text`` the robot id.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point
+from ispace_common.conversions import pose_to_xyyaw, xyyaw_to_pose
+from ispace_common.markers import MARKER_PALETTE_BGR
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ispace_sim.world import Obstacle, RobotSpec, World
+
+_HEIGHT = 0.3  # [m] obstacle height for 3-D viewers
+
+
+def _rgba(bgr: tuple[int, int, int]) -> ColorRGBA:
+    return ColorRGBA(r=bgr[2] / 255.0, g=bgr[1] / 255.0, b=bgr[0] / 255.0, a=1.0)
+
+
+def _bgr(c: ColorRGBA) -> tuple[int, int, int]:
+    return round(c.b * 255), round(c.g * 255), round(c.r * 255)
+
+
+def world_to_markers(world: World, stamp: Time) -> MarkerArray:
+    """The MarkerArray of a world (see the module docstring for the encoding)."""
+    out = MarkerArray()
+
+    def marker(ns: str, mid: int, mtype: int) -> Marker:
+        m = Marker(ns=ns, id=mid, type=mtype, action=Marker.ADD)
+        m.header.frame_id = 'map'
+        m.header.stamp = stamp
+        m.frame_locked = True
+        out.markers.append(m)
+        return m
+
+    floor = marker('floor', 0, Marker.CUBE)
+    floor.pose = xyyaw_to_pose(world.width / 2, world.height / 2, 0.0)
+    floor.pose.position.z = -0.005
+    floor.scale.x, floor.scale.y, floor.scale.z = world.width, world.height, 0.01
+    floor.color = _rgba(world.floor_bgr)
+    floor.text = repr(world.floor_texture)
+    for i, ob in enumerate(world.obstacles):
+        if ob.kind == 'circle':
+            m = marker('obstacles', i, Marker.CYLINDER)
+            m.pose = xyyaw_to_pose(*ob.center, 0.0)
+            m.scale.x = m.scale.y = 2 * ob.radius
+        elif ob.kind == 'rectangle':
+            m = marker('obstacles', i, Marker.CUBE)
+            v = ob.vertices
+            sx = float(np.linalg.norm(v[1] - v[0]))
+            sy = float(np.linalg.norm(v[2] - v[1]))
+            yaw = math.atan2(v[1][1] - v[0][1], v[1][0] - v[0][0])
+            m.pose = xyyaw_to_pose(*ob.center, yaw)
+            m.scale.x, m.scale.y = sx, sy
+        else:
+            m = marker('obstacles', i, Marker.LINE_STRIP)
+            m.pose.orientation.w = 1.0
+            m.points = [Point(x=float(x), y=float(y), z=_HEIGHT) for x, y in ob.vertices]
+            m.points.append(m.points[0])
+            m.scale.x = 0.01
+        if m.type != Marker.LINE_STRIP:
+            m.pose.position.z = _HEIGHT / 2
+            m.scale.z = _HEIGHT
+        m.color = _rgba(ob.color_bgr)
+    for robot in world.robots:
+        m = marker('robots', robot.marker_id, Marker.CYLINDER)
+        m.pose = xyyaw_to_pose(*robot.start)
+        m.scale.x = m.scale.y = 2 * robot.body_radius
+        m.scale.z = 0.1
+        m.color = _rgba(MARKER_PALETTE_BGR[robot.marker_id])
+        m.text = robot.id
+    return out
+
+
+def markers_to_world(msg: MarkerArray, name: str = 'world') -> World:
+    """The World a MarkerArray from ``world_to_markers`` describes (robots: geometry only).
+
+    :raises ValueError: when there is no floor marker.
+    """
+    floor = next((m for m in msg.markers if m.ns == 'floor'), None)
+    if floor is None:
+        raise ValueError('world markers have no floor marker (ns "floor")')
+    obstacles: list[Obstacle] = []
+    robots: list[RobotSpec] = []
+    for m in sorted(msg.markers, key=lambda m: (m.ns, m.id)):
+        if m.ns == 'obstacles':
+            color = _bgr(m.color)
+            x, y, yaw = pose_to_xyyaw(m.pose)
+            if m.type == Marker.CYLINDER:
+                obstacles.append(Obstacle('circle', color, center=(x, y), radius=m.scale.x / 2))
+            elif m.type == Marker.CUBE:
+                sx, sy = m.scale.x, m.scale.y
+                corners = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) / 2.0
+                rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+                obstacles.append(Obstacle('rectangle', color, corners @ rot.T + (x, y), (x, y)))
+            elif m.type == Marker.LINE_STRIP and len(m.points) >= 4:
+                verts = np.array([[p.x, p.y] for p in m.points[:-1]])
+                obstacles.append(Obstacle('polygon', color, verts, tuple(verts.mean(axis=0))))
+        elif m.ns == 'robots':
+            robots.append(RobotSpec(id=m.text, marker_id=m.id, start=pose_to_xyyaw(m.pose),
+                                    body_radius=m.scale.x / 2))
+    return World(name, floor.scale.x, floor.scale.y, _bgr(floor.color), float(floor.text or 0),
+                 tuple(obstacles), tuple(robots))

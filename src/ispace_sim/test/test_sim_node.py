@@ -1,0 +1,138 @@
+"""The sim node in-process with real rclpy: commands in, clock and ground truth out."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from geometry_msgs.msg import PointStamped, Twist
+from ispace_common.conversions import pose_to_xyyaw, stamp_to_sec
+from ispace_common.params import ParameterError
+from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS
+from ispace_common.testing import spin_until
+from ispace_sim.sim_node import SimNode
+from ispace_sim.world import load_world, world_path
+from ispace_sim.world_msgs import markers_to_world
+from nav_msgs.msg import Odometry
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from visualization_msgs.msg import MarkerArray
+
+
+def _sim(ros, **params: object) -> SimNode:
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    return ros.add(SimNode(context=ros.context, parameter_overrides=overrides))
+
+
+class Driver:
+    """A test node that sends a constant command every 50 ms of sim time while enabled."""
+
+    def __init__(self, ros, v: float, omega: float) -> None:
+        self.node = ros.node('driver', parameter_overrides=[Parameter('use_sim_time', value=True)])
+        self.pub = self.node.create_publisher(Twist, 'ugv0/cmd_vel', COMMAND_QOS)
+        self.cmd = Twist()
+        self.cmd.linear.x, self.cmd.angular.z = v, omega
+        self.enabled = True
+        self.odom: list[Odometry] = []
+        self.node.create_subscription(Odometry, 'ugv0/ground_truth', self.odom.append, 10)
+        self.node.create_timer(0.05, self._tick)
+
+    def _tick(self) -> None:
+        if self.enabled:
+            self.pub.publish(self.cmd)
+
+
+def test_constant_command_drives_the_analytic_arc(ros, tmp_path: Path) -> None:
+    doc = yaml.safe_load(world_path('empty').read_text())
+    doc['robots'][0].update(max_wheel_accel=1e5, start=[1.0, 1.0, 0.0])
+    world_file = tmp_path / 'arc.yaml'
+    world_file.write_text(yaml.safe_dump(doc))
+    sim = _sim(ros, world=str(world_file), real_time_factor=0.0)
+    v, omega = 0.2, 0.3
+    driver = Driver(ros, v, omega)
+    assert spin_until(ros.executor, lambda: sim.sim.time >= 5.0, timeout=30.0)
+    driver.enabled = False
+    x, y, theta = sim.sim.pose('ugv0')
+    t = sim.sim.time
+    # Commands start on the driver's first tick (sim time 0.05 s at the latest).
+    best = min(
+        math.hypot(x - (1.0 + v / omega * math.sin(omega * (t - t0))),
+                   y - (1.0 + v / omega * (1 - math.cos(omega * (t - t0)))))
+        for t0 in (0.0, 0.005, 0.01, 0.05))
+    assert best < 0.01, (x, y, theta)
+    assert driver.odom, 'no ground truth received'
+    last = driver.odom[-1]
+    assert last.header.frame_id == 'map'
+    assert stamp_to_sec(last.header.stamp) == pytest.approx(t, abs=0.03)
+
+
+def test_full_speed_into_the_wall_stops_and_reports(ros) -> None:
+    sim = _sim(ros, world='barrier', real_time_factor=0.0)
+    events: list[PointStamped] = []
+    listener = ros.node('listener')
+    listener.create_subscription(PointStamped, 'ugv0/collision', events.append, EVENT_QOS)
+    Driver(ros, 0.45, 0.0)
+    assert spin_until(ros.executor, lambda: sim.sim.time >= 6.0, timeout=40.0)
+    x = sim.sim.pose('ugv0')[0]
+    assert x == pytest.approx(1.95 - 0.12, abs=0.005)
+    assert spin_until(ros.executor, lambda: bool(events), timeout=5.0)
+    assert events[0].point.x == pytest.approx(1.95, abs=0.01)
+
+
+def test_without_commands_the_robot_comes_to_rest(ros) -> None:
+    sim = _sim(ros, world='empty', real_time_factor=0.0, cmd_timeout=0.5)
+    driver = Driver(ros, 0.4, 0.0)
+    assert spin_until(ros.executor, lambda: sim.sim.time >= 1.0, timeout=20.0)
+    assert sim.sim.twist('ugv0')[0] > 0.3
+    driver.enabled = False
+    t_stop = sim.sim.time
+    assert spin_until(ros.executor, lambda: sim.sim.time >= t_stop + 1.2, timeout=20.0)
+    x1 = sim.sim.pose('ugv0')[0]
+    assert sim.sim.twist('ugv0')[0] == pytest.approx(0.0, abs=1e-6)
+    assert spin_until(ros.executor, lambda: sim.sim.time >= t_stop + 1.5, timeout=20.0)
+    assert sim.sim.pose('ugv0')[0] == pytest.approx(x1, abs=1e-6)
+
+
+def test_real_time_factor_one_paces_to_the_wall_clock(ros) -> None:
+    sim = _sim(ros, world='default', real_time_factor=1.0)
+    clocks: list[float] = []
+    ros.node('clock_listener').create_subscription(
+        Clock, '/clock', lambda m: clocks.append(stamp_to_sec(m.clock)), 10)
+    start_wall, start_sim = time.monotonic(), sim.sim.time
+    spin_until(ros.executor, lambda: time.monotonic() - start_wall >= 3.0, timeout=4.0)
+    wall = time.monotonic() - start_wall
+    elapsed = sim.sim.time - start_sim
+    assert abs(elapsed - wall) <= 0.05 * wall, (elapsed, wall)
+    assert clocks and clocks[-1] == pytest.approx(sim.sim.time, abs=0.01)
+
+
+def test_world_markers_describe_the_world(ros) -> None:
+    _sim(ros, world='default', real_time_factor=0.0)
+    got: list[MarkerArray] = []
+    ros.node('viewer').create_subscription(MarkerArray, 'world_markers', got.append, LATCHED_QOS)
+    assert spin_until(ros.executor, lambda: bool(got), timeout=5.0)
+    world, decoded = load_world('default'), markers_to_world(got[0])
+    assert len(decoded.obstacles) == len(world.obstacles)
+    for a, b in zip(world.obstacles, decoded.obstacles, strict=True):
+        assert a.kind == b.kind and a.color_bgr == b.color_bgr
+        if a.kind == 'circle':
+            assert a.radius == pytest.approx(b.radius)
+        else:
+            assert b.vertices == pytest.approx(a.vertices, abs=1e-9)
+    assert decoded.robots[0].id == 'ugv0'
+    assert pose_to_xyyaw(got[0].markers[-1].pose)[:2] == pytest.approx(world.robots[0].start[:2])
+
+
+def test_bad_world_file_refuses_to_start_and_names_the_field(ros, tmp_path: Path) -> None:
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('workspace: {width: 4.0}\nrobots: []\n')
+    with pytest.raises(ParameterError, match='workspace.height: missing'):
+        SimNode(context=ros.context, parameter_overrides=[Parameter('world', value=str(bad))])
+
+
+def test_bad_parameter_is_refused(ros) -> None:
+    with pytest.raises(ParameterError, match='time_step'):
+        SimNode(context=ros.context, parameter_overrides=[Parameter('time_step', value=5.0)])

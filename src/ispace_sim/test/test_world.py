@@ -1,0 +1,79 @@
+"""World files: the packaged ones load; a missing field or bad value is named."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from ispace_sim.world import WORLD_NAMES, WorldError, load_world, parse_world
+
+MINIMAL = {
+    'workspace': {'width': 4.0, 'height': 3.0},
+    'obstacles': [{'type': 'circle', 'center': [1.0, 1.0], 'radius': 0.2, 'color': 'red'}],
+    'robots': [{'id': 'ugv0', 'start': [0.5, 0.5, 0.0]}],
+}
+
+
+@pytest.mark.parametrize('name', WORLD_NAMES)
+def test_packaged_worlds_load(name: str) -> None:
+    world = load_world(name)
+    assert world.width == 4.0 and world.height == 3.0
+    assert world.robots[0].id == 'ugv0'
+
+
+def test_default_and_cluttered_have_the_obstacles_the_issue_asks_for() -> None:
+    default = load_world('default')
+    assert {ob.kind for ob in default.obstacles} == {'circle', 'rectangle', 'polygon'}
+    assert len({ob.color_bgr for ob in default.obstacles}) >= 4
+    assert len(load_world('cluttered').obstacles) >= 10
+    assert load_world('empty').obstacles == ()
+
+
+def test_colours_are_rgb_in_the_file_and_bgr_in_memory() -> None:
+    doc = yaml.safe_load(yaml.safe_dump(MINIMAL))
+    doc['obstacles'][0]['color'] = [10, 20, 30]
+    assert parse_world(doc).obstacles[0].color_bgr == (30, 20, 10)
+
+
+def test_polygons_are_made_counter_clockwise() -> None:
+    doc = yaml.safe_load(yaml.safe_dump(MINIMAL))
+    doc['obstacles'] = [{'type': 'polygon', 'points': [[0, 0], [0, 1], [1, 0]], 'color': 'red'}]
+    v = parse_world(doc).obstacles[0].vertices
+    area = 0.5 * (np.dot(v[:, 0], np.roll(v[:, 1], -1)) - np.dot(v[:, 1], np.roll(v[:, 0], -1)))
+    assert area > 0
+
+
+@pytest.mark.parametrize(
+    ('path', 'value', 'field'),
+    [
+        (('workspace', 'width'), None, 'workspace.width: missing'),
+        (('workspace', 'height'), -1.0, 'workspace.height'),
+        (('obstacles', 0, 'radius'), None, 'obstacles[0].radius: missing'),
+        (('obstacles', 0, 'type'), 'blob', 'obstacles[0].type'),
+        (('obstacles', 0, 'color'), 'plaid', 'obstacles[0].color'),
+        (('robots', 0, 'start'), [9.0, 0.5, 0.0], 'robots[0].start'),
+        (('robots', 0, 'id'), None, 'robots[0].id: missing'),
+        (('robots', 0, 'wheel_radius'), 'big', 'robots[0].wheel_radius'),
+        (('robots', 0, 'max_wheel_speed'), float('nan'), 'robots[0].max_wheel_speed'),
+        (('robots', 0, 'wheel_radiuss'), 0.03, 'robots[0].wheel_radiuss: unknown field'),
+    ],
+)
+def test_bad_world_names_the_field(tmp_path: Path, path: tuple, value: object,
+                                   field: str) -> None:
+    doc = yaml.safe_load(yaml.safe_dump(MINIMAL))
+    node = doc
+    for key in path[:-1]:
+        node = node[key]
+    if value is None:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    file = tmp_path / 'bad.yaml'
+    file.write_text(yaml.safe_dump(doc))
+    with pytest.raises(WorldError, match=field.replace('[', r'\[').replace(']', r'\]')):
+        load_world(file)
+
+
+def test_unknown_world_name_lists_the_packaged_ones() -> None:
+    with pytest.raises(WorldError, match='default'):
+        load_world('atlantis')
