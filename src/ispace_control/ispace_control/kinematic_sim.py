@@ -1,0 +1,267 @@
+"""A self-contained closed-loop kinematic simulation of the controller (numpy/scipy, no ROS).
+
+Used by the tests, by ``ispace_control.gsm_tune`` (the GSM table) and for the figures in
+README.md. It is NOT the project's closed-loop simulator (ispace_sim): the robot is an
+ideal unicycle, the camera a noisy pose sampler, the network two fixed delays with
+optional uniform jitter.
+
+Loop: every 1 / camera_rate s the true pose (plus Gaussian noise) is captured; it reaches
+the controller ``uplink_delay`` later (a frame older than one already processed is
+dropped), the controller answers at once, and its command takes effect on the robot
+``downlink_delay`` after that and holds until the next command arrives. Time advances in
+``tick`` steps; motion within a tick is the exact unicycle arc.
+
+Scenario field: the harmonic potential (Laplace's equation, phi = 1 on obstacles inflated
+by the robot's clearance and on the map border, phi = 0 at the goal, solved by a sparse
+direct solve) and its unit negative gradient, as the planner computes it (eqs. 7, 9).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+from ispace_control.controller import Controller
+from ispace_control.predictor import integrate_unicycle
+from ispace_control.qcfpt import GuidanceField, field_direction
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A field, a start pose (x, y, yaw) [m, rad] and a goal (x, y) [m]."""
+
+    field: GuidanceField
+    start: tuple[float, float, float]
+    goal: tuple[float, float]
+    occupied: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The simulated camera and network.
+
+    :param uplink_delay: capture -> controller [s].
+    :param downlink_delay: controller -> robot [s].
+    :param jitter: each message's delay is scaled by a uniform factor in [1 - j, 1 + j].
+    :param pose_noise_xy: standard deviation of the measured position [m].
+    :param pose_noise_yaw: standard deviation of the measured heading [rad].
+    """
+
+    uplink_delay: float = 0.0
+    downlink_delay: float = 0.0
+    jitter: float = 0.0
+    camera_rate: float = 5.0
+    pose_noise_xy: float = 0.0
+    pose_noise_yaw: float = 0.0
+    time_limit: float = 60.0
+    tick: float = 0.01
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """One run: arrival, total time [s] (first command effect -> arrival; inf if it did
+    not arrive), mean and max distance [m] from the true position to the ideal path, the
+    final distance to the goal [m], and the true trajectory rows (t, x, y, yaw).
+    """
+
+    arrived: bool
+    total_time: float
+    mean_error: float
+    max_error: float
+    final_distance: float
+    trajectory: NDArray[np.float64]
+
+
+def harmonic_field(occupied: NDArray[np.bool_], goal_cell: tuple[int, int]) -> NDArray:
+    """phi of Laplace's equation: 1 on ``occupied`` and the array border, 0 at the goal cell.
+
+    Cells not connected to the goal stay at 1 (a flat, zero-gradient region).
+    """
+    h, w = occupied.shape
+    fixed = occupied.copy()
+    fixed[0, :] = fixed[-1, :] = fixed[:, 0] = fixed[:, -1] = True
+    phi = np.ones((h, w))
+    phi[goal_cell] = 0.0
+    fixed[goal_cell] = True
+    free = ~fixed
+    index = -np.ones((h, w), dtype=np.int64)
+    n = int(free.sum())
+    index[free] = np.arange(n)
+    rows, cols, vals = [np.arange(n)], [np.arange(n)], [np.full(n, 4.0)]
+    rhs = np.zeros(n)
+    fr, fc = np.nonzero(free)
+    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        nr, nc = fr + dr, fc + dc
+        nidx = index[nr, nc]
+        inner = nidx >= 0
+        rows.append(index[fr[inner], fc[inner]])
+        cols.append(nidx[inner])
+        vals.append(-np.ones(int(inner.sum())))
+        rhs[index[fr[~inner], fc[~inner]]] += phi[nr[~inner], nc[~inner]]
+    lap = sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    )
+    phi[free] = spla.spsolve(lap.tocsc(), rhs)
+    return phi
+
+
+def unit_negative_gradient(
+    phi: NDArray, occupied: NDArray[np.bool_]
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """(vx along +col, vy along +row) of eq. (9), zero on obstacles and flat cells."""
+    gy, gx = np.gradient(phi)
+    norm = np.hypot(gx, gy)
+    ok = (norm > 1e-12) & ~occupied
+    vx = np.where(ok, -gx / np.where(ok, norm, 1.0), 0.0)
+    vy = np.where(ok, -gy / np.where(ok, norm, 1.0), 0.0)
+    return vx.astype(np.float32), vy.astype(np.float32)
+
+
+@functools.lru_cache(maxsize=4)
+def default_scenario(
+    resolution: float = 0.0125, clearance: float = 0.2, reverse_start: bool = False
+) -> Scenario:
+    """A 4 m x 3 m workspace with two disc obstacles between start and goal.
+
+    :param clearance: obstacle inflation [m] (body radius 0.12 m plus a margin).
+    :param reverse_start: start facing away from the goal (the reversal manoeuvre).
+    """
+    w, h = round(4.0 / resolution), round(3.0 / resolution)
+    yy, xx = np.mgrid[0:h, 0:w]
+    x = (xx + 0.5) * resolution
+    y = (yy + 0.5) * resolution
+    occupied = np.zeros((h, w), dtype=bool)
+    for cx, cy, r in ((1.6, 1.45, 0.35), (2.6, 1.9, 0.3)):
+        occupied |= np.hypot(x - cx, y - cy) <= r + clearance
+    border = round(clearance / resolution)
+    occupied[:border, :] = occupied[-border:, :] = True
+    occupied[:, :border] = occupied[:, -border:] = True
+    goal = (3.5, 1.5)
+    goal_cell = (int(goal[1] / resolution), int(goal[0] / resolution))
+    phi = harmonic_field(occupied, goal_cell)
+    vx, vy = unit_negative_gradient(phi, occupied)
+    yaw = math.pi if reverse_start else 0.0
+    field = GuidanceField(vx, vy, resolution)
+    return Scenario(field, (0.5, 1.4, yaw), goal, occupied)
+
+
+def follow_field(
+    field: GuidanceField, start: tuple[float, float], goal: tuple[float, float],
+    max_steps: int = 5000,
+) -> NDArray[np.float64]:
+    """The ideal path (N, 2) in map coordinates [m]: eq. (10) unit steps from ``start``
+    until the walk is within one cell of ``goal`` or the field vanishes.
+    """
+    row, col = field.to_cell(*start)
+    g_row, g_col = field.to_cell(*goal)
+    points = [field.to_map(row, col)]
+    for _ in range(max_steps):
+        if math.hypot(row - g_row, col - g_col) < 1.0:
+            points.append(goal)
+            break
+        d = field_direction(field, row, col)
+        if d is None:
+            break
+        row, col = row + d[0], col + d[1]
+        points.append(field.to_map(row, col))
+    return np.asarray(points, dtype=float)
+
+
+def distance_to_path(points: NDArray, path: NDArray) -> NDArray[np.float64]:
+    """Distance [m] from each point (N, 2) to the polyline ``path`` (M, 2)."""
+    if len(path) == 1:
+        return np.hypot(*(points - path[0]).T)
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    len2 = np.maximum((ab**2).sum(axis=1), 1e-18)
+    out = np.empty(len(points))
+    for start in range(0, len(points), 256):
+        p = points[start : start + 256, None, :]
+        t = np.clip(((p - a) * ab).sum(axis=2) / len2, 0.0, 1.0)
+        d = p - (a + t[..., None] * ab)
+        out[start : start + 256] = np.sqrt((d**2).sum(axis=2)).min(axis=1)
+    return out
+
+
+def simulate(controller: Controller, scenario: Scenario, loop: LoopConfig) -> SimResult:
+    """Run the closed loop until arrival (true position within the controller's
+    goal_tolerance of the goal) or ``loop.time_limit``.
+    """
+    rng = np.random.default_rng(loop.seed)
+    tol = controller.cfg.tracker.goal_tolerance
+    controller.reset()
+
+    def delayed(d: float) -> float:
+        if loop.jitter > 0.0 and d > 0.0:
+            return d * (1.0 + rng.uniform(-loop.jitter, loop.jitter))
+        return d
+
+    x, y, yaw = scenario.start
+    v = omega = 0.0
+    frames: list[tuple[float, float, tuple[float, float, float]]] = []  # (arrive, capture, pose)
+    commands: list[tuple[float, float, float]] = []  # (arrive, v, omega)
+    next_capture = 0.0
+    last_capture = -math.inf
+    first_effect: float | None = None
+    arrived_at: float | None = None
+    traj = []
+    n_ticks = math.ceil(loop.time_limit / loop.tick)
+    for k in range(n_ticks + 1):
+        t = k * loop.tick
+        traj.append((t, x, y, yaw))
+        if math.hypot(x - scenario.goal[0], y - scenario.goal[1]) <= tol:
+            arrived_at = t
+            break
+        if t + 1e-9 >= next_capture:
+            meas = (
+                x + rng.normal(0.0, loop.pose_noise_xy) if loop.pose_noise_xy else x,
+                y + rng.normal(0.0, loop.pose_noise_xy) if loop.pose_noise_xy else y,
+                yaw + rng.normal(0.0, loop.pose_noise_yaw) if loop.pose_noise_yaw else yaw,
+            )
+            frames.append((t + delayed(loop.uplink_delay), t, meas))
+            next_capture += 1.0 / loop.camera_rate
+        due = [f for f in frames if f[0] <= t + 1e-9]
+        if due:
+            frames = [f for f in frames if f[0] > t + 1e-9]
+            for _, capture, meas in sorted(due, key=lambda f: f[1]):
+                if capture <= last_capture:
+                    continue  # out of order: older than a frame already used
+                last_capture = capture
+                step = controller.step(meas, capture, t, scenario.field, scenario.goal)
+                commands.append((t + delayed(loop.downlink_delay), step.v, step.omega))
+        due_c = [c for c in commands if c[0] <= t + 1e-9]
+        if due_c:
+            commands = [c for c in commands if c[0] > t + 1e-9]
+            _, v, omega = max(due_c, key=lambda c: c[0])
+            if first_effect is None:
+                first_effect = t
+        x, y, yaw = integrate_unicycle(x, y, yaw, v, omega, loop.tick)
+    traj_arr = np.asarray(traj, dtype=float)
+    path = follow_field(scenario.field, scenario.start[:2], scenario.goal)
+    err = distance_to_path(traj_arr[:, 1:3], path)
+    final = math.hypot(traj_arr[-1, 1] - scenario.goal[0], traj_arr[-1, 2] - scenario.goal[1])
+    total = (arrived_at - (first_effect or 0.0)) if arrived_at is not None else math.inf
+    return SimResult(
+        arrived_at is not None, total, float(err.mean()), float(err.max()), final, traj_arr
+    )
+
+
+def collided(scenario: Scenario, trajectory: NDArray) -> bool:
+    """Whether the trajectory's centre left the map or entered an inflated obstacle cell
+    (inflated by the clearance, so this is a body contact with a margin).
+    """
+    f = scenario.field
+    rows = np.rint((trajectory[:, 2] - f.origin_y) / f.resolution - 0.5).astype(int)
+    cols = np.rint((trajectory[:, 1] - f.origin_x) / f.resolution - 0.5).astype(int)
+    h, w = scenario.occupied.shape
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    if not inside.all():
+        return True
+    return bool(scenario.occupied[rows, cols].any())

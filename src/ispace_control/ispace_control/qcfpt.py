@@ -1,0 +1,282 @@
+"""The quadratic-curve path tracker (QCFPT) in goal-seeking mode on a guidance field.
+
+Paper Section IV, eqs. (9) to (11b) (Yoshizawa et al. 1996 for the tracker). No ROS imports.
+
+At each pose the reference point is found by walking the guidance field ``delta_L`` unit
+steps (eq. 10, one grid cell per step, bilinear reads); the error vector (ex, ey) is the
+reference in the robot frame; a parabola y = A x^2 through it gives
+
+    A = sign(ex) ey / ex^2                      [1/m]
+    d0 = dmax / (1 + beta |A|),  delta_L = floor(d0 / G_D)      (11a)
+    K_n = sign(ex) alpha / (1 + |A|),  v = K_n,  omega = 2 A K_n  (11b)
+
+so ``v`` has the sign of ex (a reference behind the robot makes it back up, Fig. 24) and
+``omega`` always has the sign of ey (the robot turns towards the reference whichever way it
+drives: the paper's reversal manoeuvre). As ex -> 0 the limit is v -> 0 and
+|omega| -> 2 alpha, a turn in place, which ``quadratic_curve_command`` returns explicitly.
+
+The look-ahead uses the PREVIOUS step's |A| (the caller keeps it; the first step uses
+delta_L = 1 as the paper does, when no |A| is known yet). See README.md for why.
+
+Field arrays ``vx``, ``vy`` are (H, W), bottom row first like the grid they were solved on:
+index [row, col] with row = (y - origin_y) / G_D - 0.5 and col = (x - origin_x) / G_D - 0.5
+(``ispace_common.geometry.map_to_cell``); ``vx`` is the unit component along map x (+col),
+``vy`` along map y (+row); zero where undefined (obstacles, unreachable cells).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from ispace_common.geometry import map_to_cell
+from numpy.typing import NDArray
+
+# A bilinear read whose vector is shorter than this counts as "no guidance here".
+MIN_FIELD_NORM = 0.05
+# |ex| below this [m] is treated as ex = 0: the turn-in-place limit of eq. (11b).
+EX_EPSILON = 1e-6
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Parameters of the tracker and the robot's limits.
+
+    :param dmax: maximum look-ahead distance d_max [m] (eq. 11a).
+    :param beta: look-ahead shrink rate with |A| [m] (eq. 11a; A is in 1/m).
+    :param alpha: tracker speed gain alpha [m/s]: |v| <= alpha, |omega| <= 2 alpha [rad/s].
+    :param max_linear_speed: |v| limit [m/s].
+    :param max_angular_speed: |omega| limit [rad/s].
+    :param wheel_radius: r [m] for the wheel-speed limit through eq. (1).
+    :param track_width: W [m] for the wheel-speed limit through eq. (1).
+    :param max_wheel_speed: wheel speed limit [rad/s]; 0 disables the wheel limit.
+    :param goal_tolerance: stop when the robot is this close to the goal [m].
+    :param min_lookahead_steps: lower bound on delta_L [cells] (the paper's minimum is 1).
+    """
+
+    dmax: float = 0.3
+    beta: float = 0.5
+    alpha: float = 0.3
+    max_linear_speed: float = 0.45
+    max_angular_speed: float = 3.0
+    wheel_radius: float = 0.03
+    track_width: float = 0.2
+    max_wheel_speed: float = 15.0
+    goal_tolerance: float = 0.05
+    min_lookahead_steps: int = 1
+
+
+@dataclass(frozen=True)
+class GuidanceField:
+    """A guidance field on a grid: unit vectors of -grad(phi), bottom row first.
+
+    :param resolution: G_D [m/cell].
+    :param origin_x: map x of the grid's bottom-left corner [m].
+    :param origin_y: map y of the grid's bottom-left corner [m].
+    """
+
+    vx: NDArray[np.floating]
+    vy: NDArray[np.floating]
+    resolution: float
+    origin_x: float = 0.0
+    origin_y: float = 0.0
+
+    def to_cell(self, x: float, y: float) -> tuple[float, float]:
+        """Sub-cell (row, col) of map point (x, y) [m]."""
+        row, col = map_to_cell(x - self.origin_x, y - self.origin_y, self.resolution)
+        return float(row), float(col)
+
+    def to_map(self, row: float, col: float) -> tuple[float, float]:
+        """Map point (x, y) [m] of sub-cell (row, col)."""
+        return (
+            (col + 0.5) * self.resolution + self.origin_x,
+            (row + 0.5) * self.resolution + self.origin_y,
+        )
+
+
+@dataclass(frozen=True)
+class TrackerOutput:
+    """One step of the tracker.
+
+    :param status: ``'track'`` (normal), ``'goal'`` (within goal_tolerance: stopped),
+        ``'no_field'`` (zero or no guidance at the robot: held still).
+    :param v: linear speed [m/s], clipped.
+    :param omega: angular speed [rad/s], clipped.
+    :param ref_x: reference point x [m] (the robot's own position when not tracking).
+    :param ref_y: reference point y [m].
+    :param ex: reference along the robot's heading [m].
+    :param ey: reference to the robot's left [m].
+    :param a: curve coefficient A [1/m] of the parabola through the reference.
+    :param d0: look-ahead distance used [m].
+    :param delta_l: look-ahead steps used [cells].
+    """
+
+    status: str
+    v: float
+    omega: float
+    ref_x: float
+    ref_y: float
+    ex: float = 0.0
+    ey: float = 0.0
+    a: float = 0.0
+    d0: float = 0.0
+    delta_l: int = 0
+
+
+def bilinear(array: NDArray[np.floating], row: float, col: float) -> float:
+    """The bilinear interpolation of ``array`` at sub-cell (row, col).
+
+    Inside the grid's extent (row in [-0.5, H - 0.5], col likewise) the coordinates are
+    clamped to the cell centres; outside it the value is 0 (no guidance off the map).
+    """
+    h, w = array.shape
+    if not (-0.5 <= row <= h - 0.5 and -0.5 <= col <= w - 0.5):
+        return 0.0
+    r = min(max(row, 0.0), h - 1.0)
+    c = min(max(col, 0.0), w - 1.0)
+    r0, c0 = min(int(r), max(h - 2, 0)), min(int(c), max(w - 2, 0))
+    r1, c1 = min(r0 + 1, h - 1), min(c0 + 1, w - 1)
+    fr, fc = r - r0, c - c0
+    top = (1.0 - fc) * float(array[r0, c0]) + fc * float(array[r0, c1])
+    bottom = (1.0 - fc) * float(array[r1, c0]) + fc * float(array[r1, c1])
+    return (1.0 - fr) * top + fr * bottom
+
+
+def field_direction(field: GuidanceField, row: float, col: float) -> tuple[float, float] | None:
+    """The unit guidance direction (d_row, d_col) at sub-cell (row, col), or None.
+
+    The bilinear read is renormalised to unit length (interpolating between unit vectors
+    of different directions, or next to a zero obstacle cell, shortens it); a read shorter
+    than MIN_FIELD_NORM, or NaN, is no guidance.
+    """
+    gx = bilinear(field.vx, row, col)
+    gy = bilinear(field.vy, row, col)
+    norm = math.hypot(gx, gy)
+    if not norm >= MIN_FIELD_NORM:  # also catches NaN
+        return None
+    return gy / norm, gx / norm
+
+
+def reference_point(
+    field: GuidanceField, row: float, col: float, steps: int
+) -> tuple[float, float, int]:
+    """Eq. (10) iterated ``steps`` times from sub-cell (row, col): one cell per step.
+
+    :returns: (row, col, steps actually taken); the walk stops early where the field
+        vanishes (at the goal, or in a region cut off from it).
+    """
+    taken = 0
+    for _ in range(steps):
+        d = field_direction(field, row, col)
+        if d is None:
+            break
+        row += d[0]
+        col += d[1]
+        taken += 1
+    return row, col, taken
+
+
+def robot_frame_error(
+    x: float, y: float, yaw: float, x_ref: float, y_ref: float
+) -> tuple[float, float]:
+    """(ex, ey) [m]: the reference in the robot frame (ex ahead, ey to the left)."""
+    dx, dy = x_ref - x, y_ref - y
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def curve_coefficient(ex: float, ey: float) -> float:
+    """A = sign(ex) ey / ex^2 [1/m] (eq. 11a); +-inf for ex = 0 and ey != 0, 0 if both 0."""
+    if abs(ex) < EX_EPSILON:
+        return 0.0 if ey == 0.0 else math.copysign(math.inf, ey)
+    return math.copysign(1.0, ex) * ey / (ex * ex)
+
+
+def lookahead_distance(abs_a: float, dmax: float, beta: float) -> float:
+    """d0 = dmax / (1 + beta |A|) [m] (eq. 11a; the paper's floor(A) read as |A|)."""
+    return dmax / (1.0 + beta * abs_a)
+
+
+def lookahead_steps(d0: float, resolution: float, minimum: int = 1) -> int:
+    """delta_L = floor(d0 / G_D) [cells], at least ``minimum`` (eq. 11a)."""
+    return max(int(minimum), math.floor(d0 / resolution + 1e-9))
+
+
+def quadratic_curve_command(ex: float, ey: float, alpha: float) -> tuple[float, float]:
+    """(v [m/s], omega [rad/s]) of eq. (11b) for a reference at (ex, ey) in the robot frame.
+
+    ex -> 0 (reference beside the robot) is the turn in place v = 0,
+    omega = 2 alpha sign(ey), the continuous limit of eq. (11b); a reference at the robot
+    itself gives (0, 0).
+    """
+    if abs(ex) < EX_EPSILON:
+        if ey == 0.0:
+            return 0.0, 0.0
+        return 0.0, math.copysign(2.0 * alpha, ey)
+    a = curve_coefficient(ex, ey)
+    k_n = math.copysign(1.0, ex) * alpha / (1.0 + abs(a))
+    return k_n, 2.0 * a * k_n
+
+
+def wheel_speeds(
+    v: float, omega: float, wheel_radius: float, track_width: float
+) -> tuple[float, float]:
+    """(omega_R, omega_L) [rad/s] of eq. (1)."""
+    half = track_width / 2.0
+    return (v + half * omega) / wheel_radius, (v - half * omega) / wheel_radius
+
+
+def clip_to_limits(v: float, omega: float, cfg: TrackerConfig) -> tuple[float, float]:
+    """Scale (v, omega) by one factor in (0, 1] so every limit holds: the curvature
+    omega / v (and the turning direction) is kept.
+
+    Limits: |v| <= max_linear_speed, |omega| <= max_angular_speed and, when
+    max_wheel_speed > 0, both wheel speeds of eq. (1) within +-max_wheel_speed.
+    """
+    scale = 1.0
+    if abs(v) > cfg.max_linear_speed:
+        scale = min(scale, cfg.max_linear_speed / abs(v))
+    if abs(omega) > cfg.max_angular_speed:
+        scale = min(scale, cfg.max_angular_speed / abs(omega))
+    if cfg.max_wheel_speed > 0.0:
+        wr, wl = wheel_speeds(v, omega, cfg.wheel_radius, cfg.track_width)
+        fastest = max(abs(wr), abs(wl))
+        if fastest > cfg.max_wheel_speed:
+            scale = min(scale, cfg.max_wheel_speed / fastest)
+    return v * scale, omega * scale
+
+
+def track(
+    x: float,
+    y: float,
+    yaw: float,
+    field: GuidanceField,
+    cfg: TrackerConfig,
+    goal: tuple[float, float] | None = None,
+    prev_abs_a: float | None = None,
+) -> TrackerOutput:
+    """One tracker step at pose (x [m], y [m], yaw [rad]).
+
+    :param goal: the goal (x, y) [m] for the goal_tolerance stop (None: no goal stop).
+    :param prev_abs_a: the previous step's |A| [1/m] for d0; None uses delta_L =
+        ``cfg.min_lookahead_steps`` (the paper's start, delta_L = 1).
+    """
+    if goal is not None and math.hypot(goal[0] - x, goal[1] - y) <= cfg.goal_tolerance:
+        return TrackerOutput('goal', 0.0, 0.0, x, y)
+    row, col = field.to_cell(x, y)
+    if prev_abs_a is None:
+        d0 = cfg.min_lookahead_steps * field.resolution
+        steps = cfg.min_lookahead_steps
+    else:
+        d0 = lookahead_distance(prev_abs_a, cfg.dmax, cfg.beta)
+        steps = lookahead_steps(d0, field.resolution, cfg.min_lookahead_steps)
+    r_ref, c_ref, taken = reference_point(field, row, col, steps)
+    if taken == 0:
+        return TrackerOutput('no_field', 0.0, 0.0, x, y, d0=d0, delta_l=steps)
+    x_ref, y_ref = field.to_map(r_ref, c_ref)
+    ex, ey = robot_frame_error(x, y, yaw, x_ref, y_ref)
+    a = curve_coefficient(ex, ey)
+    v, omega = quadratic_curve_command(ex, ey, cfg.alpha)
+    v, omega = clip_to_limits(v, omega, cfg)
+    return TrackerOutput('track', v, omega, x_ref, y_ref, ex, ey, a, d0, steps)

@@ -1,0 +1,63 @@
+"""The predictor integrates the commands already sent (analytic arcs)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from ispace_control.predictor import (
+    CommandHistory,
+    integrate_unicycle,
+    predict_pose,
+    predict_with_history,
+)
+
+
+def test_arc_is_analytic() -> None:
+    v, omega, t = 0.2, 0.5, 2.0
+    x, y, yaw = integrate_unicycle(1.0, 1.0, 0.0, v, omega, t)
+    r = v / omega
+    assert x == pytest.approx(1.0 + r * math.sin(omega * t))
+    assert y == pytest.approx(1.0 + r * (1.0 - math.cos(omega * t)))
+    assert yaw == pytest.approx(omega * t)
+
+
+def test_straight_line_and_turn_in_place() -> None:
+    got = integrate_unicycle(0, 0, math.pi / 2, 0.3, 0.0, 2.0)
+    assert got == pytest.approx((0, 0.6, math.pi / 2))
+    x, y, yaw = integrate_unicycle(0, 0, 0.0, 0.0, 1.0, 1.0)
+    assert (x, y) == pytest.approx((0.0, 0.0)) and yaw == pytest.approx(1.0)
+
+
+def test_piecewise_commands_compose() -> None:
+    # straight 0.2 m/s from t=1 to t=2, then an arc from t=2 to t=3.5; stands still before
+    effects = [(1.0, 0.2, 0.0), (2.0, 0.2, 0.4)]
+    got = predict_pose((0.0, 0.0, 0.0), 0.0, 3.5, effects)
+    mid = integrate_unicycle(0.0, 0.0, 0.0, 0.2, 0.0, 1.0)
+    want = integrate_unicycle(*mid, 0.2, 0.4, 1.5)
+    assert got == pytest.approx(want)
+    # starting within the first segment uses the command active at t_from
+    got = predict_pose((0.0, 0.0, 0.0), 1.5, 2.0, effects)
+    assert got == pytest.approx((0.1, 0.0, 0.0))
+
+
+def test_history_applies_downlink_delay() -> None:
+    h = CommandHistory()
+    for k in range(10):  # 5 Hz commands, v = 0.1, omega = 0.2, from t = 10
+        h.add(10.0 + 0.2 * k, 0.1, 0.2)
+    # pose captured at t=11.0, now t=11.8, downlink 0.3 s: predict to 12.1
+    got = predict_with_history((0.0, 0.0, 0.0), 11.0, 11.8, h, 0.3)
+    want = integrate_unicycle(0.0, 0.0, 0.0, 0.1, 0.2, 1.1)  # all commands identical
+    assert got == pytest.approx(want)
+    # the first command takes effect at 10.3: from 10.0 the robot stood still for 0.3 s
+    got = predict_with_history((0.0, 0.0, 0.0), 10.0, 10.4, h, 0.3)
+    assert got == pytest.approx(integrate_unicycle(0.0, 0.0, 0.0, 0.1, 0.2, 0.4))
+
+
+def test_history_prunes_but_keeps_the_active_command() -> None:
+    h = CommandHistory(horizon=1.0)
+    for k in range(100):
+        h.add(0.1 * k, 0.1, 0.0)
+    assert len(h) <= 13
+    eff = h.effects(0.0)
+    assert eff[0][0] <= 9.9 - 1.0
