@@ -143,9 +143,27 @@ def apply_camera_effects(img: NDArray, config: RenderConfig,
         out = cv2.GaussianBlur(out, (0, 0), config.blur_sigma)
     if config.noise_std > 0:
         rng = rng if rng is not None else np.random.default_rng(config.seed)
-        noise = rng.normal(0.0, config.noise_std, out.shape).astype(np.float32)
-        out = np.clip(out.astype(np.float32) + noise, 0, 255).astype(np.uint8)
+        noise = _noise_window(rng, out.size).reshape(out.shape)
+        out = cv2.scaleAdd(noise, config.noise_std, out.astype(np.float32))
+        out = np.clip(out, 0, 255).astype(np.uint8)
     return out
+
+
+_NOISE_POOL: dict[int, NDArray[np.float32]] = {}
+
+
+def _noise_window(rng: np.random.Generator, size: int) -> NDArray[np.float32]:
+    """``size`` unit Gaussian samples: a window at a random offset into a pool of four frames.
+
+    Drawing fresh samples costs ~3 ms a frame at 320 x 240, most of the render budget; a
+    random window of a fixed pool is white within a frame and differs from frame to frame.
+    """
+    pool = _NOISE_POOL.get(size)
+    if pool is None:
+        pool = np.random.default_rng(2010).standard_normal(4 * size, dtype=np.float32)
+        _NOISE_POOL[size] = pool
+    start = int(rng.integers(0, 3 * size))
+    return pool[start:start + size]
 
 
 def render_overhead(world: World, poses: Mapping[str, Pose2D], config: RenderConfig,
