@@ -72,6 +72,7 @@ class LinkConfigError(ValueError):
     def __init__(self, field: str, text: str) -> None:
         super().__init__(f'{field}: {text}')
         self.field = field
+        self.text = text
 
 
 def _pareto(u: float) -> float:
