@@ -129,7 +129,7 @@ def test_world_markers_describe_the_world(ros) -> None:
 def test_bad_world_file_refuses_to_start_and_names_the_field(ros, tmp_path: Path) -> None:
     bad = tmp_path / 'bad.yaml'
     bad.write_text('workspace: {width: 4.0}\nrobots: []\n')
-    with pytest.raises(ParameterError, match='workspace.height: missing'):
+    with pytest.raises(ParameterError, match=r'workspace\.height: missing'):
         SimNode(context=ros.context, parameter_overrides=[Parameter('world', value=str(bad))])
 
 
