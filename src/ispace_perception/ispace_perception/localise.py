@@ -1,0 +1,261 @@
+"""Pose and id of every UGV in the overhead image, from its top marker (no ROS imports).
+
+The marker (``ispace_common.markers``): a dark body disc of radius R with, on its heading
+axis, a coloured id disc behind the centre and a white heading disc ahead of it.
+
+Method, per frame (BGR, top row first):
+
+1. ``value`` = max over B, G, R. A grey-level closing of ``value`` with a square of side
+   ``closing_size`` R (2.6 R: 25 px at 320 x 240) erases every dark feature narrower than
+   the square, so it estimates the local floor brightness; a pixel is *dark* where
+   ``value < dark_ratio * closing``. Bodies (19 px across) are dark; obstacles, which are
+   wider than the square, are not (their closing is their own colour), whatever the light.
+2. Connected dark components whose size fits a body (bounding box, filled area, fill
+   ratio) are candidates; each one's outer contour is filled, so the id and heading discs,
+   holes in the dark ring, belong to it.
+3. In the filled disc the heading disc is the *white* part (min over B, G, R well above
+   the body's) and the id disc the *coloured* part (max - min well above the body's).
+   Soft weights in [0, 1] between the body's level and the disc's peak give sub-pixel
+   centroids with ``cv2.moments``. Heading = direction id -> heading centroid.
+4. Position: the centroid of the filled body disc, with the anti-aliased rim weighted by its
+   darkness; it must agree with the centre implied by the two discs
+   (``markers.CENTRE_FRACTION``) within ``max_centre_mismatch`` R, else the candidate is
+   rejected (a dark obstacle corner next to a white or coloured patch is not a robot).
+5. Id: the hue of the coloured disc's mean colour, the nearest of the palette's hues
+   (``markers.MARKER_PALETTE_BGR``), rejected when farther than ``max_hue_error``.
+
+A marker id seen twice keeps the candidate with the higher score.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from ispace_common.geometry import pixel_to_map
+from numpy.typing import NDArray
+
+from ispace_common import markers
+
+
+@dataclass(frozen=True)
+class MarkerConfig:
+    """Parameters of ``detect_robots``.
+
+    :param body_radius: R, the marker's body radius [m].
+    :param dark_ratio: a body pixel's brightness is below this fraction of the floor's.
+    :param closing_size: side of the closing square [R]; must exceed the body (2 R) and be
+        less than the narrowest dark obstacle.
+    :param min_disc_contrast: least height of the heading and id discs above the body, in
+        min-channel and saturation grey levels.
+    :param max_centre_mismatch: allowed distance between the body centroid and the centre
+        implied by the discs [R].
+    :param max_hue_error: largest hue distance from the nearest palette colour [deg].
+    """
+
+    body_radius: float = 0.12  # [m]
+    dark_ratio: float = 0.65
+    closing_size: float = 1.7  # [R]
+    min_disc_contrast: float = 25.0  # [grey levels]
+    max_centre_mismatch: float = 0.3  # [R]
+    max_hue_error: float = 25.0  # [deg]
+
+    def __post_init__(self) -> None:
+        if not self.body_radius > 0:
+            raise ValueError(f'body_radius must be > 0, got {self.body_radius}')
+        if not 0 < self.dark_ratio < 1:
+            raise ValueError(f'dark_ratio must be in (0, 1), got {self.dark_ratio}')
+        if not self.closing_size > 1.42:
+            raise ValueError(f'closing_size must exceed sqrt(2) (R), got {self.closing_size}')
+
+
+@dataclass(frozen=True)
+class RobotDetection:
+    """One marker found in the image.
+
+    :param x: map x of the robot centre [m]; ``y`` likewise.
+    :param theta: heading in frame map [rad], counter-clockwise from +x.
+    :param u: image column of the centre [px]; ``v`` its row.
+    :param score: 0 to 1, how well the marker fits (disc contrast and centre agreement).
+    """
+
+    marker_id: int
+    x: float
+    y: float
+    theta: float
+    u: float
+    v: float
+    score: float
+
+
+def _hue_deg(bgr: NDArray) -> float:
+    """Hue [deg, 0-360) of one BGR colour (float, any scale)."""
+    b, g, r = (float(c) for c in bgr)
+    hi, lo = max(b, g, r), min(b, g, r)
+    if hi - lo <= 1e-9:
+        return 0.0
+    if hi == r:
+        h = (g - b) / (hi - lo) % 6.0
+    elif hi == g:
+        h = (b - r) / (hi - lo) + 2.0
+    else:
+        h = (r - g) / (hi - lo) + 4.0
+    return 60.0 * h
+
+
+ID_WEIGHT = 0.2  # weight of the id -> centre direction in the heading
+
+PALETTE_HUES_DEG: tuple[float, ...] = tuple(
+    _hue_deg(np.asarray(c, float)) for c in markers.MARKER_PALETTE_BGR
+)
+
+
+def classify_hue(hue_deg: float, max_error_deg: float) -> int | None:
+    """The palette index of the nearest hue, or ``None`` when it is farther than allowed."""
+    diffs = [abs((hue_deg - h + 180.0) % 360.0 - 180.0) for h in PALETTE_HUES_DEG]
+    best = int(np.argmin(diffs))
+    return best if diffs[best] <= max_error_deg else None
+
+
+def _weighted_centroid(weight: NDArray[np.float32]) -> tuple[float, float, float] | None:
+    """(u, v, mass) of a weight image, or None when it is empty."""
+    m = cv2.moments(weight)
+    if m['m00'] <= 1e-6:
+        return None
+    return m['m10'] / m['m00'], m['m01'] / m['m00'], m['m00']
+
+
+def detect_robots(bgr: NDArray[np.uint8], resolution: float,
+                  config: MarkerConfig = MarkerConfig()) -> list[RobotDetection]:
+    """Every UGV marker in a BGR image, at most one per marker id, sorted by id.
+
+    :param resolution: metres per pixel (G_D); the map origin is the image's bottom-left
+        corner (``ispace_common.geometry.pixel_to_map``).
+    """
+    if bgr.ndim != 3 or bgr.shape[2] != 3:
+        raise ValueError(f'detect_robots needs a BGR (H, W, 3) image, got {bgr.shape}')
+    r_px = config.body_radius / resolution
+    b, g, r = cv2.split(bgr)
+    value = cv2.max(cv2.max(b, g), r)
+    low = cv2.min(cv2.min(b, g), r)
+    side = max(3, math.ceil(config.closing_size * r_px) | 1)
+    floor = cv2.morphologyEx(low, cv2.MORPH_CLOSE,
+                             cv2.getStructuringElement(cv2.MORPH_RECT, (side, side)))
+    dark = (low.astype(np.float32) < config.dark_ratio * floor.astype(np.float32))
+    dark_u8 = dark.astype(np.uint8)
+    count, _labels, stats, _ = cv2.connectedComponentsWithStats(dark_u8, connectivity=8)
+    frame = _Frame(bgr, value, low, floor, r_px, resolution, config)
+    best: dict[int, RobotDetection] = {}
+    for i in range(1, count):
+        x0, y0, w, h, area = (int(s) for s in stats[i])
+        if not (1.4 * r_px <= w <= 2.6 * r_px and 1.4 * r_px <= h <= 2.6 * r_px):
+            continue
+        if area < 0.4 * math.pi * r_px**2:
+            continue
+        det = frame.measure(x0 + 0.5 * (w - 1), y0 + 0.5 * (h - 1))
+        if det is not None and (det.marker_id not in best
+                                or det.score > best[det.marker_id].score):
+            best[det.marker_id] = det
+    return [best[k] for k in sorted(best)]
+
+
+@dataclass
+class _Frame:
+    """The per-frame images ``detect_robots`` shares among its candidates."""
+
+    bgr: NDArray[np.uint8]
+    value: NDArray[np.uint8]  # max over channels
+    low: NDArray[np.uint8]  # min over channels
+    floor: NDArray[np.uint8]  # closing of ``low``: the local floor level
+    r_px: float  # body radius [px]
+    resolution: float  # [m/px]
+    config: MarkerConfig
+
+    def measure(self, u0: float, v0: float) -> RobotDetection | None:
+        """The marker near (u0, v0) [px], or None when the candidate is not one."""
+        r_px, cfg = self.r_px, self.config
+        half = math.ceil(1.5 * r_px) + 1
+        ua, va = max(0, int(u0) - half), max(0, int(v0) - half)
+        ub = min(self.bgr.shape[1], int(u0) + half + 2)
+        vb = min(self.bgr.shape[0], int(v0) + half + 2)
+        lo = self.low[va:vb, ua:ub].astype(np.float32)
+        val = self.value[va:vb, ua:ub].astype(np.float32)
+        fl = self.floor[va:vb, ua:ub].astype(np.float32)
+        sat = val - lo
+        uu, vv = np.meshgrid(np.arange(ua, ub, dtype=np.float32),
+                             np.arange(va, vb, dtype=np.float32))
+        # Body level: the darkest 40 % of the pixels in the inner disc (body and id disc).
+        cu, cv = u0, v0
+        dist2 = (uu - cu) ** 2 + (vv - cv) ** 2
+        inner = dist2 <= (0.85 * r_px) ** 2
+        if inner.sum() < 10:
+            return None
+        body_lo = float(np.percentile(lo[inner], 20))
+        floor_lo = float(np.median(fl[inner]))
+        if floor_lo - body_lo < cfg.min_disc_contrast:
+            return None
+        darkness = np.clip((floor_lo - lo) / (floor_lo - body_lo), 0.0, 1.0)
+        # Position: the disc of known radius, its inside set to 1 (the white heading disc
+        # is part of the robot), its rim weighted by darkness; two fixed-point steps.
+        for _ in range(3):
+            dist2 = (uu - cu) ** 2 + (vv - cv) ** 2
+            weight = np.where(dist2 <= (0.85 * r_px) ** 2, 1.0,
+                              np.where(dist2 <= (1.3 * r_px) ** 2, darkness, 0.0))
+            c = _weighted_centroid(weight.astype(np.float32))
+            if c is None:
+                return None
+            cu, cv = c[0] + ua, c[1] + va
+        dist2 = (uu - cu) ** 2 + (vv - cv) ** 2
+        inner = dist2 <= (0.88 * r_px) ** 2
+        if inner.sum() < 10:
+            return None
+        white_peak = float(lo[inner].max())
+        body_sat = float(np.percentile(sat[inner], 30))
+        sat_peak = float(sat[inner].max())
+        if white_peak - body_lo < cfg.min_disc_contrast:
+            return None
+        if sat_peak - body_sat < cfg.min_disc_contrast:
+            return None
+        # White: min channel high. Coloured: saturated and not white.
+        w_white = np.clip((lo - body_lo) / (white_peak - body_lo), 0.0, 1.0)
+        w_white = np.where(inner, np.clip(2.0 * w_white - 0.5, 0.0, 1.0), 0.0)
+        w_col = np.clip((sat - body_sat) / (sat_peak - body_sat), 0.0, 1.0) * (1.0 - w_white)
+        w_col = np.where(inner, w_col, 0.0)
+        hd = _weighted_centroid(w_white.astype(np.float32))
+        idc = _weighted_centroid(w_col.astype(np.float32))
+        if hd is None or idc is None:
+            return None
+        du, dv = hd[0] - idc[0], hd[1] - idc[1]
+        sep = math.hypot(du, dv)
+        expected_sep = (markers.HEADING_OFFSET - markers.ID_OFFSET) * r_px
+        if not 0.6 * expected_sep <= sep <= 1.4 * expected_sep:
+            return None
+        mu = idc[0] + ua + markers.CENTRE_FRACTION * du
+        mv = idc[1] + va + markers.CENTRE_FRACTION * dv
+        mismatch = math.hypot(mu - cu, mv - cv) / r_px
+        if mismatch > cfg.max_centre_mismatch:
+            return None
+        # Darkness check of the ring between the discs and the rim.
+        ring = (dist2 <= (0.98 * r_px) ** 2) & (w_white < 0.1) & (w_col < 0.3)
+        if ring.sum() < 0.2 * math.pi * r_px**2 or float(darkness[ring].mean()) < 0.5:
+            return None
+        # Id from the hue of the coloured disc's mean colour (weighted).
+        roi = self.bgr[va:vb, ua:ub].astype(np.float32)
+        wsum = float(w_col.sum())
+        mean_bgr = (roi * w_col[..., None]).reshape(-1, 3).sum(axis=0) / wsum
+        marker_id = classify_hue(_hue_deg(mean_bgr), cfg.max_hue_error)
+        if marker_id is None:
+            return None
+        x, y = pixel_to_map(cu, cv, self.resolution, self.bgr.shape[0])
+        # Heading: mostly centre -> heading disc (the white disc's centroid is the sharpest),
+        # a little id -> centre; weights ~ inverse error variances measured on rendered
+        # frames (1.4 and 3.2 deg RMS). Image rows grow downwards, map y upwards.
+        hu, hv = hd[0] + ua - cu, hd[1] + va - cv
+        iu, iv = cu - idc[0] - ua, cv - idc[1] - va
+        hn, inorm = max(math.hypot(hu, hv), 1e-9), max(math.hypot(iu, iv), 1e-9)
+        theta = math.atan2(-(hv / hn + ID_WEIGHT * iv / inorm), hu / hn + ID_WEIGHT * iu / inorm)
+        score = (1.0 - mismatch / cfg.max_centre_mismatch) * min(1.0, sep / expected_sep)
+        return RobotDetection(marker_id, float(x), float(y), theta, float(cu), float(cv),
+                              float(max(0.0, min(1.0, score))))
