@@ -1,0 +1,237 @@
+"""The ``control`` node: the QCFPT tracker on the guidance field, one command per pose.
+
+Glue only: messages <-> arrays, parameters, warnings. The loop body is
+``ispace_control.controller.Controller`` (tracker in ``qcfpt``, predictor in ``predictor``,
+gain table in ``gsm``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+import numpy as np
+import yaml
+from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
+from ispace_common.conversions import image_to_field, pose_to_xyyaw, stamp_to_sec
+from ispace_common.node_main import run_node
+from ispace_common.params import Param, ParameterError, declare_params, reject_bad_changes
+from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
+from nav_msgs.msg import MapMetaData
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float64
+
+from ispace_control.controller import COMPENSATIONS, Controller, ControllerConfig
+from ispace_control.gsm import GainTable, load_gain_table
+from ispace_control.qcfpt import GuidanceField, TrackerConfig
+
+PARAMS = (
+    Param('dmax', 0.3, 'maximum look-ahead distance d_max [m] (eq. 11a)', low=0.02, high=5.0),
+    Param('beta', 0.5, 'look-ahead shrink rate with abs(A) [m] (eq. 11a)', low=0.0, high=100.0),
+    Param('alpha', 0.3, 'tracker speed gain alpha [m/s] (eq. 11b)', low=0.01, high=2.0),
+    Param('max_linear_speed', 0.45, 'limit on |v| [m/s]', low=0.01, high=5.0),
+    Param('max_angular_speed', 3.0, 'limit on |omega| [rad/s]', low=0.05, high=20.0),
+    Param('wheel_radius', 0.03, 'wheel radius r [m] (eq. 1)', low=0.001, high=1.0),
+    Param('track_width', 0.2, 'track width W [m] (eq. 1)', low=0.01, high=5.0),
+    Param(
+        'max_wheel_speed', 15.0, 'wheel speed limit [rad/s] through eq. (1); 0 disables it',
+        low=0.0, high=1000.0,
+    ),
+    Param('goal_tolerance', 0.05, 'stop within this distance of the goal [m]', low=0.0, high=2.0),
+    Param(
+        'pose_timeout', 2.0, 'a pose older than this [s] (now - capture stamp) gives a stop',
+        low=0.01, high=60.0,
+    ),
+    Param(
+        'compensation', 'predictor', 'delay compensation (README: predictor is provisional)',
+        choices=COMPENSATIONS,
+    ),
+    Param(
+        'downlink_delay', 0.0, 'expected delay from sending a command to its effect [s]',
+        low=0.0, high=10.0,
+    ),
+    Param(
+        'use_stamped_cmd_vel', False,
+        'publish TwistStamped (stamp = pose capture stamp) instead of Twist', read_only=True,
+    ),
+    Param('gsm_table', '', 'GSM gain table YAML (empty: the packaged table)', read_only=True),
+)
+
+
+class ControlNode(Node):
+    """Subscribes ``ugv_pose``, ``guidance_field``, ``guidance_field/info``, ``goal_pose``;
+    publishes ``nc/cmd_vel`` once per pose, ``~/reference`` and ``~/lookahead``.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('control', **kwargs)
+        self._values = declare_params(self, PARAMS)
+        self._gain_tables = self._load_tables(self._values)
+        self.controller = self._make_controller(self._values)
+        reject_bad_changes(self, PARAMS, self._check_combination)
+        self.add_post_set_parameters_callback(self._on_params_set)
+
+        self.field: GuidanceField | None = None
+        self.field_shape: tuple[int, int] | None = None
+        self.field_finite = True
+        self.info: MapMetaData | None = None
+        self.goal: tuple[float, float] | None = None
+        self.rejected: dict[str, int] = {}
+        self.commands_sent = 0
+
+        self._stamped = bool(self._values['use_stamped_cmd_vel'])
+        # Commands: reliable, short queue (COMMAND_QOS): each one matters to the watchdog.
+        self.cmd_pub = self.create_publisher(
+            TwistStamped if self._stamped else Twist, 'nc/cmd_vel', COMMAND_QOS
+        )
+        # Display: ROS default QoS (reliable, depth 10) matches viewers' default subscriptions.
+        self.ref_pub = self.create_publisher(PointStamped, '~/reference', 10)
+        self.lookahead_pub = self.create_publisher(Float64, '~/lookahead', 10)
+        # Poses: newest-only sensor data; field and info: latched, a late joiner gets them.
+        self.create_subscription(PoseStamped, 'ugv_pose', self._on_pose, SENSOR_QOS)
+        self.create_subscription(Image, 'guidance_field', self._on_field, LATCHED_QOS)
+        self.create_subscription(MapMetaData, 'guidance_field/info', self._on_info, LATCHED_QOS)
+        # Goals: reliable, volatile events.
+        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, EVENT_QOS)
+
+    # -- parameters -------------------------------------------------------------------
+    def _load_tables(self, v: dict[str, Any]) -> dict[str, GainTable]:
+        tables: dict[str, GainTable] = {}
+        for mode in ('gsm', 'gsm+predictor'):
+            try:
+                tables[mode] = load_gain_table(v['gsm_table'], mode)
+            except (OSError, ValueError, yaml.YAMLError) as exc:
+                if v['compensation'] == mode:
+                    raise ParameterError(f"parameter 'gsm_table': {exc}") from exc
+                self.get_logger().warning(f'no {mode} gain table: {exc}')
+        return tables
+
+    def _check_combination(self, merged: dict[str, Any]) -> str | None:
+        mode = merged['compensation']
+        if mode in ('gsm', 'gsm+predictor') and mode not in self._gain_tables:
+            return f"parameter 'compensation': {mode!r} needs a gain table, none was loaded"
+        return None
+
+    def _make_controller(self, v: dict[str, Any]) -> Controller:
+        tracker = TrackerConfig(
+            dmax=v['dmax'], beta=v['beta'], alpha=v['alpha'],
+            max_linear_speed=v['max_linear_speed'], max_angular_speed=v['max_angular_speed'],
+            wheel_radius=v['wheel_radius'], track_width=v['track_width'],
+            max_wheel_speed=v['max_wheel_speed'], goal_tolerance=v['goal_tolerance'],
+        )
+        cfg = ControllerConfig(tracker, v['compensation'], v['downlink_delay'])
+        return Controller(cfg, self._gain_tables.get(v['compensation']))
+
+    def _on_params_set(self, params: list[Parameter]) -> None:
+        for p in params:
+            if p.name in self._values:
+                self._values[p.name] = p.value
+        old = self.controller
+        self.controller = self._make_controller(self._values)
+        self.controller.history = old.history  # keep the commands already sent
+        self.controller.prev_abs_a = old.prev_abs_a
+
+    # -- inputs -----------------------------------------------------------------------
+    def _reject(self, reason: str, text: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        self.get_logger().warning(
+            f'{text}: sending a zero command ({self.rejected[reason]} so far)',
+            throttle_duration_sec=5.0,
+        )
+
+    def _on_field(self, msg: Image) -> None:
+        try:
+            vx, vy = image_to_field(msg)
+        except ValueError as exc:
+            self.rejected['bad_field'] = self.rejected.get('bad_field', 0) + 1
+            self.get_logger().warning(
+                f'guidance_field ignored: {exc}', throttle_duration_sec=5.0
+            )
+            return
+        self.field_shape = vx.shape
+        self.field_finite = bool(np.isfinite(vx).all() and np.isfinite(vy).all())
+        self._vx, self._vy = np.array(vx, dtype=np.float32), np.array(vy, dtype=np.float32)
+        self._rebuild_field()
+
+    def _on_info(self, msg: MapMetaData) -> None:
+        self.info = msg
+        self._rebuild_field()
+
+    def _rebuild_field(self) -> None:
+        if self.field_shape is None or self.info is None:
+            return
+        if self.field_shape != (self.info.height, self.info.width):
+            self.field = None
+            return
+        self.field = GuidanceField(
+            self._vx, self._vy, float(self.info.resolution),
+            float(self.info.origin.position.x), float(self.info.origin.position.y),
+        )
+        self.controller.prev_abs_a = None
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        x, y = msg.pose.position.x, msg.pose.position.y
+        if not (math.isfinite(x) and math.isfinite(y)):
+            self.get_logger().warning('goal_pose with NaN ignored', throttle_duration_sec=5.0)
+            return
+        self.goal = (x, y)
+        self.controller.prev_abs_a = None
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        capture = stamp_to_sec(msg.header.stamp)
+        x, y, yaw = pose_to_xyyaw(msg.pose)
+        timeout = float(self._values['pose_timeout'])
+        if not all(math.isfinite(c) for c in (x, y, yaw)):
+            self._reject('nan_pose', 'ugv_pose has NaN')
+        elif now - capture > timeout:
+            self._reject('stale_pose', f'ugv_pose is {now - capture:.2f} s old (> {timeout} s)')
+        elif capture - now > timeout:
+            self._reject('future_pose', f'ugv_pose stamp is {capture - now:.2f} s in the future')
+        elif self.field_shape is None or self.info is None:
+            self._reject('no_field', 'no guidance_field and info yet')
+        elif self.field is None:
+            self._reject(
+                'grid_mismatch',
+                f'guidance_field is {self.field_shape[1]} x {self.field_shape[0]}, its info '
+                f'says {self.info.width} x {self.info.height}',
+            )
+        elif not self.field_finite:
+            self._reject('nan_field', 'guidance_field has NaN')
+        else:
+            step = self.controller.step((x, y, yaw), capture, now, self.field, self.goal)
+            self._publish(msg, step.v, step.omega)
+            out = step.tracker
+            ref = PointStamped()
+            ref.header.stamp = msg.header.stamp
+            ref.header.frame_id = msg.header.frame_id or 'map'
+            ref.point.x, ref.point.y = float(out.ref_x), float(out.ref_y)
+            self.ref_pub.publish(ref)
+            self.lookahead_pub.publish(Float64(data=float(out.d0)))
+            return
+        self.controller.hold(now)
+        self._publish(msg, 0.0, 0.0)
+
+    def _publish(self, pose: PoseStamped, v: float, omega: float) -> None:
+        twist = Twist()
+        twist.linear.x, twist.angular.z = float(v), float(omega)
+        if self._stamped:
+            out = TwistStamped()
+            out.header.stamp = pose.header.stamp
+            out.header.frame_id = 'base_link'
+            out.twist = twist
+            self.cmd_pub.publish(out)
+        else:
+            self.cmd_pub.publish(twist)
+        self.commands_sent += 1
+
+
+def main(args: list[str] | None = None) -> None:
+    """Console entry point ``ispace-control``."""
+    sys.exit(run_node(lambda: ControlNode(), args))
+
+
+__all__ = ['PARAMS', 'ControlNode', 'main']
