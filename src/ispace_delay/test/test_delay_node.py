@@ -1,0 +1,278 @@
+"""The relay in-process with real rclpy: timing in ROS time, bytes untouched, drops, params."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, Vector3
+from ispace_common.params import ParameterError
+from ispace_common.qos import COMMAND_QOS, SENSOR_QOS
+from ispace_common.testing import spin_until
+from ispace_delay.delay_node import DelayNode
+from ispace_delay.link import Link, LinkConfig
+from rclpy.parameter import Parameter
+from rclpy.qos import ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image
+
+
+def make_relay(ros, **params) -> DelayNode:
+    params.setdefault('input_topic', 'in')
+    params.setdefault('output_topic', 'out')
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    return ros.add(DelayNode(context=ros.context, parameter_overrides=overrides))
+
+
+class Probe:
+    """A test node that publishes on ``in`` and records raw bytes and ROS times from ``out``."""
+
+    def __init__(self, ros, msg_type: type, qos=COMMAND_QOS) -> None:
+        self.ros = ros
+        self.node = ros.node('probe')
+        self.pub = self.node.create_publisher(msg_type, 'in', qos)
+        self.received: list[tuple[int, bytes]] = []  # (ROS time [ns], CDR bytes)
+        self.sub = self.node.create_subscription(
+            msg_type, 'out', lambda raw: self.received.append((self.now(), raw)), qos, raw=True
+        )
+
+    def now(self) -> int:
+        return self.node.get_clock().now().nanoseconds
+
+    def connect(self, relay: DelayNode) -> None:
+        ok = spin_until(
+            self.ros.executor,
+            lambda: self.pub.get_subscription_count() > 0 and self.sub.get_publisher_count() > 0,
+            timeout=5.0,
+        )
+        assert ok, 'relay did not connect'
+
+    def send(self, msgs: list, period: float) -> list[int]:
+        """Publish ``msgs`` every ``period`` [s] of wall time; return the send ROS times."""
+        sent = []
+        for m in msgs:
+            sent.append(self.now())
+            self.pub.publish(m)
+            spin_until(self.ros.executor, lambda: False, timeout=period, step=0.002)
+        return sent
+
+
+def twist(i: int) -> Twist:
+    return Twist(linear=Vector3(x=float(i), y=0.5), angular=Vector3(z=-0.25 * i))
+
+
+def image(i: int) -> Image:
+    rng = np.random.default_rng(i)
+    msg = Image(height=240, width=320, encoding='bgr8', step=960, is_bigendian=0)
+    msg.header.frame_id = 'camera'
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 1000 + i, 123_456_789
+    msg.data = rng.integers(0, 256, 240 * 320 * 3, dtype=np.uint8).tobytes()
+    return msg
+
+
+def timely(sent: list[int], received: list[tuple[int, bytes]], delay: float) -> bool:
+    """Never early; median within 2 ms and 90% within 5 ms of ``delay`` (ROS time)."""
+    lags = np.array([(t - s) * 1e-9 for s, (t, _) in zip(sent, received, strict=True)])
+    assert lags.min() >= delay, lags  # never early, whatever the machine does
+    return bool(np.median(lags) - delay < 0.002 and np.mean(lags - delay < 0.005) >= 0.9)
+
+
+@pytest.mark.parametrize(
+    'kind, make, qos, count, period, delay',
+    [
+        ('twist', twist, COMMAND_QOS, 30, 0.01, 0.1),
+        ('image', image, SENSOR_QOS, 12, 0.03, 0.05),
+    ],
+)
+def test_relayed_with_the_set_delay_and_bytes_untouched(
+    ros, kind, make, qos, count, period, delay
+) -> None:
+    msg_type = Twist if kind == 'twist' else Image
+    relay = make_relay(ros, delay=delay)  # message_type detected from the graph
+    probe = Probe(ros, msg_type, qos)
+    probe.connect(relay)
+    # published as CDR bytes, so the exact bytes (CDR padding too) are known
+    msgs = [serialize_message(make(i)) for i in range(count)]
+    # This shared VM sometimes stalls a process for ~0.1 s (time.sleep too): a late batch
+    # is retried, up to 3 batches; a relay that is late by design fails all three.
+    for _ in range(3):
+        probe.received.clear()
+        sent = probe.send(msgs, period)
+        assert spin_until(ros.executor, lambda: len(probe.received) >= count, timeout=5.0)
+        assert [raw for _, raw in probe.received] == msgs  # the very bytes, padding included
+        if timely(sent, probe.received, delay):
+            break
+    else:
+        pytest.fail(f'releases later than 5 ms in 3 batches: {relay.stats()}')
+    if kind == 'image':
+        stamps = [deserialize_message(raw, Image).header.stamp for _, raw in probe.received]
+        expected = [(1000 + i, 123_456_789) for i in range(count)]
+        assert [(s.sec, s.nanosec) for s in stamps] == expected
+        # a best-effort source is mirrored, not upgraded
+        info = probe.node.get_publishers_info_by_topic('out')
+        assert [i.qos_profile.reliability for i in info] == [ReliabilityPolicy.BEST_EFFORT]
+
+
+def test_drops_counted_in_diagnostics(ros) -> None:
+    relay = make_relay(ros, loss=0.3, seed=5, message_type='geometry_msgs/msg/Twist',
+                       diagnostics_period=0.1)
+    probe = Probe(ros, Twist)
+    reports: list[DiagnosticArray] = []
+    probe.node.create_subscription(DiagnosticArray, 'diagnostics', reports.append, 10)
+    probe.connect(relay)
+    n = 60
+    link = Link(LinkConfig(loss=0.3), seed=5)
+    expected_lost = sum(1 for i in range(n) if not link.send(i * 0.001, 1).releases)
+    assert 5 < expected_lost < 35
+
+    def values() -> dict[str, str]:
+        return {kv.key: kv.value for kv in reports[-1].status[0].values} if reports else {}
+
+    probe.send([twist(i) for i in range(n)], 0.001)
+    assert spin_until(ros.executor, lambda: values().get('in') == str(n), timeout=5.0)
+    v = values()
+    assert v['dropped_loss'] == str(expected_lost) and v['dropped'] == str(expected_lost)
+    assert v['out'] == str(n - expected_lost) == str(len(probe.received))
+    assert float(v['delay_p99']) < 0.005 and v['message_type'] == 'geometry_msgs/msg/Twist'
+    assert reports[-1].status[0].name == relay.get_fully_qualified_name()
+
+
+def test_parameter_change_applies_without_restart_and_keeps_the_queue(ros) -> None:
+    relay = make_relay(ros, delay=0.4)
+    probe = Probe(ros, Twist)
+    probe.connect(relay)
+    t_first = probe.send([twist(1)], 0.0)[0]
+    assert spin_until(ros.executor, lambda: relay.stats()['in'] == 1, timeout=2.0)
+    result = relay.set_parameters([Parameter('delay', value=0.05)])[0]
+    assert result.successful
+    t_second = probe.send([twist(2)], 0.0)[0]
+    assert spin_until(ros.executor, lambda: relay.stats()['in'] == 2, timeout=2.0)
+    assert spin_until(ros.executor, lambda: len(probe.received) >= 2, timeout=3.0)
+    (t2, raw2), (t1, raw1) = probe.received  # the second overtakes the queued first
+    assert deserialize_message(raw2, Twist) == twist(2)
+    assert deserialize_message(raw1, Twist) == twist(1)
+    # (upper bounds loose: this shared VM stalls a process for up to ~0.15 s now and then)
+    assert 0.05 <= (t2 - t_second) * 1e-9 < 0.2
+    assert 0.4 <= (t1 - t_first) * 1e-9 < 0.55
+
+
+def test_bad_parameters_refused_at_start_and_on_change(ros, tmp_path: Path) -> None:
+    for name, value in [('jitter', -1.0), ('distribution', 'gauss'), ('loss_model', 'bursty'),
+                        ('trace_file', str(tmp_path / 'none.txt')), ('message_type', 'no/Such'),
+                        ('output_topic', 'in')]:
+        with pytest.raises(ParameterError, match=name):
+            make_relay(ros, **{name: value})
+    relay = make_relay(ros, delay=0.1)
+    for name, value in [('loss', 1.5), ('distribution', 'gauss'), ('delay', float('nan')),
+                        ('trace_file', str(tmp_path / 'none.txt'))]:
+        result = relay.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and name in result.reason, (name, result.reason)
+    result = relay.set_parameters_atomically(
+        [Parameter('preserve_order', value=True), Parameter('reorder', value=0.5)])
+    assert not result.successful and 'reorder' in result.reason
+    assert relay.get_parameter('delay').value == 0.1
+    assert relay.get_parameter('reorder').value == 0.0
+
+
+def test_releases_follow_sim_time(ros) -> None:
+    relay = make_relay(ros, delay=0.5, use_sim_time=True, message_type='geometry_msgs/msg/Twist')
+    probe = Probe(ros, Twist)
+    clock_pub = probe.node.create_publisher(Clock, '/clock', 10)
+
+    def set_clock(t: float) -> None:
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = int(t), round((t % 1) * 1e9)
+        clock_pub.publish(msg)
+
+    def relay_time() -> float:
+        return relay.get_clock().now().nanoseconds * 1e-9
+
+    probe.connect(relay)
+    set_clock(100.0)
+    assert spin_until(ros.executor, lambda: abs(relay_time() - 100.0) < 1e-9, timeout=3.0)
+    probe.pub.publish(twist(7))
+    assert spin_until(ros.executor, lambda: relay.stats()['in'] == 1, timeout=3.0)
+    for t in (100.1, 100.2, 100.3, 100.499):  # wall time passes, sim time not enough
+        set_clock(t)
+        spin_until(ros.executor, lambda: False, timeout=0.05)
+        assert not probe.received, t
+    set_clock(100.5)
+    assert spin_until(ros.executor, lambda: bool(probe.received), timeout=2.0)
+    assert deserialize_message(probe.received[0][1], Twist) == twist(7)
+
+
+BRIDGE = textwrap.dedent("""
+    import sys, time
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
+    from ispace_delay.delay_node import DelayNode
+
+    a, b, c = (int(x) for x in sys.argv[1:4])
+    ctx = {d: Context() for d in (a, c)}
+    for d, context in ctx.items():
+        rclpy.init(context=context, domain_id=d)
+    def relay(context, name, **p):
+        over = [Parameter(k, value=v) for k, v in p.items()]
+        return DelayNode(name, context=context, parameter_overrides=over)
+    # domain a -> (relay on a, output on b) -> b -> (relay on c, input on b) -> c
+    r1 = relay(ctx[a], 'up', input_topic='x', output_topic='x', output_domain=b,
+               message_type='std_msgs/msg/String', delay=0.1)
+    r2 = relay(ctx[c], 'down', input_topic='x', output_topic='y', input_domain=b,
+               message_type='std_msgs/msg/String', delay=0.1)
+    src = Node('src', context=ctx[a])
+    dst = Node('dst', context=ctx[c])
+    pub = src.create_publisher(String, 'x', 10)
+    got = []
+    dst.create_subscription(String, 'y', lambda m: got.append((time.monotonic(), m.data)), 10)
+    leak = []
+    dst.create_subscription(String, 'x', leak.append, 10)  # domain c never sees 'x'
+    exe = []
+    for context, nodes in ((ctx[a], (r1, src)), (ctx[c], (r2, dst))):
+        e = SingleThreadedExecutor(context=context)
+        for n in nodes:
+            e.add_node(n)
+        exe.append(e)
+    deadline = time.monotonic() + 20
+    sent = {}
+    i = 0
+    while time.monotonic() < deadline and len(got) < 3:
+        sent[str(i)] = time.monotonic()
+        pub.publish(String(data=str(i)))
+        i += 1
+        end = time.monotonic() + 0.1
+        while time.monotonic() < end:
+            for e in exe:
+                e.spin_once(timeout_sec=0.005)
+    lags = [t - sent[d] for t, d in got]
+    print('received', len(got), 'leaked', len(leak), 'min_lag', min(lags) if lags else None)
+    for r in (r1, r2):
+        r.destroy_node()
+    for context in ctx.values():
+        rclpy.try_shutdown(context=context)
+""")
+
+
+def test_bridges_two_domains() -> None:
+    """Two relays chained across three domains (needs discovery, hence a subprocess)."""
+    base = 150 + (os.getpid() % 25) * 3  # private ids, unlikely to meet another test run
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(base))
+    out = subprocess.run(
+        [sys.executable, '-c', BRIDGE, str(base), str(base + 1), str(base + 2)],
+        env=env, capture_output=True, text=True, timeout=45,
+    )
+    line = [x for x in out.stdout.splitlines() if x.startswith('received')]
+    assert line, out.stdout + out.stderr
+    words = line[0].split()
+    assert int(words[1]) >= 3 and words[3] == '0', line
+    assert float(words[5]) >= 0.2  # both relays' delays
