@@ -1,0 +1,430 @@
+"""Harmonic potential field planner, paper eqs. (7), (9), (10) (no ROS imports).
+
+Eq. (7) is solved for ``u = 1 - phi``: u = 0 on occupied cells and on the array border,
+u = 1 at the goal, discrete 5-point Laplace equation in every other free cell (4-connected
+grid). The field is kept as ``log_u`` so that it stays exact where phi is 1 in floating
+point (1 - phi decays by about exp(-pi / (w + 1)) per pixel down a corridor of width w).
+
+``method='amg'`` (default): CG preconditioned by smoothed-aggregation multigrid
+(``ispace_planner.amg``) on u; where u is too small for the solve's absolute accuracy, the
+deep region is solved again with its boundary values rescaled (up to ``max_rescales``
+times), so every resolved cell satisfies the discrete Laplace equation to the relative
+tolerance ``laplace_tolerance``. Any cell still unresolved after that (only in extremely
+deep mazes) is ordered by its breadth-first distance to the resolved region, which keeps a
+strictly increasing neighbour chain to the goal; ``HarmonicField.fallback_cells`` counts
+them. ``method='sor'``: the paper's successive over-relaxation on phi with a fixed number
+of sweeps, for comparison: it leaves flat regions where the field stalls.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy import ndimage
+from scipy.sparse.csgraph import dijkstra
+
+from ispace_planner import amg
+
+METHODS = ('amg', 'sor')
+CROSS = ndimage.generate_binary_structure(2, 1)  # 4-connectivity
+NEIGHBOURS = ((0, 1), (0, -1), (1, 0), (-1, 0))  # (d_row, d_col)
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """How ``solve`` computes the field.
+
+    :param method: 'amg' (multigrid CG on u with rescaled re-solves) or 'sor' (the paper's).
+    :param tolerance: CG stopping rule, relative residual 2-norm of the linear system.
+    :param laplace_tolerance: relative discrete-Laplacian residual |sum u_n - 4 u| / (4 u)
+        guaranteed on every resolved free cell; cells whose u is too small for it are
+        re-solved with rescaled boundary values.
+    :param max_rescales: most rescaled re-solves of the deep region.
+    :param sor_iterations: sweeps of the 'sor' method (fixed count, as in the paper).
+    :param sor_omega: over-relaxation factor of the 'sor' method, in (0, 2).
+    :param warm_fraction: largest fraction of changed cells for which a previous field's
+        solution is the initial guess (warm start).
+    """
+
+    method: str = 'amg'
+    tolerance: float = 1e-13
+    laplace_tolerance: float = 1e-6
+    max_rescales: int = 6
+    sor_iterations: int = 500
+    sor_omega: float = 1.9
+    warm_fraction: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f'method {self.method!r} is not one of {", ".join(METHODS)}')
+        if not 0.0 < self.sor_omega < 2.0:
+            raise ValueError(f'sor_omega {self.sor_omega} is not in (0, 2)')
+
+
+@dataclass
+class HarmonicField:
+    """The solved field on the grid it was solved on (array axes: row, col).
+
+    :param log_u: log(1 - phi); -inf where u = 0 (obstacles, border, unreachable cells).
+    :param key: the potential the path descends, increasing toward the goal: log_u on
+        resolved cells, below every resolved value on fallback cells, -inf elsewhere.
+    :param vx: unit -grad(phi) along +column; 0 where undefined. ``vy`` along +row.
+    :param reachable: free cells 4-connected to the goal (goal included).
+    :param stalls: reachable non-goal cells without a strictly higher 4-neighbour.
+    :param fallback_cells: reachable cells ordered by distance, not by the harmonic solve.
+    :param residual: max relative Laplace residual over resolved free cells.
+    """
+
+    log_u: NDArray[np.float64]
+    key: NDArray[np.float64]
+    vx: NDArray[np.float64]
+    vy: NDArray[np.float64]
+    reachable: NDArray[np.bool_]
+    goal: tuple[int, int]
+    method: str
+    iterations: int = 0
+    rescales: int = 0
+    stalls: int = 0
+    fallback_cells: int = 0
+    residual: float = 0.0
+    warm_started: bool = False
+    seconds: float = 0.0
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def phi(self) -> NDArray[np.float64]:
+        """phi = 1 - u (rounds to 1 in float wherever u < 1e-16)."""
+        return 1.0 - np.exp(self.log_u)
+
+    @property
+    def reachable_goal(self) -> bool:
+        """Whether any cell besides the goal reaches it (False when it is boxed in)."""
+        return int(self.reachable.sum()) > 1
+
+
+def _check_goal(occupied: NDArray[np.bool_], goal: tuple[int, int]) -> tuple[int, int]:
+    h, w = occupied.shape
+    r, c = int(goal[0]), int(goal[1])
+    if not (0 < r < h - 1 and 0 < c < w - 1):
+        raise ValueError(f'goal {goal} is outside the grid interior ({h} x {w}, border excluded)')
+    if occupied[r, c]:
+        raise ValueError(f'goal {goal} is on an occupied cell')
+    return r, c
+
+
+def reachable_cells(occupied: NDArray[np.bool_], goal: tuple[int, int]) -> NDArray[np.bool_]:
+    """Free non-border cells 4-connected to ``goal`` (scipy.ndimage.label, cross structure)."""
+    free = ~occupied
+    free[0, :] = free[-1, :] = False
+    free[:, 0] = free[:, -1] = False
+    labels, _ = ndimage.label(free, structure=CROSS)
+    return labels == labels[goal]
+
+
+def _shift(a: NDArray, dr: int, dc: int, fill: float) -> NDArray:
+    """out[r, c] = a[r + dr, c + dc], ``fill`` outside."""
+    out = np.full_like(a, fill)
+    h, w = a.shape
+    out[max(0, -dr):h - max(0, dr), max(0, -dc):w - max(0, dc)] = a[
+        max(0, dr):h - max(0, -dr), max(0, dc):w - max(0, -dc)
+    ]
+    return out
+
+
+def neighbour_sum_ratio(log_u: NDArray[np.float64]) -> NDArray[np.float64]:
+    """sum over 4-neighbours of u_n / u (computed as exp differences, no underflow)."""
+    with np.errstate(invalid='ignore', over='ignore'):
+        total = np.zeros_like(log_u)
+        for dr, dc in NEIGHBOURS:
+            total += np.exp(_shift(log_u, dr, dc, -np.inf) - log_u)
+    return total
+
+
+def laplace_residual(log_u: NDArray[np.float64], cells: NDArray[np.bool_]) -> NDArray:
+    """Relative discrete-Laplacian residual |sum_n u_n - 4 u| / (4 u) on ``cells``."""
+    return np.abs(neighbour_sum_ratio(log_u)[cells] - 4.0) / 4.0
+
+
+def _best_neighbour_key(key: NDArray[np.float64]) -> NDArray[np.float64]:
+    best = np.full_like(key, -np.inf)
+    for dr, dc in NEIGHBOURS:
+        np.maximum(best, _shift(key, dr, dc, -np.inf), out=best)
+    return best
+
+
+def count_stalls(key: NDArray, reachable: NDArray, goal: tuple[int, int]) -> NDArray[np.bool_]:
+    """Reachable non-goal cells with no strictly higher 4-neighbour (the robot stalls)."""
+    stalled = reachable & ~(_best_neighbour_key(key) > key)
+    stalled[goal] = False
+    return stalled
+
+
+def _directions(
+    key: NDArray[np.float64], reachable: NDArray[np.bool_], goal: tuple[int, int]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Unit grad(u) by central differences of u / u_centre = exp(key_n - key)."""
+    with np.errstate(invalid='ignore', over='ignore'):
+        ratio = {d: np.exp(_shift(key, *d, -np.inf) - key) for d in NEIGHBOURS}
+        gx = (ratio[(0, 1)] - ratio[(0, -1)]) / 2.0
+        gy = (ratio[(1, 0)] - ratio[(-1, 0)]) / 2.0
+        norm = np.hypot(gx, gy)
+    ok = reachable & np.isfinite(key) & (norm > 0) & np.isfinite(norm)
+    ok[goal] = False
+    vx = np.zeros_like(key)
+    vy = np.zeros_like(key)
+    vx[ok] = gx[ok] / norm[ok]
+    vy[ok] = gy[ok] / norm[ok]
+    return vx, vy
+
+
+def _grid_graph(cells: NDArray[np.bool_]) -> sp.csr_matrix:
+    h, w = cells.shape
+    flat = np.arange(h * w).reshape(h, w)
+    mh = cells[:, :-1] & cells[:, 1:]
+    mv = cells[:-1, :] & cells[1:, :]
+    i = np.concatenate([flat[:, :-1][mh], flat[:-1, :][mv]])
+    j = np.concatenate([flat[:, 1:][mh], flat[1:, :][mv]])
+    return sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(h * w, h * w))
+
+
+def _fallback_keys(
+    key: NDArray[np.float64], resolved: NDArray[np.bool_], reachable: NDArray[np.bool_]
+) -> NDArray[np.float64]:
+    """Order unresolved reachable cells by BFS distance to the resolved set, below it."""
+    rest = reachable & ~resolved
+    out = np.where(resolved, key, -np.inf)
+    if not rest.any():
+        return out
+    sources = np.flatnonzero(resolved & ndimage.binary_dilation(rest, CROSS))
+    dist = dijkstra(
+        _grid_graph(reachable), directed=False, indices=sources, unweighted=True, min_only=True
+    ).reshape(key.shape)
+    floor = float(key[resolved].min()) - 1.0
+    ok = rest & np.isfinite(dist)
+    out[ok] = floor - 1e-3 * dist[ok]
+    return out
+
+
+def _solve_amg(
+    occupied: NDArray[np.bool_],
+    goal: tuple[int, int],
+    reach: NDArray[np.bool_],
+    cfg: SolverConfig,
+    warm: HarmonicField | None,
+) -> HarmonicField:
+    shape = occupied.shape
+    unknown = reach.copy()
+    unknown[goal] = False
+    fixed = np.zeros(shape)
+    fixed[goal] = 1.0
+    a, b, ei, ej = amg.masked_laplacian(unknown, fixed)
+    x0 = None
+    warm_started = False
+    if warm is not None and warm._cache.get('occupied') is not None:
+        old = warm._cache['occupied']
+        changed = np.count_nonzero(old != occupied) if old.shape == shape else old.size
+        if changed <= cfg.warm_fraction * old.size:
+            x0 = np.where(unknown, np.exp(warm.log_u), fixed).ravel()
+            warm_started = True
+    hierarchy = amg.build_hierarchy(a, shape, ei, ej)
+    u, iterations, res = amg.pcg(a, b, hierarchy, x0=x0, rtol=cfg.tolerance)
+    u = u.reshape(shape)
+    log_u = np.full(shape, -np.inf)
+    log_u[goal] = 0.0
+    # a cell is resolved when the solve's absolute accuracy is small relative to its value
+    floor = max(res, 1e-300) / cfg.laplace_tolerance
+    resolved = unknown & (u > floor)
+    log_u[resolved] = np.log(u[resolved])
+    offset = 0.0
+    rescales = 0
+    deep = unknown & ~resolved
+    while deep.any() and rescales < cfg.max_rescales:
+        # Dirichlet problem on the deep region, boundary values (resolved cells) / scale
+        scale = floor
+        offset_new = offset + np.log(scale)
+        known = np.isfinite(log_u) & ndimage.binary_dilation(deep, CROSS)
+        bvals = np.zeros(shape)
+        bvals[known] = np.exp(log_u[known] - offset_new)
+        a2, b2, i2, j2 = amg.masked_laplacian(deep, bvals)
+        h2 = amg.build_hierarchy(a2, shape, i2, j2)
+        u2, it2, res2 = amg.pcg(a2, b2, h2, rtol=cfg.tolerance)
+        iterations += it2
+        u2 = u2.reshape(shape)
+        floor = max(res2, 1e-300) / cfg.laplace_tolerance
+        good = deep & (u2 > floor)
+        log_u[good] = offset_new + np.log(u2[good])
+        offset = offset_new
+        deep &= ~good
+        rescales += 1
+        if not good.any():
+            break
+    resolved = np.isfinite(log_u) & reach
+    key = _fallback_keys(log_u, resolved, reach)
+    stalled = count_stalls(key, reach, goal)
+    for _ in range(20):  # demote resolved cells that stall numerically, reorder them
+        if not stalled.any():
+            break
+        resolved &= ~stalled
+        key = _fallback_keys(log_u, resolved, reach)
+        stalled = count_stalls(key, reach, goal)
+    interior = resolved & unknown & ndimage.binary_erosion(resolved | ~reach, CROSS)
+    interior[goal] = False
+    residual = float(laplace_residual(log_u, interior).max()) if interior.any() else 0.0
+    vx, vy = _directions(key, reach, goal)
+    out = HarmonicField(
+        log_u=np.where(resolved, log_u, -np.inf),
+        key=key,
+        vx=vx,
+        vy=vy,
+        reachable=reach,
+        goal=goal,
+        method='amg',
+        iterations=iterations,
+        rescales=rescales,
+        stalls=int(stalled.sum()),
+        fallback_cells=int((reach & ~resolved).sum()),
+        residual=residual,
+        warm_started=warm_started,
+    )
+    out._cache = {'occupied': occupied.copy()}
+    return out
+
+
+def sor_phi(
+    occupied: NDArray[np.bool_], goal: tuple[int, int], iterations: int, omega: float
+) -> NDArray[np.float64]:
+    """The paper's relaxation: red-black SOR sweeps on phi (1 everywhere at start, 0 at goal)."""
+    h, w = occupied.shape
+    free = ~occupied
+    free[0, :] = free[-1, :] = False
+    free[:, 0] = free[:, -1] = False
+    free[goal] = False
+    phi = np.ones((h, w))
+    phi[goal] = 0.0
+    rows, cols = np.indices((h, w))
+    colours = [free & ((rows + cols) % 2 == k) for k in (0, 1)]
+    for _ in range(iterations):
+        for mask in colours:
+            avg = np.zeros_like(phi)
+            avg[1:-1, 1:-1] = 0.25 * (
+                phi[:-2, 1:-1] + phi[2:, 1:-1] + phi[1:-1, :-2] + phi[1:-1, 2:]
+            )
+            phi[mask] += omega * (avg[mask] - phi[mask])
+    return phi
+
+
+def _solve_sor(
+    occupied: NDArray[np.bool_], goal: tuple[int, int], reach: NDArray[np.bool_], cfg: SolverConfig
+) -> HarmonicField:
+    phi = sor_phi(occupied, goal, cfg.sor_iterations, cfg.sor_omega)
+    u = 1.0 - phi
+    with np.errstate(divide='ignore'):
+        log_u = np.where(reach & (u > 0), np.log(np.maximum(u, 1e-320)), -np.inf)
+    key = np.where(reach, log_u, -np.inf)
+    # -grad(phi) by central differences of phi itself (the paper's eq. (9))
+    pad = np.pad(phi, 1, constant_values=1.0)
+    gx = (pad[1:-1, :-2] - pad[1:-1, 2:]) / 2.0
+    gy = (pad[:-2, 1:-1] - pad[2:, 1:-1]) / 2.0
+    norm = np.hypot(gx, gy)
+    ok = reach & (norm > 0)
+    ok[goal] = False
+    vx = np.where(ok, gx / np.where(ok, norm, 1.0), 0.0)
+    vy = np.where(ok, gy / np.where(ok, norm, 1.0), 0.0)
+    stalled = count_stalls(key, reach, goal)
+    return HarmonicField(
+        log_u=log_u,
+        key=key,
+        vx=vx,
+        vy=vy,
+        reachable=reach,
+        goal=goal,
+        method='sor',
+        iterations=cfg.sor_iterations,
+        stalls=int(stalled.sum()),
+    )
+
+
+def solve(
+    occupied: NDArray[np.bool_],
+    goal: tuple[int, int],
+    method: str = 'amg',
+    warm: HarmonicField | None = None,
+    config: SolverConfig | None = None,
+) -> HarmonicField:
+    """The harmonic field of eq. (7) toward ``goal`` (row, col) around ``occupied`` cells.
+
+    :param occupied: bool[H, W] in array axes; the array border counts as occupied.
+    :param method: 'amg' or 'sor' (overrides ``config.method``).
+    :param warm: a previous field on a similar map: its solution is the initial guess of
+        CG when at most ``config.warm_fraction`` of the cells changed.
+    :raises ValueError: goal outside the interior or on an occupied cell, bad method.
+    """
+    t0 = time.perf_counter()
+    occupied = np.asarray(occupied, dtype=bool)
+    cfg = config or SolverConfig()
+    if method != cfg.method:
+        cfg = SolverConfig(**{**cfg.__dict__, 'method': method})
+    goal = _check_goal(occupied, goal)
+    reach = reachable_cells(occupied, goal)
+    if cfg.method == 'sor':
+        out = _solve_sor(occupied, goal, reach, cfg)
+    else:
+        out = _solve_amg(occupied, goal, reach, cfg, warm)
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def follow(
+    hf: HarmonicField, start: tuple[float, float], max_steps: int | None = None
+) -> NDArray[np.float64]:
+    """The path of (row, col) points from ``start`` by eq. (10) unit steps along (vy, vx).
+
+    A step is taken along the field when it lands on a reachable cell whose potential key
+    is strictly higher and does not cut a blocked corner; otherwise the path moves to the
+    highest 4-neighbour if that is strictly higher. It ends at the goal or where the field
+    vanishes (no higher neighbour: a stall, or a start outside the goal's component).
+    """
+    key, reach = hf.key, hf.reachable
+    h, w = key.shape
+    goal = hf.goal
+    pos = np.array(start, dtype=float)
+    path = [pos.copy()]
+    cell = (int(np.rint(pos[0])), int(np.rint(pos[1])))
+    if not (0 <= cell[0] < h and 0 <= cell[1] < w) or not reach[cell]:
+        return np.array(path)
+    limit = max_steps if max_steps is not None else int(reach.sum()) + 1
+    for _ in range(limit):
+        if cell == goal:
+            break
+        d = np.array([hf.vy[cell], hf.vx[cell]])
+        moved = False
+        if d.any():
+            cand = pos + d
+            cc = (int(np.rint(cand[0])), int(np.rint(cand[1])))
+            if 0 <= cc[0] < h and 0 <= cc[1] < w and reach[cc] and key[cc] > key[cell]:
+                diagonal = cc[0] != cell[0] and cc[1] != cell[1]
+                if not diagonal or reach[cell[0], cc[1]] or reach[cc[0], cell[1]]:
+                    pos, cell, moved = cand, cc, True
+        if not moved:
+            best, best_key = None, key[cell]
+            for dr, dc in NEIGHBOURS:
+                n = (cell[0] + dr, cell[1] + dc)
+                if 0 <= n[0] < h and 0 <= n[1] < w and reach[n] and key[n] > best_key:
+                    best, best_key = n, key[n]
+            if best is None:
+                break
+            pos, cell = np.array(best, dtype=float), best
+        path.append(pos.copy())
+    if cell == goal and not np.array_equal(path[-1], np.array(goal, dtype=float)):
+        path.append(np.array(goal, dtype=float))
+    return np.array(path)
+
+
+def path_length(path: NDArray[np.float64]) -> float:
+    """Length of a (row, col) polyline in cell units."""
+    return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
