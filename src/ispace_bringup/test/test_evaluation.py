@@ -1,0 +1,50 @@
+"""The run metrics against analytic answers."""
+
+import numpy as np
+import pytest
+from ispace_bringup.evaluation import (
+    arrival_index,
+    discrete_curvature,
+    distance_to_polyline,
+    min_pairwise_distance,
+    path_length,
+)
+
+
+def test_distance_to_a_polyline_is_the_perpendicular_or_the_end_distance() -> None:
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    pts = np.array([[0.5, 0.2], [1.3, 0.5], [-0.3, -0.4], [1.0, 2.0], [0.5, 0.0]])
+    assert distance_to_polyline(pts, path) == pytest.approx([0.2, 0.3, 0.5, 1.0, 0.0])
+
+
+def test_distance_to_a_single_point_and_to_nothing() -> None:
+    assert distance_to_polyline([[3.0, 4.0]], [[0.0, 0.0]]) == pytest.approx([5.0])
+    assert np.isinf(distance_to_polyline([[3.0, 4.0]], np.zeros((0, 2)))).all()
+
+
+def test_curvature_of_a_circle_is_one_over_its_radius() -> None:
+    t = np.linspace(0, np.pi, 200)
+    circle = np.stack([0.5 * np.cos(t), 0.5 * np.sin(t)], axis=1)
+    assert discrete_curvature(circle) == pytest.approx(2.0, rel=1e-3)
+    assert discrete_curvature(circle[::-1]) == pytest.approx(-2.0, rel=1e-3)
+    line = np.stack([t, 2 * t], axis=1)
+    assert np.abs(discrete_curvature(line)).max() < 1e-9
+
+
+def test_curvature_ignores_standing_still() -> None:
+    still = np.repeat([[1.0, 1.0]], 50, axis=0)
+    assert discrete_curvature(still).size == 0
+
+
+def test_min_pairwise_distance() -> None:
+    a = np.array([[0.0, 0.0], [0.0, 0.0]])
+    b = np.array([[1.0, 0.0], [0.3, 0.4]])
+    c = np.array([[5.0, 5.0], [5.0, 5.0]])
+    assert min_pairwise_distance({'a': a, 'b': b, 'c': c}) == pytest.approx([1.0, 0.5])
+
+
+def test_arrival_and_length() -> None:
+    traj = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0]])
+    assert arrival_index(traj, (2.0, 0.05), 0.1) == 2
+    assert arrival_index(traj, (9.0, 9.0), 0.1) is None
+    assert path_length(traj) == pytest.approx(3.0)
