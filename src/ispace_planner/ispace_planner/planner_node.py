@@ -1,0 +1,188 @@
+"""ROS 2 node ``planner``: edge map + goal -> harmonic guidance field (thin glue).
+
+Subscribes ``edge_map`` (nav_msgs/OccupancyGrid, 0 free / 100 edge, bottom row first),
+``goal_pose`` (geometry_msgs/PoseStamped, frame ``map``) and, optionally, ``ugv_pose`` (to
+say whether the goal is reachable from the robot). Publishes ``guidance_field``
+(sensor_msgs/Image 32FC2, stored like the grid: bottom row first, channel 0 = map x,
+channel 1 = map y), ``guidance_field/info`` (the edge map's MapMetaData) and
+``goal_reachable`` (std_msgs/Bool).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from ispace_common.conversions import field_to_image, occupancy_grid_to_array
+from ispace_common.geometry import map_to_cell
+from ispace_common.node_main import run_node
+from ispace_common.params import Param, declare_params, reject_bad_changes
+from ispace_common.qos import EVENT_QOS, LATCHED_QOS, SENSOR_QOS
+from nav_msgs.msg import MapMetaData, OccupancyGrid
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+from std_msgs.msg import Bool, Header
+
+from ispace_planner.harmonic import METHODS, HarmonicField, SolverConfig, solve
+
+PARAMS = (
+    Param('method', 'amg', "Field solver: multigrid CG on 1 - phi, or the paper's SOR.",
+          choices=METHODS),
+    Param('tolerance', 1e-13, 'CG stopping rule: relative residual of the linear system.',
+          low=1e-16, high=1e-4),
+    Param('laplace_tolerance', 1e-6,
+          'Relative discrete-Laplacian residual guaranteed on resolved free cells.',
+          low=1e-12, high=1e-2),
+    Param('max_rescales', 6, 'Most rescaled re-solves of the region where 1 - phi is tiny.',
+          low=0, high=64),
+    Param('sor_iterations', 500, 'Sweeps of the sor method (fixed count, as in the paper).',
+          low=1, high=100000),
+    Param('sor_omega', 1.9, 'Over-relaxation factor of the sor method.', low=0.05, high=1.99),
+    Param('warm_fraction', 0.02,
+          'Largest fraction of changed cells for which the last solution seeds the solve.',
+          low=0.0, high=1.0),
+    Param('occupied_threshold', 50, 'Edge map cells at or above this value are obstacles.',
+          low=1, high=100),
+)
+
+
+class PlannerNode(Node):
+    """Solves the harmonic field when the goal or the edge map changes."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('planner', **kwargs)
+        self.values = declare_params(self, PARAMS)
+        reject_bad_changes(self, PARAMS)
+        # latched: the controller may start after the planner and needs the last field now
+        self.field_pub = self.create_publisher(Image, 'guidance_field', LATCHED_QOS)
+        self.info_pub = self.create_publisher(MapMetaData, 'guidance_field/info', LATCHED_QOS)
+        self.reach_pub = self.create_publisher(Bool, 'goal_reachable', LATCHED_QOS)
+        # edge maps are latched by perception; goals are events
+        self.create_subscription(OccupancyGrid, 'edge_map', self.on_map, LATCHED_QOS)
+        self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, EVENT_QOS)
+        self.create_subscription(PoseStamped, 'ugv_pose', self.on_pose, SENSOR_QOS)
+        self.map_msg: OccupancyGrid | None = None
+        self.map_bytes: bytes | None = None
+        self.occupied: np.ndarray | None = None
+        self.goal_xy: tuple[float, float] | None = None
+        self.robot_xy: tuple[float, float] | None = None
+        self.field: HarmonicField | None = None
+        self.reachable: bool | None = None
+        self.solves = 0
+        self.skipped_maps = 0
+        self.rejected = 0
+
+    def config(self) -> SolverConfig:
+        p = {s.name: self.get_parameter(s.name).value for s in PARAMS}
+        return SolverConfig(
+            method=p['method'], tolerance=p['tolerance'],
+            laplace_tolerance=p['laplace_tolerance'], max_rescales=p['max_rescales'],
+            sor_iterations=p['sor_iterations'], sor_omega=p['sor_omega'],
+            warm_fraction=p['warm_fraction'],
+        )
+
+    def _reject(self, text: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(text, throttle_duration_sec=5.0)
+
+    def _cell(self, x: float, y: float) -> tuple[int, int] | None:
+        """Grid cell (row, col) of map point (x, y), None outside the grid."""
+        info = self.map_msg.info
+        row, col = map_to_cell(x - info.origin.position.x, y - info.origin.position.y,
+                               info.resolution)
+        r, c = int(np.rint(row)), int(np.rint(col))
+        if 0 <= r < info.height and 0 <= c < info.width:
+            return r, c
+        return None
+
+    def on_map(self, msg: OccupancyGrid) -> None:
+        data = bytes(msg.data)
+        if self.map_msg is not None and data == self.map_bytes and (
+            msg.info.width, msg.info.height) == (self.map_msg.info.width,
+                                                 self.map_msg.info.height):
+            self.skipped_maps += 1
+            return
+        try:
+            cells = occupancy_grid_to_array(msg)
+        except ValueError as exc:
+            self._reject(f'edge map refused: {exc}')
+            return
+        if not msg.info.resolution > 0 or not math.isfinite(msg.info.resolution):
+            self._reject(f'edge map refused: resolution {msg.info.resolution}')
+            return
+        self.map_msg = msg
+        self.map_bytes = data
+        self.occupied = cells >= self.get_parameter('occupied_threshold').value
+        self.replan()
+
+    def on_goal(self, msg: PoseStamped) -> None:
+        x, y = msg.pose.position.x, msg.pose.position.y
+        if msg.header.frame_id not in ('map', ''):
+            self._reject(f'goal refused: frame {msg.header.frame_id!r} is not map')
+            return
+        if not (math.isfinite(x) and math.isfinite(y)):
+            self._reject('goal refused: position is not finite')
+            return
+        if self.map_msg is not None and not self._goal_ok(x, y):
+            return
+        self.goal_xy = (x, y)
+        self.replan()
+
+    def on_pose(self, msg: PoseStamped) -> None:
+        x, y = msg.pose.position.x, msg.pose.position.y
+        if math.isfinite(x) and math.isfinite(y):
+            self.robot_xy = (x, y)
+            if self.field is not None:
+                self.publish_reachable()
+
+    def _goal_ok(self, x: float, y: float) -> bool:
+        cell = self._cell(x, y)
+        info = self.map_msg.info
+        if cell is None or not (0 < cell[0] < info.height - 1 and 0 < cell[1] < info.width - 1):
+            self._reject(f'goal refused: ({x:.3f}, {y:.3f}) m is outside the map interior; '
+                         'keeping the previous field')
+            return False
+        if self.occupied[cell]:
+            self._reject(f'goal refused: ({x:.3f}, {y:.3f}) m is on an occupied cell {cell}; '
+                         'keeping the previous field')
+            return False
+        return True
+
+    def replan(self) -> None:
+        if self.map_msg is None or self.goal_xy is None:
+            return
+        if not self._goal_ok(*self.goal_xy):
+            return
+        goal = self._cell(*self.goal_xy)
+        warm = self.field if self.field is not None and self.field.goal == goal else None
+        hf = solve(self.occupied, goal, method=self.get_parameter('method').value, warm=warm,
+                   config=self.config())
+        self.field = hf
+        self.solves += 1
+        header = Header(stamp=self.map_msg.header.stamp, frame_id='map')
+        self.field_pub.publish(field_to_image(hf.vx.astype(np.float32),
+                                              hf.vy.astype(np.float32), header))
+        self.info_pub.publish(self.map_msg.info)
+        self.get_logger().debug(
+            f'field solved in {hf.seconds * 1e3:.1f} ms ({hf.method}, {hf.iterations} it, '
+            f'{hf.stalls} stalls, {hf.fallback_cells} fallback cells)')
+        self.publish_reachable(force=True)
+
+    def publish_reachable(self, force: bool = False) -> None:
+        hf = self.field
+        reachable = hf.reachable_goal
+        if self.robot_xy is not None:
+            cell = self._cell(*self.robot_xy)
+            reachable = cell is not None and bool(hf.reachable[cell])
+        if force or reachable != self.reachable:
+            if not reachable:
+                self.get_logger().warning('goal is unreachable: the field is zero around the '
+                                          'robot, which will stay where it is')
+            self.reachable = reachable
+            self.reach_pub.publish(Bool(data=reachable))
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(lambda: PlannerNode(), args))
