@@ -51,6 +51,8 @@ class LoopConfig:
     :param jitter: each message's delay is scaled by a uniform factor in [1 - j, 1 + j].
     :param pose_noise_xy: standard deviation of the measured position [m].
     :param pose_noise_yaw: standard deviation of the measured heading [rad].
+    :param actuator_tau: first-order lag [s] of the robot's (v, omega) behind the command
+        (0: ideal), a model error that the predictor does not know about.
     """
 
     uplink_delay: float = 0.0
@@ -62,6 +64,7 @@ class LoopConfig:
     time_limit: float = 60.0
     tick: float = 0.01
     seed: int = 0
+    actuator_tau: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -204,7 +207,9 @@ def simulate(controller: Controller, scenario: Scenario, loop: LoopConfig) -> Si
         return d
 
     x, y, yaw = scenario.start
-    v = omega = 0.0
+    v = omega = 0.0  # commanded
+    v_act = w_act = 0.0  # actual (after the actuator lag)
+    lag = 1.0 - math.exp(-loop.tick / loop.actuator_tau) if loop.actuator_tau > 0 else 1.0
     frames: list[tuple[float, float, tuple[float, float, float]]] = []  # (arrive, capture, pose)
     commands: list[tuple[float, float, float]] = []  # (arrive, v, omega)
     next_capture = 0.0
@@ -242,7 +247,9 @@ def simulate(controller: Controller, scenario: Scenario, loop: LoopConfig) -> Si
             _, v, omega = max(due_c, key=lambda c: c[0])
             if first_effect is None:
                 first_effect = t
-        x, y, yaw = integrate_unicycle(x, y, yaw, v, omega, loop.tick)
+        v_act += lag * (v - v_act)
+        w_act += lag * (omega - w_act)
+        x, y, yaw = integrate_unicycle(x, y, yaw, v_act, w_act, loop.tick)
     traj_arr = np.asarray(traj, dtype=float)
     path = follow_field(scenario.field, scenario.start[:2], scenario.goal)
     err = distance_to_path(traj_arr[:, 1:3], path)
