@@ -77,3 +77,20 @@ def test_gsm_modes_arrive_at_one_second(mode: str) -> None:
     sc = default_scenario()
     r = simulate(Controller(cfg, load_gain_table(None, mode)), sc, loop)
     assert r.arrived and not collided(sc, r.trajectory)
+
+
+def test_on_the_planners_hpf_predictor_arrives_at_one_second() -> None:
+    harmonic = pytest.importorskip('ispace_planner.harmonic')
+    import dataclasses
+
+    from ispace_control.qcfpt import GuidanceField
+
+    sc = default_scenario()
+    res = sc.field.resolution
+    hf = harmonic.solve(sc.occupied, (int(sc.goal[1] / res), int(sc.goal[0] / res)))
+    field = GuidanceField(hf.vx.astype(np.float32), hf.vy.astype(np.float32), res)
+    sc = dataclasses.replace(sc, field=field)
+    loop = LoopConfig(0.5, 0.5, time_limit=60.0, seed=3, **NOISE)
+    r = simulate(Controller(ControllerConfig(TrackerConfig(), 'predictor', 0.5)), sc, loop)
+    assert r.arrived and not collided(sc, r.trajectory)
+    assert r.mean_error < 0.02
