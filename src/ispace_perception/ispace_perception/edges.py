@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 DEFAULT_SIGMA = 1.0  # [px] Gaussian scale; with ksize 7 this is the paper's kernel
-DEFAULT_CONTRAST = 4.0  # [grey levels / px] zeta (see README.md, "Detector parameters")
+DEFAULT_CONTRAST = 8.0  # [grey levels / px] zeta (see README.md, "Detector parameters")
 CHANNEL_MODES = ('max', 'gray')
 
 

@@ -1,0 +1,121 @@
+"""The edge map one UGV plans on, and the whole per-frame pipeline (no ROS imports).
+
+The edge map of a UGV is the image's edge pixels (``edges.detect_edges_bgr``) minus its
+own footprint (a disc of body radius plus a margin around its detected pose), optionally
+inflated by a radius (configuration space). Other robots are not removed: to this UGV they
+are obstacles. Index convention: image arrays are top row first; ``occupancy_cells``
+returns grid rows, bottom row first (``ispace_common.geometry.image_to_grid``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from ispace_common.geometry import image_to_grid
+from numpy.typing import NDArray
+
+from ispace_perception.edges import EdgeConfig, detect_edges_bgr
+from ispace_perception.localise import MarkerConfig, RobotDetection, detect_robots
+
+OCCUPIED = 100  # OccupancyGrid value of an edge cell
+FREE = 0
+
+# Measured on rendered 320 x 240 JPEG q50 frames: a UGV's own edges (rim, and JPEG ringing
+# in the colour channels around it) reach 0.05 to 0.07 m beyond its body radius.
+DEFAULT_FOOTPRINT_MARGIN = 0.06  # [m]
+DEFAULT_INFLATION_RADIUS = 0.0  # [m] provisional: to be chosen in the closed loop
+
+
+@dataclass(frozen=True)
+class EdgeMapConfig:
+    """How a UGV's edge map is made.
+
+    :param footprint_margin: cleared beyond the body radius around the own pose [m].
+    :param inflation_radius: edges grown by this radius [m] (0 = raw edges).
+    """
+
+    edges: EdgeConfig = field(default_factory=EdgeConfig)
+    markers: MarkerConfig = field(default_factory=MarkerConfig)
+    footprint_margin: float = DEFAULT_FOOTPRINT_MARGIN  # [m]
+    inflation_radius: float = DEFAULT_INFLATION_RADIUS  # [m]
+
+    def __post_init__(self) -> None:
+        if not self.footprint_margin >= 0:
+            raise ValueError(f'footprint_margin must be >= 0, got {self.footprint_margin}')
+        if not self.inflation_radius >= 0:
+            raise ValueError(f'inflation_radius must be >= 0, got {self.inflation_radius}')
+
+
+def clear_disc(mask: NDArray[np.bool_], u: float, v: float,
+               radius_px: float) -> NDArray[np.bool_]:
+    """A copy of ``mask`` with False on pixels whose centre is within ``radius_px`` of (u, v)."""
+    out = mask.copy()
+    h, w = mask.shape
+    r = radius_px
+    v0, v1 = max(0, math.floor(v - r)), min(h, math.ceil(v + r) + 1)
+    u0, u1 = max(0, math.floor(u - r)), min(w, math.ceil(u + r) + 1)
+    if v0 >= v1 or u0 >= u1:
+        return out
+    vv, uu = np.ogrid[v0:v1, u0:u1]
+    out[v0:v1, u0:u1] &= (uu - u) ** 2 + (vv - v) ** 2 > r * r
+    return out
+
+
+def inflate(mask: NDArray[np.bool_], radius_px: float) -> NDArray[np.bool_]:
+    """``mask`` grown by a disc of ``radius_px`` (pixels within the radius of a True pixel)."""
+    r = math.floor(radius_px)
+    if r < 1:
+        return mask
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    return cv2.dilate(mask.astype(np.uint8), disc).astype(bool)
+
+
+def robot_edge_map(edges: NDArray[np.bool_], own: RobotDetection | None, resolution: float,
+                   config: EdgeMapConfig) -> NDArray[np.bool_]:
+    """The edge map of one UGV: ``edges`` minus its footprint, inflated (image rows).
+
+    :param own: the UGV's detection; ``None`` (not seen) leaves every edge in.
+    """
+    out = edges
+    if own is not None:
+        radius = (config.markers.body_radius + config.footprint_margin) / resolution
+        out = clear_disc(out, own.u, own.v, radius)
+    return inflate(out, config.inflation_radius / resolution)
+
+
+def occupancy_cells(edge_image: NDArray[np.bool_]) -> NDArray[np.int8]:
+    """OccupancyGrid data (0 free, 100 edge) of an image-row edge map, bottom row first."""
+    cells = np.where(image_to_grid(edge_image), np.int8(OCCUPIED), np.int8(FREE))
+    return np.ascontiguousarray(cells, dtype=np.int8)
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """What one camera frame gives one UGV.
+
+    :param edge_map: its edge map, image rows (top first).
+    :param cells: the same as OccupancyGrid data, grid rows (bottom first), 0 / 100.
+    :param robots: every robot seen, sorted by marker id.
+    :param own: this UGV's detection, or ``None`` when it is not seen.
+    """
+
+    edge_map: NDArray[np.bool_]
+    cells: NDArray[np.int8]
+    robots: list[RobotDetection]
+    own: RobotDetection | None
+
+
+def process_frame(bgr: NDArray[np.uint8], resolution: float, marker_id: int,
+                  config: EdgeMapConfig = EdgeMapConfig()) -> FrameResult:
+    """Edges, robot poses and the edge map of UGV ``marker_id`` for one BGR frame.
+
+    :param resolution: metres per pixel (workspace width / image width).
+    """
+    edges = detect_edges_bgr(bgr, config.edges)
+    robots = detect_robots(bgr, resolution, config.markers)
+    own = next((r for r in robots if r.marker_id == marker_id), None)
+    edge_map = robot_edge_map(edges, own, resolution, config)
+    return FrameResult(edge_map, occupancy_cells(edge_map), robots, own)

@@ -1,0 +1,196 @@
+"""The ``perception`` node: camera frame in, the UGV's edge map and pose out.
+
+Glue only: the algorithm is ``ispace_perception.edge_map.process_frame``. Every output
+carries the frame's capture stamp (the image header's). A bad frame (wrong encoding, size
+not matching ``step``, a JPEG that does not decode) is skipped with one throttled warning
+and counted; a frame where the UGV is not found gives an edge map but no pose, counted.
+Counters are attributes (``frames_received``, ``frames_processed``, ``frames_bad``,
+``pose_missing``) and are logged every ``stats_period`` seconds.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+from geometry_msgs.msg import PoseArray, PoseStamped
+from ispace_common.conversions import (
+    array_to_occupancy_grid,
+    image_to_array,
+    make_pose_stamped,
+    xyyaw_to_pose,
+)
+from ispace_common.node_main import run_node
+from ispace_common.params import Param, declare_params, reject_bad_changes
+from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
+from nav_msgs.msg import OccupancyGrid
+from numpy.typing import NDArray
+from rclpy.node import Node
+from sensor_msgs.msg import CompressedImage, Image
+from std_msgs.msg import Header
+
+from ispace_common import markers
+from ispace_perception.edge_map import (
+    DEFAULT_FOOTPRINT_MARGIN,
+    DEFAULT_INFLATION_RADIUS,
+    EdgeMapConfig,
+    process_frame,
+)
+from ispace_perception.edges import CHANNEL_MODES, DEFAULT_CONTRAST, DEFAULT_SIGMA, EdgeConfig
+from ispace_perception.localise import MarkerConfig
+
+PARAMS = (
+    Param('workspace_width', 4.0, 'Workspace width seen by the image [m]; resolution = '
+          'workspace_width / image width.', low=0.1, high=1000.0, read_only=True),
+    Param('workspace_height', 3.0, 'Workspace height seen by the image [m] (checked against '
+          'the image aspect ratio).', low=0.1, high=1000.0, read_only=True),
+    Param('marker_id', 0, 'Marker id of this UGV (index into the marker palette).',
+          low=0, high=markers.MAX_ROBOTS - 1, read_only=True),
+    Param('transport', 'raw', 'Input: raw = nc/camera/image_raw (sensor_msgs/Image bgr8), '
+          'compressed = nc/camera/image_raw/compressed (JPEG).', choices=('raw', 'compressed'),
+          read_only=True),
+    Param('body_radius', 0.12, 'UGV body (marker) radius [m].', low=0.01, high=2.0),
+    Param('footprint_margin', DEFAULT_FOOTPRINT_MARGIN, 'Cleared beyond the body radius '
+          'around the own pose in the edge map [m].', low=0.0, high=1.0),
+    Param('inflation_radius', DEFAULT_INFLATION_RADIUS, 'Edges grown by this radius '
+          '(configuration space) [m]; provisional default.', low=0.0, high=1.0),
+    Param('sigma', DEFAULT_SIGMA, 'Gaussian scale of the LoG and gradient kernels [px].',
+          low=0.3, high=5.0),
+    Param('contrast', DEFAULT_CONTRAST, 'zeta: least Gaussian-gradient magnitude of an '
+          'edge [grey levels / px].', low=0.0, high=255.0),
+    Param('kernel_size', 0, 'LoG / gradient kernel side [px], odd; 0 = 6 sigma + 1 (7 at '
+          "sigma 1, the paper's).", low=0, high=31,
+          check=lambda k: k == 0 or (k >= 3 and k % 2 == 1), check_text='0 or odd >= 3'),
+    Param('channels', 'max', 'Edges on each of B, G, R (max) or on luminance only (gray).',
+          choices=CHANNEL_MODES),
+    Param('publish_robots', True, 'Also publish every robot seen on ~/robots '
+          '(geometry_msgs/PoseArray, sorted by marker id).', read_only=True),
+    Param('stats_period', 10.0, 'Period of the counters log line [s]; 0 = never.',
+          low=0.0, high=3600.0, read_only=True),
+)
+
+_TUNABLE = ('body_radius', 'footprint_margin', 'inflation_radius', 'sigma', 'contrast',
+            'kernel_size', 'channels')
+
+
+def _config_from(values: dict[str, Any]) -> EdgeMapConfig:
+    return EdgeMapConfig(
+        edges=EdgeConfig(sigma=float(values['sigma']), contrast=float(values['contrast']),
+                         ksize=int(values['kernel_size']), channels=str(values['channels'])),
+        markers=MarkerConfig(body_radius=float(values['body_radius'])),
+        footprint_margin=float(values['footprint_margin']),
+        inflation_radius=float(values['inflation_radius']),
+    )
+
+
+class PerceptionNode(Node):
+    """LoG edge map (``edge_map``) and UGV pose (``ugv_pose``) from the NC's camera frames."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('perception', **kwargs)
+        self.values = declare_params(self, PARAMS)
+        reject_bad_changes(self, PARAMS)
+        self.config = _config_from(self.values)
+        self.add_post_set_parameters_callback(self._on_params_set)
+        self.frames_received = 0
+        self.frames_processed = 0
+        self.frames_bad = 0
+        self.pose_missing = 0
+        self.last_process_time = 0.0  # [s] wall time of the last frame's callback
+        # Edge maps: a planner that joins late needs the last one at once (latched).
+        self.edge_pub = self.create_publisher(OccupancyGrid, 'edge_map', LATCHED_QOS)
+        # Poses: only the newest matters to the controller (sensor data).
+        self.pose_pub = self.create_publisher(PoseStamped, 'ugv_pose', SENSOR_QOS)
+        self.robots_pub = (self.create_publisher(PoseArray, '~/robots', SENSOR_QOS)
+                           if self.values['publish_robots'] else None)
+        # Camera frames: a late frame is worthless (sensor data, best effort).
+        if self.values['transport'] == 'compressed':
+            self.create_subscription(CompressedImage, 'nc/camera/image_raw/compressed',
+                                     self.on_compressed, SENSOR_QOS)
+        else:
+            self.create_subscription(Image, 'nc/camera/image_raw', self.on_image, SENSOR_QOS)
+        if self.values['stats_period'] > 0:
+            self.create_timer(float(self.values['stats_period']), self._log_stats)
+
+    def _on_params_set(self, params: list) -> None:
+        changed = {p.name: p.value for p in params if p.name in _TUNABLE}
+        if changed:
+            self.values.update(changed)
+            self.config = _config_from(self.values)
+
+    def _log_stats(self) -> None:
+        self.get_logger().info(
+            f'frames: {self.frames_received} received, {self.frames_processed} processed, '
+            f'{self.frames_bad} bad; pose missing in {self.pose_missing}; last callback '
+            f'{self.last_process_time * 1e3:.1f} ms')
+
+    def _reject(self, reason: str) -> None:
+        self.frames_bad += 1
+        self.get_logger().warning(f'skipping camera frame: {reason} ({self.frames_bad} bad '
+                                  'so far)', throttle_duration_sec=5.0)
+
+    def on_image(self, msg: Image) -> None:
+        """A raw frame (bgr8; rgb8 and mono8 are converted)."""
+        start = time.perf_counter()
+        self.frames_received += 1
+        try:
+            pixels = image_to_array(msg)
+        except ValueError as exc:
+            self._reject(str(exc))
+            return
+        if msg.encoding == 'rgb8':
+            pixels = cv2.cvtColor(pixels, cv2.COLOR_RGB2BGR)
+        elif msg.encoding == 'mono8':
+            pixels = cv2.cvtColor(pixels, cv2.COLOR_GRAY2BGR)
+        elif msg.encoding != 'bgr8':
+            self._reject(f'image encoding is {msg.encoding!r}, expected bgr8')
+            return
+        self.process(pixels, msg.header)
+        self.last_process_time = time.perf_counter() - start
+
+    def on_compressed(self, msg: CompressedImage) -> None:
+        """A compressed frame (JPEG or PNG bytes, decoded with cv2.imdecode)."""
+        start = time.perf_counter()
+        self.frames_received += 1
+        buf = np.frombuffer(msg.data, dtype=np.uint8)
+        pixels = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
+        if pixels is None:
+            self._reject(f'compressed image ({len(msg.data)} bytes, format '
+                         f'{msg.format!r}) does not decode')
+            return
+        self.process(pixels, msg.header)
+        self.last_process_time = time.perf_counter() - start
+
+    def process(self, bgr: NDArray[np.uint8], header: Header) -> None:
+        """Edge map and poses of one BGR frame, published with the frame's stamp."""
+        height, width = bgr.shape[:2]
+        resolution = float(self.values['workspace_width']) / width
+        if abs(float(self.values['workspace_height']) / height - resolution) > 0.02 * resolution:
+            self.get_logger().warning(
+                f'image {width} x {height} does not have the workspace aspect ratio '
+                f'{self.values["workspace_width"]} x {self.values["workspace_height"]} m; '
+                f'using {resolution:.5f} m/px from the width', throttle_duration_sec=5.0)
+        result = process_frame(bgr, resolution, int(self.values['marker_id']), self.config)
+        out_header = Header(frame_id='map', stamp=header.stamp)
+        self.edge_pub.publish(
+            array_to_occupancy_grid(result.cells, resolution, out_header, header.stamp))
+        if result.own is not None:
+            own = result.own
+            self.pose_pub.publish(make_pose_stamped(own.x, own.y, own.theta, out_header))
+        else:
+            self.pose_missing += 1
+            self.get_logger().warning(
+                f'UGV marker {self.values["marker_id"]} not found in the frame '
+                f'({self.pose_missing} frames so far)', throttle_duration_sec=5.0)
+        if self.robots_pub is not None:
+            arr = PoseArray(header=out_header)
+            arr.poses = [xyyaw_to_pose(r.x, r.y, r.theta) for r in result.robots]
+            self.robots_pub.publish(arr)
+        self.frames_processed += 1
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(lambda: PerceptionNode(), args))
