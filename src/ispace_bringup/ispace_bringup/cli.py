@@ -16,6 +16,8 @@ import cv2
 from ispace_common.params import ParameterError
 from ispace_sim.world import WORLD_NAMES, WorldError, load_world
 
+from ispace_bringup.bag_cli import add_commands
+
 
 def _demo(args: argparse.Namespace) -> int:
     """Start the simulator and the camera on a world; save one overhead frame."""
@@ -102,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=_demo)
     worlds = sub.add_parser('worlds', help='list the packaged worlds')
     worlds.set_defaults(func=_worlds)
+    add_commands(sub)
     return parser
 
 
