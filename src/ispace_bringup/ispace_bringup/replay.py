@@ -12,6 +12,7 @@ with ``use_sim_time`` run on the bag's time, like ``ros2 bag play --clock``.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -173,9 +174,8 @@ class Player(Node):
                 now = time.monotonic()
                 if period is not None and next_tick <= now:
                     self._publish_clock(bag_now())
-                    next_tick += period
-                    if next_tick < now:  # fell behind: no burst of stale ticks
-                        next_tick = now + period
+                    # the next tick on the grid after now: late ticks are skipped, not burst
+                    next_tick += period * (1 + math.floor((now - next_tick) / period))
                     continue
                 if now >= due:
                     return True
