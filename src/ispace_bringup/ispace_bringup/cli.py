@@ -7,6 +7,7 @@ configuration error (with a message on standard error).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -91,6 +92,46 @@ def _worlds(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    """Run the whole loop on a world; print the summary (JSON last with --json)."""
+    from ispace_bringup.params_file import ParamsFileError
+    from ispace_bringup.system import RunConfig, RunError, run
+
+    up = args.uplink_delay if args.uplink_delay is not None else args.delay / 2
+    down = args.downlink_delay if args.downlink_delay is not None else args.delay / 2
+    for name, value in (('--delay', args.delay), ('--uplink-delay', up),
+                        ('--downlink-delay', down), ('--jitter', args.jitter),
+                        ('--time-limit', args.time_limit)):
+        if not (value >= 0.0):
+            print(f'error: {name} must be at least 0, got {value}', file=sys.stderr)
+            return 2
+    if not 0.0 <= args.loss <= 1.0:
+        print(f'error: --loss must be in [0, 1], got {args.loss}', file=sys.stderr)
+        return 2
+    config = RunConfig(
+        world=args.world, goal=tuple(args.goal) if args.goal else None,
+        start=tuple(args.start) if args.start else None, uplink_delay=up, downlink_delay=down,
+        jitter=args.jitter, loss=args.loss, compensation=args.compensation,
+        params_file=Path(args.params) if args.params else None, realtime=args.realtime,
+        processes=args.processes, time_limit=args.time_limit, seed=args.seed,
+        out=Path(args.out), camera_rate=args.camera_rate, goal_tolerance=args.goal_tolerance,
+        transport=args.transport, record=Path(args.record) if args.record else None)
+    log = (lambda s: print(s, file=sys.stderr)) if args.json else print
+    try:
+        summary = run(config, log=log)
+    except (RunError, ParamsFileError, ParameterError, WorldError) as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for key in ('reached', 'reason', 'total_time_s', 'mean_error_cm', 'max_error_cm',
+                    'collisions', 'frames', 'commands', 'dropped_uplink', 'dropped_downlink',
+                    'latency_ms', 'out'):
+            print(f'{key:18s} {summary.get(key)}')
+    return 0 if summary['reached'] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='ispace', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
@@ -102,6 +143,36 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--visible', action='store_true',
                       help='let other processes on this machine see the topics')
     demo.set_defaults(func=_demo)
+    runp = sub.add_parser('run', help='drive a UGV to a goal through the whole loop')
+    runp.add_argument('--world', default='default', help='world name or YAML path')
+    runp.add_argument('--goal', nargs=2, type=float, metavar=('X', 'Y'),
+                      help="goal [m] (default: the world file's)")
+    runp.add_argument('--start', nargs=3, type=float, metavar=('X', 'Y', 'THETA'),
+                      help="start pose [m, m, rad] (default: the world file's)")
+    runp.add_argument('--delay', type=float, default=0.0,
+                      help='total loop delay [s], split evenly between uplink and downlink')
+    runp.add_argument('--uplink-delay', type=float, help='camera -> NC delay [s]')
+    runp.add_argument('--downlink-delay', type=float, help='NC -> robot delay [s]')
+    runp.add_argument('--jitter', type=float, default=0.0, help='delay jitter on each link [s]')
+    runp.add_argument('--loss', type=float, default=0.0, help='loss probability on each link')
+    runp.add_argument('--compensation', choices=('none', 'gsm', 'predictor', 'gsm+predictor'),
+                      help="delay compensation (default: the controller's)")
+    runp.add_argument('--params', help='ROS 2 parameter YAML for any node')
+    runp.add_argument('--realtime', action='store_true', help='pace the sim to the wall clock')
+    runp.add_argument('--processes', action='store_true',
+                      help='every node in its own process, over DDS (paced to the wall clock)')
+    runp.add_argument('--time-limit', type=float, default=60.0, help='[s] of sim time')
+    runp.add_argument('--seed', type=int, default=0, help='seed of noise and link models')
+    runp.add_argument('--out', default='results/run', help='results folder')
+    runp.add_argument('--json', action='store_true',
+                      help='print the summary as one JSON object on the last line')
+    runp.add_argument('--camera-rate', type=float, default=5.0, help='camera frames per s')
+    runp.add_argument('--goal-tolerance', type=float, default=0.10,
+                      help='arrival radius of the evaluation [m]')
+    runp.add_argument('--transport', choices=('compressed', 'raw'), default='compressed',
+                      help="what the uplink carries: JPEG (the paper's ~6 KB) or raw bgr8")
+    runp.add_argument('--record', help='also record every topic to this rosbag2 (MCAP)')
+    runp.set_defaults(func=_run)
     worlds = sub.add_parser('worlds', help='list the packaged worlds')
     worlds.set_defaults(func=_worlds)
     add_commands(sub)

@@ -34,6 +34,12 @@ PARAMS = (
           low=1.0, high=1000.0, read_only=True),
     Param('use_stamped_cmd_vel', False, 'Subscribe cmd_vel as TwistStamped instead of Twist',
           read_only=True),
+    Param('clock_period', 0.0, 'Sim time between /clock messages [s]; 0: every physics step. '
+          'Coarser is cheaper for the nodes that follow the clock', low=0.0, high=1.0,
+          read_only=True),
+    Param('lockstep', False, 'No pacing timer: the process that owns the node steps it with '
+          'advance() (ispace run, for results that do not depend on the machine speed)',
+          read_only=True),
 )
 
 
@@ -53,6 +59,7 @@ class SimNode(Node):
                                                     cmd_timeout=p['cmd_timeout']))
         self.real_time_factor: float = p['real_time_factor']
         self._gt_every = max(1, round(1.0 / (p['ground_truth_rate'] * p['time_step'])))
+        self.clock_every = max(1, round(p['clock_period'] / p['time_step']))
         self._reported_events = 0
         self._counts = dict.fromkeys(self.sim.robots, 0)
 
@@ -78,12 +85,14 @@ class SimNode(Node):
             self._count_pubs[rid].publish(UInt32(data=0))
         self._publish_state()
 
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._wall0 = time.monotonic()
         self._sim0 = self.sim.time
-        period = 0.0 if self.real_time_factor == 0 else p['time_step'] / self.real_time_factor
-        # The pacing timer runs on the steady clock: the sim is the source of ROS time.
-        self._timer = self.create_timer(max(period, 0.0), self._on_timer, clock=steady)
+        self._timer = None
+        if not p['lockstep']:
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            period = 0.0 if self.real_time_factor == 0 else p['time_step'] / self.real_time_factor
+            # The pacing timer runs on the steady clock: the sim is the source of ROS time.
+            self._timer = self.create_timer(period, self._on_timer, clock=steady)
 
     def _on_cmd(self, rid: str, msg: Twist | TwistStamped) -> None:
         twist = msg.twist if isinstance(msg, TwistStamped) else msg
@@ -107,7 +116,8 @@ class SimNode(Node):
         """Step the physics ``steps`` times, publishing /clock and state as it goes."""
         for _ in range(steps):
             self.sim.step()
-            self._clock_pub.publish(ClockMsg(clock=sec_to_stamp(self.sim.time)))
+            if self.sim.steps % self.clock_every == 0:
+                self._clock_pub.publish(ClockMsg(clock=sec_to_stamp(self.sim.time)))
             if self.sim.steps % self._gt_every == 0:
                 self._publish_state()
         self._publish_collisions()
