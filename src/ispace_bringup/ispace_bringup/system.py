@@ -195,7 +195,8 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
     if config.compensation is not None:
         control['compensation'] = config.compensation
     params = {
-        '/sim': {'world': str(world_file), 'real_time_factor': 1.0 if config.realtime else 0.0,
+        # Processes talk over DDS, which no lockstep can order: they pace to the wall clock.
+        '/sim': {'world': str(world_file), 'real_time_factor': 1.0 if sim_time else 0.0,
                  'lockstep': not (config.realtime or config.processes),
                  'clock_period': CLOCK_PERIOD},
         '/camera': {'use_sim_time': sim_time, 'rate': float(config.camera_rate),
@@ -575,7 +576,10 @@ def _run_processes(config: RunConfig, out: Path, world: World,
     """Every node in its own process, over DDS on a private domain; this one watches."""
     ns = config.robot_id
     spec = world.robot(ns)
-    domain = config.domain_id if config.domain_id is not None else 100 + os.getpid() % 100
+    domain = config.domain_id
+    if domain is None:
+        env_domain = os.environ.get('ROS_DOMAIN_ID', '')
+        domain = int(env_domain) if env_domain.isdigit() else 100 + os.getpid() % 100
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     binaries = {'/sim': 'ispace-sim', '/camera': 'ispace-camera',

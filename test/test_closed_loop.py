@@ -1,0 +1,96 @@
+"""The whole loop (sim, camera, links, perception, planner, control) as `ispace run` runs it.
+
+In-process runs use the lockstep driver (the same figures on any machine); one run goes
+through the command line with one process per node. Paper Sections VI.A to VI.D.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from ispace_bringup.system import RunConfig, run
+
+# A short route on the default world: around the red block, ~5 s of driving.
+SHORT = {'goal': (2.0, 0.3), 'start': (0.45, 0.45, 0.0)}
+
+
+def _run(tmp_path: Path, name: str, **kw: object) -> dict:
+    config = RunConfig(out=tmp_path / name, **kw)
+    return run(config, log=lambda s: None)
+
+
+def test_default_world_without_delay_arrives_without_collision(tmp_path: Path) -> None:
+    s = _run(tmp_path, 'nodelay', world='default', time_limit=60.0)
+    assert s['reached'], s
+    assert s['collisions'] == 0
+    assert s['max_error_cm'] < 5.0
+    for name in ('trajectory.csv', 'summary.json', 'overlay.png', 'error.png', 'world.yaml'):
+        assert (tmp_path / 'nodelay' / name).is_file(), name
+    assert json.loads((tmp_path / 'nodelay' / 'summary.json').read_text())['reached']
+
+
+@pytest.mark.parametrize('delay', [0.3, 1.2])
+def test_delayed_lossy_links_still_arrive(tmp_path: Path, delay: float) -> None:
+    s = _run(tmp_path, f'delay{delay}', world='default', uplink_delay=delay / 2,
+             downlink_delay=delay / 2, jitter=0.2 if delay > 1 else 0.0,
+             loss=0.1 if delay > 1 else 0.0, time_limit=90.0, seed=3)
+    assert s['reached'], s
+    assert s['collisions'] == 0
+    if delay > 1:
+        assert s['dropped_uplink'] > 0 and s['dropped_downlink'] > 0
+
+
+def test_unreachable_goal_holds_still_and_says_so(tmp_path: Path) -> None:
+    s = _run(tmp_path, 'barrier', world='barrier', time_limit=30.0)
+    assert not s['reached']
+    assert s['unreachable'], s
+    assert s['moved_m'] < 0.02
+
+
+def test_start_facing_away_reverses_and_arrives(tmp_path: Path) -> None:
+    s = _run(tmp_path, 'reverse', world='default', start=(0.45, 0.45, math.radians(-135)),
+             time_limit=60.0)
+    assert s['reached'], s
+    assert s['collisions'] == 0
+
+
+def test_same_seed_same_figures_and_realtime_agrees(tmp_path: Path) -> None:
+    kw = dict(world='default', uplink_delay=0.15, downlink_delay=0.15, jitter=0.05, seed=7,
+              time_limit=30.0, **SHORT)
+    a = _run(tmp_path, 'a', **kw)
+    b = _run(tmp_path, 'b', **kw)
+    assert a['reached'] and b['reached']
+    assert abs(a['max_error_cm'] - b['max_error_cm']) <= 0.5
+    assert a['frames'] == b['frames'] and a['commands'] == b['commands']
+    paced = _run(tmp_path, 'paced', realtime=True, **kw)
+    assert paced['reached'], paced
+    assert abs(paced['max_error_cm'] - a['max_error_cm']) <= 1.0
+
+
+def test_one_process_per_node_arrives(tmp_path: Path) -> None:
+    out = tmp_path / 'procs'
+    cmd = [str(Path(sys.executable).parent / 'ispace'), 'run', '--processes', '--json',
+           '--goal', *map(str, SHORT['goal']), '--start', *map(str, SHORT['start']),
+           '--time-limit', '40', '--out', str(out)]
+    env = dict(os.environ, ROS_DOMAIN_ID='71')
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=240, env=env)
+    assert result.stdout.strip(), result.stderr[-2000:]
+    summary = json.loads(result.stdout.strip().splitlines()[-1])
+    assert result.returncode == 0, (summary, result.stderr[-2000:])
+    assert summary['reached'] and summary['mode'] == 'processes'
+
+
+def test_bad_options_exit_2_with_a_message(tmp_path: Path) -> None:
+    ispace = str(Path(sys.executable).parent / 'ispace')
+    for args, text in ((['--goal', '9', '9'], 'outside'), (['--world', 'atlantis'], 'atlantis'),
+                       (['--loss', '2'], '--loss')):
+        result = subprocess.run([ispace, 'run', '--out', str(tmp_path / 'bad'), *args],
+                                capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2, result
+        assert text in result.stderr
