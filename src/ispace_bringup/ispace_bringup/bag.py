@@ -330,7 +330,8 @@ def _open_reader(path: Path) -> AnyReader:
     try:
         reader.open()
     except Exception as exc:
-        raise BagError(f'cannot read bag {path}: {exc}') from exc
+        raise BagError(f'cannot read bag {path} (truncated, corrupt or not a rosbag2): {exc}'
+                       ) from exc
     return reader
 
 
@@ -379,7 +380,8 @@ def read_info(path: Path | str, check: bool = True) -> BagInfo:
             ros_distro=str(getattr(storage_reader, 'ros_distro', '') or ''),
             message_count=reader.message_count,
             start_ns=reader.start_time if reader.message_count else 0,
-            end_ns=reader.end_time if reader.message_count else 0,
+            # rosbags' end_time is one past the last message; ros2 bag info shows the last
+            end_ns=reader.end_time - 1 if reader.message_count else 0,
             topics=tuple(topics.values()))
     except BagError:
         raise
