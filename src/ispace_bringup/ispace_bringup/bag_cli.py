@@ -49,7 +49,8 @@ def _ros(domain_id: int) -> Iterator[tuple[object, object]]:
     from rclpy.signals import SignalHandlerOptions
 
     context = Context()
-    rclpy.init(context=context, domain_id=domain_id,
+    # args=[]: our --remap old:=new must not reach rcl as a global remap rule
+    rclpy.init(args=[], context=context, domain_id=domain_id,
                signal_handler_options=SignalHandlerOptions.NO)
     executor = SingleThreadedExecutor(context=context)
     try:
