@@ -9,6 +9,7 @@ zero-delay message is published straight from the subscription callback.
 
 from __future__ import annotations
 
+import gc
 import heapq
 import importlib
 import re
@@ -25,6 +26,7 @@ from ispace_common.node_main import run_node
 from ispace_common.params import Param, ParameterError, declare_params, reject_bad_changes
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -104,6 +106,7 @@ _RELOAD = set(_MODEL_FIELDS) | {'trace_file', 'seed'}
 
 _IN_DEPTH = 50  # input history: absorbs executor hiccups at kHz rates
 _OUT_DEPTH = 10  # output history (1 when transient local: the latched pattern)
+_MAX_BATCH = 100  # messages taken per executor wake-up at most
 _DELAY_WINDOW = 1000  # released messages the delay percentiles are taken over
 
 
@@ -230,7 +233,8 @@ class DelayNode(Node):
             self._sides.append(side)
             self._out_node = side.node
         self._threaded_input = self._in_node is not self
-        self._wake = self.create_guard_condition(self._on_wake)
+        # wakes the node's executor when the input side's thread queued an earlier release
+        self._wake = self.create_guard_condition(self._on_wake) if self._threaded_input else None
 
         self._sub = None
         self._pub = None
@@ -313,9 +317,20 @@ class DelayNode(Node):
     # --- relay ------------------------------------------------------------------------------
 
     def _on_message(self, raw: bytes) -> None:
+        batch = [raw]
+        sub = self._sub
+        try:  # drain what else is waiting: one executor wake-up for a backlog, not one each
+            with sub.handle:
+                while len(batch) < _MAX_BATCH:
+                    taken = sub.handle.take_message(self._msg_type, True)
+                    if taken is None:
+                        break
+                    batch.append(taken[0])
+        except InvalidHandle:  # the subscription is being replaced (QoS change)
+            pass
         now = self.get_clock().now().nanoseconds
         with self._lock:
-            self._count_in += 1
+            self._count_in += len(batch)
             if now < self._last_now_ns:  # ROS time went backwards (simulation restarted)
                 self._dropped['clock_reset'] += len(self._queue)
                 self._queue.clear()
@@ -324,13 +339,15 @@ class DelayNode(Node):
             self._last_now_ns = now
             if self._epoch_ns is None:
                 self._epoch_ns = now
-            verdict = self._link.send((now - self._epoch_ns) * 1e-9, len(raw))
-            for cause in verdict.causes:
-                self._dropped[cause] += 1
-            for release in verdict.releases:
-                release_ns = self._epoch_ns + round(release * 1e9)
-                heapq.heappush(self._queue, (release_ns, self._sequence, raw, now))
-                self._sequence += 1
+            t = (now - self._epoch_ns) * 1e-9
+            for data in batch:
+                verdict = self._link.send(t, len(data))
+                for cause in verdict.causes:
+                    self._dropped[cause] += 1
+                for release in verdict.releases:
+                    release_ns = self._epoch_ns + round(release * 1e9)
+                    heapq.heappush(self._queue, (release_ns, self._sequence, data, now))
+                    self._sequence += 1
             self._release_due(now)
             rearm = bool(self._queue) and (
                 self._armed_ns is None or self._queue[0][0] < self._armed_ns
@@ -443,5 +460,15 @@ class DelayNode(Node):
         super().destroy_node()
 
 
+def _frozen(node: DelayNode) -> DelayNode:
+    """Move everything allocated so far out of the garbage collector's sight.
+
+    The relay allocates no long-lived cycles afterwards, so this keeps the occasional full
+    collection (which would otherwise walk all of rclpy's objects) off the release path.
+    """
+    gc.freeze()
+    return node
+
+
 def main(args: Sequence[str] | None = None) -> None:
-    sys.exit(run_node(lambda: DelayNode(), args))
+    sys.exit(run_node(lambda: _frozen(DelayNode()), args))
