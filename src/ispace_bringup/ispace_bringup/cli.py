@@ -35,7 +35,7 @@ def _demo(args: argparse.Namespace) -> int:
 
     _set_discovery(args.visible)
     context = Context()
-    rclpy.init(context=context, domain_id=args.domain_id)
+    rclpy.init(args=[], context=context, domain_id=args.domain_id)
     executor = SingleThreadedExecutor(context=context)
     nodes = []
     try:

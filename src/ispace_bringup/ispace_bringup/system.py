@@ -39,6 +39,7 @@ import rclpy
 import yaml
 from geometry_msgs.msg import PoseStamped, Twist
 from ispace_common.conversions import (
+    array_to_image,
     image_to_field,
     make_pose_stamped,
     occupancy_grid_to_array,
@@ -64,11 +65,16 @@ STAGES = ('camera', 'uplink', 'perception', 'planner', 'control', 'downlink')
 # /clock every 10 ms of sim time: timers and link releases are exact to 10 ms, and the
 # executor has half the clock callbacks to run as with one every 5 ms physics step.
 CLOCK_PERIOD = 0.01  # [s]
-# Callbacks that are bookkeeping, not a stage's work, left out of the latency figures.
 # Parameters the run itself must set: a parameter file cannot change them.
 _RUN_OWNED = ('world', 'lockstep', 'real_time_factor', 'use_sim_time', 'clock_period',
               'input_topic', 'output_topic')
-_NOT_WORK = ('/clock', '/parameter_events', 'ground_truth', 'world_markers')
+# The callbacks that do each stage's work, by (node, topic or 'timer'): a relay's work is
+# taking a message in and releasing it; the others' is their main input.
+_STAGE_WORK = {
+    'camera': ('timer',), 'uplink': ('compressed', 'image_raw', 'timer'),
+    'perception': ('compressed', 'image_raw'), 'planner': ('edge_map',),
+    'control': ('ugv_pose',), 'downlink': ('cmd_vel', 'timer'),
+}
 
 
 class RunError(ValueError):
@@ -140,6 +146,10 @@ class Monitor:
     info: MapMetaData | None = None
     last_frame: np.ndarray | None = None
     overlay_pub: Any = None
+    ideal: np.ndarray | None = None  # [m], the ideal path, once the first field is in
+    planner: Any = None  # the in-process planner node, whose solve gives the ideal path
+    start: tuple[float, float] = (0.0, 0.0)  # [m]
+    resolution: float = 0.0125  # [m/px]
 
 
 def _world_for_run(config: RunConfig, out: Path) -> tuple[World, Path]:
@@ -226,8 +236,9 @@ def _overrides(values: dict[str, Any]) -> list[Parameter]:
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
-def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str) -> Monitor:
-    mon = Monitor(node, goal)
+def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str,
+                  start: tuple[float, float], resolution: float, planner: Any = None) -> Monitor:
+    mon = Monitor(node, goal, planner=planner, start=start, resolution=resolution)
     clock = node.get_clock()
 
     def now() -> float:
@@ -266,6 +277,7 @@ def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str) -> Monit
         mon.last_field = (vx.copy(), vy.copy())
         if mon.first_field is None:
             mon.first_field = mon.last_field
+            mon.ideal = _ideal_path(mon)
 
     def on_info(msg: MapMetaData) -> None:
         mon.info = msg
@@ -283,8 +295,14 @@ def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str) -> Monit
     def on_frame(msg: CompressedImage) -> None:
         mon.frames += 1
         frame = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
-        if frame is not None:
-            mon.last_frame = frame
+        if frame is None:
+            return
+        mon.last_frame = frame
+        if mon.overlay_pub.get_subscription_count() > 0:  # drawing costs ~2 ms: on demand
+            trajectory = np.array([[s.x, s.y] for s in mon.samples]) if mon.samples else None
+            img = draw_overlay(frame, mon.resolution, mon.last_edges, mon.last_field, mon.ideal,
+                               trajectory, mon.goal)
+            mon.overlay_pub.publish(array_to_image(img, 'bgr8', msg.header))
 
     node.create_subscription(Odometry, f'/{robot_id}/ground_truth', on_truth, 10)
     node.create_subscription(PoseStamped, f'/{robot_id}/ugv_pose', on_pose, SENSOR_QOS)
@@ -308,7 +326,8 @@ class CallbackTimer:
 
     def __init__(self, executor: SingleThreadedExecutor) -> None:
         self.executor = executor
-        self.times: dict[str, list[float]] = defaultdict(list)  # node name -> [s]
+        # (node name, last part of the topic name or 'timer') -> durations [s]
+        self.times: dict[tuple[str, str], list[float]] = defaultdict(list)
 
     def run_one(self, timeout: float) -> bool:
         """Run one ready callback (waiting up to ``timeout`` [s]); whether one ran."""
@@ -318,9 +337,8 @@ class CallbackTimer:
             return False
         t0 = time.perf_counter()
         handler()
-        topic = getattr(entity, 'topic_name', '')
-        if not any(topic.endswith(s) for s in _NOT_WORK):
-            self.times[node.get_name()].append(time.perf_counter() - t0)
+        topic = getattr(entity, 'topic_name', None) or 'timer'
+        self.times[(node.get_name(), topic.rsplit('/', 1)[-1])].append(time.perf_counter() - t0)
         if handler.exception() is not None:
             raise handler.exception()
         return True
@@ -349,28 +367,35 @@ def _finished(mon: Monitor, config: RunConfig, t: float) -> str | None:
     return None
 
 
-def _ideal_path(mon: Monitor, planner: Any, start: tuple[float, float],
-                resolution: float) -> np.ndarray:
-    """The ideal path [m]: ``follow`` on the first frame's field from the UGV's start."""
+def _ideal_path(mon: Monitor) -> np.ndarray:
+    """The ideal path [m]: ``follow`` on the first frame's field from the UGV's start.
+
+    In one process the planner's own solve of that frame is used; otherwise the first edge
+    map is solved again here, the same way.
+    """
     from ispace_planner.harmonic import follow, solve
 
-    hf = getattr(planner, 'first_field', None)
+    hf = getattr(mon.planner, 'field', None)
     if hf is None and mon.first_edges is not None:
-        row, col = map_to_cell(mon.goal[0], mon.goal[1], resolution)
+        row, col = map_to_cell(mon.goal[0], mon.goal[1], mon.resolution)
         goal_cell = (int(np.rint(row)), int(np.rint(col)))
         occupied = mon.first_edges.copy()
         occupied[goal_cell] = False
         hf = solve(occupied, goal_cell)
     if hf is None:
         return np.zeros((0, 2))
-    r0, c0 = map_to_cell(start[0], start[1], resolution)
+    r0, c0 = map_to_cell(mon.start[0], mon.start[1], mon.resolution)
     path_rc = follow(hf, (float(r0), float(c0)))
-    x, y = cell_to_map(path_rc[:, 0], path_rc[:, 1], resolution)
+    x, y = cell_to_map(path_rc[:, 0], path_rc[:, 1], mon.resolution)
     return np.stack([x, y], axis=1)
 
 
 def _percentile_ms(values: list[float]) -> float:
-    return round(float(np.median(values)) * 1e3, 3) if values else 0.0
+    return _quantile_ms(values, 0.5)
+
+
+def _quantile_ms(values: list[float], q: float) -> float:
+    return round(float(np.quantile(values, q)) * 1e3, 3) if values else 0.0
 
 
 def _write_results(config: RunConfig, out: Path, mon: Monitor, reason: str, ideal: np.ndarray,
@@ -465,7 +490,7 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
     # One process, one Context: deaf to the network, so runs never hear each other.
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
     context = Context()
-    rclpy.init(context=context)
+    rclpy.init(args=[], context=context)
     executor = SingleThreadedExecutor(context=context)
     nodes: list[Node] = []
     ns = config.robot_id
@@ -502,14 +527,22 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
             for node in nodes:
                 if node is not sim and node is not watcher:
                     watcher._time_source.attach_clock(node.get_clock())
-        mon = _make_monitor(watcher, spec.goal, ns)
+        resolution = world.width / params['/camera']['width_px']
+        mon = _make_monitor(watcher, spec.goal, ns, spec.start[:2], resolution, planner)
         goal_pub, goal_msg = _publish_goal(watcher, ns, spec.goal)
         if config.record is not None:
+            from ispace_bringup.bag import BagError
             from ispace_bringup.record import Recorder
 
-            recorder = add(Recorder(config.record, None, [], 'mcap', context=context,
+            if Path(config.record).exists():
+                raise RunError(f'--record {config.record}: exists; refusing to overwrite it')
+            try:
+                recorder = Recorder(config.record, None, [], 'mcap', context=context,
                                     parameter_overrides=[Parameter('use_sim_time',
-                                                                   value=config.realtime)]))
+                                                                   value=config.realtime)])
+            except BagError as exc:
+                raise RunError(f'--record: {exc}') from exc
+            add(recorder)
             if not config.realtime:
                 watcher._time_source.attach_clock(recorder.get_clock())
         timer = CallbackTimer(executor)
@@ -529,28 +562,26 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
                 timer.drain()
                 reason = _finished(mon, config, sim.sim.time)
         wall = time.monotonic() - wall0
-        resolution = world.width / params['/camera']['width_px']
-        ideal = _ideal_path(mon, planner, spec.start[:2], resolution)
-        latency = {stage: _percentile_ms(timer.times.get(stage, [])) for stage in STAGES}
-        latency['total'] = round(sum(latency[s] for s in ('camera', 'uplink', 'perception',
-                                                           'planner', 'control', 'downlink')), 3)
+        ideal = mon.ideal if mon.ideal is not None else np.zeros((0, 2))
+        latency = {stage: round(sum(_percentile_ms(timer.times.get((stage, key), []))
+                                    for key in _STAGE_WORK[stage]), 3) for stage in STAGES}
+        latency['total'] = round(sum(latency.values()), 3)
+        # The tail: frames whose edge map changed make the planner re-solve.
+        p90 = {stage: round(sum(_quantile_ms(timer.times.get((stage, key), []), 0.9)
+                                for key in _STAGE_WORK[stage]), 3) for stage in STAGES}
+        p90['total'] = round(sum(p90.values()), 3)
         u, d = uplink.stats(), downlink.stats()
         extra = {
             'dropped_uplink': int(u['dropped']),
             'dropped_downlink': int(d['dropped']),
             'latency_ms': latency,
+            'latency_p90_ms': p90,
             'wall_time_s': round(wall, 3),
             'mode': 'realtime' if config.realtime else 'lockstep',
             'compensation': control.get_parameter('compensation').value,
         }
         mon.frames = camera.frames
         summary = _write_results(config, out, mon, reason, ideal, resolution, extra)
-        if mon.last_frame is not None:
-            from ispace_common.conversions import array_to_image
-
-            overlay = cv2.imread(str(out / 'overlay.png'))
-            if overlay is not None:
-                mon.overlay_pub.publish(array_to_image(overlay, 'bgr8', Header(frame_id='map')))
         log(f'{world.name}: {reason} after {summary["sim_time_s"]:.1f} s sim '
             f'({wall:.1f} s wall); results in {out}')
         return summary
@@ -591,13 +622,14 @@ def _run_processes(config: RunConfig, out: Path, world: World,
     logs = out / 'logs'
     logs.mkdir(exist_ok=True)
     context = Context()
-    rclpy.init(context=context, domain_id=domain)
+    rclpy.init(args=[], context=context, domain_id=domain)
     executor = SingleThreadedExecutor(context=context)
     watcher = Node('run_monitor', context=context, namespace=ns,
                    parameter_overrides=[Parameter('use_sim_time', value=True)])
     executor.add_node(watcher)
     try:
-        mon = _make_monitor(watcher, spec.goal, ns)
+        resolution = world.width / params['/camera']['width_px']
+        mon = _make_monitor(watcher, spec.goal, ns, spec.start[:2], resolution)
         goal_pub, goal_msg = _publish_goal(watcher, ns, spec.goal)
         with tempfile.TemporaryDirectory() as tmp:
             for fqn, exe in binaries.items():
@@ -639,8 +671,7 @@ def _run_processes(config: RunConfig, out: Path, world: World,
                 p.kill()
         executor.shutdown()
     try:
-        resolution = world.width / params['/camera']['width_px']
-        ideal = _ideal_path(mon, None, spec.start[:2], resolution)
+        ideal = mon.ideal if mon.ideal is not None else np.zeros((0, 2))
         extra = {'dropped_uplink': None, 'dropped_downlink': None, 'latency_ms': {},
                  'wall_time_s': round(wall, 3), 'mode': 'processes', 'domain_id': domain}
         summary = _write_results(config, out, mon, reason, ideal, resolution, extra)
