@@ -23,14 +23,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy import ndimage
-from scipy.sparse.csgraph import dijkstra
 
-from ispace_planner import amg
+from ispace_planner import kernels
 
-METHODS = ('amg', 'sor')
+METHODS = ('mg', 'sor')
+ALIASES = {'amg': 'mg'}  # the former name of the default solver
 CROSS = ndimage.generate_binary_structure(2, 1)  # 4-connectivity
 NEIGHBOURS = ((0, 1), (0, -1), (1, 0), (-1, 0))  # (d_row, d_col)
 
@@ -51,15 +50,19 @@ class SolverConfig:
         solution is the initial guess (warm start).
     """
 
-    method: str = 'amg'
+    method: str = 'mg'
     tolerance: float = 1e-13
     laplace_tolerance: float = 1e-6
     max_rescales: int = 6
     sor_iterations: int = 500
     sor_omega: float = 1.9
     warm_fraction: float = 0.02
+    max_iterations: int = 500
+    smoothing_sweeps: int = 1
+    coarse_sweeps: int = 8
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, 'method', ALIASES.get(self.method, self.method))
         if self.method not in METHODS:
             raise ValueError(f'method {self.method!r} is not one of {", ".join(METHODS)}')
         if not 0.0 < self.sor_omega < 2.0:
@@ -164,53 +167,49 @@ def count_stalls(key: NDArray, reachable: NDArray, goal: tuple[int, int]) -> NDA
     return stalled
 
 
-def _directions(
-    key: NDArray[np.float64], reachable: NDArray[np.bool_], goal: tuple[int, int]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Unit grad(u) by central differences of u / u_centre = exp(key_n - key)."""
-    with np.errstate(invalid='ignore', over='ignore'):
-        ratio = {d: np.exp(_shift(key, *d, -np.inf) - key) for d in NEIGHBOURS}
-        gx = (ratio[(0, 1)] - ratio[(0, -1)]) / 2.0
-        gy = (ratio[(1, 0)] - ratio[(-1, 0)]) / 2.0
-        norm = np.hypot(gx, gy)
-    ok = reachable & np.isfinite(key) & (norm > 0) & np.isfinite(norm)
-    ok[goal] = False
-    vx = np.zeros_like(key)
-    vy = np.zeros_like(key)
-    vx[ok] = gx[ok] / norm[ok]
-    vy[ok] = gy[ok] / norm[ok]
-    return vx, vy
+def _mg_solve(
+    unknown: NDArray[np.bool_],
+    fixed: NDArray[np.float64],
+    x0: NDArray[np.float64] | None,
+    cfg: SolverConfig,
+) -> tuple[NDArray[np.float64], int, float]:
+    """u on ``unknown`` cells (Dirichlet values ``fixed`` elsewhere) by multigrid CG.
+
+    :returns: (u as float[H, W], 0 off ``unknown``; CG iterations; max-norm residual).
+    """
+    u8 = unknown.view(np.uint8)
+    mk, off, hh, ww, levels = kernels.build_levels(u8)
+    b = kernels.rhs(u8, fixed)
+    x = np.zeros(unknown.size) if x0 is None else np.array(x0, dtype=float).ravel()
+    it, res = kernels.pcg(mk, off, hh, ww, levels, b, x, cfg.tolerance, cfg.max_iterations,
+                          cfg.smoothing_sweeps, cfg.coarse_sweeps)
+    return x.reshape(unknown.shape), int(it), float(res)
 
 
-def _grid_graph(cells: NDArray[np.bool_]) -> sp.csr_matrix:
-    h, w = cells.shape
-    flat = np.arange(h * w).reshape(h, w)
-    mh = cells[:, :-1] & cells[:, 1:]
-    mv = cells[:-1, :] & cells[1:, :]
-    i = np.concatenate([flat[:, :-1][mh], flat[:-1, :][mv]])
-    j = np.concatenate([flat[:, 1:][mh], flat[1:, :][mv]])
-    return sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(h * w, h * w))
+def _bounding_box(mask: NDArray[np.bool_]) -> tuple[slice, slice]:
+    """The smallest box holding ``mask`` grown by one cell (cut to the array)."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    h, w = mask.shape
+    return (slice(max(0, rows[0] - 1), min(h, rows[-1] + 2)),
+            slice(max(0, cols[0] - 1), min(w, cols[-1] + 2)))
 
 
-def _fallback_keys(
-    key: NDArray[np.float64], resolved: NDArray[np.bool_], reachable: NDArray[np.bool_]
-) -> NDArray[np.float64]:
-    """Order unresolved reachable cells by BFS distance to the resolved set, below it."""
-    rest = reachable & ~resolved
-    out = np.where(resolved, key, -np.inf)
-    if not rest.any():
-        return out
-    sources = np.flatnonzero(resolved & ndimage.binary_dilation(rest, CROSS))
-    dist = dijkstra(
-        _grid_graph(reachable), directed=False, indices=sources, unweighted=True, min_only=True
-    ).reshape(key.shape)
-    floor = float(key[resolved].min()) - 1.0
-    ok = rest & np.isfinite(dist)
-    out[ok] = floor - 1e-3 * dist[ok]
-    return out
+def _warm_guess(
+    warm: HarmonicField | None, occupied: NDArray[np.bool_], cfg: SolverConfig
+) -> NDArray[np.float64] | None:
+    """The previous field's log u when few enough cells changed, else None."""
+    if warm is None or warm.method != 'mg' or warm._cache.get('occupied') is None:
+        return None
+    old = warm._cache['occupied']
+    if old.shape != occupied.shape:
+        return None
+    if np.count_nonzero(old != occupied) > cfg.warm_fraction * old.size:
+        return None
+    return warm.log_u
 
 
-def _solve_amg(
+def _solve_mg(
     occupied: NDArray[np.bool_],
     goal: tuple[int, int],
     reach: NDArray[np.bool_],
@@ -222,60 +221,54 @@ def _solve_amg(
     unknown[goal] = False
     fixed = np.zeros(shape)
     fixed[goal] = 1.0
-    a, b, ei, ej = amg.masked_laplacian(unknown, fixed)
+    prev = _warm_guess(warm, occupied, cfg)
     x0 = None
-    warm_started = False
-    if warm is not None and warm._cache.get('occupied') is not None:
-        old = warm._cache['occupied']
-        changed = np.count_nonzero(old != occupied) if old.shape == shape else old.size
-        if changed <= cfg.warm_fraction * old.size:
-            x0 = np.where(unknown, np.exp(warm.log_u), fixed).ravel()
-            warm_started = True
-    hierarchy = amg.build_hierarchy(a, shape, ei, ej)
-    u, iterations, res = amg.pcg(a, b, hierarchy, x0=x0, rtol=cfg.tolerance)
-    u = u.reshape(shape)
+    if prev is not None:
+        x0 = np.where(unknown, np.exp(np.minimum(prev, 0.0)), 0.0)
+    u, iterations, res = _mg_solve(unknown, fixed, x0, cfg)
     log_u = np.full(shape, -np.inf)
     log_u[goal] = 0.0
     # a cell is resolved when the solve's absolute accuracy is small relative to its value
     floor = max(res, 1e-300) / cfg.laplace_tolerance
     resolved = unknown & (u > floor)
     log_u[resolved] = np.log(u[resolved])
-    offset = 0.0
     rescales = 0
     deep = unknown & ~resolved
     while deep.any() and rescales < cfg.max_rescales:
-        # Dirichlet problem on the deep region, boundary values (resolved cells) / scale
-        scale = floor
-        offset_new = offset + np.log(scale)
-        known = np.isfinite(log_u) & ndimage.binary_dilation(deep, CROSS)
-        bvals = np.zeros(shape)
-        bvals[known] = np.exp(log_u[known] - offset_new)
-        a2, b2, i2, j2 = amg.masked_laplacian(deep, bvals)
-        h2 = amg.build_hierarchy(a2, shape, i2, j2)
-        u2, it2, res2 = amg.pcg(a2, b2, h2, rtol=cfg.tolerance)
+        # Dirichlet problem on the deep region (cropped to its box), boundary values = the
+        # resolved neighbours' u divided by the largest of them (kept as an offset of log u)
+        box = _bounding_box(deep)
+        sub_deep = deep[box]
+        sub_log = log_u[box]
+        known = np.isfinite(sub_log) & ndimage.binary_dilation(sub_deep, CROSS)
+        offset = float(sub_log[known].max())
+        bvals = np.where(known, np.exp(sub_log - offset), 0.0)
+        x0 = None
+        if prev is not None:
+            with np.errstate(over='ignore'):
+                x0 = np.where(sub_deep, np.exp(np.minimum(prev[box] - offset, 0.0)), 0.0)
+        u2, it2, res2 = _mg_solve(np.ascontiguousarray(sub_deep), bvals, x0, cfg)
         iterations += it2
-        u2 = u2.reshape(shape)
         floor = max(res2, 1e-300) / cfg.laplace_tolerance
-        good = deep & (u2 > floor)
-        log_u[good] = offset_new + np.log(u2[good])
-        offset = offset_new
-        deep &= ~good
+        good = sub_deep & (u2 > floor)
+        sub_log[good] = offset + np.log(u2[good])
+        deep[box] &= ~good
         rescales += 1
         if not good.any():
             break
     resolved = np.isfinite(log_u) & reach
-    key = _fallback_keys(log_u, resolved, reach)
-    stalled = count_stalls(key, reach, goal)
+    key, _ = kernels.fallback_keys(log_u, resolved, reach)
+    stalled = kernels.stall_mask(key, reach, *goal)
     for _ in range(20):  # demote resolved cells that stall numerically, reorder them
         if not stalled.any():
             break
         resolved &= ~stalled
-        key = _fallback_keys(log_u, resolved, reach)
-        stalled = count_stalls(key, reach, goal)
+        key, _ = kernels.fallback_keys(log_u, resolved, reach)
+        stalled = kernels.stall_mask(key, reach, *goal)
     interior = resolved & unknown & ndimage.binary_erosion(resolved | ~reach, CROSS)
     interior[goal] = False
-    residual = float(laplace_residual(log_u, interior).max()) if interior.any() else 0.0
-    vx, vy = _directions(key, reach, goal)
+    residual = float(kernels.max_laplace_residual(log_u, interior))
+    vx, vy = kernels.directions(key, reach, *goal)
     out = HarmonicField(
         log_u=np.where(resolved, log_u, -np.inf),
         key=key,
@@ -283,13 +276,13 @@ def _solve_amg(
         vy=vy,
         reachable=reach,
         goal=goal,
-        method='amg',
+        method='mg',
         iterations=iterations,
         rescales=rescales,
         stalls=int(stalled.sum()),
         fallback_cells=int((reach & ~resolved).sum()),
         residual=residual,
-        warm_started=warm_started,
+        warm_started=prev is not None,
     )
     out._cache = {'occupied': occupied.copy()}
     return out
@@ -352,7 +345,7 @@ def _solve_sor(
 def solve(
     occupied: NDArray[np.bool_],
     goal: tuple[int, int],
-    method: str = 'amg',
+    method: str | None = None,
     warm: HarmonicField | None = None,
     config: SolverConfig | None = None,
 ) -> HarmonicField:
@@ -365,16 +358,16 @@ def solve(
     :raises ValueError: goal outside the interior or on an occupied cell, bad method.
     """
     t0 = time.perf_counter()
-    occupied = np.asarray(occupied, dtype=bool)
+    occupied = np.ascontiguousarray(occupied, dtype=bool)
     cfg = config or SolverConfig()
-    if method != cfg.method:
+    if method is not None and ALIASES.get(method, method) != cfg.method:
         cfg = SolverConfig(**{**cfg.__dict__, 'method': method})
     goal = _check_goal(occupied, goal)
-    reach = reachable_cells(occupied, goal)
+    reach = kernels.flood_fill(occupied, *goal)
     if cfg.method == 'sor':
         out = _solve_sor(occupied, goal, reach, cfg)
     else:
-        out = _solve_amg(occupied, goal, reach, cfg, warm)
+        out = _solve_mg(occupied, goal, reach, cfg, warm)
     out.seconds = time.perf_counter() - t0
     return out
 

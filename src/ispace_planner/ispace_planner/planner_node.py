@@ -25,11 +25,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Header
 
-from ispace_planner.harmonic import METHODS, HarmonicField, SolverConfig, solve
+from ispace_planner.harmonic import ALIASES, METHODS, HarmonicField, SolverConfig, solve
 
 PARAMS = (
-    Param('method', 'amg', "Field solver: multigrid CG on 1 - phi, or the paper's SOR.",
-          choices=METHODS),
+    Param('method', 'mg', "Field solver: multigrid CG on 1 - phi, or the paper's SOR "
+          "('amg' = 'mg').", choices=METHODS + tuple(ALIASES)),
     Param('tolerance', 1e-13, 'CG stopping rule: relative residual of the linear system.',
           low=1e-16, high=1e-4),
     Param('laplace_tolerance', 1e-6,
