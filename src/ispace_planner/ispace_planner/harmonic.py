@@ -58,7 +58,7 @@ class SolverConfig:
     sor_omega: float = 1.9
     warm_fraction: float = 0.02
     max_iterations: int = 500
-    smoothing_sweeps: int = 1
+    smoothing_sweeps: int = 2
     coarse_sweeps: int = 8
 
     def __post_init__(self) -> None:
@@ -186,13 +186,10 @@ def _mg_solve(
     return x.reshape(unknown.shape), int(it), float(res)
 
 
-def _bounding_box(mask: NDArray[np.bool_]) -> tuple[slice, slice]:
-    """The smallest box holding ``mask`` grown by one cell (cut to the array)."""
-    rows = np.flatnonzero(mask.any(axis=1))
-    cols = np.flatnonzero(mask.any(axis=0))
-    h, w = mask.shape
-    return (slice(max(0, rows[0] - 1), min(h, rows[-1] + 2)),
-            slice(max(0, cols[0] - 1), min(w, cols[-1] + 2)))
+def _grown(box: tuple[slice, slice], shape: tuple[int, ...]) -> tuple[slice, slice]:
+    """``box`` grown by one cell on each side (cut to the array)."""
+    return tuple(slice(max(0, b.start - 1), min(n, b.stop + 1))  # type: ignore[return-value]
+                 for b, n in zip(box, shape, strict=False))
 
 
 def _warm_guess(
@@ -235,26 +232,31 @@ def _solve_mg(
     rescales = 0
     deep = unknown & ~resolved
     while deep.any() and rescales < cfg.max_rescales:
-        # Dirichlet problem on the deep region (cropped to its box), boundary values = the
-        # resolved neighbours' u divided by the largest of them (kept as an offset of log u)
-        box = _bounding_box(deep)
-        sub_deep = deep[box]
-        sub_log = log_u[box]
-        known = np.isfinite(sub_log) & ndimage.binary_dilation(sub_deep, CROSS)
-        offset = float(sub_log[known].max())
-        bvals = np.where(known, np.exp(sub_log - offset), 0.0)
-        x0 = None
-        if prev is not None:
-            with np.errstate(over='ignore'):
-                x0 = np.where(sub_deep, np.exp(np.minimum(prev[box] - offset, 0.0)), 0.0)
-        u2, it2, res2 = _mg_solve(np.ascontiguousarray(sub_deep), bvals, x0, cfg)
-        iterations += it2
-        floor = max(res2, 1e-300) / cfg.laplace_tolerance
-        good = sub_deep & (u2 > floor)
-        sub_log[good] = offset + np.log(u2[good])
-        deep[box] &= ~good
+        # Dirichlet problem on each connected deep region (cropped to its box), boundary
+        # values = the resolved neighbours' u divided by the largest of them (an offset of
+        # log u)
+        labels, _ = ndimage.label(deep, CROSS)
+        gained = False
+        for lab, box in enumerate(ndimage.find_objects(labels), start=1):
+            box = _grown(box, shape)
+            sub_deep = labels[box] == lab
+            sub_log = log_u[box]
+            known = np.isfinite(sub_log) & ndimage.binary_dilation(sub_deep, CROSS)
+            offset = float(sub_log[known].max())
+            bvals = np.where(known, np.exp(sub_log - offset), 0.0)
+            x0 = None
+            if prev is not None:
+                with np.errstate(over='ignore'):
+                    x0 = np.where(sub_deep, np.exp(np.minimum(prev[box] - offset, 0.0)), 0.0)
+            u2, it2, res2 = _mg_solve(sub_deep, bvals, x0, cfg)
+            iterations += it2
+            floor = max(res2, 1e-300) / cfg.laplace_tolerance
+            good = sub_deep & (u2 > floor)
+            sub_log[good] = offset + np.log(u2[good])
+            deep[box] &= ~good
+            gained |= bool(good.any())
         rescales += 1
-        if not good.any():
+        if not gained:
             break
     resolved = np.isfinite(log_u) & reach
     key, _ = kernels.fallback_keys(log_u, resolved, reach)
