@@ -1,8 +1,9 @@
 """Planner benchmark: harmonic field solve vs. scikit-fmm travel time, and Moving AI maps.
 
-Run: .venv/bin/python bench/bench_planner.py [--scenarios N]
-Camera-like edge maps: the real pipeline (ispace_camera.render.render_overhead +
-ispace_perception.edges.detect_edges) when importable, else synthetic obstacle outlines.
+Run: .venv/bin/python bench/bench_planner.py [--scenarios N] [--repeats N]
+Camera edge maps are the real pipeline: render_overhead -> JPEG (quality 65) ->
+ispace_perception.edge_map.process_frame, cells >= 50 occupied (bottom row first); the goal
+is the world's robots[0].goal. Numba kernels are compiled (or loaded) before timing.
 """
 
 from __future__ import annotations
@@ -12,35 +13,30 @@ import statistics
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 import skfmm
+from ispace_camera.render import RenderConfig, jpeg_roundtrip, render_overhead
+from ispace_common.geometry import map_to_cell
+from ispace_perception.edge_map import process_frame
 from ispace_planner.gridmaps import load_map, load_scenarios
 from ispace_planner.harmonic import SolverConfig, follow, path_length, solve
+from ispace_sim.world import load_world
 
 MOVINGAI = Path(__file__).resolve().parents[1] / '..' / 'shared' / 'benchmarks' / 'movingai'
+STEP = 0.08  # [m] robot motion between the two frames of the re-solve
 
 
-def synthetic_edge_map(h: int, w: int, world: str, seed: int = 0) -> np.ndarray:
-    """Obstacle outlines (1-2 px) of rectangles, circles and polygons, like a LoG edge map."""
-    rng = np.random.default_rng(seed)
-    n = 6 if world == 'default' else 12
-    s = w / 320
-    img = np.zeros((h, w), np.uint8)
-    for _ in range(n):
-        cx, cy = int(rng.integers(40 * s, w - 40 * s)), int(rng.integers(40 * s, h - 40 * s))
-        r = int(rng.integers(12, 24 if world == 'cluttered' else 30) * s)
-        th = max(1, round(s))
-        kind = rng.integers(3)
-        if kind == 0:
-            cv2.circle(img, (cx, cy), r, 1, th)
-        elif kind == 1:
-            cv2.rectangle(img, (cx - r, cy - r // 2), (cx + r, cy + r // 2), 1, th)
-        else:
-            pts = np.array([[cx + r * np.cos(a), cy + r * np.sin(a)]
-                            for a in np.sort(rng.uniform(0, 2 * np.pi, 5))], np.int32)
-            cv2.polylines(img, [pts], True, 1, th)
-    return img.astype(bool)
+def camera_map(world_name: str, w: int, h: int, advance: float = 0.0
+               ) -> tuple[np.ndarray, tuple[int, int]]:
+    """The occupied grid (bottom row first) of one camera frame and the goal cell."""
+    world = load_world(world_name)
+    robot = world.robots[0]
+    x, y, th = robot.start
+    pose = (x + advance * np.cos(th), y + advance * np.sin(th), th)
+    img = jpeg_roundtrip(render_overhead(world, {robot.id: pose}, RenderConfig(w, h)), 65)
+    occ = process_frame(img, world.width / w, 0).cells >= 50
+    r, c = map_to_cell(robot.goal[0], robot.goal[1], world.width / w)
+    return occ, (int(np.rint(r)), int(np.rint(c)))
 
 
 def free_cell(occ: np.ndarray, near: tuple[int, int]) -> tuple[int, int]:
@@ -62,37 +58,33 @@ def camera_rows(repeats: int) -> list[list[str]]:
     rows = []
     for world in ('default', 'cluttered'):
         for h, w in ((240, 320), (480, 640)):
-            occ = synthetic_edge_map(h, w, world)
-            goal = free_cell(occ, (h // 2, int(w * 0.85)))
+            occ, goal = camera_map(world, w, h)
+            moved, _ = camera_map(world, w, h, STEP)
             ts, tf = [], []
             for _ in range(repeats):
                 hf = solve(occ, goal)
                 ts.append(hf.seconds)
                 tf.append(fmm_time(occ, goal))
-            # robot moved by one frame: a small outline (the robot) shifts by 2 px
-            moved = occ.copy()
-            rr, cc = int(h * 0.5), int(w * 0.15)
-            rad = max(3, w // 64)
-            cv2.circle(moved.view(np.uint8), (cc, rr), rad, 1, 1)
-            prev = solve(moved, goal)
             tw = []
-            for k in range(repeats):
-                m2 = occ.copy()
-                cv2.circle(m2.view(np.uint8), (cc + 2 * (k + 1), rr), rad, 1, 1)
-                hw = solve(m2, goal, warm=prev)
-                tw.append(hw.seconds)
-                prev = hw
+            for _ in range(repeats):  # robot moved by one frame: warm re-solve
+                tw.append(solve(moved, goal, warm=hf).seconds)
+            changed = int(np.count_nonzero(moved != occ))
             med, medf, medw = (statistics.median(v) * 1e3 for v in (ts, tf, tw))
             must = 50 if w == 320 else 250
             rows.append([world, f'{w}x{h}', f'{med:.1f}', f'{medf:.1f}', f'{med / medf:.2f}',
                          'met' if med <= medf else 'not met',
-                         f'{"met" if med <= must else "NOT met"} (<= {must})', f'{medw:.1f}',
-                         'met' if medw <= 10 else 'NOT met', str(hf.stalls)])
+                         f'{"met" if med <= must else "NOT met"} (<= {must})', str(changed),
+                         f'{medw:.1f}', 'met' if medw <= 10 else 'NOT met',
+                         f'{hf.iterations}/{hf.rescales}', str(hf.fallback_cells),
+                         str(hf.stalls)])
     return rows
 
 
 def movingai_rows(n: int) -> list[list[str]]:
+    """Success and path length with ``max_rescales=0`` (descent ordering below the solve's
+    floor), plus the default solver's time on the first 3 scenarios."""
     rows = []
+    cfg = SolverConfig(max_rescales=0)
     for mp in sorted(MOVINGAI.glob('*.map')):
         occ = load_map(mp)
         scen = load_scenarios(mp.with_name(mp.name + '.scen'))
@@ -100,7 +92,7 @@ def movingai_rows(n: int) -> list[list[str]]:
         pick = [scen[i] for i in rng.choice(len(scen), min(n, len(scen)), replace=False)]
         ok, ratios, times, fb = 0, [], [], []
         for start, goal, opt in pick:
-            hf = solve(occ, goal)
+            hf = solve(occ, goal, config=cfg)
             times.append(hf.seconds)
             fb.append(hf.fallback_cells / max(1, hf.reachable.sum()))
             path = follow(hf, start)
@@ -108,10 +100,12 @@ def movingai_rows(n: int) -> list[list[str]]:
                 ok += 1
                 if opt > 0:
                     ratios.append(path_length(path) / opt)
+        full = [solve(occ, g).seconds for _, g, _ in pick[:3]]
         med = statistics.median(ratios) if ratios else float('nan')
         rows.append([mp.stem, f'{ok}/{len(pick)}', 'met' if ok == len(pick) else 'NOT met',
                      f'{med:.3f}', 'met' if med <= 1.2 else 'not met',
-                     f'{statistics.median(times) * 1e3:.0f}', f'{statistics.mean(fb):.1%}'])
+                     f'{statistics.median(times) * 1e3:.0f}',
+                     f'{statistics.median(full) * 1e3:.0f}', f'{statistics.mean(fb):.1%}'])
     return rows
 
 
@@ -127,16 +121,23 @@ def main() -> None:
     ap.add_argument('--scenarios', type=int, default=200, help='Moving AI scenarios per map')
     ap.add_argument('--repeats', type=int, default=7, help='solves per camera map')
     args = ap.parse_args()
+    t0 = time.perf_counter()
+    warm_up = np.zeros((40, 40), bool)
+    solve(warm_up, (20, 20))
+    solve(warm_up, (20, 20), warm=solve(warm_up, (20, 20)))
     print(f'solver defaults: {SolverConfig()}')
-    print('camera edge maps: synthetic outlines (renderer/perception not used)\n')
-    print(table('Planner: harmonic field (amg) vs. skfmm.travel_time, median [ms]',
+    print(f'numba kernels compiled or loaded in {time.perf_counter() - t0:.1f} s (not timed)\n')
+    print(table('Planner: harmonic field (mg) vs. skfmm.travel_time on camera edge maps, '
+                'median [ms]',
                 ['world', 'size', 'HPF', 'FMM', 'ratio', 'target <= 1.0', 'must',
-                 're-solve', 'must <= 10', 'stalls'], camera_rows(args.repeats)))
+                 'cells changed', 're-solve', 'must <= 10', 'CG it / rescales',
+                 'fallback cells', 'stalls'], camera_rows(args.repeats)))
     print()
     if MOVINGAI.is_dir():
-        print(table(f'Planner on Moving AI maps ({args.scenarios} scenarios per map)',
+        print(table(f'Planner on Moving AI maps ({args.scenarios} scenarios per map, '
+                    'max_rescales=0)',
                     ['map', 'success', 'must 100%', 'median length / optimal',
-                     'target <= 1.2', 'solve [ms]', 'fallback cells'],
+                     'target <= 1.2', 'solve [ms]', 'default solve [ms]', 'fallback cells'],
                     movingai_rows(args.scenarios)))
     else:
         print(f'Moving AI maps not found at {MOVINGAI}')
