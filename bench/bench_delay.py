@@ -116,7 +116,8 @@ def main() -> int:
             store = received[(kind, path)]
 
             def on_msg(raw, info, store=store, kind=kind) -> None:
-                store[sequence_of(raw, kind)] = info['received_timestamp']
+                store[sequence_of(raw, kind)] = (
+                    info['received_timestamp'], info['source_timestamp'])
 
             outs[(kind, path)] = node.create_subscription(msg_type, topic, on_msg, deep, raw=True)
     try:
@@ -190,13 +191,15 @@ def main() -> int:
           f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs)')
     print()
     print('| stream | sent | rate [Hz] | received direct | relay in / out | received relayed | '
-          'relayed [MB/s] | relay CPU | added median [ms] | p90 [ms] | p99 [ms] | '
+          'relayed [MB/s] | relay CPU | one hop median [ms] | added median [ms] | p90 [ms] | '
+          'p99 [ms] | '
           'target (median <= 1 ms, p99 <= 5 ms) |')
-    print('|---|---|---|---|---|---|---|---|---|---|---|---|')
+    print('|---|---|---|---|---|---|---|---|---|---|---|---|---|')
     all_met = True
     for (kind, _, _, _), load in zip(STREAMS, cpu, strict=True):
         direct, got = received[(kind, 'direct')], received[(kind, 'relayed')]
-        added = np.array([got[i] - direct[i] for i in got if i in direct]) * 1e-9
+        added = np.array([got[i][0] - direct[i][0] for i in got if i in direct]) * 1e-9
+        hop = np.array([r - s for r, s in direct.values()]) * 1e-9  # publish -> reception
         size = len(templates[kind])
         median = float(np.median(added)) if added.size else float('nan')
         p90, p99 = np.percentile(added, [90, 99]) if added.size else (np.nan, np.nan)
@@ -209,12 +212,14 @@ def main() -> int:
         print(f'| {kind} ({size} B) | {sent[kind]} | {sent[kind] / elapsed:.0f} | '
               f'{len(direct)} | {own.get("in", "?")} / {own.get("out", "?")} | {len(got)} | '
               f'{len(got) * size / elapsed / 1e6:.2f} | {load:.0%} | '
+              f'{np.median(hop) * 1e3:.3f} | '
               f'{median * 1e3:.3f} | {p90 * 1e3:.3f} | {p99 * 1e3:.3f} | '
               f'{"met" if met else "NOT met"} |')
     lp50, lp99, lmax = np.percentile(late, [50, 99, 100]) * 1e3
     print()
     print('added = relayed - direct DDS reception time, on a second participant of this '
-          'script.')
+          'script; one hop = direct publish -> reception (the transport alone, which the '
+          'relay adds once).')
     print(f'(this script published late by median {lp50:.3f} ms, p99 {lp99:.3f} ms, '
           f'max {lmax:.1f} ms of its schedule)')
     print()
