@@ -218,8 +218,9 @@ def main() -> int:
     lp50, lp99, lmax = np.percentile(late, [50, 99, 100]) * 1e3
     print()
     print('added = relayed - direct DDS reception time, on a second participant of this '
-          'script; one hop = direct publish -> reception (the transport alone, which the '
-          'relay adds once).')
+          'script; one hop = direct publish -> reception inside this process (no '
+          'inter-process transport: the relay\'s two inter-process hops are all in "added", '
+          'an over-estimate of what it costs a consumer in another process).')
     print(f'(this script published late by median {lp50:.3f} ms, p99 {lp99:.3f} ms, '
           f'max {lmax:.1f} ms of its schedule)')
     print()
