@@ -423,3 +423,10 @@ def follow(
 def path_length(path: NDArray[np.float64]) -> float:
     """Length of a (row, col) polyline in cell units."""
     return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel with a tiny solve and re-solve."""
+    occ = np.zeros((12, 12), bool)
+    hf = solve(occ, (6, 6))
+    solve(occ, (6, 6), warm=hf)

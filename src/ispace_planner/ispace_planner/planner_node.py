@@ -25,7 +25,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Header
 
-from ispace_planner.harmonic import ALIASES, METHODS, HarmonicField, SolverConfig, solve
+from ispace_planner.harmonic import ALIASES, METHODS, HarmonicField, SolverConfig, solve, warm_up
 
 PARAMS = (
     Param('method', 'mg', "Field solver: multigrid CG on 1 - phi, or the paper's SOR "
@@ -55,6 +55,7 @@ class PlannerNode(Node):
         super().__init__('planner', **kwargs)
         self.values = declare_params(self, PARAMS)
         reject_bad_changes(self, PARAMS)
+        warm_up()  # compile the numba kernels now (~5 s without a cache), not on the first map
         # latched: the controller may start after the planner and needs the last field now
         self.field_pub = self.create_publisher(Image, 'guidance_field', LATCHED_QOS)
         self.info_pub = self.create_publisher(MapMetaData, 'guidance_field/info', LATCHED_QOS)
