@@ -276,3 +276,16 @@ def test_bridges_two_domains() -> None:
     words = line[0].split()
     assert int(words[1]) >= 3 and words[3] == '0', line
     assert float(words[5]) >= 0.2  # both relays' delays
+
+
+def test_known_type_reconnects_to_a_later_best_effort_publisher(ros) -> None:
+    """With message_type given the relay starts reliable; a best-effort source appears later."""
+    relay = make_relay(ros, message_type='sensor_msgs/msg/Image')
+    assert relay._qos == (True, False)  # unknown publishers: reliable, volatile
+    probe = Probe(ros, Image, SENSOR_QOS)
+    probe.connect(relay)
+    assert relay._qos == (False, False)
+    raw = serialize_message(image(3))
+    probe.pub.publish(raw)
+    assert spin_until(ros.executor, lambda: bool(probe.received), timeout=3.0)
+    assert probe.received[0][1] == raw
