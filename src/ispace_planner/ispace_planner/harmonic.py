@@ -5,8 +5,9 @@ u = 1 at the goal, discrete 5-point Laplace equation in every other free cell (4
 grid). The field is kept as ``log_u`` so that it stays exact where phi is 1 in floating
 point (1 - phi decays by about exp(-pi / (w + 1)) per pixel down a corridor of width w).
 
-``method='amg'`` (default): CG preconditioned by smoothed-aggregation multigrid
-(``ispace_planner.amg``) on u; where u is too small for the solve's absolute accuracy, the
+``method='mg'`` (default, formerly 'amg'): CG preconditioned by a compiled geometric
+multigrid V-cycle (``ispace_planner.kernels``) on u; where u is too small for the solve's
+absolute accuracy, the
 deep region is solved again with its boundary values rescaled (up to ``max_rescales``
 times), so every resolved cell satisfies the discrete Laplace equation to the relative
 tolerance ``laplace_tolerance``. Any cell still unresolved after that (only in extremely
@@ -38,7 +39,10 @@ NEIGHBOURS = ((0, 1), (0, -1), (1, 0), (-1, 0))  # (d_row, d_col)
 class SolverConfig:
     """How ``solve`` computes the field.
 
-    :param method: 'amg' (multigrid CG on u with rescaled re-solves) or 'sor' (the paper's).
+    :param method: 'mg' (multigrid CG on u with rescaled re-solves) or 'sor' (the paper's).
+    :param max_iterations: most CG iterations per solve.
+    :param smoothing_sweeps: red-black Gauss-Seidel sweeps before and after each coarse
+        correction; ``coarse_sweeps`` on the coarsest level.
     :param tolerance: CG stopping rule, relative residual 2-norm of the linear system.
     :param laplace_tolerance: relative discrete-Laplacian residual |sum u_n - 4 u| / (4 u)
         guaranteed on every resolved free cell; cells whose u is too small for it are
@@ -354,7 +358,7 @@ def solve(
     """The harmonic field of eq. (7) toward ``goal`` (row, col) around ``occupied`` cells.
 
     :param occupied: bool[H, W] in array axes; the array border counts as occupied.
-    :param method: 'amg' or 'sor' (overrides ``config.method``).
+    :param method: 'mg' or 'sor' (overrides ``config.method``; None keeps it).
     :param warm: a previous field on a similar map: its solution is the initial guess of
         CG when at most ``config.warm_fraction`` of the cells changed.
     :raises ValueError: goal outside the interior or on an occupied cell, bad method.
