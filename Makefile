@@ -30,8 +30,9 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest
 
+# The whole loop on the default world with 0.3 s of delay, headless.
 demo: $(STAMP)
-	$(BIN)/ispace demo
+	$(BIN)/ispace run --world default --delay 0.3 --out results/demo
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py

@@ -1,4 +1,4 @@
-"""`ispace demo` and `ispace worlds` as a user runs them: separate processes, real files."""
+"""`ispace snapshot` and `ispace worlds` as a user runs them: separate processes, real files."""
 
 from __future__ import annotations
 
@@ -18,18 +18,18 @@ def _run(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
                           timeout=timeout, env=env)
 
 
-def test_demo_writes_the_overhead_frame(tmp_path: Path) -> None:
-    result = _run('demo', '--out', str(tmp_path))
+def test_snapshot_writes_the_overhead_frame(tmp_path: Path) -> None:
+    result = _run('snapshot', '--out', str(tmp_path))
     assert result.returncode == 0, result.stderr
     img = cv2.imread(str(tmp_path / 'overhead.png'))
     assert img is not None and img.shape == (240, 320, 3)
     assert 'wrote' in result.stdout
 
 
-def test_demo_with_a_bad_world_exits_2_with_a_message(tmp_path: Path) -> None:
+def test_snapshot_with_a_bad_world_exits_2_with_a_message(tmp_path: Path) -> None:
     bad = tmp_path / 'bad.yaml'
     bad.write_text('workspace: {width: 4.0, height: -3}\n')
-    result = _run('demo', '--world', str(bad), '--out', str(tmp_path))
+    result = _run('snapshot', '--world', str(bad), '--out', str(tmp_path))
     assert result.returncode == 2
     assert 'workspace.height' in result.stderr
 

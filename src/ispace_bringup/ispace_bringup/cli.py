@@ -1,4 +1,4 @@
-"""The ``ispace`` command-line tool: ``ispace demo``, ``ispace worlds``.
+"""The ``ispace`` command-line tool: run, snapshot, worlds, record, replay, bag info.
 
 Exit status: 0 on success, 1 when the run did not reach its aim, 2 on a usage or
 configuration error (with a message on standard error).
@@ -20,7 +20,7 @@ from ispace_sim.world import WORLD_NAMES, WorldError, load_world
 from ispace_bringup.bag_cli import add_commands
 
 
-def _demo(args: argparse.Namespace) -> int:
+def _snapshot(args: argparse.Namespace) -> int:
     """Start the simulator and the camera on a world; save one overhead frame."""
     import rclpy
     from ispace_camera.camera_node import CameraNode
@@ -45,7 +45,7 @@ def _demo(args: argparse.Namespace) -> int:
             Parameter('use_sim_time', value=True)])
         nodes = [sim, camera]
         frames: list[Image] = []
-        viewer = rclpy.create_node('demo_viewer', context=context)
+        viewer = rclpy.create_node('snapshot_viewer', context=context)
         nodes.append(viewer)
         viewer.create_subscription(Image, 'camera/image_raw', frames.append, SENSOR_QOS)
         for node in nodes:
@@ -135,14 +135,14 @@ def _run(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='ispace', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
-    demo = sub.add_parser('demo', help='start sim and camera, save one overhead frame')
+    demo = sub.add_parser('snapshot', help='start sim and camera, save one overhead frame')
     demo.add_argument('--world', default='default', help='world name or YAML path')
-    demo.add_argument('--out', default='results/demo', help='output folder')
+    demo.add_argument('--out', default='results/snapshot', help='output folder')
     demo.add_argument('--domain-id', type=int, default=int(os.environ.get('ROS_DOMAIN_ID', 0)),
                       help='ROS domain id (0-232; default $ROS_DOMAIN_ID or 0)')
     demo.add_argument('--visible', action='store_true',
                       help='let other processes on this machine see the topics')
-    demo.set_defaults(func=_demo)
+    demo.set_defaults(func=_snapshot)
     runp = sub.add_parser('run', help='drive a UGV to a goal through the whole loop')
     runp.add_argument('--world', default='default', help='world name or YAML path')
     runp.add_argument('--goal', nargs=2, type=float, metavar=('X', 'Y'),

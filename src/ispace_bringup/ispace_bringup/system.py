@@ -150,6 +150,7 @@ class Monitor:
     planner: Any = None  # the in-process planner node, whose solve gives the ideal path
     start: tuple[float, float] = (0.0, 0.0)  # [m]
     resolution: float = 0.0125  # [m/px]
+    out: Path | None = None  # the results folder
 
 
 def _world_for_run(config: RunConfig, out: Path) -> tuple[World, Path]:
@@ -298,6 +299,8 @@ def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str,
         if frame is None:
             return
         mon.last_frame = frame
+        if mon.frames == 1 and mon.out is not None:  # the clean first view of the floor
+            cv2.imwrite(str(mon.out / 'overhead.png'), frame)
         if mon.overlay_pub.get_subscription_count() > 0:  # drawing costs ~2 ms: on demand
             trajectory = np.array([[s.x, s.y] for s in mon.samples]) if mon.samples else None
             img = draw_overlay(frame, mon.resolution, mon.last_edges, mon.last_field, mon.ideal,
@@ -421,6 +424,8 @@ def _write_results(config: RunConfig, out: Path, mon: Monitor, reason: str, idea
             w.writerow([f'{s.t:.4f}', f'{s.x:.5f}', f'{s.y:.5f}', f'{s.theta:.5f}',
                         *(f'{v:.5f}' for v in est), f'{s.cmd[0]:.4f}', f'{s.cmd[1]:.4f}',
                         f'{e:.5f}'])
+    np.savetxt(out / 'ideal_path.csv', ideal, delimiter=',', header='x,y', comments='',
+               fmt='%.5f')
     curvature = discrete_curvature(pos)
     finite = run_err[np.isfinite(run_err)] if len(run_err) else run_err
     summary = {
@@ -529,6 +534,7 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
                     watcher._time_source.attach_clock(node.get_clock())
         resolution = world.width / params['/camera']['width_px']
         mon = _make_monitor(watcher, spec.goal, ns, spec.start[:2], resolution, planner)
+        mon.out = out
         goal_pub, goal_msg = _publish_goal(watcher, ns, spec.goal)
         if config.record is not None:
             from ispace_bringup.bag import BagError
@@ -630,6 +636,7 @@ def _run_processes(config: RunConfig, out: Path, world: World,
     try:
         resolution = world.width / params['/camera']['width_px']
         mon = _make_monitor(watcher, spec.goal, ns, spec.start[:2], resolution)
+        mon.out = out
         goal_pub, goal_msg = _publish_goal(watcher, ns, spec.goal)
         with tempfile.TemporaryDirectory() as tmp:
             for fqn, exe in binaries.items():

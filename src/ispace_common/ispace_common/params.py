@@ -156,5 +156,6 @@ def params_table(specs: Iterable[Param]) -> str:
             rng += f'{s.high if s.high is not None else "inf"}]'
         else:
             rng = s.check_text
-        rows.append(f'| `{s.name}` | `{s.default!r}` | {rng} | {s.description} |')
+        text = s.description.replace('|', '\\|')  # a bare | would split the table cell
+        rows.append(f'| `{s.name}` | `{s.default!r}` | {rng} | {text} |')
     return '\n'.join(rows)
