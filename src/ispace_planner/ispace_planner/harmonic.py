@@ -52,6 +52,9 @@ class SolverConfig:
     :param sor_omega: over-relaxation factor of the 'sor' method, in (0, 2).
     :param warm_fraction: largest fraction of changed cells for which a previous field's
         solution is the initial guess (warm start).
+    :param local_max_updates: a warm re-solve toward the same goal first relaxes log u
+        locally around the changed cells (work-list Gauss-Seidel until every cell it reaches
+        meets ``laplace_tolerance``); past this many cell updates the full solve takes over.
     """
 
     method: str = 'mg'
@@ -62,6 +65,7 @@ class SolverConfig:
     sor_omega: float = 1.9
     warm_fraction: float = 0.02
     max_iterations: int = 500
+    local_max_updates: int = 20000
     smoothing_sweeps: int = 2
     coarse_sweeps: int = 8
 
@@ -100,6 +104,8 @@ class HarmonicField:
     fallback_cells: int = 0
     residual: float = 0.0
     warm_started: bool = False
+    local_updates: int = 0
+    reused_regions: int = 0
     seconds: float = 0.0
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
@@ -190,6 +196,25 @@ def _mg_solve(
     return x.reshape(unknown.shape), int(it), float(res)
 
 
+def _reusable(
+    region: NDArray[np.bool_],
+    known: NDArray[np.bool_],
+    log_u: NDArray[np.float64],
+    prev: NDArray[np.float64],
+    changed: NDArray[np.bool_],
+    cfg: SolverConfig,
+) -> bool:
+    """Whether a deep region's previous solution still holds: no cell changed in or next
+    to it, all its cells were resolved and its boundary values moved by a relative amount
+    below 1e-3 ``laplace_tolerance`` (which moves a cell's Laplace residual by at most that).
+    """
+    if changed[region].any() or not np.isfinite(prev[region]).all():
+        return False
+    with np.errstate(invalid='ignore'):
+        delta = np.abs(log_u[known] - prev[known])
+    return bool(delta.size) and bool(np.all(delta <= 1e-3 * cfg.laplace_tolerance))
+
+
 def _grown(box: tuple[slice, slice], shape: tuple[int, ...]) -> tuple[slice, slice]:
     """``box`` grown by one cell on each side (cut to the array)."""
     return tuple(slice(max(0, b.start - 1), min(n, b.stop + 1))  # type: ignore[return-value]
@@ -210,6 +235,59 @@ def _warm_guess(
     return warm.log_u
 
 
+def _solve_local(
+    occupied: NDArray[np.bool_],
+    goal: tuple[int, int],
+    reach: NDArray[np.bool_],
+    cfg: SolverConfig,
+    warm: HarmonicField,
+) -> HarmonicField | None:
+    """Re-solve after a small map change by relaxing log u around the changed cells.
+
+    Only when the goal is the same, the old field has no fallback cells and reachability
+    changed at changed cells only. Cells the relaxation never reached kept all their
+    neighbours, so their old Laplace residual still holds; every reached cell meets
+    ``laplace_tolerance`` when the work list empties. None when this does not apply or
+    needs more than ``cfg.local_max_updates`` updates.
+    """
+    if warm.goal != goal or warm.fallback_cells or warm.stalls or warm.method != 'mg':
+        return None
+    changed = warm._cache['occupied'] != occupied
+    if not changed.any():  # the same problem: the same solution
+        out = HarmonicField(**{**warm.__dict__, 'warm_started': True, 'local_updates': 0,
+                               'iterations': 0, 'rescales': 0, 'reused_regions': 0})
+        out._cache = {'occupied': occupied.copy()}
+        return out
+    if np.any((warm.reachable != reach) & ~changed):
+        return None
+    unknown = reach.copy()
+    unknown[goal] = False
+    log_u = np.where(reach & ~changed, warm.log_u, -np.inf)
+    log_u[goal] = 0.0
+    near = ndimage.binary_dilation(changed, CROSS) & unknown
+    seeds = np.flatnonzero(near)
+    updates, touched, ok = kernels.relax_log_local(
+        log_u, unknown.view(np.uint8), seeds, 0.5 * cfg.laplace_tolerance,
+        cfg.local_max_updates)
+    if not ok or not np.isfinite(log_u[reach]).all():
+        return None
+    key = log_u.copy()
+    stalled = kernels.stall_mask(key, reach, *goal)
+    if stalled.any():
+        return None
+    around = ndimage.binary_dilation(touched.reshape(reach.shape).view(bool) | changed, CROSS)
+    check = around & unknown
+    residual = max(warm.residual, float(kernels.max_laplace_residual(log_u, check)))
+    vx, vy = warm.vx.copy(), warm.vy.copy()
+    kernels.directions_at(key, reach, goal[0], goal[1], around, vx, vy)
+    out = HarmonicField(
+        log_u=log_u, key=key, vx=vx, vy=vy, reachable=reach, goal=goal, method='mg',
+        residual=residual, warm_started=True, local_updates=int(updates),
+    )
+    out._cache = {'occupied': occupied.copy()}
+    return out
+
+
 def _solve_mg(
     occupied: NDArray[np.bool_],
     goal: tuple[int, int],
@@ -223,7 +301,15 @@ def _solve_mg(
     fixed = np.zeros(shape)
     fixed[goal] = 1.0
     prev = _warm_guess(warm, occupied, cfg)
+    if prev is not None and warm is not None:
+        local = _solve_local(occupied, goal, reach, cfg, warm)
+        if local is not None:
+            return local
     x0 = None
+    changed = None
+    reused = 0
+    if prev is not None and warm is not None and warm.goal == goal:
+        changed = ndimage.binary_dilation(warm._cache['occupied'] != occupied, CROSS)
     if prev is not None:
         x0 = np.where(unknown, np.exp(np.minimum(prev, 0.0)), 0.0)
     u, iterations, res = _mg_solve(unknown, fixed, x0, cfg)
@@ -247,6 +333,16 @@ def _solve_mg(
             sub_log = log_u[box]
             known = np.isfinite(sub_log) & ndimage.binary_dilation(sub_deep, CROSS)
             offset = float(sub_log[known].max())
+            if changed is not None and _reusable(sub_deep, known, sub_log, prev[box],
+                                                 changed[box], cfg):
+                # same boundary values, no change inside: the previous field's values
+                # solve this Dirichlet problem already
+                good = sub_deep & np.isfinite(prev[box])
+                sub_log[good] = prev[box][good]
+                deep[box] &= ~good
+                gained |= bool(good.any())
+                reused += 1
+                continue
             bvals = np.where(known, np.exp(sub_log - offset), 0.0)
             x0 = None
             if prev is not None:
@@ -285,6 +381,7 @@ def _solve_mg(
         method='mg',
         iterations=iterations,
         rescales=rescales,
+        reused_regions=reused,
         stalls=int(stalled.sum()),
         fallback_cells=int((reach & ~resolved).sum()),
         residual=residual,

@@ -371,3 +371,83 @@ def max_laplace_residual(log_u, cells):  # pragma: no cover - compiled
                 if d > res:
                     res = d
     return res
+
+
+@numba.njit(**_NB)
+def relax_log_local(log_u, unknown, seeds, tol, max_updates):  # pragma: no cover - compiled
+    """Work-list Gauss-Seidel on log u, in place: u_c = mean of its 4 neighbours, by
+    log-sum-exp (exact at any depth, no underflow), starting from the ``seeds`` (flat
+    indices); a cell is updated when its relative Laplace residual |sum u_n / (4 u) - 1|
+    exceeds ``tol`` and then its unknown neighbours are queued. When the list empties,
+    every cell it reached satisfies the residual bound; the others kept their neighbours.
+
+    :param log_u: float64[H, W], C-ordered; -inf where u = 0.
+    :param unknown: uint8[H, W], cells solved for (never on the border).
+    :returns: (updates, touched uint8 flat mask, converged: False when more than
+        ``max_updates`` updates were needed; log_u is then partly relaxed).
+    """
+    h, w = log_u.shape
+    n = h * w
+    lu = log_u.ravel()
+    unk = unknown.ravel()
+    inq = np.zeros(n, np.uint8)
+    touched = np.zeros(n, np.uint8)
+    cap = n + 1
+    queue = np.empty(cap, np.int64)
+    head = 0
+    tail = 0
+    size = 0
+    for s in seeds:
+        if unk[s] and not inq[s]:
+            inq[s] = 1
+            queue[tail] = s
+            tail += 1
+            size += 1
+    updates = 0
+    while size > 0:
+        a = queue[head]
+        head = head + 1 if head + 1 < cap else 0
+        size -= 1
+        inq[a] = 0
+        l0, l1, l2, l3 = lu[a - 1], lu[a + 1], lu[a - w], lu[a + w]
+        m = max(max(l0, l1), max(l2, l3))
+        if m == -np.inf:
+            continue
+        new = m + np.log(0.25 * (np.exp(l0 - m) + np.exp(l1 - m) + np.exp(l2 - m)
+                                 + np.exp(l3 - m)))
+        la = lu[a]
+        if la != -np.inf and abs(np.exp(new - la) - 1.0) <= tol:
+            continue
+        lu[a] = new
+        touched[a] = 1
+        updates += 1
+        if updates > max_updates:
+            return updates, touched, False
+        for b in (a - 1, a + 1, a - w, a + w):
+            if unk[b] and not inq[b]:
+                inq[b] = 1
+                queue[tail] = b
+                tail = tail + 1 if tail + 1 < cap else 0
+                size += 1
+    return updates, touched, True
+
+
+@numba.njit(**_NB)
+def directions_at(key, reachable, gr, gc, cells, vx, vy):  # pragma: no cover - compiled
+    """``directions`` recomputed in place on ``cells`` only (bool[H, W])."""
+    h, w = key.shape
+    for i in range(1, h - 1):
+        for j in range(1, w - 1):
+            if not cells[i, j]:
+                continue
+            vx[i, j] = 0.0
+            vy[i, j] = 0.0
+            k = key[i, j]
+            if not reachable[i, j] or (i == gr and j == gc) or not np.isfinite(k):
+                continue
+            gx = (np.exp(key[i, j + 1] - k) - np.exp(key[i, j - 1] - k)) / 2.0
+            gy = (np.exp(key[i + 1, j] - k) - np.exp(key[i - 1, j] - k)) / 2.0
+            norm = np.hypot(gx, gy)
+            if norm > 0.0 and np.isfinite(norm):
+                vx[i, j] = gx / norm
+                vy[i, j] = gy / norm

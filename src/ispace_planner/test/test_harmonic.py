@@ -149,3 +149,25 @@ def test_movingai_longest_scenarios(name):
         hf = solve(occ, goal, config=cfg)
         assert hf.stalls == 0
         assert reaches(hf, start), f'{name}: {start} -> {goal} did not arrive'
+
+
+def test_warm_re_solve_after_a_small_change_meets_the_tolerance():
+    occ = random_obstacles(60, 80, 10, seed=6)
+    goal = (30, 40)
+    occ[goal] = False
+    hf = solve(occ, goal)
+    free = ~ndimage.binary_dilation(occ, np.ones((3, 3), bool)) & hf.reachable
+    cell = tuple(np.argwhere(free)[len(np.argwhere(free)) // 3])
+    occ2 = occ.copy()
+    occ2[cell] = True  # one new obstacle cell with free surroundings
+    hf2 = solve(occ2, goal, warm=hf)
+    full = solve(occ2, goal)
+    assert hf2.warm_started and hf2.stalls == 0 and hf2.fallback_cells == 0
+    np.testing.assert_array_equal(hf2.reachable, full.reachable)
+    cells = hf2.reachable.copy()
+    cells[goal] = False
+    tol = SolverConfig().laplace_tolerance
+    assert laplace_residual(hf2.log_u, cells).max() <= tol and hf2.residual <= tol
+    ok = hf2.reachable
+    assert np.abs(hf2.log_u[ok] - full.log_u[ok]).max() < 1e-3
+    assert reaches(hf2, tuple(np.argwhere(ok)[0]))
