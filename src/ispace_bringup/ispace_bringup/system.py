@@ -37,7 +37,7 @@ import cv2
 import numpy as np
 import rclpy
 import yaml
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from ispace_common.conversions import (
     array_to_image,
     image_to_field,
@@ -65,9 +65,13 @@ STAGES = ('camera', 'uplink', 'perception', 'planner', 'control', 'downlink')
 # /clock every 10 ms of sim time: timers and link releases are exact to 10 ms, and the
 # executor has half the clock callbacks to run as with one every 5 ms physics step.
 CLOCK_PERIOD = 0.01  # [s]
+# Slack of the playout buffer beyond the links' worst delay [s]: a clock tick and the
+# processing time of a paced run.
+PLAYOUT_MARGIN = 0.1
 # Parameters the run itself must set: a parameter file cannot change them.
 _RUN_OWNED = ('world', 'lockstep', 'real_time_factor', 'use_sim_time', 'clock_period',
-              'input_topic', 'output_topic')
+              'input_topic', 'output_topic', 'message_type', 'use_stamped_cmd_vel',
+              'command_latency')
 # The callbacks that do each stage's work, by (node, topic or 'timer'): a relay's work is
 # taking a message in and releasing it; the others' is their main input.
 _STAGE_WORK = {
@@ -110,6 +114,20 @@ class RunConfig:
     record: Path | None = None
     domain_id: int | None = None  # processes mode; None: from the process id
     unreachable_hold: float = 3.0  # [s] of sim time watched after 'unreachable'
+    # Commands as TwistStamped (stamp = the pose's capture time): the robot drops one that
+    # a jittery downlink delivers after a newer one.
+    stamped_commands: bool = True
+    # The robot's playout buffer [s]: each command acts at its pose's capture time + this.
+    # None: the links' worst delay (delays + jitters) + PLAYOUT_MARGIN when there is any
+    # delay, else 0 (on arrival).
+    command_latency: float | None = None
+
+    def playout(self) -> float:
+        """The command latency the run uses [s]."""
+        if self.command_latency is not None:
+            return self.command_latency
+        worst = self.uplink_delay + self.downlink_delay + 2 * self.jitter
+        return worst + PLAYOUT_MARGIN if worst > 0 and self.stamped_commands else 0.0
 
 
 @dataclass
@@ -205,11 +223,16 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
                'max_linear_speed': robot.max_wheel_speed * robot.wheel_radius}
     if config.compensation is not None:
         control['compensation'] = config.compensation
+    control['use_stamped_cmd_vel'] = config.stamped_commands
+    control['command_latency'] = config.playout()
+    cmd_type = ('geometry_msgs/msg/TwistStamped' if config.stamped_commands
+                else 'geometry_msgs/msg/Twist')
     params = {
         # Processes talk over DDS, which no lockstep can order: they pace to the wall clock.
         '/sim': {'world': str(world_file), 'real_time_factor': 1.0 if sim_time else 0.0,
                  'lockstep': not (config.realtime or config.processes),
-                 'clock_period': CLOCK_PERIOD},
+                 'clock_period': CLOCK_PERIOD, 'use_stamped_cmd_vel': config.stamped_commands,
+                 'command_latency': config.playout()},
         '/camera': {'use_sim_time': sim_time, 'rate': float(config.camera_rate),
                     'seed': config.seed, 'width_px': 320,
                     'height_px': round(320 * world.height / world.width)},
@@ -221,7 +244,7 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
         f'{ns}/planner': {'use_sim_time': sim_time},
         f'{ns}/control': control,
         f'{ns}/downlink': link(config.downlink_delay, 2 * config.seed + 2, f'{ns}/nc/cmd_vel',
-                               f'{ns}/cmd_vel', 'geometry_msgs/msg/Twist'),
+                               f'{ns}/cmd_vel', cmd_type),
     }
     if config.params_file is not None:
         entries = load_params_file(config.params_file)
@@ -238,7 +261,8 @@ def _overrides(values: dict[str, Any]) -> list[Parameter]:
 
 
 def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str,
-                  start: tuple[float, float], resolution: float, planner: Any = None) -> Monitor:
+                  start: tuple[float, float], resolution: float, stamped: bool,
+                  planner: Any = None) -> Monitor:
     mon = Monitor(node, goal, planner=planner, start=start, resolution=resolution)
     clock = node.get_clock()
 
@@ -253,13 +277,14 @@ def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str,
     def on_pose(msg: PoseStamped) -> None:
         mon.estimate = pose_to_xyyaw(msg.pose)
 
-    def on_command(msg: Twist) -> None:
+    def on_command(msg: Twist | TwistStamped) -> None:
         mon.commands += 1
         if mon.first_command_t is None:
             mon.first_command_t = now()
 
-    def on_delivered(msg: Twist) -> None:
-        mon.delivered = (msg.linear.x, msg.angular.z)
+    def on_delivered(msg: Twist | TwistStamped) -> None:
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        mon.delivered = (twist.linear.x, twist.angular.z)
 
     def on_edges(msg: OccupancyGrid) -> None:
         try:
@@ -309,8 +334,9 @@ def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str,
 
     node.create_subscription(Odometry, f'/{robot_id}/ground_truth', on_truth, 10)
     node.create_subscription(PoseStamped, f'/{robot_id}/ugv_pose', on_pose, SENSOR_QOS)
-    node.create_subscription(Twist, f'/{robot_id}/nc/cmd_vel', on_command, COMMAND_QOS)
-    node.create_subscription(Twist, f'/{robot_id}/cmd_vel', on_delivered, COMMAND_QOS)
+    cmd_type = TwistStamped if stamped else Twist
+    node.create_subscription(cmd_type, f'/{robot_id}/nc/cmd_vel', on_command, COMMAND_QOS)
+    node.create_subscription(cmd_type, f'/{robot_id}/cmd_vel', on_delivered, COMMAND_QOS)
     node.create_subscription(OccupancyGrid, f'/{robot_id}/edge_map', on_edges, LATCHED_QOS)
     node.create_subscription(Image, f'/{robot_id}/guidance_field', on_field, LATCHED_QOS)
     node.create_subscription(MapMetaData, f'/{robot_id}/guidance_field/info', on_info,
@@ -533,7 +559,8 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
                 if node is not sim and node is not watcher:
                     watcher._time_source.attach_clock(node.get_clock())
         resolution = world.width / params['/camera']['width_px']
-        mon = _make_monitor(watcher, spec.goal, ns, spec.start[:2], resolution, planner)
+        mon = _make_monitor(watcher, spec.goal, ns, spec.start[:2], resolution,
+                            config.stamped_commands, planner)
         mon.out = out
         goal_pub, goal_msg = _publish_goal(watcher, ns, spec.goal)
         if config.record is not None:
@@ -635,7 +662,8 @@ def _run_processes(config: RunConfig, out: Path, world: World,
     executor.add_node(watcher)
     try:
         resolution = world.width / params['/camera']['width_px']
-        mon = _make_monitor(watcher, spec.goal, ns, spec.start[:2], resolution)
+        mon = _make_monitor(watcher, spec.goal, ns, spec.start[:2], resolution,
+                            config.stamped_commands)
         mon.out = out
         goal_pub, goal_msg = _publish_goal(watcher, ns, spec.goal)
         with tempfile.TemporaryDirectory() as tmp:

@@ -58,6 +58,12 @@ PARAMS = (
         'publish TwistStamped (stamp = pose capture stamp) instead of Twist', read_only=True,
     ),
     Param('gsm_table', '', 'GSM gain table YAML (empty: the packaged table)', read_only=True),
+    Param(
+        'command_latency', 0.0,
+        'the robot applies each command at its pose capture stamp + this [s] (a playout '
+        'buffer; needs use_stamped_cmd_vel); 0: on arrival, downlink_delay after sending',
+        low=0.0, high=10.0, read_only=True,
+    ),
 )
 
 
@@ -122,7 +128,13 @@ class ControlNode(Node):
             wheel_radius=v['wheel_radius'], track_width=v['track_width'],
             max_wheel_speed=v['max_wheel_speed'], goal_tolerance=v['goal_tolerance'],
         )
-        cfg = ControllerConfig(tracker, v['compensation'], v['downlink_delay'])
+        if v['command_latency'] > 0.0 and not v['use_stamped_cmd_vel']:
+            raise ParameterError(
+                "parameter 'command_latency': needs use_stamped_cmd_vel, the robot schedules "
+                'commands by their stamps'
+            )
+        cfg = ControllerConfig(tracker, v['compensation'], v['downlink_delay'],
+                               v['command_latency'])
         return Controller(cfg, self._gain_tables.get(v['compensation']))
 
     def _on_params_set(self, params: list[Parameter]) -> None:
@@ -212,7 +224,7 @@ class ControlNode(Node):
             self.ref_pub.publish(ref)
             self.lookahead_pub.publish(Float64(data=float(out.d0)))
             return
-        self.controller.hold(now)
+        self.controller.hold(now, capture)
         self._publish(msg, 0.0, 0.0)
 
     def _publish(self, pose: PoseStamped, v: float, omega: float) -> None:

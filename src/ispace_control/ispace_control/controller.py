@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ispace_control.gsm import GainTable
-from ispace_control.predictor import CommandHistory, predict_with_history
+from ispace_control.predictor import CommandHistory, predict_pose, predict_with_history
 from ispace_control.qcfpt import GuidanceField, TrackerConfig, TrackerOutput, track
 
 COMPENSATIONS = ('none', 'gsm', 'predictor', 'gsm+predictor')
@@ -30,11 +30,16 @@ class ControllerConfig:
 
     :param compensation: one of COMPENSATIONS.
     :param downlink_delay: expected delay [s] from sending a command to its effect.
+    :param command_latency: when > 0, the robot applies each command at its pose's capture
+        time + this [s] (a playout buffer that makes the loop delay constant); the
+        predictor then knows exactly when every command acts, and ``downlink_delay`` is
+        not used.
     """
 
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     compensation: str = 'predictor'
     downlink_delay: float = 0.0
+    command_latency: float = 0.0
 
     def __post_init__(self) -> None:
         if self.compensation not in COMPENSATIONS:
@@ -77,9 +82,19 @@ class Controller:
         self.prev_abs_a = None
         self.history.clear()
 
-    def hold(self, now: float) -> None:
+    def _record(self, now: float, capture_time: float, v: float, omega: float) -> None:
+        """Keep a sent command for the predictor, keyed by its send or its effect time."""
+        if self.cfg.command_latency <= 0.0:
+            self.history.add(now, v, omega)
+            return
+        t_effect = capture_time + self.cfg.command_latency
+        # A command for an older frame than the last one is dropped by the robot as stale.
+        if not len(self.history) or t_effect >= self.history.last_time():
+            self.history.add(t_effect, v, omega)
+
+    def hold(self, now: float, capture_time: float | None = None) -> None:
         """Record that a zero command was sent at ``now`` [s] (a rejected input)."""
-        self.history.add(now, 0.0, 0.0)
+        self._record(now, now if capture_time is None else capture_time, 0.0, 0.0)
 
     def step(
         self,
@@ -91,12 +106,19 @@ class Controller:
     ) -> ControlStep:
         """The command to send at ``now`` [s] for ``pose`` captured at ``capture_time`` [s]."""
         cfg = self.cfg
-        delay = max(0.0, now - capture_time) + cfg.downlink_delay
         use = pose
-        if cfg.compensation in ('predictor', 'gsm+predictor'):
-            use = predict_with_history(
-                pose, capture_time, now, self.history, cfg.downlink_delay
-            )
+        if cfg.command_latency > 0.0:
+            delay = cfg.command_latency
+            if cfg.compensation in ('predictor', 'gsm+predictor'):
+                # The history holds effect times: predict to this command's own.
+                use = predict_pose(pose, capture_time, capture_time + cfg.command_latency,
+                                   self.history.effects(0.0))
+        else:
+            delay = max(0.0, now - capture_time) + cfg.downlink_delay
+            if cfg.compensation in ('predictor', 'gsm+predictor'):
+                use = predict_with_history(
+                    pose, capture_time, now, self.history, cfg.downlink_delay
+                )
         out = track(use[0], use[1], use[2], guidance, cfg.tracker, goal, self.prev_abs_a)
         gain = 1.0
         if out.status == 'track':
@@ -106,5 +128,5 @@ class Controller:
         else:
             self.prev_abs_a = None
         v, omega = out.v * gain, out.omega * gain
-        self.history.add(now, v, omega)
+        self._record(now, capture_time, v, omega)
         return ControlStep(v, omega, gain, delay, use, out)

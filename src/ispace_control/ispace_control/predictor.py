@@ -93,6 +93,10 @@ class CommandHistory:
         """(t_effect, v, omega) of each command: sent time + ``downlink_delay`` [s]."""
         return [(t + downlink_delay, v, w) for t, v, w in self._sent]
 
+    def last_time(self) -> float:
+        """The time [s] of the newest entry (an empty history has none)."""
+        return self._sent[-1][0]
+
     def __len__(self) -> int:
         return len(self._sent)
 

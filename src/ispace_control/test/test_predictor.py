@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from ispace_control.predictor import (
     CommandHistory,
@@ -61,3 +62,20 @@ def test_history_prunes_but_keeps_the_active_command() -> None:
     assert len(h) <= 13
     eff = h.effects(0.0)
     assert eff[0][0] <= 9.9 - 1.0
+
+
+def test_scheduled_commands_predict_to_their_own_effect_time() -> None:
+    """With a playout buffer, command k acts at capture_k + latency: the predictor knows."""
+    from ispace_control.controller import Controller, ControllerConfig
+    from ispace_control.qcfpt import GuidanceField
+
+    field = GuidanceField(np.ones((60, 80)), np.zeros((60, 80)), 0.0125)  # all along +x
+    ctl = Controller(ControllerConfig(compensation='predictor', command_latency=1.0))
+    first = ctl.step((0.2, 0.375, 0.0), 0.0, 0.4, field, None)
+    assert first.pose_used == pytest.approx((0.2, 0.375, 0.0))  # nothing sent yet
+    second = ctl.step((0.2, 0.375, 0.0), 0.2, 0.6, field, None)
+    # The first command acts from 1.0 s, the second from 1.2 s: 0.2 s of the first.
+    assert second.pose_used[0] == pytest.approx(0.2 + first.v * 0.2)
+    # A pose older than the last one gives a command the robot drops: not recorded.
+    ctl.step((0.2, 0.375, 0.0), 0.1, 0.7, field, None)
+    assert ctl.history.last_time() == pytest.approx(1.2)

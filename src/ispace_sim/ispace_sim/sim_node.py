@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from ispace_common.conversions import sec_to_stamp, xyyaw_to_pose
@@ -32,8 +33,12 @@ PARAMS = (
           '[s of sim time]', low=0.01, high=3600.0, read_only=True),
     Param('ground_truth_rate', 50.0, 'Rate of ground_truth per robot [Hz of sim time]',
           low=1.0, high=1000.0, read_only=True),
-    Param('use_stamped_cmd_vel', False, 'Subscribe cmd_vel as TwistStamped instead of Twist',
-          read_only=True),
+    Param('use_stamped_cmd_vel', False, 'Subscribe cmd_vel as TwistStamped instead of Twist; '
+          'a command stamped earlier than the last one applied is dropped', read_only=True),
+    Param('command_latency', 0.0, 'With use_stamped_cmd_vel: apply each command at its stamp + '
+          'this [s] of sim time (a playout buffer: a constant loop delay however the link '
+          'jitters); one that comes later is applied at once. 0: apply on arrival',
+          low=0.0, high=10.0, read_only=True),
     Param('clock_period', 0.0, 'Sim time between /clock messages [s]; 0: every physics step. '
           'Coarser is cheaper for the nodes that follow the clock', low=0.0, high=1.0,
           read_only=True),
@@ -51,6 +56,9 @@ class SimNode(Node):
         if self.get_parameter('use_sim_time').value:
             raise ParameterError("parameter 'use_sim_time': the sim makes /clock; leave it off")
         p = declare_params(self, PARAMS)
+        if p['command_latency'] > 0 and not p['use_stamped_cmd_vel']:
+            raise ParameterError("parameter 'command_latency': needs use_stamped_cmd_vel, "
+                                 'commands are scheduled by their stamps')
         try:
             self.world = load_world(p['world'])
         except WorldError as exc:
@@ -62,6 +70,12 @@ class SimNode(Node):
         self.clock_every = max(1, round(p['clock_period'] / p['time_step']))
         self._reported_events = 0
         self._counts = dict.fromkeys(self.sim.robots, 0)
+        self._last_stamp: dict[str, int] = {}  # [ns] newest TwistStamped applied, per robot
+        self.stale_commands = 0  # TwistStamped commands dropped for arriving out of order
+        self.late_commands = 0  # buffered commands that came after their due time
+        self._latency_ns = round(p['command_latency'] * 1e9)
+        self._pending: dict[str, deque[tuple[int, float, float]]] = {
+            rid: deque() for rid in self.sim.robots}
 
         # /clock: default QoS, as every ROS 2 simulator publishes it.
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10)
@@ -95,11 +109,37 @@ class SimNode(Node):
             self._timer = self.create_timer(period, self._on_timer, clock=steady)
 
     def _on_cmd(self, rid: str, msg: Twist | TwistStamped) -> None:
-        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        if isinstance(msg, TwistStamped):
+            # A network may reorder: a command older than the newest received is stale.
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if stamp < self._last_stamp.get(rid, -1):
+                self.stale_commands += 1
+                return
+            self._last_stamp[rid] = stamp
+            twist = msg.twist
+            if self._latency_ns > 0:
+                due = stamp + self._latency_ns
+                if due > round(self.sim.time * 1e9):
+                    self._pending[rid].append((due, twist.linear.x, twist.angular.z))
+                    return
+                self.late_commands += 1
+        else:
+            twist = msg
+        self._apply(rid, twist.linear.x, twist.angular.z)
+
+    def _apply(self, rid: str, v: float, omega: float) -> None:
         try:
-            self.sim.set_command(rid, twist.linear.x, twist.angular.z)
+            self.sim.set_command(rid, v, omega)
         except ValueError as exc:
             self.get_logger().warning(f'{exc}: command ignored', throttle_duration_sec=5.0)
+
+    def _apply_due(self) -> None:
+        """Apply the buffered commands whose time has come (stamps arrive in order)."""
+        now = round(self.sim.time * 1e9)
+        for rid, queue in self._pending.items():
+            while queue and queue[0][0] <= now:
+                _, v, omega = queue.popleft()
+                self._apply(rid, v, omega)
 
     def _on_timer(self) -> None:
         if self.real_time_factor == 0:
@@ -115,6 +155,8 @@ class SimNode(Node):
     def advance(self, steps: int) -> None:
         """Step the physics ``steps`` times, publishing /clock and state as it goes."""
         for _ in range(steps):
+            if self._latency_ns:
+                self._apply_due()
             self.sim.step()
             if self.sim.steps % self.clock_every == 0:
                 self._clock_pub.publish(ClockMsg(clock=sec_to_stamp(self.sim.time)))

@@ -136,3 +136,39 @@ def test_bad_world_file_refuses_to_start_and_names_the_field(ros, tmp_path: Path
 def test_bad_parameter_is_refused(ros) -> None:
     with pytest.raises(ParameterError, match='time_step'):
         SimNode(context=ros.context, parameter_overrides=[Parameter('time_step', value=5.0)])
+
+
+def test_stamped_commands_wait_in_the_playout_buffer_and_stale_ones_are_dropped(ros) -> None:
+    from geometry_msgs.msg import TwistStamped
+    from ispace_common.conversions import sec_to_stamp
+
+    sim = _sim(ros, world='empty', lockstep=True, use_stamped_cmd_vel=True,
+               command_latency=0.5, cmd_timeout=5.0)
+    pub = ros.node('nc').create_publisher(TwistStamped, 'ugv0/cmd_vel', COMMAND_QOS)
+
+    def send(stamp: float, v: float) -> None:
+        msg = TwistStamped()
+        msg.header.stamp = sec_to_stamp(stamp)
+        msg.twist.linear.x = v
+        pub.publish(msg)
+        spin_until(ros.executor, lambda: False, timeout=0.05)
+
+    send(0.0, 0.3)  # due at 0.5 s
+    sim.advance(90)  # 0.45 s: not yet
+    assert sim.sim.robots['ugv0'].command == (0.0, 0.0)
+    sim.advance(20)  # 0.55 s
+    assert sim.sim.robots['ugv0'].command == (0.3, 0.0)
+    send(0.3, 0.1)  # due at 0.8 s
+    send(0.2, 0.2)  # older than the one before: stale, dropped
+    assert sim.stale_commands == 1
+    sim.advance(60)  # 0.85 s
+    assert sim.sim.robots['ugv0'].command == (0.1, 0.0)
+    send(0.1, 0.4)  # stale as well
+    send(0.31, 0.25)  # due at 0.81 s, already past: applied at once, counted late
+    assert sim.late_commands == 1 and sim.sim.robots['ugv0'].command == (0.25, 0.0)
+
+
+def test_playout_needs_stamped_commands(ros) -> None:
+    with pytest.raises(ParameterError, match='command_latency'):
+        SimNode(context=ros.context, parameter_overrides=[
+            Parameter('command_latency', value=0.5)])
