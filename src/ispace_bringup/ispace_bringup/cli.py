@@ -101,7 +101,8 @@ def _run(args: argparse.Namespace) -> int:
     down = args.downlink_delay if args.downlink_delay is not None else args.delay / 2
     for name, value in (('--delay', args.delay), ('--uplink-delay', up),
                         ('--downlink-delay', down), ('--jitter', args.jitter),
-                        ('--time-limit', args.time_limit)):
+                        ('--time-limit', args.time_limit),
+                        ('--command-latency', args.command_latency or 0.0)):
         if not (value >= 0.0):
             print(f'error: {name} must be at least 0, got {value}', file=sys.stderr)
             return 2
@@ -115,7 +116,8 @@ def _run(args: argparse.Namespace) -> int:
         params_file=Path(args.params) if args.params else None, realtime=args.realtime,
         processes=args.processes, time_limit=args.time_limit, seed=args.seed,
         out=Path(args.out), camera_rate=args.camera_rate, goal_tolerance=args.goal_tolerance,
-        transport=args.transport, record=Path(args.record) if args.record else None)
+        transport=args.transport, record=Path(args.record) if args.record else None,
+        command_latency=args.command_latency)
     log = (lambda s: print(s, file=sys.stderr)) if args.json else print
     try:
         summary = run(config, log=log)
@@ -172,6 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
     runp.add_argument('--transport', choices=('compressed', 'raw'), default='compressed',
                       help="what the uplink carries: JPEG (the paper's ~6 KB) or raw bgr8")
     runp.add_argument('--record', help='also record every topic to this rosbag2 (MCAP)')
+    runp.add_argument('--command-latency', type=float,
+                      help='the robot acts on each command at its frame capture time + S '
+                           "(playout buffer; default: the links' worst delay + 0.1 s)")
     runp.set_defaults(func=_run)
     worlds = sub.add_parser('worlds', help='list the packaged worlds')
     worlds.set_defaults(func=_worlds)
