@@ -33,6 +33,10 @@ METHODS = ('mg', 'sor')
 ALIASES = {'amg': 'mg'}  # the former name of the default solver
 CROSS = ndimage.generate_binary_structure(2, 1)  # 4-connectivity
 NEIGHBOURS = ((0, 1), (0, -1), (1, 0), (-1, 0))  # (d_row, d_col)
+ACCEPT = 0.1  # a cell is resolved when its relative residual <= ACCEPT * laplace_tolerance
+SMALL_REGION = 400  # cells: unresolved regions up to this size are relaxed on log u
+SMALL_SWEEPS = 400  # most log-domain Gauss-Seidel updates per cell of those regions
+BAND = 2  # resolved cells around an unresolved region that are re-solved with it
 
 
 @dataclass(frozen=True)
@@ -182,18 +186,20 @@ def _mg_solve(
     fixed: NDArray[np.float64],
     x0: NDArray[np.float64] | None,
     cfg: SolverConfig,
-) -> tuple[NDArray[np.float64], int, float]:
+) -> tuple[NDArray[np.float64], int, NDArray[np.float64]]:
     """u on ``unknown`` cells (Dirichlet values ``fixed`` elsewhere) by multigrid CG.
 
-    :returns: (u as float[H, W], 0 off ``unknown``; CG iterations; max-norm residual).
+    :returns: (u as float[H, W], 0 off ``unknown``; CG iterations; relative Laplace
+        residual |b - A u| / (4 u) per cell, inf where u <= 0).
     """
     u8 = unknown.view(np.uint8)
     mk, off, hh, ww, levels = kernels.build_levels(u8)
     b = kernels.rhs(u8, fixed)
     x = np.zeros(unknown.size) if x0 is None else np.array(x0, dtype=float).ravel()
-    it, res = kernels.pcg(mk, off, hh, ww, levels, b, x, cfg.tolerance, cfg.max_iterations,
-                          cfg.smoothing_sweeps, cfg.coarse_sweeps)
-    return x.reshape(unknown.shape), int(it), float(res)
+    it, _ = kernels.pcg(mk, off, hh, ww, levels, b, x, cfg.tolerance, cfg.max_iterations,
+                        cfg.smoothing_sweeps, cfg.coarse_sweeps)
+    rel = kernels.relative_residual(u8, x, b)
+    return x.reshape(unknown.shape), int(it), rel.reshape(unknown.shape)
 
 
 def _reusable(
@@ -213,6 +219,23 @@ def _reusable(
     with np.errstate(invalid='ignore'):
         delta = np.abs(log_u[known] - prev[known])
     return bool(delta.size) and bool(np.all(delta <= 1e-3 * cfg.laplace_tolerance))
+
+
+def _accepted(unknown: NDArray[np.bool_], rel: NDArray[np.float64], accept: float
+              ) -> NDArray[np.bool_]:
+    """Unknown cells whose relative residual and all their unknown 4-neighbours' are at
+    most ``accept`` (a red-black sweep zeroes one colour's residual, so one cell alone
+    says little)."""
+    ok = unknown & (rel <= accept)
+    return ok & ndimage.binary_erosion(ok | ~unknown, CROSS, border_value=1)
+
+
+def _banded(cells: NDArray[np.bool_], unknown: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """``cells`` grown by BAND cells (4-connected) inside ``unknown``: the region that is
+    re-solved, so that its Dirichlet boundary lies on accurately solved cells."""
+    if not cells.any():
+        return cells
+    return ndimage.binary_dilation(cells, CROSS, iterations=BAND) & unknown
 
 
 def _grown(box: tuple[slice, slice], shape: tuple[int, ...]) -> tuple[slice, slice]:
@@ -312,26 +335,48 @@ def _solve_mg(
         changed = ndimage.binary_dilation(warm._cache['occupied'] != occupied, CROSS)
     if prev is not None:
         x0 = np.where(unknown, np.exp(np.minimum(prev, 0.0)), 0.0)
-    u, iterations, res = _mg_solve(unknown, fixed, x0, cfg)
+    u, iterations, rel = _mg_solve(unknown, fixed, x0, cfg)
     log_u = np.full(shape, -np.inf)
     log_u[goal] = 0.0
-    # a cell is resolved when the solve's absolute accuracy is small relative to its value
-    floor = max(res, 1e-300) / cfg.laplace_tolerance
-    resolved = unknown & (u > floor)
+    # a cell is resolved when its own relative Laplace residual is well inside the
+    # tolerance (the solve's absolute residual shrinks with u, so this reaches far deeper
+    # than a global floor); the rest, grown by a band of resolved cells, is re-solved
+    accept = ACCEPT * cfg.laplace_tolerance
+    resolved = _accepted(unknown, rel, accept)
     log_u[resolved] = np.log(u[resolved])
     rescales = 0
-    deep = unknown & ~resolved
-    while deep.any() and rescales < cfg.max_rescales:
+    remaining = unknown & ~resolved
+    deep = _banded(remaining, unknown)
+    before = int(remaining.sum())
+    while remaining.any() and rescales < cfg.max_rescales:
         # Dirichlet problem on each connected deep region (cropped to its box), boundary
         # values = the resolved neighbours' u divided by the largest of them (an offset of
         # log u)
         labels, _ = ndimage.label(deep, CROSS)
-        gained = False
+        small = np.bincount(labels.ravel()) <= SMALL_REGION
+        small[0] = False
+        if small.any():
+            # small regions: Gauss-Seidel on log u itself (exact at any depth, converges in
+            # a few sweeps on a small region), all at once
+            cells = small[labels]
+            log_u[cells & remaining] = -np.inf
+            n = int(cells.sum())
+            _, _, ok = kernels.relax_log_local(
+                log_u, cells.view(np.uint8), np.flatnonzero(cells),
+                0.5 * accept, SMALL_SWEEPS * n)
+            if ok and np.isfinite(log_u[cells]).all():
+                remaining &= ~cells
+            else:
+                log_u[cells & remaining] = -np.inf
+                small[:] = False
         for lab, box in enumerate(ndimage.find_objects(labels), start=1):
+            if small[lab]:
+                continue
             box = _grown(box, shape)
             sub_deep = labels[box] == lab
             sub_log = log_u[box]
-            known = np.isfinite(sub_log) & ndimage.binary_dilation(sub_deep, CROSS)
+            known = (np.isfinite(sub_log) & ndimage.binary_dilation(sub_deep, CROSS)
+                     & ~sub_deep)
             offset = float(sub_log[known].max())
             if changed is not None and _reusable(sub_deep, known, sub_log, prev[box],
                                                  changed[box], cfg):
@@ -339,8 +384,7 @@ def _solve_mg(
                 # solve this Dirichlet problem already
                 good = sub_deep & np.isfinite(prev[box])
                 sub_log[good] = prev[box][good]
-                deep[box] &= ~good
-                gained |= bool(good.any())
+                remaining[box] &= ~good
                 reused += 1
                 continue
             bvals = np.where(known, np.exp(sub_log - offset), 0.0)
@@ -348,28 +392,47 @@ def _solve_mg(
             if prev is not None:
                 with np.errstate(over='ignore'):
                     x0 = np.where(sub_deep, np.exp(np.minimum(prev[box] - offset, 0.0)), 0.0)
-            u2, it2, res2 = _mg_solve(sub_deep, bvals, x0, cfg)
+            u2, it2, rel2 = _mg_solve(sub_deep, bvals, x0, cfg)
             iterations += it2
-            floor = max(res2, 1e-300) / cfg.laplace_tolerance
-            good = sub_deep & (u2 > floor)
+            good = _accepted(sub_deep, rel2, accept)
             sub_log[good] = offset + np.log(u2[good])
-            deep[box] &= ~good
-            gained |= bool(good.any())
+            sub_log[sub_deep & ~good] = -np.inf
+            remaining[box] = (remaining[box] & ~good) | (sub_deep & ~good)
         rescales += 1
-        if not gained:
+        # resolved cells next to a re-solved region whose residual the new values broke
+        # (a small residual does not bound the relative error down a narrow corridor):
+        # re-solve them too
+        edge = ndimage.binary_dilation(deep, CROSS) & ~deep & unknown & np.isfinite(log_u)
+        bad = kernels.residual_above(log_u, edge, 0.5 * cfg.laplace_tolerance)
+        log_u[bad] = -np.inf
+        remaining |= bad
+        left = int(remaining.sum())
+        if left >= before and not bad.any():
             break
-    resolved = np.isfinite(log_u) & reach
-    key, _ = kernels.fallback_keys(log_u, resolved, reach)
-    stalled = kernels.stall_mask(key, reach, *goal)
-    for _ in range(20):  # demote resolved cells that stall numerically, reorder them
-        if not stalled.any():
-            break
-        resolved &= ~stalled
+        before = left
+        deep = _banded(remaining, unknown)
+    # resolved pockets cut off from the goal by unresolved cells join the fallback ordering
+    resolved = kernels.flood_fill(~(np.isfinite(log_u) & reach), *goal)
+    kernels.keep_climbing(log_u, resolved, *goal)
+    residual = np.inf
+    for _ in range(20):
+        # demote resolved cells that stall numerically or (safety net, not seen) miss the
+        # Laplace tolerance, and reorder them by distance
         key, _ = kernels.fallback_keys(log_u, resolved, reach)
         stalled = kernels.stall_mask(key, reach, *goal)
-    interior = resolved & unknown & ndimage.binary_erosion(resolved | ~reach, CROSS)
-    interior[goal] = False
-    residual = float(kernels.max_laplace_residual(log_u, interior))
+        if stalled.any():
+            resolved &= ~stalled
+            kernels.keep_climbing(log_u, resolved, *goal)
+            continue
+        interior = resolved & unknown & ndimage.binary_erosion(resolved | ~reach, CROSS)
+        interior[goal] = False
+        residual = float(kernels.max_laplace_residual(log_u, interior))
+        if residual <= cfg.laplace_tolerance:
+            break
+        bad = np.zeros(shape, bool)
+        bad[interior] = laplace_residual(log_u, interior) > cfg.laplace_tolerance
+        resolved &= ~bad
+        kernels.keep_climbing(log_u, resolved, *goal)
     vx, vy = kernels.directions(key, reach, *goal)
     out = HarmonicField(
         log_u=np.where(resolved, log_u, -np.inf),

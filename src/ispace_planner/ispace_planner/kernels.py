@@ -451,3 +451,79 @@ def directions_at(key, reachable, gr, gc, cells, vx, vy):  # pragma: no cover - 
             if norm > 0.0 and np.isfinite(norm):
                 vx[i, j] = gx / norm
                 vy[i, j] = gy / norm
+
+
+@numba.njit(**_NB)
+def relative_residual(unknown, u, b):  # pragma: no cover - compiled
+    """|b - A u| / (4 u) on unknown cells (inf where u <= 0), 0 elsewhere (all flat)."""
+    h, w = unknown.shape
+    mk = unknown.ravel()
+    out = np.zeros(h * w)
+    for a in range(w, h * w - w):
+        if mk[a]:
+            r = abs(b[a] - 4.0 * u[a] + u[a - 1] + u[a + 1] + u[a - w] + u[a + w])
+            out[a] = r / (4.0 * u[a]) if u[a] > 0.0 else np.inf
+    return out
+
+
+@numba.njit(**_NB)
+def residual_above(log_u, cells, tol):  # pragma: no cover - compiled
+    """``cells`` whose relative Laplace residual |sum_n u_n / u - 4| / 4 exceeds ``tol``."""
+    h, w = log_u.shape
+    out = np.zeros((h, w), np.bool_)
+    for i in range(1, h - 1):
+        for j in range(1, w - 1):
+            if cells[i, j]:
+                k = log_u[i, j]
+                s = (np.exp(log_u[i - 1, j] - k) + np.exp(log_u[i + 1, j] - k)
+                     + np.exp(log_u[i, j - 1] - k) + np.exp(log_u[i, j + 1] - k))
+                if not abs(s - 4.0) / 4.0 <= tol:
+                    out[i, j] = True
+    return out
+
+
+@numba.njit(**_NB)
+def keep_climbing(log_u, resolved, gr, gc):  # pragma: no cover - compiled
+    """Drop, in place, every resolved cell without a strictly higher resolved 4-neighbour
+    (the goal excepted), repeating for the cells that lose their higher neighbour, so that
+    every resolved cell starts a strictly increasing resolved chain to the goal.
+
+    :returns: number of cells dropped.
+    """
+    h, w = log_u.shape
+    n = h * w
+    queue = np.empty(n, np.int64)
+    inq = np.zeros(n, np.uint8)
+    tail = 0
+    for i in range(1, h - 1):
+        for j in range(1, w - 1):
+            if resolved[i, j]:
+                queue[tail] = i * w + j
+                inq[i * w + j] = 1
+                tail += 1
+    head = 0
+    dropped = 0
+    while head < tail:
+        a = queue[head % n]
+        head += 1
+        inq[a] = 0
+        i, j = a // w, a % w
+        if not resolved[i, j] or (i == gr and j == gc):
+            continue
+        k = log_u[i, j]
+        up = False
+        for di, dj in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            if resolved[i + di, j + dj] and log_u[i + di, j + dj] > k:
+                up = True
+                break
+        if up:
+            continue
+        resolved[i, j] = False
+        dropped += 1
+        for di, dj in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            b = (i + di) * w + j + dj
+            if resolved[i + di, j + dj] and not inq[b]:
+                inq[b] = 1
+                queue[tail % n] = b
+                tail += 1
+    return dropped
