@@ -24,8 +24,9 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ispace_common.node_main import run_node
 from ispace_common.params import Param, ParameterError, declare_params, reject_bad_changes
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -241,6 +242,12 @@ class DelayNode(Node):
         self._qos: tuple[bool, bool] | None = None  # (reliable, transient_local) in use
         # One-shot release timer on the ROS clock, re-armed for the earliest release.
         self._timer = self.create_timer(1.0, self._on_timer, autostart=False)
+        # Under sim time a timer becomes ready one /clock message after its due time; a
+        # callback on every forward step of ROS time releases exactly at the due tick.
+        self._jump = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None,
+                          on_clock_change=False),
+            post_callback=self._on_time_jump)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # Diagnostics go on the relative 'diagnostics' (= /diagnostics in the root namespace,
         # what rqt_robot_monitor reads); the status name is this node's full name.
@@ -384,6 +391,16 @@ class DelayNode(Node):
             self._timer.timer_period_ns = max(wait, 1)
             self._timer.reset()
 
+    def _on_time_jump(self, jump: Any) -> None:
+        if not self._queue:  # unlocked peek: the common case costs nothing
+            return
+        now = self.get_clock().now().nanoseconds
+        with self._lock:
+            if self._pub is None or not self._queue or self._queue[0][0] > now:
+                return
+            self._release_due(now)
+        self._arm()
+
     def _on_timer(self) -> None:
         now = self.get_clock().now().nanoseconds
         with self._lock:
@@ -454,6 +471,7 @@ class DelayNode(Node):
         self._diag_pub.publish(msg)
 
     def destroy_node(self) -> None:
+        self._jump.unregister()
         for side in self._sides:
             side.close()
         self._sides.clear()

@@ -14,7 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, Vector3
 from ispace_common.params import ParameterError
 from ispace_common.qos import COMMAND_QOS, SENSOR_QOS
-from ispace_common.testing import spin_until
+from ispace_common.testing import spin_for, spin_until
 from ispace_delay.delay_node import DelayNode
 from ispace_delay.link import Link, LinkConfig
 from rclpy.parameter import Parameter
@@ -289,3 +289,33 @@ def test_known_type_reconnects_to_a_later_best_effort_publisher(ros) -> None:
     probe.pub.publish(raw)
     assert spin_until(ros.executor, lambda: bool(probe.received), timeout=3.0)
     assert probe.received[0][1] == raw
+
+
+def test_sim_time_release_is_on_the_due_tick_not_the_next(ros) -> None:
+    """With /clock every 10 ms a copy due at a tick goes out at that tick (no tick late)."""
+    from ispace_common.conversions import sec_to_stamp, stamp_to_sec
+    from rosgraph_msgs.msg import Clock as ClockMsg
+    from std_msgs.msg import Header
+
+    sim_time = [Parameter('use_sim_time', value=True)]
+    clock_pub = ros.node('clock').create_publisher(ClockMsg, '/clock', 10)
+    src = ros.node('src', parameter_overrides=sim_time)
+    pub = src.create_publisher(Header, 'tick_in', 10)
+    ros.add(DelayNode(context=ros.context, parameter_overrides=[
+        *sim_time, Parameter('input_topic', value='tick_in'),
+        Parameter('output_topic', value='tick_out'),
+        Parameter('message_type', value='std_msgs/msg/Header'), Parameter('delay', value=0.3)]))
+    sink = ros.node('sink', parameter_overrides=sim_time)
+    got: list[float] = []
+    sink.create_subscription(
+        Header, 'tick_out',
+        lambda m: got.append(sink.get_clock().now().nanoseconds * 1e-9 - stamp_to_sec(m.stamp)),
+        10)
+    for k in range(100):
+        clock_pub.publish(ClockMsg(clock=sec_to_stamp(k * 0.01)))
+        spin_for(ros.executor, 0.005)
+        if k % 10 == 3:
+            pub.publish(Header(stamp=src.get_clock().now().to_msg()))
+            spin_for(ros.executor, 0.005)
+    assert len(got) >= 5
+    assert got == pytest.approx([0.3] * len(got), abs=1e-6)
