@@ -176,7 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     runp.add_argument('--record', help='also record every topic to this rosbag2 (MCAP)')
     runp.add_argument('--command-latency', type=float,
                       help='the robot acts on each command at its frame capture time + S '
-                           "(playout buffer; default: the links' worst delay + 0.1 s)")
+                           "(playout buffer; default: the links' worst delay + 0.05 s)")
     runp.set_defaults(func=_run)
     worlds = sub.add_parser('worlds', help='list the packaged worlds')
     worlds.set_defaults(func=_worlds)

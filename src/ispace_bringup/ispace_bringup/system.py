@@ -67,7 +67,7 @@ STAGES = ('camera', 'uplink', 'perception', 'planner', 'control', 'downlink')
 CLOCK_PERIOD = 0.01  # [s]
 # Slack of the playout buffer beyond the links' worst delay [s]: a clock tick and the
 # processing time of a paced run.
-PLAYOUT_MARGIN = 0.1
+PLAYOUT_MARGIN = 0.05
 # Parameters the run itself must set: a parameter file cannot change them.
 _RUN_OWNED = ('world', 'lockstep', 'real_time_factor', 'use_sim_time', 'clock_period',
               'input_topic', 'output_topic', 'message_type', 'use_stamped_cmd_vel',
