@@ -538,15 +538,29 @@ def solve(
     return out
 
 
+def _bilinear(a: NDArray, r: float, c: float) -> float:
+    """``a`` read bilinearly at sub-cell (r, c), clamped to the array."""
+    h, w = a.shape
+    r = min(max(r, 0.0), h - 1.0)
+    c = min(max(c, 0.0), w - 1.0)
+    r0, c0 = min(int(r), h - 2) if h > 1 else 0, min(int(c), w - 2) if w > 1 else 0
+    fr, fc = r - r0, c - c0
+    r1, c1 = min(r0 + 1, h - 1), min(c0 + 1, w - 1)
+    return float((a[r0, c0] * (1 - fc) + a[r0, c1] * fc) * (1 - fr)
+                 + (a[r1, c0] * (1 - fc) + a[r1, c1] * fc) * fr)
+
+
 def follow(
     hf: HarmonicField, start: tuple[float, float], max_steps: int | None = None
 ) -> NDArray[np.float64]:
     """The path of (row, col) points from ``start`` by eq. (10) unit steps along (vy, vx).
 
-    A step is taken along the field when it lands on a reachable cell whose potential key
-    is strictly higher and does not cut a blocked corner; otherwise the path moves to the
-    highest 4-neighbour if that is strictly higher. It ends at the goal or where the field
-    vanishes (no higher neighbour: a stall, or a start outside the goal's component).
+    The field is read bilinearly at the sub-cell point (as the controller reads it) and
+    renormalised to one cell. A step is taken when it lands on a reachable cell whose
+    potential key is strictly higher, or stays in its cell (at most twice in a row), and
+    does not cut a blocked corner; otherwise the path moves to the highest 4-neighbour if
+    that is strictly higher. It ends at the goal or where the field vanishes (no higher
+    neighbour: a stall, or a start outside the goal's component).
     """
     key, reach = hf.key, hf.reachable
     h, w = key.shape
@@ -556,20 +570,26 @@ def follow(
     cell = (int(np.rint(pos[0])), int(np.rint(pos[1])))
     if not (0 <= cell[0] < h and 0 <= cell[1] < w) or not reach[cell]:
         return np.array(path)
-    limit = max_steps if max_steps is not None else int(reach.sum()) + 1
+    limit = max_steps if max_steps is not None else 3 * int(reach.sum()) + 1
+    same = 0  # steps in a row that stayed in one cell: bounded, so the walk must climb
     for _ in range(limit):
         if cell == goal:
             break
-        d = np.array([hf.vy[cell], hf.vx[cell]])
+        d = np.array([_bilinear(hf.vy, *pos), _bilinear(hf.vx, *pos)])
+        norm = float(np.hypot(*d))
         moved = False
-        if d.any():
-            cand = pos + d
+        if norm > 0.05:
+            cand = pos + d / norm
             cc = (int(np.rint(cand[0])), int(np.rint(cand[1])))
-            if 0 <= cc[0] < h and 0 <= cc[1] < w and reach[cc] and key[cc] > key[cell]:
+            stays = cc == cell and same < 2
+            if (0 <= cc[0] < h and 0 <= cc[1] < w and reach[cc]
+                    and (key[cc] > key[cell] or stays)):
                 diagonal = cc[0] != cell[0] and cc[1] != cell[1]
                 if not diagonal or reach[cell[0], cc[1]] or reach[cc[0], cell[1]]:
+                    same = same + 1 if cc == cell else 0
                     pos, cell, moved = cand, cc, True
         if not moved:
+            same = 0
             best, best_key = None, key[cell]
             for dr, dc in NEIGHBOURS:
                 n = (cell[0] + dr, cell[1] + dc)
