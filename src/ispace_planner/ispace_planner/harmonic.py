@@ -333,8 +333,8 @@ def _solve_mg(
     reused = 0
     if prev is not None and warm is not None and warm.goal == goal:
         changed = ndimage.binary_dilation(warm._cache['occupied'] != occupied, CROSS)
-    if prev is not None:
-        x0 = np.where(unknown, np.exp(np.minimum(prev, 0.0)), 0.0)
+    # no warm start of CG: from the previous solution it meets its stopping rule before
+    # the cells far down narrow passages are accurate (their small residual misleads)
     u, iterations, rel = _mg_solve(unknown, fixed, x0, cfg)
     log_u = np.full(shape, -np.inf)
     log_u[goal] = 0.0
@@ -388,11 +388,9 @@ def _solve_mg(
                 reused += 1
                 continue
             bvals = np.where(known, np.exp(sub_log - offset), 0.0)
-            x0 = None
-            if prev is not None:
-                with np.errstate(over='ignore'):
-                    x0 = np.where(sub_deep, np.exp(np.minimum(prev[box] - offset, 0.0)), 0.0)
-            u2, it2, rel2 = _mg_solve(sub_deep, bvals, x0, cfg)
+            # cold start: a warm guess meets the CG stopping rule early, before the cells
+            # next to the new boundary values are accurate
+            u2, it2, rel2 = _mg_solve(sub_deep, bvals, None, cfg)
             iterations += it2
             good = _accepted(sub_deep, rel2, accept)
             sub_log[good] = offset + np.log(u2[good])
