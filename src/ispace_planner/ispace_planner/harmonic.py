@@ -227,7 +227,7 @@ def _accepted(unknown: NDArray[np.bool_], rel: NDArray[np.float64], accept: floa
     most ``accept`` (a red-black sweep zeroes one colour's residual, so one cell alone
     says little)."""
     ok = unknown & (rel <= accept)
-    return ok & ndimage.binary_erosion(ok | ~unknown, CROSS, border_value=1)
+    return ok & kernels.erode_cross(ok | ~unknown)  # unknown cells are never on the border
 
 
 def _banded(cells: NDArray[np.bool_], unknown: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -422,7 +422,7 @@ def _solve_mg(
             resolved &= ~stalled
             kernels.keep_climbing(log_u, resolved, *goal)
             continue
-        interior = resolved & unknown & ndimage.binary_erosion(resolved | ~reach, CROSS)
+        interior = resolved & unknown & kernels.erode_cross(resolved | ~reach)
         interior[goal] = False
         residual = float(kernels.max_laplace_residual(log_u, interior))
         if residual <= cfg.laplace_tolerance:

@@ -527,3 +527,15 @@ def keep_climbing(log_u, resolved, gr, gc):  # pragma: no cover - compiled
                 queue[tail % n] = b
                 tail += 1
     return dropped
+
+
+@numba.njit(**_NB)
+def erode_cross(mask):  # pragma: no cover - compiled
+    """Cells of bool[H, W] ``mask`` whose 4 neighbours are in it too (border cells False)."""
+    h, w = mask.shape
+    out = np.zeros((h, w), np.bool_)
+    for i in range(1, h - 1):
+        for j in range(1, w - 1):
+            out[i, j] = (mask[i, j] and mask[i - 1, j] and mask[i + 1, j] and mask[i, j - 1]
+                         and mask[i, j + 1])
+    return out
