@@ -6,15 +6,17 @@ grid). The field is kept as ``log_u`` so that it stays exact where phi is 1 in f
 point (1 - phi decays by about exp(-pi / (w + 1)) per pixel down a corridor of width w).
 
 ``method='mg'`` (default, formerly 'amg'): CG preconditioned by a compiled geometric
-multigrid V-cycle (``ispace_planner.kernels``) on u; where u is too small for the solve's
-absolute accuracy, the
-deep region is solved again with its boundary values rescaled (up to ``max_rescales``
-times), so every resolved cell satisfies the discrete Laplace equation to the relative
-tolerance ``laplace_tolerance``. Any cell still unresolved after that (only in extremely
-deep mazes) is ordered by its breadth-first distance to the resolved region, which keeps a
-strictly increasing neighbour chain to the goal; ``HarmonicField.fallback_cells`` counts
-them. ``method='sor'``: the paper's successive over-relaxation on phi with a fixed number
-of sweeps, for comparison: it leaves flat regions where the field stalls.
+multigrid V-cycle (``ispace_planner.kernels``) on u; a cell is resolved when its own
+relative Laplace residual (and its neighbours') is within a tenth of ``laplace_tolerance``;
+each unresolved region, grown by a band of resolved cells, is solved again with its boundary
+values rescaled (small regions by Gauss-Seidel on log u), up to ``max_rescales`` times, so
+every resolved cell satisfies the discrete Laplace equation to the relative tolerance
+``laplace_tolerance`` (checked at the end; a cell that misses it is demoted). Any cell
+still unresolved after that (deep mazes) is ordered by its breadth-first distance to the
+resolved region, which keeps a strictly increasing neighbour chain to the goal;
+``HarmonicField.fallback_cells`` counts them. ``method='sor'``: the paper's successive
+over-relaxation on phi with a fixed number of sweeps, for comparison: it leaves flat
+regions where the field stalls.
 """
 
 from __future__ import annotations
@@ -54,8 +56,9 @@ class SolverConfig:
     :param max_rescales: most rescaled re-solves of the deep region.
     :param sor_iterations: sweeps of the 'sor' method (fixed count, as in the paper).
     :param sor_omega: over-relaxation factor of the 'sor' method, in (0, 2).
-    :param warm_fraction: largest fraction of changed cells for which a previous field's
-        solution is the initial guess (warm start).
+    :param warm_fraction: largest fraction of changed cells for which a previous field
+        is used: returned as is for an unchanged map, relaxed locally (below), its deep
+        regions reused where nothing changed in or around them.
     :param local_max_updates: a warm re-solve toward the same goal first relaxes log u
         locally around the changed cells (work-list Gauss-Seidel until every cell it reaches
         meets ``laplace_tolerance``); past this many cell updates the full solve takes over.
@@ -328,7 +331,7 @@ def _solve_mg(
         local = _solve_local(occupied, goal, reach, cfg, warm)
         if local is not None:
             return local
-    x0 = None
+    x0 = None  # no warm start of CG (see below)
     changed = None
     reused = 0
     if prev is not None and warm is not None and warm.goal == goal:
@@ -446,7 +449,7 @@ def _solve_mg(
         stalls=int(stalled.sum()),
         fallback_cells=int((reach & ~resolved).sum()),
         residual=residual,
-        warm_started=prev is not None,
+        warm_started=reused > 0,
     )
     out._cache = {'occupied': occupied.copy()}
     return out
@@ -517,8 +520,10 @@ def solve(
 
     :param occupied: bool[H, W] in array axes; the array border counts as occupied.
     :param method: 'mg' or 'sor' (overrides ``config.method``; None keeps it).
-    :param warm: a previous field on a similar map: its solution is the initial guess of
-        CG when at most ``config.warm_fraction`` of the cells changed.
+    :param warm: a previous field on a similar map (at most ``config.warm_fraction`` of the
+        cells changed): returned again for an unchanged map, else relaxed on log u around
+        the changed cells when that converges within ``local_max_updates``, else its
+        unchanged deep regions are reused by the full solve.
     :raises ValueError: goal outside the interior or on an occupied cell, bad method.
     """
     t0 = time.perf_counter()

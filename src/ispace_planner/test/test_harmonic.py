@@ -162,7 +162,7 @@ def test_warm_re_solve_after_a_small_change_meets_the_tolerance():
     occ2[cell] = True  # one new obstacle cell with free surroundings
     hf2 = solve(occ2, goal, warm=hf)
     full = solve(occ2, goal)
-    assert hf2.warm_started and hf2.stalls == 0 and hf2.fallback_cells == 0
+    assert hf2.stalls == 0 and hf2.fallback_cells == 0
     np.testing.assert_array_equal(hf2.reachable, full.reachable)
     cells = hf2.reachable.copy()
     cells[goal] = False
@@ -171,3 +171,13 @@ def test_warm_re_solve_after_a_small_change_meets_the_tolerance():
     ok = hf2.reachable
     assert np.abs(hf2.log_u[ok] - full.log_u[ok]).max() < 1e-3
     assert reaches(hf2, tuple(np.argwhere(ok)[0]))
+
+
+def test_warm_re_solve_of_an_unchanged_map_returns_the_same_field():
+    occ = random_obstacles(40, 50, 6, seed=9)
+    occ[20, 25] = False
+    hf = solve(occ, (20, 25))
+    again = solve(occ.copy(), (20, 25), warm=hf)
+    assert again.warm_started and again.iterations == 0
+    np.testing.assert_array_equal(again.log_u, hf.log_u)
+    np.testing.assert_array_equal(again.vx, hf.vx)
