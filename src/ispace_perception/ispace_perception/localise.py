@@ -5,26 +5,28 @@ axis, a coloured id disc behind the centre and a white heading disc ahead of it.
 
 Method, per frame (BGR, top row first):
 
-1. ``value`` = max over B, G, R. A grey-level closing of ``value`` with a square of side
-   ``closing_size`` R (2.6 R: 25 px at 320 x 240) erases every dark feature narrower than
-   the square, so it estimates the local floor brightness; a pixel is *dark* where
-   ``value < dark_ratio * closing``. Bodies (19 px across) are dark; obstacles, which are
-   wider than the square, are not (their closing is their own colour), whatever the light.
-2. Connected dark components whose size fits a body (bounding box, filled area, fill
-   ratio) are candidates; each one's outer contour is filled, so the id and heading discs,
-   holes in the dark ring, belong to it.
+1. ``low`` = min and ``value`` = max over B, G, R. A grey-level closing of each with a
+   square of side ``closing_size`` R erases every dark feature narrower than the square,
+   so it estimates the local floor level; a pixel is *dark* where it is below
+   ``dark_ratio`` times that. Bodies (19 px across) are dark; obstacles, which are wider
+   than the square, are not (their closing is their own colour), whatever the light.
+2. Connected dark components whose size fits a body (bounding box, area) are candidates,
+   from both images: in ``low`` the id disc is as dark as the body (one blob), in
+   ``value`` a saturated obstacle is bright, so a body touching one stays apart.
 3. In the filled disc the heading disc is the *white* part (min over B, G, R well above
    the body's) and the id disc the *coloured* part (max - min well above the body's).
    Soft weights in [0, 1] between the body's level and the disc's peak give sub-pixel
    centroids with ``cv2.moments``. Heading = direction id -> heading centroid.
-4. Position: the centroid of the filled body disc, with the anti-aliased rim weighted by its
-   darkness; it must agree with the centre implied by the two discs
-   (``markers.CENTRE_FRACTION``) within ``max_centre_mismatch`` R, else the candidate is
-   rejected (a dark obstacle corner next to a white or coloured patch is not a robot).
+4. Position: the centroid of the body disc, with the anti-aliased rim weighted by its
+   darkness in ``value`` (a coloured obstacle next to the body does not count); it must
+   agree with the centre implied by the two discs (``markers.CENTRE_FRACTION``) within
+   ``max_centre_mismatch`` R, else the candidate is rejected (a dark obstacle corner next
+   to a white or coloured patch is not a robot).
 5. Id: the hue of the coloured disc's mean colour, the nearest of the palette's hues
    (``markers.MARKER_PALETTE_BGR``), rejected when farther than ``max_hue_error``.
 
-A marker id seen twice keeps the candidate with the higher score.
+A candidate scoring below ``min_score`` is dropped; a marker id seen twice keeps the
+candidate with the higher score.
 """
 
 from __future__ import annotations
@@ -53,6 +55,8 @@ class MarkerConfig:
     :param max_centre_mismatch: allowed distance between the body centroid and the centre
         implied by the discs [R].
     :param max_hue_error: largest hue distance from the nearest palette colour [deg].
+    :param min_score: least score of a detection: over 200 random rendered frames true
+        markers scored >= 0.66 and the false candidates (obstacle corners) <= 0.18.
     """
 
     body_radius: float = 0.12  # [m]
@@ -61,6 +65,7 @@ class MarkerConfig:
     min_disc_contrast: float = 25.0  # [grey levels]
     max_centre_mismatch: float = 0.3  # [R]
     max_hue_error: float = 25.0  # [deg]
+    min_score: float = 0.4
 
     def __post_init__(self) -> None:
         if not self.body_radius > 0:
@@ -141,20 +146,33 @@ def detect_robots(bgr: NDArray[np.uint8], resolution: float,
     value = cv2.max(cv2.max(b, g), r)
     low = cv2.min(cv2.min(b, g), r)
     side = max(3, math.ceil(config.closing_size * r_px) | 1)
-    floor = cv2.morphologyEx(low, cv2.MORPH_CLOSE,
-                             cv2.getStructuringElement(cv2.MORPH_RECT, (side, side)))
-    dark = (low.astype(np.float32) < config.dark_ratio * floor.astype(np.float32))
-    dark_u8 = dark.astype(np.uint8)
-    count, _labels, stats, _ = cv2.connectedComponentsWithStats(dark_u8, connectivity=8)
-    frame = _Frame(bgr, value, low, floor, r_px, resolution, config)
+    square = cv2.getStructuringElement(cv2.MORPH_RECT, (side, side))
+    floor = cv2.morphologyEx(low, cv2.MORPH_CLOSE, square)
+    floor_v = cv2.morphologyEx(value, cv2.MORPH_CLOSE, square)
+    frame = _Frame(bgr, value, low, floor, floor_v, r_px, resolution, config)
+    # Candidates from two darkness images. In the min channel the id disc is as dark as
+    # the body, so body and disc are one blob; but a saturated obstacle (red, orange, blue)
+    # is dark there too, and a body touching one merges with it. In the max channel every
+    # coloured obstacle is bright, so a touching body stays a blob of its own.
+    centres: list[tuple[float, float]] = []
+    for image, level in ((low, floor), (value, floor_v)):
+        dark = image.astype(np.float32) < config.dark_ratio * level.astype(np.float32)
+        count, _labels, stats, _ = cv2.connectedComponentsWithStats(
+            dark.astype(np.uint8), connectivity=8)
+        for i in range(1, count):
+            x0, y0, w, h, area = (int(s) for s in stats[i])
+            if not (1.4 * r_px <= w <= 2.6 * r_px and 1.4 * r_px <= h <= 2.6 * r_px):
+                continue
+            if area < 0.4 * math.pi * r_px**2:
+                continue
+            c = (x0 + 0.5 * (w - 1), y0 + 0.5 * (h - 1))
+            if all(math.hypot(c[0] - u, c[1] - v) > 0.5 * r_px for u, v in centres):
+                centres.append(c)
     best: dict[int, RobotDetection] = {}
-    for i in range(1, count):
-        x0, y0, w, h, area = (int(s) for s in stats[i])
-        if not (1.4 * r_px <= w <= 2.6 * r_px and 1.4 * r_px <= h <= 2.6 * r_px):
+    for u0, v0 in centres:
+        det = frame.measure(u0, v0)
+        if det is not None and det.score < config.min_score:
             continue
-        if area < 0.4 * math.pi * r_px**2:
-            continue
-        det = frame.measure(x0 + 0.5 * (w - 1), y0 + 0.5 * (h - 1))
         if det is not None and (det.marker_id not in best
                                 or det.score > best[det.marker_id].score):
             best[det.marker_id] = det
@@ -169,6 +187,7 @@ class _Frame:
     value: NDArray[np.uint8]  # max over channels
     low: NDArray[np.uint8]  # min over channels
     floor: NDArray[np.uint8]  # closing of ``low``: the local floor level
+    floor_v: NDArray[np.uint8]  # closing of ``value``: the floor level in the max channel
     r_px: float  # body radius [px]
     resolution: float  # [m/px]
     config: MarkerConfig
@@ -196,7 +215,14 @@ class _Frame:
         floor_lo = float(np.median(fl[inner]))
         if floor_lo - body_lo < cfg.min_disc_contrast:
             return None
-        darkness = np.clip((floor_lo - lo) / (floor_lo - body_lo), 0.0, 1.0)
+        # The body's darkness in the max channel: a coloured obstacle next to the body is
+        # bright there, so it neither pulls the centroid nor darkens the ring.
+        fv = self.floor_v[va:vb, ua:ub].astype(np.float32)
+        body_v = float(np.percentile(val[inner], 20))
+        floor_v = float(np.median(fv[inner]))
+        if floor_v - body_v < cfg.min_disc_contrast:
+            return None
+        darkness = np.clip((floor_v - val) / (floor_v - body_v), 0.0, 1.0)
         # Position: the disc of known radius, its inside set to 1 (the white heading disc
         # is part of the robot), its rim weighted by darkness; two fixed-point steps.
         for _ in range(3):

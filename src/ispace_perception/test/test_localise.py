@@ -113,3 +113,28 @@ def test_640x480():
     found = detect_robots(_render(world, {'r': (3, pose)}, cfg), resolution_of(world, cfg))
     assert [d.marker_id for d in found] == [3]
     assert math.hypot(found[0].x - pose[0], found[0].y - pose[1]) < 0.00625
+
+
+@pytest.mark.parametrize('pose', [
+    (2.93057, 2.27779, 0.39656),  # against the red square (id 0 is red as well)
+    (1.58677, 1.44403, 1.31748),  # against the orange triangle
+    (1.67140, 1.79786, 0.03088),  # against the teal rectangle
+    (2.98377, 2.35624, 0.92520),  # between the red square and the orange disc
+    (1.198, 0.6, 2.4),  # against the red block's side
+])
+@pytest.mark.parametrize('quality', [None, 50])
+def test_robot_touching_a_coloured_obstacle_is_found(pose: tuple[float, float, float],
+                                                     quality: int | None) -> None:
+    """Saturated obstacles are dark in the min channel: a touching body must not merge."""
+    from ispace_camera.render import RenderConfig, jpeg_roundtrip, render_overhead
+    from ispace_sim.world import load_world
+
+    world = load_world('cluttered')  # poses where a closed-loop run once lost the robot
+    img = render_overhead(world, {'ugv0': pose}, RenderConfig())
+    if quality is not None:
+        img = jpeg_roundtrip(img, quality)
+    found = [d for d in detect_robots(img, 4.0 / 320) if d.marker_id == 0]
+    assert found, 'robot not found'
+    d = found[0]
+    assert math.hypot(d.x - pose[0], d.y - pose[1]) < 0.0125
+    assert abs((d.theta - pose[2] + math.pi) % (2 * math.pi) - math.pi) < math.radians(3)
