@@ -109,13 +109,17 @@ class FrameResult:
 
 
 def process_frame(bgr: NDArray[np.uint8], resolution: float, marker_id: int,
-                  config: EdgeMapConfig = EdgeMapConfig()) -> FrameResult:
+                  config: EdgeMapConfig = EdgeMapConfig(),
+                  last_seen: RobotDetection | None = None) -> FrameResult:
     """Edges, robot poses and the edge map of UGV ``marker_id`` for one BGR frame.
 
     :param resolution: metres per pixel (workspace width / image width).
+    :param last_seen: where the UGV was last seen, cleared instead when it is not found in
+        this frame: its own outline would otherwise enclose it and make every goal look
+        unreachable to the planner.
     """
     edges = detect_edges_bgr(bgr, config.edges)
     robots = detect_robots(bgr, resolution, config.markers)
     own = next((r for r in robots if r.marker_id == marker_id), None)
-    edge_map = robot_edge_map(edges, own, resolution, config)
+    edge_map = robot_edge_map(edges, own if own is not None else last_seen, resolution, config)
     return FrameResult(edge_map, occupancy_cells(edge_map), robots, own)

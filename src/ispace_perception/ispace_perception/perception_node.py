@@ -21,6 +21,7 @@ from ispace_common.conversions import (
     array_to_occupancy_grid,
     image_to_array,
     make_pose_stamped,
+    stamp_to_sec,
     xyyaw_to_pose,
 )
 from ispace_common.node_main import run_node
@@ -40,7 +41,7 @@ from ispace_perception.edge_map import (
     process_frame,
 )
 from ispace_perception.edges import CHANNEL_MODES, DEFAULT_CONTRAST, DEFAULT_SIGMA, EdgeConfig
-from ispace_perception.localise import MarkerConfig
+from ispace_perception.localise import MarkerConfig, RobotDetection
 
 PARAMS = (
     Param('workspace_width', 4.0, 'Workspace width seen by the image [m]; resolution = '
@@ -68,6 +69,9 @@ PARAMS = (
           choices=CHANNEL_MODES),
     Param('publish_robots', True, 'Also publish every robot seen on ~/robots '
           '(geometry_msgs/PoseArray, sorted by marker id).', read_only=True),
+    Param('footprint_hold', 1.0, 'When the UGV is not found, its footprint is cleared at '
+          'its last seen pose for this long [s of ROS time]; 0 = never.',
+          low=0.0, high=60.0),
     Param('stats_period', 10.0, 'Period of the counters log line [s]; 0 = never.',
           low=0.0, high=3600.0, read_only=True),
 )
@@ -99,6 +103,8 @@ class PerceptionNode(Node):
         self.frames_processed = 0
         self.frames_bad = 0
         self.pose_missing = 0
+        self._last_own: RobotDetection | None = None  # the UGV's last detection
+        self._last_own_t = 0.0  # its frame's capture stamp [s]
         self.last_process_time = 0.0  # [s] wall time of the last frame's callback
         # Edge maps: a planner that joins late needs the last one at once (latched).
         self.edge_pub = self.create_publisher(OccupancyGrid, 'edge_map', LATCHED_QOS)
@@ -173,7 +179,14 @@ class PerceptionNode(Node):
                 f'image {width} x {height} does not have the workspace aspect ratio '
                 f'{self.values["workspace_width"]} x {self.values["workspace_height"]} m; '
                 f'using {resolution:.5f} m/px from the width', throttle_duration_sec=5.0)
-        result = process_frame(bgr, resolution, int(self.values['marker_id']), self.config)
+        now = stamp_to_sec(header.stamp)
+        hold = float(self.get_parameter('footprint_hold').value)
+        last = self._last_own if (self._last_own is not None
+                                  and 0.0 <= now - self._last_own_t <= hold) else None
+        result = process_frame(bgr, resolution, int(self.values['marker_id']), self.config,
+                               last)
+        if result.own is not None:
+            self._last_own, self._last_own_t = result.own, now
         out_header = Header(frame_id='map', stamp=header.stamp)
         self.edge_pub.publish(
             array_to_occupancy_grid(result.cells, resolution, out_header, header.stamp))

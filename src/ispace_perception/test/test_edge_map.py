@@ -97,3 +97,25 @@ def test_clear_disc_and_inflate():
     assert grown[8:13].all() and not grown[7].any() and not grown[13].any()
     assert inflate(mask, 0.5) is mask
     assert np.array_equal(occupancy_cells(mask[::-1].copy())[10], np.full(21, OCCUPIED))
+
+
+def test_a_robot_lost_for_a_frame_is_cleared_where_it_was_last_seen():
+    """Its own outline must not seal it in: the planner would call every goal unreachable."""
+    import cv2
+
+    world = load_world('empty')
+    cfg = RenderConfig()
+    res = resolution_of(world, cfg)
+    pose = (2.0, 1.5, 0.3)
+    seen = process_frame(render_overhead(world, {'ugv0': pose}, cfg), res, 0)
+    assert seen.own is not None
+    # The next frame hides the marker's discs (a glare, say): the body's outline is left.
+    img = render_overhead(world, {'ugv0': pose}, cfg)
+    u, v = map_to_pixel(pose[0], pose[1], res, cfg.height_px)
+    cv2.circle(img, (round(float(u)), round(float(v))), 8, (40, 40, 40), -1)
+    r_px = 0.12 / res
+    lost = process_frame(img, res, 0)
+    assert lost.own is None and _ring_count(lost.edge_map, u, v, 0.0, 1.5 * r_px) > 20
+    held = process_frame(img, res, 0, last_seen=seen.own)
+    assert held.own is None  # no pose is made up
+    assert _ring_count(held.edge_map, u, v, 0.0, 1.5 * r_px) == 0
