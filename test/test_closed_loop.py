@@ -46,6 +46,13 @@ def test_delayed_lossy_links_still_arrive(tmp_path: Path, delay: float) -> None:
         assert s['dropped_uplink'] > 0 and s['dropped_downlink'] > 0
 
 
+def test_predictor_at_one_second_of_delay_arrives(tmp_path: Path) -> None:
+    s = _run(tmp_path, 'predictor1s', world='default', uplink_delay=0.5, downlink_delay=0.5,
+             compensation='predictor', time_limit=90.0)
+    assert s['reached'] and s['compensation'] == 'predictor', s
+    assert s['collisions'] == 0
+
+
 def test_unreachable_goal_holds_still_and_says_so(tmp_path: Path) -> None:
     s = _run(tmp_path, 'barrier', world='barrier', time_limit=30.0)
     assert not s['reached']
