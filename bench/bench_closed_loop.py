@@ -60,7 +60,7 @@ def main() -> None:
             baseline.setdefault((r['mode'], r['world']), []).append(r['total_time_s'])
     print('| mode | world | delay [s] | jitter, loss | arrived | mean error [cm] | '
           'max error [cm] | total time [s] | time / no-delay | collisions | '
-          'capture-to-command [ms] |')
+          'capture-to-command [ms]: all stages / command path |')
     print('|---|---|---|---|---|---|---|---|---|---|---|')
     for mode in dict.fromkeys(r['mode'] for r in results):
         for world in args.worlds:
@@ -74,6 +74,7 @@ def main() -> None:
                 base = baseline.get((mode, world))
                 ratio = (statistics.mean(tt) / statistics.mean(base)) if tt and base else None
                 lat = [r['latency_ms']['total'] for r in rs if r.get('latency_ms')]
+                path = [r['latency_ms']['command_path'] for r in rs if r.get('latency_ms')]
                 cells = [
                     mode, world, f'{delay}', f'{jitter}, {loss:.0%}', f'{len(ok)}/{len(rs)}',
                     f'{statistics.mean(mean):.2f} (worst {max(mean):.2f})' if mean else '-',
@@ -81,7 +82,8 @@ def main() -> None:
                     f'{statistics.mean(tt):.1f}' if tt else '-',
                     f'{ratio:.2f}' if ratio else '-',
                     str(sum(r['collisions'] for r in rs)),
-                    f'{statistics.median(lat):.1f}' if lat else '-',
+                    f'{statistics.median(lat):.1f} / {statistics.median(path):.1f}' if lat
+                    else '-',
                 ]
                 print('| ' + ' | '.join(cells) + ' |')
     print(f'\n(run folders in {root})')

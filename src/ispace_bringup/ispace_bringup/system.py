@@ -599,6 +599,9 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
         latency = {stage: round(sum(_percentile_ms(timer.times.get((stage, key), []))
                                     for key in _STAGE_WORK[stage]), 3) for stage in STAGES}
         latency['total'] = round(sum(latency.values()), 3)
+        # The command's own path: control runs on the newest field it has, so in a deployment
+        # (one process per node) the planner's solve is not on it.
+        latency['command_path'] = round(latency['total'] - latency['planner'], 3)
         # The tail: frames whose edge map changed make the planner re-solve.
         p90 = {stage: round(sum(_quantile_ms(timer.times.get((stage, key), []), 0.9)
                                 for key in _STAGE_WORK[stage]), 3) for stage in STAGES}
