@@ -539,8 +539,9 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
                                     parameter_overrides=_overrides(params['/camera'])))
             uplink = add(DelayNode('uplink', context=context, namespace=ns,
                                    parameter_overrides=_overrides(params[f'/{ns}/uplink'])))
-            add(PerceptionNode(context=context, namespace=ns,
-                               parameter_overrides=_overrides(params[f'/{ns}/perception'])))
+            perception = add(PerceptionNode(
+                context=context, namespace=ns,
+                parameter_overrides=_overrides(params[f'/{ns}/perception'])))
             planner = add(PlannerNode(context=context, namespace=ns,
                                       parameter_overrides=_overrides(params[f'/{ns}/planner'])))
             control = add(ControlNode(context=context, namespace=ns,
@@ -614,6 +615,10 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
             'latency_p90_ms': p90,
             'wall_time_s': round(wall, 3),
             'mode': 'realtime' if config.realtime else 'lockstep',
+            # frames the NC's perception processed (fewer than `frames` when the uplink
+            # lost some, or when a paced run fell behind the camera: the sensor-data queue
+            # keeps the newest frames, so a backlog cannot grow)
+            'frames_processed': perception.frames_processed,
             'compensation': control.get_parameter('compensation').value,
         }
         mon.frames = camera.frames
