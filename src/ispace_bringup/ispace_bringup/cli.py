@@ -131,6 +131,8 @@ def _run(args: argparse.Namespace) -> int:
                     'collisions', 'frames', 'commands', 'dropped_uplink', 'dropped_downlink',
                     'latency_ms', 'out'):
             print(f'{key:18s} {summary.get(key)}')
+        out = summary['out']
+        print(f'{"pictures":18s} {out}/overlay.png {out}/error.png {out}/overhead.png')
     return 0 if summary['reached'] else 1
 
 
