@@ -3,7 +3,7 @@
 <package format="3">
   <name>ispace_common</name>
   <version>0.1.0</version>
-  <description>Shared conventions of the iSpace packages: message <-> numpy conversions, QoS profiles, parameter declaration, robot marker geometry.</description>
+  <description>Shared conventions of the iSpace packages: message to numpy conversions, QoS profiles, parameter declaration, robot marker geometry.</description>
   <maintainer email="dev@ispace.invalid">ispace developers</maintainer>
   <license>Apache-2.0</license>
 
