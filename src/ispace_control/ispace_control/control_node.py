@@ -46,7 +46,7 @@ PARAMS = (
         low=0.01, high=60.0,
     ),
     Param(
-        'compensation', 'predictor', 'delay compensation (README: predictor is provisional)',
+        'compensation', 'predictor', 'delay compensation (predictor measures best: README)',
         choices=COMPENSATIONS,
     ),
     Param(
