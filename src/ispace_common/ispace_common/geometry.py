@@ -80,3 +80,23 @@ def yaw_to_quaternion(yaw: float) -> tuple[float, float, float, float]:
 def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     """Yaw [rad] of a quaternion, the rotation about +z (roll and pitch ignored)."""
     return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def bilinear(array: NDArray, row: float, col: float) -> float:
+    """The bilinear interpolation of a 2-D ``array`` at sub-cell (row, col).
+
+    Cell (r, c) is the sample at integer coordinates. Inside the grid's extent (row in
+    [-0.5, H - 0.5], col likewise) the coordinates are clamped to the cell centres; outside
+    it the value is 0 (no guidance off the map).
+    """
+    h, w = array.shape
+    if not (-0.5 <= row <= h - 0.5 and -0.5 <= col <= w - 0.5):
+        return 0.0
+    r = min(max(row, 0.0), h - 1.0)
+    c = min(max(col, 0.0), w - 1.0)
+    r0, c0 = min(int(r), max(h - 2, 0)), min(int(c), max(w - 2, 0))
+    r1, c1 = min(r0 + 1, h - 1), min(c0 + 1, w - 1)
+    fr, fc = r - r0, c - c0
+    top = (1.0 - fc) * float(array[r0, c0]) + fc * float(array[r0, c1])
+    bottom = (1.0 - fc) * float(array[r1, c0]) + fc * float(array[r1, c1])
+    return (1.0 - fr) * top + fr * bottom

@@ -30,7 +30,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from ispace_common.geometry import map_to_cell
+from ispace_common.geometry import bilinear, map_to_cell
 from numpy.typing import NDArray
 
 # A bilinear read whose vector is shorter than this counts as "no guidance here".
@@ -122,25 +122,6 @@ class TrackerOutput:
     a: float = 0.0
     d0: float = 0.0
     delta_l: int = 0
-
-
-def bilinear(array: NDArray[np.floating], row: float, col: float) -> float:
-    """The bilinear interpolation of ``array`` at sub-cell (row, col).
-
-    Inside the grid's extent (row in [-0.5, H - 0.5], col likewise) the coordinates are
-    clamped to the cell centres; outside it the value is 0 (no guidance off the map).
-    """
-    h, w = array.shape
-    if not (-0.5 <= row <= h - 0.5 and -0.5 <= col <= w - 0.5):
-        return 0.0
-    r = min(max(row, 0.0), h - 1.0)
-    c = min(max(col, 0.0), w - 1.0)
-    r0, c0 = min(int(r), max(h - 2, 0)), min(int(c), max(w - 2, 0))
-    r1, c1 = min(r0 + 1, h - 1), min(c0 + 1, w - 1)
-    fr, fc = r - r0, c - c0
-    top = (1.0 - fc) * float(array[r0, c0]) + fc * float(array[r0, c1])
-    bottom = (1.0 - fc) * float(array[r1, c0]) + fc * float(array[r1, c1])
-    return (1.0 - fr) * top + fr * bottom
 
 
 def field_direction(field: GuidanceField, row: float, col: float) -> tuple[float, float] | None:

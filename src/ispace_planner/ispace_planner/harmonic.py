@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from ispace_common.geometry import bilinear
 from numpy.typing import NDArray
 from scipy import ndimage
 
@@ -541,18 +542,6 @@ def solve(
     return out
 
 
-def _bilinear(a: NDArray, r: float, c: float) -> float:
-    """``a`` read bilinearly at sub-cell (r, c), clamped to the array."""
-    h, w = a.shape
-    r = min(max(r, 0.0), h - 1.0)
-    c = min(max(c, 0.0), w - 1.0)
-    r0, c0 = min(int(r), h - 2) if h > 1 else 0, min(int(c), w - 2) if w > 1 else 0
-    fr, fc = r - r0, c - c0
-    r1, c1 = min(r0 + 1, h - 1), min(c0 + 1, w - 1)
-    return float((a[r0, c0] * (1 - fc) + a[r0, c1] * fc) * (1 - fr)
-                 + (a[r1, c0] * (1 - fc) + a[r1, c1] * fc) * fr)
-
-
 def follow(
     hf: HarmonicField, start: tuple[float, float], max_steps: int | None = None
 ) -> NDArray[np.float64]:
@@ -578,7 +567,7 @@ def follow(
     for _ in range(limit):
         if cell == goal:
             break
-        d = np.array([_bilinear(hf.vy, *pos), _bilinear(hf.vx, *pos)])
+        d = np.array([bilinear(hf.vy, *pos), bilinear(hf.vx, *pos)])
         norm = float(np.hypot(*d))
         moved = False
         if norm > 0.05:
