@@ -49,7 +49,7 @@ from ispace_common.conversions import (
 from ispace_common.geometry import cell_to_map, map_to_cell
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from ispace_sim.world import World, WorldError, load_world, world_path
-from nav_msgs.msg import MapMetaData, OccupancyGrid, Odometry
+from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
@@ -161,7 +161,6 @@ class Monitor:
     first_edges: np.ndarray | None = None
     last_edges: np.ndarray | None = None
     last_field: tuple[np.ndarray, np.ndarray] | None = None
-    info: MapMetaData | None = None
     last_frame: np.ndarray | None = None
     overlay_pub: Any = None
     ideal: np.ndarray | None = None  # [m], the ideal path, once the first field is in
@@ -305,9 +304,6 @@ def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str,
             mon.first_field = mon.last_field
             mon.ideal = _ideal_path(mon)
 
-    def on_info(msg: MapMetaData) -> None:
-        mon.info = msg
-
     def on_reachable(msg: Bool) -> None:
         mon.reachable = bool(msg.data)
         if not msg.data and mon.unreachable_since is None:
@@ -339,8 +335,6 @@ def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str,
     node.create_subscription(cmd_type, f'/{robot_id}/cmd_vel', on_delivered, COMMAND_QOS)
     node.create_subscription(OccupancyGrid, f'/{robot_id}/edge_map', on_edges, LATCHED_QOS)
     node.create_subscription(Image, f'/{robot_id}/guidance_field', on_field, LATCHED_QOS)
-    node.create_subscription(MapMetaData, f'/{robot_id}/guidance_field/info', on_info,
-                             LATCHED_QOS)
     node.create_subscription(Bool, f'/{robot_id}/goal_reachable', on_reachable, LATCHED_QOS)
     node.create_subscription(UInt32, f'/{robot_id}/collision_count', on_count, LATCHED_QOS)
     # The monitor watches the site's JPEG stream for the overlay (not the NC's copy).
@@ -419,7 +413,7 @@ def _ideal_path(mon: Monitor) -> np.ndarray:
     return np.stack([x, y], axis=1)
 
 
-def _percentile_ms(values: list[float]) -> float:
+def _median_ms(values: list[float]) -> float:
     return _quantile_ms(values, 0.5)
 
 
@@ -597,7 +591,7 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
                 reason = _finished(mon, config, sim.sim.time)
         wall = time.monotonic() - wall0
         ideal = mon.ideal if mon.ideal is not None else np.zeros((0, 2))
-        latency = {stage: round(sum(_percentile_ms(timer.times.get((stage, key), []))
+        latency = {stage: round(sum(_median_ms(timer.times.get((stage, key), []))
                                     for key in _STAGE_WORK[stage]), 3) for stage in STAGES}
         latency['total'] = round(sum(latency.values()), 3)
         # The command's own path: control runs on the newest field it has, so in a deployment
