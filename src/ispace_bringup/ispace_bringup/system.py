@@ -68,6 +68,8 @@ CLOCK_PERIOD = 0.01  # [s]
 # Slack of the playout buffer beyond the links' worst delay [s]: a clock tick and the
 # processing time of a paced run.
 PLAYOUT_MARGIN = 0.05
+# Copies of each command sent over a lossy downlink (the robot keeps one per stamp).
+COMMAND_COPIES = 2
 # Parameters the run itself must set: a parameter file cannot change them.
 _RUN_OWNED = ('world', 'lockstep', 'real_time_factor', 'use_sim_time', 'clock_period',
               'input_topic', 'output_topic', 'message_type', 'use_stamped_cmd_vel',
@@ -224,6 +226,8 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
         control['compensation'] = config.compensation
     control['use_stamped_cmd_vel'] = config.stamped_commands
     control['command_latency'] = config.playout()
+    if config.stamped_commands and config.loss > 0:
+        control['command_copies'] = COMMAND_COPIES
     cmd_type = ('geometry_msgs/msg/TwistStamped' if config.stamped_commands
                 else 'geometry_msgs/msg/Twist')
     params = {

@@ -59,6 +59,11 @@ PARAMS = (
     ),
     Param('gsm_table', '', 'GSM gain table YAML (empty: the packaged table)', read_only=True),
     Param(
+        'command_copies', 1,
+        'send each TwistStamped this many times (a lossy downlink then loses a command only '
+        'when it loses every copy; the robot keeps one per stamp)', low=1, high=10,
+    ),
+    Param(
         'command_latency', 0.0,
         'the robot applies each command at its pose capture stamp + this [s] (a playout '
         'buffer; needs use_stamped_cmd_vel); 0: on arrival, downlink_delay after sending',
@@ -235,7 +240,10 @@ class ControlNode(Node):
             out.header.stamp = pose.header.stamp
             out.header.frame_id = 'base_link'
             out.twist = twist
-            self.cmd_pub.publish(out)
+            # Copies over a lossy link: the robot applies one and drops the others (same
+            # stamp), so a command is lost only when every copy is.
+            for _ in range(int(self._values['command_copies'])):
+                self.cmd_pub.publish(out)
         else:
             self.cmd_pub.publish(twist)
         self.commands_sent += 1

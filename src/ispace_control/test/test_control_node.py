@@ -161,3 +161,20 @@ def test_runtime_mode_change_applies(ros) -> None:
     assert rig.ctl.controller.cfg.compensation == 'gsm'
     res = rig.ctl.set_parameters([Parameter('dmax', value=-3.0)])
     assert not res[0].successful
+
+
+def test_command_copies_send_each_stamped_command_several_times(ros) -> None:
+    from rclpy.parameter import Parameter
+
+    node = ros.add(ControlNode(context=ros.context, parameter_overrides=[
+        Parameter('use_stamped_cmd_vel', value=True), Parameter('command_copies', value=3)]))
+    got: list[TwistStamped] = []
+    helper = ros.node('helper')
+    helper.create_subscription(TwistStamped, 'nc/cmd_vel', got.append, COMMAND_QOS)
+    pose_pub = helper.create_publisher(PoseStamped, 'ugv_pose', SENSOR_QOS)
+    header = Header(frame_id='map', stamp=node.get_clock().now().to_msg())
+    pose_pub.publish(make_pose_stamped(1.0, 1.0, 0.0, header))
+    assert spin_until(ros.executor, lambda: len(got) >= 3, timeout=5.0)
+    assert {(g.header.stamp.sec, g.header.stamp.nanosec) for g in got} == {
+        (header.stamp.sec, header.stamp.nanosec)}
+    assert node.commands_sent == 1

@@ -115,6 +115,8 @@ class SimNode(Node):
             if stamp < self._last_stamp.get(rid, -1):
                 self.stale_commands += 1
                 return
+            if stamp == self._last_stamp.get(rid, -1):
+                return  # a copy of the command already taken (a redundant sender)
             self._last_stamp[rid] = stamp
             twist = msg.twist
             if self._latency_ns > 0:

@@ -159,6 +159,8 @@ def test_stamped_commands_wait_in_the_playout_buffer_and_stale_ones_are_dropped(
     sim.advance(20)  # 0.55 s
     assert sim.sim.robots['ugv0'].command == (0.3, 0.0)
     send(0.3, 0.1)  # due at 0.8 s
+    send(0.3, 0.1)  # a redundant copy: kept once, not counted stale
+    assert len(sim._pending['ugv0']) == 1 and sim.stale_commands == 0
     send(0.2, 0.2)  # older than the one before: stale, dropped
     assert sim.stale_commands == 1
     sim.advance(60)  # 0.85 s
