@@ -337,6 +337,18 @@ def stall_mask(key, reachable, gr, gc):  # pragma: no cover - compiled
 
 
 @numba.njit(**_NB)
+def _unit_gradient(key, i, j):  # pragma: no cover - compiled
+    """Unit grad(u) at (i, j) by central differences of u / u_centre = exp(key_n - key)."""
+    k = key[i, j]
+    gx = (np.exp(key[i, j + 1] - k) - np.exp(key[i, j - 1] - k)) / 2.0
+    gy = (np.exp(key[i + 1, j] - k) - np.exp(key[i - 1, j] - k)) / 2.0
+    norm = np.hypot(gx, gy)
+    if norm > 0.0 and np.isfinite(norm):
+        return gx / norm, gy / norm
+    return 0.0, 0.0
+
+
+@numba.njit(**_NB)
 def directions(key, reachable, gr, gc):  # pragma: no cover - compiled
     """Unit grad(u) by central differences of u / u_centre = exp(key_n - key): (vx, vy)."""
     h, w = key.shape
@@ -344,15 +356,9 @@ def directions(key, reachable, gr, gc):  # pragma: no cover - compiled
     vy = np.zeros((h, w))
     for i in range(1, h - 1):
         for j in range(1, w - 1):
-            k = key[i, j]
-            if not reachable[i, j] or (i == gr and j == gc) or not np.isfinite(k):
+            if not reachable[i, j] or (i == gr and j == gc) or not np.isfinite(key[i, j]):
                 continue
-            gx = (np.exp(key[i, j + 1] - k) - np.exp(key[i, j - 1] - k)) / 2.0
-            gy = (np.exp(key[i + 1, j] - k) - np.exp(key[i - 1, j] - k)) / 2.0
-            norm = np.hypot(gx, gy)
-            if norm > 0.0 and np.isfinite(norm):
-                vx[i, j] = gx / norm
-                vy[i, j] = gy / norm
+            vx[i, j], vy[i, j] = _unit_gradient(key, i, j)
     return vx, vy
 
 
@@ -442,15 +448,9 @@ def directions_at(key, reachable, gr, gc, cells, vx, vy):  # pragma: no cover - 
                 continue
             vx[i, j] = 0.0
             vy[i, j] = 0.0
-            k = key[i, j]
-            if not reachable[i, j] or (i == gr and j == gc) or not np.isfinite(k):
+            if not reachable[i, j] or (i == gr and j == gc) or not np.isfinite(key[i, j]):
                 continue
-            gx = (np.exp(key[i, j + 1] - k) - np.exp(key[i, j - 1] - k)) / 2.0
-            gy = (np.exp(key[i + 1, j] - k) - np.exp(key[i - 1, j] - k)) / 2.0
-            norm = np.hypot(gx, gy)
-            if norm > 0.0 and np.isfinite(norm):
-                vx[i, j] = gx / norm
-                vy[i, j] = gy / norm
+            vx[i, j], vy[i, j] = _unit_gradient(key, i, j)
 
 
 @numba.njit(**_NB)
