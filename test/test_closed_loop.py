@@ -75,6 +75,9 @@ def test_same_seed_same_figures_and_realtime_agrees(tmp_path: Path) -> None:
     assert a['reached'] and b['reached']
     assert abs(a['max_error_cm'] - b['max_error_cm']) <= 0.5
     assert a['frames'] == b['frames'] and a['commands'] == b['commands']
+    # Lockstep: not just close, the same run sample for sample.
+    assert (tmp_path / 'a' / 'trajectory.csv').read_bytes() == (
+        tmp_path / 'b' / 'trajectory.csv').read_bytes()
     paced = _run(tmp_path, 'paced', realtime=True, **kw)
     assert paced['reached'], paced
     assert abs(paced['max_error_cm'] - a['max_error_cm']) <= 1.0

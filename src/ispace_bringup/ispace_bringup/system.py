@@ -348,6 +348,34 @@ def _make_monitor(node: Node, goal: tuple[float, float], robot_id: str,
     return mon
 
 
+class OrderedExecutor(SingleThreadedExecutor):
+    """A single-threaded executor that visits its nodes in the order they were added.
+
+    rclpy keeps an executor's nodes in a set, whose order follows the nodes' addresses and
+    so changes from process to process: which of two ready callbacks runs first (the
+    planner's or the controller's, say) would then differ between two runs of one seed.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._ordered: list[Node] = []
+
+    def add_node(self, node: Node) -> bool:
+        added = super().add_node(node)
+        if node not in self._ordered:
+            self._ordered.append(node)
+        return added
+
+    def remove_node(self, node: Node) -> None:
+        super().remove_node(node)
+        if node in self._ordered:
+            self._ordered.remove(node)
+
+    def get_nodes(self) -> list[Node]:
+        with self._nodes_lock:
+            return [n for n in self._ordered if n in self._nodes]
+
+
 class CallbackTimer:
     """Runs ready callbacks of an executor one at a time, timing each by its node."""
 
@@ -520,7 +548,7 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
     context = Context()
     rclpy.init(args=[], context=context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = OrderedExecutor(context=context)
     nodes: list[Node] = []
     ns = config.robot_id
     spec = world.robot(ns)
