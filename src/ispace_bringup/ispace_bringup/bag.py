@@ -131,6 +131,17 @@ def _all(profiles: Sequence[Qos | QoSProfile], attr: str, value: int) -> bool:
     return bool(profiles) and all(int(getattr(p, attr).value) == value for p in profiles)
 
 
+def _keep_last(depth: int, reliable: bool, latched: bool) -> QoSProfile:
+    """A keep-last profile of ``depth``: reliable or best effort, transient local or volatile."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched else
+                    DurabilityPolicy.VOLATILE),
+    )
+
+
 def subscription_qos(offered: Sequence[Qos | QoSProfile], depth: int = 100) -> QoSProfile:
     """The profile a recorder subscribes with, compatible with every offered profile.
 
@@ -140,13 +151,7 @@ def subscription_qos(offered: Sequence[Qos | QoSProfile], depth: int = 100) -> Q
     """
     reliable = _all(offered, 'reliability', ReliabilityPolicy.RELIABLE.value)
     latched = _all(offered, 'durability', DurabilityPolicy.TRANSIENT_LOCAL.value)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched else
-                    DurabilityPolicy.VOLATILE),
-    )
+    return _keep_last(depth, reliable, latched)
 
 
 def playback_qos(recorded: Sequence[Qos]) -> QoSProfile:
@@ -161,13 +166,7 @@ def playback_qos(recorded: Sequence[Qos]) -> QoSProfile:
     latched = _all(recorded, 'durability', QosDurability.TRANSIENT_LOCAL.value)
     depths = [q.depth for q in recorded if q.history.value in (1, 2) and q.depth > 0]
     depth = max(depths) if depths else (1 if latched else 10)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched else
-                    DurabilityPolicy.VOLATILE),
-    )
+    return _keep_last(depth, reliable, latched)
 
 
 def is_latched(recorded: Sequence[Qos]) -> bool:
