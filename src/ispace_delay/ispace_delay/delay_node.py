@@ -381,12 +381,15 @@ class DelayNode(Node):
         """Point the one-shot timer at the earliest queued release (executor thread)."""
         with self._lock:
             head = self._queue[0][0] if self._queue else None
+            if head is None:
+                # rclpy timers are periodic: an idle relay whose timer stayed armed would wake
+                # every last period (every spin, after a 1 ns overdue re-arm) doing nothing
+                self._timer.cancel()
+                self._armed_ns = None
+                return
             if head == self._armed_ns:
                 return
             self._armed_ns = head
-            if head is None:
-                self._timer.cancel()
-                return
             wait = head - self.get_clock().now().nanoseconds
             self._timer.timer_period_ns = max(wait, 1)
             self._timer.reset()

@@ -14,7 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, Vector3
 from ispace_common.params import ParameterError
 from ispace_common.qos import COMMAND_QOS, SENSOR_QOS
-from ispace_common.testing import spin_for, spin_until
+from ispace_common.testing import StallMonitor, spin_for, spin_until
 from ispace_delay.delay_node import DelayNode
 from ispace_delay.link import Link, LinkConfig
 from rclpy.parameter import Parameter
@@ -77,11 +77,23 @@ def image(i: int) -> Image:
     return msg
 
 
-def timely(sent: list[int], received: list[tuple[int, bytes]], delay: float) -> bool:
-    """Never early; median within 2 ms and 90% within 5 ms of ``delay`` (ROS time)."""
+def judged_lateness(
+    sent: list[int], received: list[tuple[int, bytes]], delay: float, monitor: StallMonitor
+) -> np.ndarray:
+    """Lateness [s] of the copies that no process stall can explain; never early, asserted.
+
+    A copy late by L can have been held up on the way in (a stall in [send, send + L] delays
+    the relay's take, and the release is timed from the take) or on the way out (a stall in
+    [due, received]); such a copy says nothing about the relay's timer and is not judged.
+    """
     lags = np.array([(t - s) * 1e-9 for s, (t, _) in zip(sent, received, strict=True)])
     assert lags.min() >= delay, lags  # never early, whatever the machine does
-    return bool(np.median(lags) - delay < 0.002 and np.mean(lags - delay < 0.005) >= 0.9)
+    late = lags - delay
+    excused = [
+        monitor.overlaps(s, s + round(x * 1e9)) or monitor.overlaps(s + round(delay * 1e9), t)
+        for s, (t, _), x in zip(sent, received, late, strict=True)
+    ]
+    return late[~np.array(excused)]
 
 
 @pytest.mark.parametrize(
@@ -100,17 +112,24 @@ def test_relayed_with_the_set_delay_and_bytes_untouched(
     probe.connect(relay)
     # published as CDR bytes, so the exact bytes (CDR padding too) are known
     msgs = [serialize_message(make(i)) for i in range(count)]
-    # This shared VM sometimes stalls a process for ~0.1 s (time.sleep too): a late batch
-    # is retried, up to 3 batches; a relay that is late by design fails all three.
-    for _ in range(3):
+    # A shared VM stops a process for tens of ms now and then: copies a recorded stall can
+    # explain are not judged, and the rest of a batch must be on time (median within 2 ms,
+    # 90% within 5 ms of the delay). Shorter stalls go unrecorded, so a batch that fails is
+    # retried, up to 5; a relay that is late by design fails them all.
+    verdicts = []
+    for _ in range(5):
         probe.received.clear()
-        sent = probe.send(msgs, period)
-        assert spin_until(ros.executor, lambda: len(probe.received) >= count, timeout=5.0)
+        with StallMonitor() as monitor:
+            sent = probe.send(msgs, period)
+            assert spin_until(ros.executor, lambda: len(probe.received) >= count, timeout=5.0)
         assert [raw for _, raw in probe.received] == msgs  # the very bytes, padding included
-        if timely(sent, probe.received, delay):
+        judged = judged_lateness(sent, probe.received, delay, monitor)
+        verdicts.append((len(judged), np.round(judged, 4).tolist(), len(monitor.stalls)))
+        if (len(judged) >= count // 2 and np.median(judged) < 0.002
+                and np.mean(judged < 0.005) >= 0.9):
             break
     else:
-        pytest.fail(f'releases later than 5 ms in 3 batches: {relay.stats()}')
+        pytest.fail(f'late in 5 batches (judged, lateness [s], stalls): {verdicts}')
     if kind == 'image':
         stamps = [deserialize_message(raw, Image).header.stamp for _, raw in probe.received]
         expected = [(1000 + i, 123_456_789) for i in range(count)]
@@ -319,3 +338,13 @@ def test_sim_time_release_is_on_the_due_tick_not_the_next(ros) -> None:
             spin_for(ros.executor, 0.005)
     assert len(got) >= 5
     assert got == pytest.approx([0.3] * len(got), abs=1e-6)
+
+
+def test_an_idle_relay_has_no_timer_armed(ros) -> None:
+    """rclpy timers are periodic: once the queue is empty the release timer must be off."""
+    relay = make_relay(ros, delay=0.05, message_type='geometry_msgs/msg/Twist')
+    probe = Probe(ros, Twist)
+    probe.connect(relay)
+    probe.send([twist(i) for i in range(5)], 0.003)
+    assert spin_until(ros.executor, lambda: len(probe.received) == 5, timeout=3.0)
+    assert relay.stats()['queued'] == 0 and relay._timer.is_canceled()

@@ -106,7 +106,11 @@ def test_real_time_factor_one_paces_to_the_wall_clock(ros) -> None:
     wall = time.monotonic() - start_wall
     elapsed = sim.sim.time - start_sim
     assert abs(elapsed - wall) <= 0.05 * wall, (elapsed, wall)
-    assert clocks and clocks[-1] == pytest.approx(sim.sim.time, abs=0.01)
+    # /clock follows the physics: the copy of the step the run stopped at arrives (it may
+    # still be in flight when the spin above ends, so wait for it; a /clock every 5 ms)
+    t_stop = sim.sim.time
+    assert spin_until(ros.executor, lambda: bool(clocks) and clocks[-1] >= t_stop - 0.0051,
+                      timeout=2.0), (clocks[-3:], t_stop)
 
 
 def test_world_markers_describe_the_world(ros) -> None:
