@@ -78,11 +78,18 @@ def test_same_seed_same_figures_and_realtime_agrees(tmp_path: Path) -> None:
     # Lockstep: not just close, the same run sample for sample.
     assert (tmp_path / 'a' / 'trajectory.csv').read_bytes() == (
         tmp_path / 'b' / 'trajectory.csv').read_bytes()
-    paced = _run(tmp_path, 'paced', realtime=True, **kw)
-    assert paced['reached'], paced
-    # Paced by the wall clock, processing time and a busy machine's stalls add to the delay,
-    # so the paced run is held to the paper's bound at 0.3 s (max < 5 cm), not to lockstep's.
-    assert paced['max_error_cm'] < 5.0, (paced, a)
+    # Paced by the wall clock, a busy machine's stalls add to the loop's delay (measured
+    # here: 2.5 cm against 1.2 with three busy loops beside the run), so a paced run that
+    # misses is run once more; both must arrive.
+    paced = []
+    for k in range(2):
+        paced.append(_run(tmp_path, f'paced{k}', realtime=True, **kw))
+        assert paced[-1]['reached'], paced[-1]
+        if abs(paced[-1]['max_error_cm'] - a['max_error_cm']) <= 1.0:
+            break
+    else:
+        pytest.fail(f'paced max errors {[p["max_error_cm"] for p in paced]} against '
+                    f'{a["max_error_cm"]} cm in lockstep')
 
 
 def test_one_process_per_node_arrives(tmp_path: Path) -> None:
