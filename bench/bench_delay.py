@@ -1,13 +1,13 @@
 """Delay relay: throughput and added latency of a zero-delay relay, in one run.
 
-Two relay processes (the real ``ispace-delay`` entry point, one per stream) on a private ROS
-domain with localhost discovery; this process publishes 320x240 bgr8 images at 100 Hz and
-Twists at 1 kHz from one Context, and a second Context (a separate DDS participant, so a real
-transport hop like the one into the relay) subscribes to both the source and the relayed
-topics. The added latency of a message is (DDS reception time of the relayed copy) - (DDS
-reception time of the direct copy), both on the receiving Context: what putting the relay in
-the path costs (one more hop, take, schedule, publish), independent of this script's own
-Python overhead and of its publisher's timing.
+Three kinds of process on a private ROS domain with localhost discovery: two relays (the
+real ``ispace-delay`` entry point, one per stream), a source process (this script with
+``--source``) that publishes 320x240 bgr8 images at 100 Hz and Twists at 1 kHz, and this
+process, which subscribes to both the source's and the relayed topics. The added latency of a
+message is (DDS reception time of the relayed copy) - (DDS reception time of the direct copy),
+both here: what putting the relay between two processes costs (one more inter-process hop,
+take, schedule, publish), independent of the source's timing. The direct copy crosses a
+process boundary too, as it would to any consumer of a camera or a controller.
 
 Usage: ``.venv/bin/python bench/bench_delay.py [--seconds 10]``
 """
@@ -15,16 +15,17 @@ Usage: ``.venv/bin/python bench/bench_delay.py [--seconds 10]``
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import struct
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
-DOMAIN = 200 + os.getpid() % 30  # private, so that nobody else's graph is in the way
+# private, so that nobody else's graph is in the way; the source process inherits it
+DOMAIN = int(os.environ.setdefault('ISPACE_BENCH_DOMAIN', str(200 + os.getpid() % 30)))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
 
@@ -80,25 +81,79 @@ def start_relay(kind: str) -> subprocess.Popen:
     return subprocess.Popen(args, env=dict(os.environ), stdout=subprocess.DEVNULL)
 
 
+def run_source(seconds: float) -> int:
+    """The publishing process: wait for the relay and the sink, publish for ``seconds`` [s],
+    print one JSON line (messages sent by stream, own lateness [s] percentiles)."""
+    ctx = Context()
+    rclpy.init(context=ctx)
+    source = Node('bench_delay_source', context=ctx)
+    pubs = {kind: source.create_publisher(msg_type, f'/bench/{kind}', qos)
+            for kind, msg_type, qos, _ in STREAMS}
+    try:
+        deadline = time.monotonic() + 30.0
+        while not all(p.get_subscription_count() >= 2 for p in pubs.values()):
+            if time.monotonic() > deadline:
+                print('error: the relay or the sink did not connect within 30 s',
+                      file=sys.stderr)
+                return 1
+            time.sleep(0.05)
+        time.sleep(0.5)  # both ends matched both ways before the first message
+        templates = {kind: template(kind) for kind, *_ in STREAMS}
+        sent = {kind: 0 for kind, *_ in STREAMS}
+        late: list[float] = []  # [s] publish time - schedule
+        start = time.monotonic()
+        next_at = {kind: start for kind, *_ in STREAMS}
+        period = {kind: 1.0 / rate for kind, _, _, rate in STREAMS}
+        while time.monotonic() - start < seconds:
+            now = time.monotonic()
+            for kind in next_at:
+                if next_at[kind] <= now:
+                    buf = templates[kind]
+                    n = sent[kind]
+                    if kind == 'image':
+                        struct.pack_into('<i', buf, 4, n)
+                    else:
+                        struct.pack_into('<d', buf, 4, float(n))
+                    raw = bytes(buf)
+                    late.append(time.monotonic() - next_at[kind])
+                    pubs[kind].publish(raw)
+                    sent[kind] += 1
+                    next_at[kind] += period[kind]
+                    if now - next_at[kind] > STALL:
+                        # after a stall of this VM, skip the missed slots instead of
+                        # bursting them (a burst would measure this script, not the relay)
+                        next_at[kind] = now + period[kind]
+            time.sleep(max(0.0, min(next_at.values()) - time.monotonic()))
+        time.sleep(0.5)  # let the last copies leave before the participant goes
+        p50, p99, pmax = np.percentile(late, [50, 99, 100])
+        print(json.dumps({'sent': sent, 'seconds': time.monotonic() - start - 0.5,
+                          'late': [p50, p99, pmax]}), flush=True)
+        return 0
+    finally:
+        source.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=10.0, help='measured duration [s]')
     parser.add_argument('--streams', default='image,twist', help='comma-separated subset')
+    parser.add_argument('--source', action='store_true',
+                        help='(internal) be the publishing process')
     opts = parser.parse_args()
     global STREAMS
     STREAMS = tuple(s for s in STREAMS if s[0] in opts.streams.split(','))
+    if opts.source:
+        return run_source(opts.seconds)
 
     relays = [start_relay(kind) for kind, *_ in STREAMS]
-    ctx_pub, ctx = Context(), Context()
-    rclpy.init(context=ctx_pub)
+    ctx = Context()
     rclpy.init(context=ctx)
-    source = Node('bench_delay_source', context=ctx_pub)
     node = Node('bench_delay_sink', context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     # by stream, path ('direct' / 'relayed') and sequence number: DDS reception time [ns]
     received = {(kind, path): {} for kind, *_ in STREAMS for path in ('direct', 'relayed')}
-    pubs = {}
     outs = {}
     relay_stats: dict[str, dict[str, str]] = {}  # the relays' own counters, by node name
 
@@ -108,7 +163,6 @@ def main() -> int:
 
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     for kind, msg_type, qos, _ in STREAMS:
-        pubs[kind] = source.create_publisher(msg_type, f'/bench/{kind}', qos)
         # deep history: a busy moment of this script must not cost samples
         deep = QoSProfile(depth=1000 if kind == 'twist' else 200,
                           reliability=qos.reliability, durability=qos.durability)
@@ -120,60 +174,36 @@ def main() -> int:
                     info['received_timestamp'], info['source_timestamp'])
 
             outs[(kind, path)] = node.create_subscription(msg_type, topic, on_msg, deep, raw=True)
+    source = None
     try:
+        cmd = [sys.executable, __file__, '--source', '--seconds', str(opts.seconds),
+               '--streams', ','.join(kind for kind, *_ in STREAMS)]
+        source = subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 30.0
-        while not all(p.get_subscription_count() >= 2 for p in pubs.values()) or not all(
-            s.get_publisher_count() >= 1 for s in outs.values()
-        ):
-            if time.monotonic() > deadline:
-                print('error: the relays did not connect within 30 s', file=sys.stderr)
+        while not all(s.get_publisher_count() >= 1 for s in outs.values()):
+            if time.monotonic() > deadline or source.poll() is not None:
+                print('error: the source or the relays did not connect', file=sys.stderr)
                 return 1
             executor.spin_once(timeout_sec=0.05)
-
-        templates = {kind: template(kind) for kind, *_ in STREAMS}
-        sent = {kind: 0 for kind, *_ in STREAMS}
-        stop = threading.Event()
-        late: list[float] = []  # [s] publish time - schedule, of this script's publisher
-
-        def publish_loop() -> None:
-            start = time.monotonic()
-            next_at = {kind: start for kind, *_ in STREAMS}
-            period = {kind: 1.0 / rate for kind, _, _, rate in STREAMS}
-            while not stop.is_set():
-                now = time.monotonic()
-                for kind in next_at:
-                    if next_at[kind] <= now:
-                        buf = templates[kind]
-                        n = sent[kind]
-                        if kind == 'image':
-                            struct.pack_into('<i', buf, 4, n)
-                        else:
-                            struct.pack_into('<d', buf, 4, float(n))
-                        raw = bytes(buf)
-                        late.append(time.monotonic() - next_at[kind])
-                        pubs[kind].publish(raw)
-                        sent[kind] += 1
-                        next_at[kind] += period[kind]
-                        if now - next_at[kind] > STALL:
-                            # after a stall of this VM, skip the missed slots instead of
-                            # bursting them (a burst would measure this script, not the relay)
-                            next_at[kind] = now + period[kind]
-                time.sleep(max(0.0, min(next_at.values()) - time.monotonic()))
-
         cpu0 = [relay_cpu(r.pid) for r in relays]
-        thread = threading.Thread(target=publish_loop, daemon=True)
         t0 = time.monotonic()
-        thread.start()
-        while time.monotonic() - t0 < opts.seconds:
+        while source.poll() is None:
             executor.spin_once(timeout_sec=0.01)
-        stop.set()
-        thread.join()
         drain = time.monotonic() + 1.0
         while time.monotonic() < drain:
             executor.spin_once(timeout_sec=0.01)
-        elapsed = time.monotonic() - t0 - 1.0
-        cpu = [(relay_cpu(r.pid) - c) / elapsed for r, c in zip(relays, cpu0, strict=True)]
+        wall = time.monotonic() - t0 - 1.0
+        cpu = [(relay_cpu(r.pid) - c) / wall for r, c in zip(relays, cpu0, strict=True)]
+        lines = source.stdout.read().splitlines() if source.stdout else []
+        if source.returncode != 0 or not lines:
+            print(f'error: the source process failed (exit {source.returncode})',
+                  file=sys.stderr)
+            return 1
+        report = json.loads(lines[-1])
+        sent, elapsed, late = report['sent'], report['seconds'], report['late']
     finally:
+        if source is not None and source.poll() is None:
+            source.kill()
         for relay in relays:
             relay.terminate()
         for relay in relays:
@@ -183,9 +213,7 @@ def main() -> int:
                 relay.kill()
         executor.shutdown()
         node.destroy_node()
-        source.destroy_node()
         rclpy.try_shutdown(context=ctx)
-        rclpy.try_shutdown(context=ctx_pub)
 
     print(f'## Delay relay: zero-delay throughput and added latency ({opts.seconds:.0f} s, '
           f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs)')
@@ -200,7 +228,7 @@ def main() -> int:
         direct, got = received[(kind, 'direct')], received[(kind, 'relayed')]
         added = np.array([got[i][0] - direct[i][0] for i in got if i in direct]) * 1e-9
         hop = np.array([r - s for r, s in direct.values()]) * 1e-9  # publish -> reception
-        size = len(templates[kind])
+        size = len(template(kind))
         median = float(np.median(added)) if added.size else float('nan')
         p90, p99 = np.percentile(added, [90, 99]) if added.size else (np.nan, np.nan)
         own = relay_stats.get(f'/relay_{kind}', {})
@@ -215,13 +243,12 @@ def main() -> int:
               f'{np.median(hop) * 1e3:.3f} | '
               f'{median * 1e3:.3f} | {p90 * 1e3:.3f} | {p99 * 1e3:.3f} | '
               f'{"met" if met else "NOT met"} |')
-    lp50, lp99, lmax = np.percentile(late, [50, 99, 100]) * 1e3
+    lp50, lp99, lmax = np.array(late) * 1e3
     print()
-    print('added = relayed - direct DDS reception time, on a second participant of this '
-          'script; one hop = direct publish -> reception inside this process (no '
-          'inter-process transport: the relay\'s two inter-process hops are all in "added", '
-          'an over-estimate of what it costs a consumer in another process).')
-    print(f'(this script published late by median {lp50:.3f} ms, p99 {lp99:.3f} ms, '
+    print('added = relayed - direct DDS reception time in this process; one hop = the direct '
+          'copy from publish in the source process to reception here (source timestamp; the '
+          'same clock). The relayed copy makes two such hops, the direct one one.')
+    print(f'(the source published late by median {lp50:.3f} ms, p99 {lp99:.3f} ms, '
           f'max {lmax:.1f} ms of its schedule)')
     print()
     print(f'Targets {"met" if all_met else "NOT met"}.')
