@@ -124,10 +124,11 @@ def run_source(seconds: float) -> int:
                         # bursting them (a burst would measure this script, not the relay)
                         next_at[kind] = now + period[kind]
             time.sleep(max(0.0, min(next_at.values()) - time.monotonic()))
+        elapsed = time.monotonic() - start
         time.sleep(0.5)  # let the last copies leave before the participant goes
         p50, p99, pmax = np.percentile(late, [50, 99, 100])
-        print(json.dumps({'sent': sent, 'seconds': time.monotonic() - start - 0.5,
-                          'late': [p50, p99, pmax]}), flush=True)
+        print(json.dumps({'sent': sent, 'seconds': elapsed, 'late': [p50, p99, pmax]}),
+              flush=True)
         return 0
     finally:
         source.destroy_node()

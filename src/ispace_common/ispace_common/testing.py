@@ -43,7 +43,8 @@ class StallMonitor:
     that kept the GIL, stopped every thread. Times are ``time.time_ns()``, which is ROS time
     when ``use_sim_time`` is false.
 
-    Use as a context manager: ``with StallMonitor() as stalls: ...``.
+    Use as a context manager: ``with StallMonitor() as monitor: ...``, then
+    ``monitor.overlaps(start_ns, end_ns)``.
     """
 
     def __init__(self, tick: float = 0.001, threshold: float = 0.008) -> None:
