@@ -1,6 +1,10 @@
 """Planner benchmark: harmonic field solve vs. scikit-fmm travel time, and Moving AI maps.
 
 Run: .venv/bin/python bench/bench_planner.py [--scenarios N] [--repeats N]
+Re-solves are warm (the full solve's field as ``warm``): on the frame with the robot
+moved by STEP (the issue's measure), and on the map with 2 free cells next to an edge made
+edges nearest the robot's start and nearest the goal (a genuine small change at each
+end of the field).
 Camera edge maps are the real pipeline: render_overhead -> JPEG (quality 65) ->
 ispace_perception.edge_map.process_frame, cells >= 50 occupied (bottom row first); the goal
 is the world's robots[0].goal. Numba kernels are compiled (or loaded) before timing.
@@ -21,6 +25,7 @@ from ispace_perception.edge_map import process_frame
 from ispace_planner.gridmaps import load_map, load_scenarios
 from ispace_planner.harmonic import SolverConfig, follow, path_length, solve
 from ispace_sim.world import load_world
+from scipy import ndimage
 
 MOVINGAI = Path(__file__).resolve().parents[1] / '..' / 'shared' / 'benchmarks' / 'movingai'
 STEP = 0.08  # [m] robot motion between the two frames of the re-solve
@@ -39,6 +44,26 @@ def camera_map(world_name: str, w: int, h: int, advance: float = 0.0
     return occ, (int(np.rint(r)), int(np.rint(c)))
 
 
+def flicker(occ: np.ndarray, near: tuple[int, int]) -> np.ndarray:
+    """``occ`` with the 2 free cells next to an edge that are nearest ``near`` made edges
+    (what JPEG noise does to an edge map between two frames)."""
+    free = ~occ
+    edge_next = free & ndimage.binary_dilation(occ, ndimage.generate_binary_structure(2, 1))
+    edge_next[:2, :] = edge_next[-2:, :] = False
+    edge_next[:, :2] = edge_next[:, -2:] = False
+    cells = np.argwhere(edge_next)
+    pick = cells[np.argsort(np.hypot(*(cells - np.array(near)).T))[:2]]
+    out = occ.copy()
+    out[tuple(pick.T)] = True
+    return out
+
+
+def robot_cell(world_name: str, w: int) -> tuple[int, int]:
+    world = load_world(world_name)
+    r, c = map_to_cell(world.robots[0].start[0], world.robots[0].start[1], world.width / w)
+    return int(np.rint(r)), int(np.rint(c))
+
+
 def free_cell(occ: np.ndarray, near: tuple[int, int]) -> tuple[int, int]:
     cells = np.argwhere(~occ[1:-1, 1:-1]) + 1
     k = np.argmin(np.hypot(*(cells - np.array(near)).T))
@@ -55,28 +80,37 @@ def fmm_time(occ: np.ndarray, goal: tuple[int, int]) -> float:
 
 
 def camera_rows(repeats: int) -> list[list[str]]:
-    rows = []
+    """One row per world and size. The repeats go round all maps and measures in turn, so
+    that a slow spell of this shared machine lands on every row alike, not on one."""
+    cases = []
     for world in ('default', 'cluttered'):
         for h, w in ((240, 320), (480, 640)):
             occ, goal = camera_map(world, w, h)
             moved, _ = camera_map(world, w, h, STEP)
-            ts, tf = [], []
-            for _ in range(repeats):
-                hf = solve(occ, goal)
-                ts.append(hf.seconds)
-                tf.append(fmm_time(occ, goal))
-            tw = []
-            for _ in range(repeats):  # robot moved by one frame: warm re-solve
-                tw.append(solve(moved, goal, warm=hf).seconds)
-            changed = int(np.count_nonzero(moved != occ))
-            med, medf, medw = (statistics.median(v) * 1e3 for v in (ts, tf, tw))
-            must = 50 if w == 320 else 250
-            rows.append([world, f'{w}x{h}', f'{med:.1f}', f'{medf:.1f}', f'{med / medf:.2f}',
-                         'met' if med <= medf else 'not met',
-                         f'{"met" if med <= must else "NOT met"} (<= {must})', str(changed),
-                         f'{medw:.1f}', 'met' if medw <= 10 else 'NOT met',
-                         f'{hf.iterations}/{hf.rescales}', str(hf.fallback_cells),
-                         str(hf.stalls)])
+            hf = solve(occ, goal)
+            maps = {'moved': moved, 'robot': flicker(occ, robot_cell(world, w)),
+                    'goal': flicker(occ, goal)}
+            cases.append((world, w, h, occ, goal, hf, maps, {k: [] for k in
+                          ('full', 'fmm', 'moved', 'robot', 'goal')}))
+    for _ in range(repeats):
+        for _, _, _, occ, goal, hf, maps, times in cases:
+            times['full'].append(solve(occ, goal).seconds)
+            times['fmm'].append(fmm_time(occ, goal))
+            for name, m in maps.items():  # warm re-solves from the full solve's field
+                times[name].append(solve(m, goal, warm=hf).seconds)
+    rows = []
+    for world, w, h, occ, _, hf, maps, times in cases:
+        med, medf, medw, medr, medg = (statistics.median(times[k]) * 1e3 for k in
+                                       ('full', 'fmm', 'moved', 'robot', 'goal'))
+        changed = int(np.count_nonzero(maps['moved'] != occ))
+        must = 50 if w == 320 else 250
+        rows.append([world, f'{w}x{h}', f'{med:.1f}', f'{medf:.1f}', f'{med / medf:.2f}',
+                     'met' if med <= medf else 'not met',
+                     f'{"met" if med <= must else "NOT met"} (<= {must})', str(changed),
+                     f'{medw:.1f}', 'met' if medw <= 10 else 'NOT met',
+                     f'{medr:.1f}', f'{medg:.1f}',
+                     f'{hf.iterations}/{hf.rescales}', str(hf.fallback_cells),
+                     str(hf.stalls)])
     return rows
 
 
@@ -119,7 +153,7 @@ def table(title: str, head: list[str], rows: list[list[str]]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument('--scenarios', type=int, default=200, help='Moving AI scenarios per map')
-    ap.add_argument('--repeats', type=int, default=7, help='solves per camera map')
+    ap.add_argument('--repeats', type=int, default=9, help='solves per camera map')
     args = ap.parse_args()
     t0 = time.perf_counter()
     warm_up = np.zeros((40, 40), bool)
@@ -130,7 +164,8 @@ def main() -> None:
     print(table('Planner: harmonic field (mg) vs. skfmm.travel_time on camera edge maps, '
                 'median [ms]',
                 ['world', 'size', 'HPF', 'FMM', 'ratio', 'target <= 1.0', 'must',
-                 'cells changed', 're-solve', 'must <= 10', 'CG it / rescales',
+                 'cells changed', 're-solve', 'must <= 10', '2 cells at robot',
+                 '2 cells at goal', 'CG it / rescales',
                  'fallback cells', 'stalls'], camera_rows(args.repeats)))
     print()
     if MOVINGAI.is_dir():

@@ -21,6 +21,7 @@ regions where the field stalls.
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,6 +41,11 @@ ACCEPT = 0.1  # a cell is resolved when its relative residual <= ACCEPT * laplac
 SMALL_REGION = 400  # cells: unresolved regions up to this size are relaxed on log u
 SMALL_SWEEPS = 400  # most log-domain Gauss-Seidel updates per cell of those regions
 BAND = 2  # resolved cells around an unresolved region that are re-solved with it
+CORRECTION_RTOL = 3e-5  # CG rule of a warm correction solve (the relaxation finishes it)
+CORRECTION_DEPTH = np.log(1e9)  # cells this far below U_c keep their old values
+DIRECTION_EPS = 1e-10  # a warm re-solve keeps the directions of cells that moved less
+CORRECTION_DTYPE = np.float32  # its CG: the rule 3e-5 is far above float32 rounding
+SHADOW_FRACTION = 0.1  # no correction when more of its domain is 1e3 below U_c
 
 
 @dataclass(frozen=True)
@@ -60,9 +66,11 @@ class SolverConfig:
     :param warm_fraction: largest fraction of changed cells for which a previous field
         is used: returned as is for an unchanged map, relaxed locally (below), its deep
         regions reused where nothing changed in or around them.
-    :param local_max_updates: a warm re-solve toward the same goal first relaxes log u
-        locally around the changed cells (work-list Gauss-Seidel until every cell it reaches
-        meets ``laplace_tolerance``); past this many cell updates the full solve takes over.
+    :param local_max_updates: a warm re-solve toward the same goal corrects the old field
+        (see ``correction_iterations``) and then relaxes log u where the Laplace residual is
+        still above ``laplace_tolerance`` (work-list Gauss-Seidel); past this many cell
+        updates the full solve takes over.
+    :param correction_iterations: most CG iterations of that correction solve.
     """
 
     method: str = 'mg'
@@ -73,7 +81,8 @@ class SolverConfig:
     sor_omega: float = 1.9
     warm_fraction: float = 0.02
     max_iterations: int = 500
-    local_max_updates: int = 20000
+    local_max_updates: int = 50000
+    correction_iterations: int = 12
     smoothing_sweeps: int = 2
     coarse_sweeps: int = 8
 
@@ -185,6 +194,25 @@ def count_stalls(key: NDArray, reachable: NDArray, goal: tuple[int, int]) -> NDA
     return stalled
 
 
+_SCRATCH = threading.local()
+
+
+def _scratch(sizes: tuple[int, int], dtype: type = np.float64
+             ) -> tuple[NDArray[np.floating], NDArray[np.float32]]:
+    """CG (``dtype``) and V-cycle (float32) work arrays of at least ``sizes``, kept per
+    thread and reused, so that a solve does not page-fault fresh memory in (about 1 us per
+    4 KiB page here)."""
+    bufs = getattr(_SCRATCH, 'bufs', None)
+    if bufs is None:
+        bufs = _SCRATCH.bufs = {}
+    cg, vc = bufs.get(dtype), bufs.get('v')
+    if cg is None or cg.size < sizes[0]:
+        cg = bufs[dtype] = np.empty(sizes[0], dtype)
+    if vc is None or vc.size < sizes[1]:
+        vc = bufs['v'] = np.empty(sizes[1], np.float32)
+    return cg, vc
+
+
 def _mg_solve(
     unknown: NDArray[np.bool_],
     fixed: NDArray[np.float64],
@@ -197,11 +225,12 @@ def _mg_solve(
         residual |b - A u| / (4 u) per cell, inf where u <= 0).
     """
     u8 = unknown.view(np.uint8)
-    mk, off, hh, ww, levels = kernels.build_levels(u8)
+    m, off, hh, ww, hw, levels = kernels.build_levels(u8)
     b = kernels.rhs(u8, fixed)
     x = np.zeros(unknown.size) if x0 is None else np.array(x0, dtype=float).ravel()
-    it, _ = kernels.pcg(mk, off, hh, ww, levels, b, x, cfg.tolerance, cfg.max_iterations,
-                        cfg.smoothing_sweeps, cfg.coarse_sweeps)
+    it, _ = kernels.pcg(m, off, hh, ww, hw, levels, b, x, cfg.tolerance, cfg.max_iterations,
+                        cfg.smoothing_sweeps, cfg.coarse_sweeps,
+                        *_scratch(kernels.pcg_work_size(off, levels)))
     rel = kernels.relative_residual(u8, x, b)
     return x.reshape(unknown.shape), int(it), rel.reshape(unknown.shape)
 
@@ -269,13 +298,23 @@ def _solve_local(
     cfg: SolverConfig,
     warm: HarmonicField,
 ) -> HarmonicField | None:
-    """Re-solve after a small map change by relaxing log u around the changed cells.
+    """Re-solve after a small map change by a correction solve around the old field.
 
-    Only when the goal is the same, the old field has no fallback cells and reachability
-    changed at changed cells only. Cells the relaxation never reached kept all their
-    neighbours, so their old Laplace residual still holds; every reached cell meets
-    ``laplace_tolerance`` when the work list empties. None when this does not apply or
-    needs more than ``cfg.local_max_updates`` updates.
+    Only when the goal is the same and the old field has no fallback cells; cells whose
+    reachability changed count as changed. With U_c the largest old u next to a changed cell,
+    the
+    correction d = u_new - u_old solves A d = r, r the old field's residual on the new map at
+    the cells next to a change, in units of U_c (so its accuracy is relative to the cells it
+    moves), by multigrid CG to ``CORRECTION_RTOL``. By the maximum principle |d| <= U_c, so
+    only cells with u_old below 10 U_c / laplace_tolerance are solved for; cells more than
+    1e9 below U_c keep their values (CG cannot resolve them relative to their own size).
+    Then every cell whose value or a neighbour's moved is checked against
+    ``laplace_tolerance`` and the ones above half of it are relaxed on log u (work list, at
+    most ``local_max_updates`` updates): the check, not the CG rule, is the guarantee.
+    Directions are recomputed where log u moved by more than ``DIRECTION_EPS``. None when
+    this does not apply, when more than ``SHADOW_FRACTION`` of the domain lies 1e3 below U_c
+    (measured: then the check fails), or when the tolerance is not reached (the full solve
+    follows).
     """
     if warm.goal != goal or warm.fallback_cells or warm.stalls or warm.method != 'mg':
         return None
@@ -285,31 +324,69 @@ def _solve_local(
                                'iterations': 0, 'rescales': 0, 'reused_regions': 0})
         out._cache = {'occupied': occupied.copy()}
         return out
-    if np.any((warm.reachable != reach) & ~changed):
-        return None
+    # cells whose occupancy or reachability changed (freeing a wall cell can open a pocket,
+    # a new one can cut one off): they start from u = 0 or drop out
+    changed |= warm.reachable != reach
     unknown = reach.copy()
     unknown[goal] = False
     log_u = np.where(reach & ~changed, warm.log_u, -np.inf)
     log_u[goal] = 0.0
-    near = ndimage.binary_dilation(changed, CROSS) & unknown
-    seeds = np.flatnonzero(near)
+    near = kernels.dilate_cross(changed) & unknown  # their equation changed
+    ring = kernels.dilate_cross(near) & reach
+    top = float(log_u[ring].max()) if ring.any() else -np.inf  # log U_c
+    iterations = 0
+    dom = np.zeros_like(unknown)
+    if np.isfinite(top) and near.any():
+        with np.errstate(under='ignore', over='ignore'):
+            scaled = np.exp(np.minimum(log_u - top, 700.0))
+        # solved for: cells whose u could move by more than a tenth of the tolerance
+        dom, r, r0, r1, c0, c1 = kernels.correction_domain(
+            log_u, scaled, reach, changed, goal[0], goal[1], top,
+            np.log(10.0 / cfg.laplace_tolerance), CORRECTION_DEPTH)
+        if np.count_nonzero(dom & (scaled < 1e-3)) > SHADOW_FRACTION * np.count_nonzero(dom):
+            # a change high up the field (near the goal) with much of the grid far below
+            # U_c: the correction cannot resolve those cells and the check would fail
+            return None
+        box = (slice(r0 - 1, r1 + 1), slice(c0 - 1, c1 + 1))  # dom avoids the border
+        sub = np.ascontiguousarray(dom[box])  # holds the near cell next to the top value
+        m, off, hh, ww, hw, levels = kernels.build_levels(sub.view(np.uint8))
+        d = np.zeros(sub.size)
+        iterations, _ = kernels.pcg(
+            m, off, hh, ww, hw, levels, np.ascontiguousarray(r[box]).ravel(), d,
+            CORRECTION_RTOL, cfg.correction_iterations, cfg.smoothing_sweeps,
+            cfg.coarse_sweeps, *_scratch(kernels.pcg_work_size(off, levels), CORRECTION_DTYPE))
+        new = scaled[box] + d.reshape(sub.shape)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            solved = np.where(new > 0.0, np.log(new) + top, -np.inf)
+        log_u[box] = np.where(sub, solved, log_u[box])
+    moved = dom | changed
+    check = kernels.dilate_cross(moved) & unknown
+    with np.errstate(under='ignore'):
+        u = np.exp(log_u)
+    seeds = kernels.residual_above(log_u, u, check, 0.5 * cfg.laplace_tolerance)
+    seeds |= check & ~np.isfinite(log_u)
     updates, touched, ok = kernels.relax_log_local(
-        log_u, unknown.view(np.uint8), seeds, 0.5 * cfg.laplace_tolerance,
+        log_u, u, unknown.view(np.uint8), np.flatnonzero(seeds), 0.5 * cfg.laplace_tolerance,
         cfg.local_max_updates)
     if not ok or not np.isfinite(log_u[reach]).all():
         return None
-    key = log_u.copy()
-    stalled = kernels.stall_mask(key, reach, *goal)
-    if stalled.any():
+    moved |= touched.reshape(moved.shape).view(bool)
+    if kernels.stall_mask(log_u, reach, *goal).any():
         return None
-    around = ndimage.binary_dilation(touched.reshape(reach.shape).view(bool) | changed, CROSS)
-    check = around & unknown
-    residual = max(warm.residual, float(kernels.max_laplace_residual(log_u, check)))
+    # the residual of every cell whose value or a neighbour's moved, and the directions
+    # where log u moved by more than DIRECTION_EPS (or a neighbour's did); elsewhere the old
+    # direction is within ~DIRECTION_EPS of the new one
     vx, vy = warm.vx.copy(), warm.vy.copy()
-    kernels.directions_at(key, reach, goal[0], goal[1], around, vx, vy)
+    residual = float(kernels.refresh_cells(
+        log_u, u, warm.log_u, reach, goal[0], goal[1], kernels.dilate_cross(moved),
+        DIRECTION_EPS, vx, vy))
+    if not residual <= cfg.laplace_tolerance:
+        return None
+    key = log_u.copy()
     out = HarmonicField(
         log_u=log_u, key=key, vx=vx, vy=vy, reachable=reach, goal=goal, method='mg',
-        residual=residual, warm_started=True, local_updates=int(updates),
+        iterations=int(iterations), residual=max(warm.residual, residual), warm_started=True,
+        local_updates=int(updates),
     )
     out._cache = {'occupied': occupied.copy()}
     return out
@@ -365,8 +442,10 @@ def _solve_mg(
             cells = small[labels]
             log_u[cells & remaining] = -np.inf
             n = int(cells.sum())
+            with np.errstate(under='ignore'):
+                u_all = np.exp(log_u)
             _, _, ok = kernels.relax_log_local(
-                log_u, cells.view(np.uint8), np.flatnonzero(cells),
+                log_u, u_all, cells.view(np.uint8), np.flatnonzero(cells),
                 0.5 * accept, SMALL_SWEEPS * n)
             if ok and np.isfinite(log_u[cells]).all():
                 remaining &= ~cells
@@ -405,7 +484,7 @@ def _solve_mg(
         # (a small residual does not bound the relative error down a narrow corridor):
         # re-solve them too
         edge = ndimage.binary_dilation(deep, CROSS) & ~deep & unknown & np.isfinite(log_u)
-        bad = kernels.residual_above(log_u, edge, 0.5 * cfg.laplace_tolerance)
+        bad = kernels.residual_above(log_u, np.exp(log_u), edge, 0.5 * cfg.laplace_tolerance)
         log_u[bad] = -np.inf
         remaining |= bad
         left = int(remaining.sum())
@@ -428,14 +507,14 @@ def _solve_mg(
             continue
         interior = resolved & unknown & kernels.erode_cross(resolved | ~reach)
         interior[goal] = False
-        residual = float(kernels.max_laplace_residual(log_u, interior))
+        residual = float(kernels.max_laplace_residual(log_u, np.exp(log_u), interior))
         if residual <= cfg.laplace_tolerance:
             break
         bad = np.zeros(shape, bool)
         bad[interior] = laplace_residual(log_u, interior) > cfg.laplace_tolerance
         resolved &= ~bad
         kernels.keep_climbing(log_u, resolved, *goal)
-    vx, vy = kernels.directions(key, reach, *goal)
+    vx, vy = kernels.directions(key, np.exp(key), reach, *goal)
     out = HarmonicField(
         log_u=np.where(resolved, log_u, -np.inf),
         key=key,

@@ -41,7 +41,7 @@ PARAMS = (
           low=1, high=100000),
     Param('sor_omega', 1.9, 'Over-relaxation factor of the sor method.', low=0.05, high=1.99),
     Param('warm_fraction', 0.02,
-          'Largest fraction of changed cells for which the last field is reused or relaxed.',
+          'Largest fraction of changed cells for which the last field is reused or corrected.',
           low=0.0, high=1.0),
     Param('occupied_threshold', 50, 'Edge map cells at or above this value are obstacles.',
           low=1, high=100),

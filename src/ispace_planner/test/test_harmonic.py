@@ -181,3 +181,100 @@ def test_warm_re_solve_of_an_unchanged_map_returns_the_same_field():
     assert again.warm_started and again.iterations == 0
     np.testing.assert_array_equal(again.log_u, hf.log_u)
     np.testing.assert_array_equal(again.vx, hf.vx)
+
+
+
+CROSS = ndimage.generate_binary_structure(2, 1)
+
+
+def _small_changes(occ: np.ndarray, hf, rng: np.random.Generator) -> list[np.ndarray]:
+    """Maps with 1-2 cells flipped: a new obstacle in open space far from the goal (where
+    the robot is, early in a run), a 2-cell blob anywhere in open space (JPEG flicker), a
+    wall cell freed next to reachable space."""
+    goal = hf.goal
+    open_mask = ~ndimage.binary_dilation(occ, np.ones((3, 3), bool)) & hf.reachable
+    open_cells = np.argwhere(open_mask)
+    open_cells = open_cells[np.hypot(*(open_cells - goal).T) > 3]
+    deep = hf.log_u[tuple(open_cells.T)]
+    far = open_cells[deep <= np.quantile(deep, 0.1)]
+    wall_next = np.argwhere(occ & ndimage.binary_dilation(hf.reachable, CROSS))
+    wall_next = wall_next[(wall_next.min(1) > 1) & (wall_next[:, 0] < occ.shape[0] - 2)
+                          & (wall_next[:, 1] < occ.shape[1] - 2)]
+    a = occ.copy()
+    a[tuple(far[rng.integers(len(far))])] = True
+    r, c = open_cells[rng.integers(len(open_cells))]
+    b = occ.copy()
+    b[r, c:c + 2] = True
+    c3 = occ.copy()
+    c3[tuple(wall_next[rng.integers(len(wall_next))])] = False
+    return [a, b, c3]
+
+
+@pytest.mark.parametrize('seed', [11, 12, 13])
+def test_warm_re_solves_after_small_changes_match_a_cold_solve(seed):
+    """Every warm re-solve (the correction, or the full solve it falls back to): the Laplace
+    tolerance on every cell, the cold solve's reachability and (to the conditioning of a
+    1e-6 residual) its field and directions, no stall; a change far from the goal takes the
+    correction path."""
+    occ = random_obstacles(90, 120, 14, seed=seed)
+    goal = (45, 60)
+    occ[goal] = False
+    cfg = SolverConfig()
+    hf = solve(occ, goal)
+    assert hf.fallback_cells == 0
+    rng = np.random.default_rng(seed)
+    for k, occ2 in enumerate(_small_changes(occ, hf, rng)):
+        warm = solve(occ2, goal, warm=hf)
+        cold = solve(occ2, goal)
+        if k == 0:
+            assert warm.warm_started and 0 < warm.iterations <= cfg.correction_iterations, (
+                'the correction path was not taken')
+        np.testing.assert_array_equal(warm.reachable, cold.reachable)
+        assert warm.stalls == 0 and warm.fallback_cells == 0
+        cells = warm.reachable.copy()
+        cells[goal] = False
+        assert laplace_residual(warm.log_u, cells).max() <= cfg.laplace_tolerance
+        assert warm.residual <= cfg.laplace_tolerance
+        ok = warm.reachable
+        assert np.abs(warm.log_u[ok] - cold.log_u[ok]).max() < 1e-4
+        angle = np.hypot(warm.vx - cold.vx, warm.vy - cold.vy)[ok]
+        assert np.percentile(angle, 99) < 1e-4
+        starts = np.argwhere(ok)[rng.choice(int(ok.sum()), 40, replace=False)]
+        assert all(reaches(warm, tuple(s)) for s in starts)
+
+
+def test_warm_correction_keeps_directions_of_its_own_field():
+    """vx, vy of a corrected field are the unit gradient of its own log u (recomputed where
+    log u moved by more than DIRECTION_EPS, kept within ~DIRECTION_EPS elsewhere)."""
+    from ispace_planner import kernels
+
+    occ = random_obstacles(90, 120, 14, seed=21)
+    goal = (45, 60)
+    occ[goal] = False
+    hf = solve(occ, goal)
+    occ2 = _small_changes(occ, hf, np.random.default_rng(21))[0]
+    warm = solve(occ2, goal, warm=hf)
+    assert 0 < warm.iterations <= SolverConfig().correction_iterations
+    vx, vy = kernels.directions(warm.key, np.exp(warm.key), warm.reachable, *goal)
+    assert np.abs(vx - warm.vx).max() < 1e-6 and np.abs(vy - warm.vy).max() < 1e-6
+
+
+def test_warm_re_solve_of_a_maze_change_meets_the_tolerance():
+    """A change deep in a maze (where the correction cannot resolve the cells relative to
+    their size, or the old field has fallback cells) still ends within the tolerance."""
+    occ = maze(12, 4, seed=3)
+    goal = (1, 1)
+    hf = solve(occ, goal)
+    free = np.argwhere(hf.reachable)
+    far = free[np.argmax(np.abs(free - goal).sum(1))]
+    occ2 = occ.copy()
+    occ2[tuple(far)] = True
+    warm = solve(occ2, goal, warm=hf)
+    cold = solve(occ2, goal)
+    np.testing.assert_array_equal(warm.reachable, cold.reachable)
+    assert warm.stalls == 0
+    cells = warm.reachable & np.isfinite(warm.log_u) & (warm.key == warm.log_u)
+    cells[goal] = False
+    interior = cells & ndimage.binary_erosion(cells | ~warm.reachable, CROSS)
+    assert laplace_residual(warm.log_u, interior).max() <= SolverConfig().laplace_tolerance
+    assert reaches(warm, tuple(free[len(free) // 2]))
