@@ -563,8 +563,11 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
             sim = add(SimNode(context=context, parameter_overrides=_overrides(params['/sim'])))
             camera = add(CameraNode(context=context,
                                     parameter_overrides=_overrides(params['/camera'])))
+            # the relays take their input in the run's executor: one thread, so lockstep
+            # runs stay reproducible
             uplink = add(DelayNode('uplink', context=context, namespace=ns,
-                                   parameter_overrides=_overrides(params[f'/{ns}/uplink'])))
+                                   parameter_overrides=_overrides(
+                                       {**params[f'/{ns}/uplink'], 'input_thread': False})))
             perception = add(PerceptionNode(
                 context=context, namespace=ns,
                 parameter_overrides=_overrides(params[f'/{ns}/perception'])))
@@ -573,7 +576,8 @@ def _run_in_process(config: RunConfig, out: Path, world: World,
             control = add(ControlNode(context=context, namespace=ns,
                                       parameter_overrides=_overrides(params[f'/{ns}/control'])))
             downlink = add(DelayNode('downlink', context=context, namespace=ns,
-                                     parameter_overrides=_overrides(params[f'/{ns}/downlink'])))
+                                     parameter_overrides=_overrides(
+                                         {**params[f'/{ns}/downlink'], 'input_thread': False})))
         except ParameterError as exc:
             raise RunError(str(exc)) from exc
         watcher = add(Node('run_monitor', context=context, namespace=ns,

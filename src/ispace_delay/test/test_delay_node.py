@@ -97,17 +97,20 @@ def judged_lateness(
 
 
 @pytest.mark.parametrize(
-    'kind, make, qos, count, period, delay',
+    'kind, make, qos, count, period, delay, threaded',
     [
-        ('twist', twist, COMMAND_QOS, 30, 0.01, 0.1),
-        ('image', image, SENSOR_QOS, 12, 0.03, 0.05),
+        ('twist', twist, COMMAND_QOS, 30, 0.01, 0.1, True),
+        ('image', image, SENSOR_QOS, 12, 0.03, 0.05, True),
+        ('twist', twist, COMMAND_QOS, 30, 0.01, 0.1, False),
+        ('image', image, SENSOR_QOS, 12, 0.03, 0.05, False),
     ],
 )
 def test_relayed_with_the_set_delay_and_bytes_untouched(
-    ros, kind, make, qos, count, period, delay
+    ros, kind, make, qos, count, period, delay, threaded
 ) -> None:
     msg_type = Twist if kind == 'twist' else Image
-    relay = make_relay(ros, delay=delay)  # message_type detected from the graph
+    # message_type detected from the graph; input on its own thread or in the executor
+    relay = make_relay(ros, delay=delay, input_thread=threaded)
     probe = Probe(ros, msg_type, qos)
     probe.connect(relay)
     # published as CDR bytes, so the exact bytes (CDR padding too) are known
@@ -348,3 +351,49 @@ def test_an_idle_relay_has_no_timer_armed(ros) -> None:
     probe.send([twist(i) for i in range(5)], 0.003)
     assert spin_until(ros.executor, lambda: len(probe.received) == 5, timeout=3.0)
     assert relay.stats()['queued'] == 0 and relay._timer.is_canceled()
+
+
+@pytest.mark.parametrize('threaded', [True, False])
+def test_the_input_thread_relays_while_the_executor_is_idle_and_stops_with_the_node(
+    threaded: bool,
+) -> None:
+    """``input_thread``: a zero-delay copy goes out from the relay's own thread, without its
+    executor spinning; destroy_node ends that thread. Without it, nothing moves."""
+    import threading
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    context = Context()
+    rclpy.init(context=context)
+    relay = DelayNode(context=context, parameter_overrides=[
+        Parameter('input_topic', value='in'), Parameter('output_topic', value='out'),
+        Parameter('message_type', value='geometry_msgs/msg/Twist'),
+        Parameter('input_thread', value=threaded)])
+    probe = Node('probe', context=context)
+    pub = probe.create_publisher(Twist, 'in', COMMAND_QOS)
+    got: list[bytes] = []
+    probe.create_subscription(Twist, 'out', got.append, COMMAND_QOS, raw=True)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(probe)  # the relay is in no executor
+    try:
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0
+                          and probe.count_publishers('out') > 0, timeout=5.0)
+        sent = [serialize_message(twist(i)) for i in range(5)]
+        for raw in sent:
+            pub.publish(raw)
+        if threaded:
+            assert spin_until(executor, lambda: len(got) >= 5, timeout=5.0), got
+            assert got == sent
+        else:
+            spin_for(executor, 0.3)
+            assert got == []
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        relay.destroy_node()
+        rclpy.try_shutdown(context=context)
+    alive = [t.name for t in threading.enumerate() if t.name == 'delay_input']
+    assert alive == [], alive
