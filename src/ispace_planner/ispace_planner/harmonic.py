@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ispace_planner import kernels
+from ispace_planner.gridmaps import maze
 
 METHODS = ('mg', 'sor')
 ALIASES = {'amg': 'mg'}  # the former name of the default solver
@@ -681,7 +682,20 @@ def path_length(path: NDArray[np.float64]) -> float:
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel with a tiny solve and re-solve."""
-    occ = np.zeros((12, 12), bool)
-    hf = solve(occ, (6, 6))
-    solve(occ, (6, 6), warm=hf)
+    """Compile (or load from numba's cache) every kernel the solver calls, with the argument
+    types it calls them with: a full solve with rescaled re-solves and small-region
+    relaxation (a maze), an unchanged re-solve, a correction re-solve (a change far from the
+    goal) and one that falls back to the full solve (a change next to the goal). Without
+    it the first small change on a fresh install would compile for several seconds."""
+    occ = maze(4, 2, seed=1)
+    solve(occ, (1, 1))
+    open_map = np.zeros((24, 32), bool)
+    goal = (12, 26)
+    hf = solve(open_map, goal)
+    solve(open_map, goal, warm=hf)
+    far = open_map.copy()
+    far[12, 3] = True
+    solve(far, goal, warm=hf)
+    near = open_map.copy()
+    near[12, 24] = True
+    solve(near, goal, warm=hf)

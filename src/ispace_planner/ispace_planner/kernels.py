@@ -513,21 +513,6 @@ def directions(key, u, reachable, gr, gc):  # pragma: no cover - compiled
 
 
 @numba.njit(**_NB)
-def directions_at(key, u, reachable, gr, gc, cells, vx, vy):  # pragma: no cover - compiled
-    """``directions`` recomputed in place on ``cells`` only (bool[H, W])."""
-    h, w = key.shape
-    for i in range(1, h - 1):
-        for j in range(1, w - 1):
-            if not cells[i, j]:
-                continue
-            if reachable[i, j] and not (i == gr and j == gc) and np.isfinite(key[i, j]):
-                _set_unit_gradient(key, u, i, j, vx, vy)
-            else:
-                vx[i, j] = 0.0
-                vy[i, j] = 0.0
-
-
-@numba.njit(**_NB)
 def max_laplace_residual(log_u, u, cells):  # pragma: no cover - compiled
     """max |sum_n u_n / u - 4| / 4 over ``cells``; ``u = exp(log_u)``."""
     h, w = log_u.shape

@@ -278,3 +278,43 @@ def test_warm_re_solve_of_a_maze_change_meets_the_tolerance():
     interior = cells & ndimage.binary_erosion(cells | ~warm.reachable, CROSS)
     assert laplace_residual(warm.log_u, interior).max() <= SolverConfig().laplace_tolerance
     assert reaches(warm, tuple(free[len(free) // 2]))
+
+
+WARM_UP_CHECK = """
+import re, sys
+import numba
+import numpy as np
+from ispace_planner import harmonic, kernels
+from ispace_planner.gridmaps import maze, random_obstacles
+
+harmonic.warm_up()
+called = set(re.findall(r'kernels\\.(\\w+)\\(', open(harmonic.__file__).read()))
+dispatchers = {n: getattr(kernels, n) for n in called
+               if isinstance(getattr(kernels, n), numba.core.registry.CPUDispatcher)}
+before = {n: len(d.signatures) for n, d in dispatchers.items()}
+missing = sorted(n for n, k in before.items() if k == 0)
+occ = random_obstacles(60, 80, 10, seed=2)
+occ[30, 40] = False
+hf = harmonic.solve(occ, (30, 40))
+for cell in [(5, 5), (30, 38), (50, 70)]:
+    changed = occ.copy()
+    changed[cell] = not changed[cell]
+    harmonic.solve(changed, (30, 40), warm=hf)
+harmonic.solve(maze(8, 3, seed=4), (1, 1))
+after = {n: len(d.signatures) for n, d in dispatchers.items()}
+grown = sorted(n for n in before if after[n] != before[n])
+print('missing', missing, 'grown', grown)
+"""
+
+
+def test_warm_up_compiles_every_kernel_the_solver_calls():
+    """After ``warm_up`` no solve or re-solve meets a kernel (or an argument type) it has not
+    compiled yet: otherwise the planner's first small change on a fresh install would stop
+    for seconds of compilation."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, '-c', WARM_UP_CHECK], capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == 'missing [] grown []', out.stdout
