@@ -14,9 +14,12 @@ every resolved cell satisfies the discrete Laplace equation to the relative tole
 ``laplace_tolerance`` (checked at the end; a cell that misses it is demoted). Any cell
 still unresolved after that (deep mazes) is ordered by its breadth-first distance to the
 resolved region, which keeps a strictly increasing neighbour chain to the goal;
-``HarmonicField.fallback_cells`` counts them. ``method='sor'``: the paper's successive
-over-relaxation on phi with a fixed number of sweeps, for comparison: it leaves flat
-regions where the field stalls.
+``HarmonicField.fallback_cells`` counts them. A warm re-solve after a small change corrects
+the previous field instead (``_solve_local``: CG for u_new - u_old in units of the changed
+cells' u, then every moved cell checked against the same tolerance and relaxed on log u),
+falling back to the full solve where that check cannot be met. ``method='sor'``: the
+paper's successive over-relaxation on phi with a fixed number of sweeps, for comparison: it
+leaves flat regions where the field stalls.
 """
 
 from __future__ import annotations
@@ -107,6 +110,9 @@ class HarmonicField:
     :param stalls: reachable non-goal cells without a strictly higher 4-neighbour.
     :param fallback_cells: reachable cells ordered by distance, not by the harmonic solve.
     :param residual: max relative Laplace residual over resolved free cells.
+    :param iterations: CG iterations in all (of the correction, for a corrected field).
+    :param warm_started: returned unchanged, corrected, or deep regions reused from ``warm``.
+    :param local_updates: log-u relaxation updates after a correction.
     """
 
     log_u: NDArray[np.float64]
@@ -602,9 +608,9 @@ def solve(
     :param occupied: bool[H, W] in array axes; the array border counts as occupied.
     :param method: 'mg' or 'sor' (overrides ``config.method``; None keeps it).
     :param warm: a previous field on a similar map (at most ``config.warm_fraction`` of the
-        cells changed): returned again for an unchanged map, else relaxed on log u around
-        the changed cells when that converges within ``local_max_updates``, else its
-        unchanged deep regions are reused by the full solve.
+        cells changed): returned again for an unchanged map, else corrected (toward the
+        same goal, when its check meets ``laplace_tolerance``), else its unchanged deep
+        regions are reused by the full solve.
     :raises ValueError: goal outside the interior or on an occupied cell, bad method.
     """
     t0 = time.perf_counter()
