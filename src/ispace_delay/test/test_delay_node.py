@@ -368,7 +368,7 @@ def test_the_input_thread_relays_while_the_executor_is_idle_and_stops_with_the_n
 
     context = Context()
     rclpy.init(context=context)
-    relay = DelayNode(context=context, parameter_overrides=[
+    relay = DelayNode('threaded_relay', context=context, parameter_overrides=[
         Parameter('input_topic', value='in'), Parameter('output_topic', value='out'),
         Parameter('message_type', value='geometry_msgs/msg/Twist'),
         Parameter('input_thread', value=threaded)])
@@ -395,5 +395,5 @@ def test_the_input_thread_relays_while_the_executor_is_idle_and_stops_with_the_n
         probe.destroy_node()
         relay.destroy_node()
         rclpy.try_shutdown(context=context)
-    alive = [t.name for t in threading.enumerate() if t.name == 'delay_input']
+    alive = [t.name for t in threading.enumerate() if t.name == 'threaded_relay_input']
     assert alive == [], alive
