@@ -368,7 +368,9 @@ class DelayNode(Node):
     def _input_loop(self) -> None:
         """The input thread: waits on the subscription and its own guard condition alone, so
         that a message costs one wait-set wake-up and no executor pass (3x less latency and
-        CPU than the executor's path for camera images, measured in bench/bench_delay.py)."""
+        CPU than the executor's path for camera images, measured in bench/bench_delay.py).
+        Unless ROS time follows /clock, it also releases the queued copies itself: its wait
+        ends at the earliest release, so no wake-up crosses to another thread."""
         context = self._in_node.context
         wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, context.handle)
         while not self._input_stop.is_set() and context.ok():
@@ -383,7 +385,7 @@ class DelayNode(Node):
                         continue
                     with sub.handle:
                         wait_set.add_subscription(sub.handle)
-                        wait_set.wait(_INPUT_WAIT_NS)
+                        wait_set.wait(self._input_wait_ns())
                         if sub.handle.pointer in wait_set.get_ready_entities('subscription'):
                             self._take(sub, batch)
             except InvalidHandle:  # replaced (QoS change) or shutting down: look again
@@ -394,6 +396,24 @@ class DelayNode(Node):
                 raise exc
             if batch:
                 self._accept(batch)
+            elif self._queue and self._releases_here():
+                now = self.get_clock().now().nanoseconds
+                with self._lock:
+                    self._release_due(now)
+
+    def _releases_here(self) -> bool:
+        """Whether the input thread releases the queue (it cannot wait for /clock ticks: in
+        sim time the node's timer and jump callback do)."""
+        return self._input_thread is not None and not self.get_clock().ros_time_is_active
+
+    def _input_wait_ns(self) -> int:
+        """How long the input thread may wait: until the earliest release if it releases."""
+        queue = self._queue
+        if not queue or not self._releases_here():
+            return _INPUT_WAIT_NS
+        # an unlocked peek: a copy queued meanwhile was queued by this thread
+        wait = queue[0][0] - self.get_clock().now().nanoseconds
+        return max(0, min(_INPUT_WAIT_NS, wait))
 
     def _accept(self, batch: list[bytes]) -> None:
         """Ask the model about each message, queue its copies, publish what is due now."""
@@ -421,7 +441,7 @@ class DelayNode(Node):
             rearm = bool(self._queue) and (
                 self._armed_ns is None or self._queue[0][0] < self._armed_ns
             )
-        if rearm:
+        if rearm and not self._releases_here():
             if self._threaded_input:
                 self._wake.trigger()  # the timer belongs to the node's own executor
             else:
