@@ -68,8 +68,8 @@ class SolverConfig:
     :param sor_iterations: sweeps of the 'sor' method (fixed count, as in the paper).
     :param sor_omega: over-relaxation factor of the 'sor' method, in (0, 2).
     :param warm_fraction: largest fraction of changed cells for which a previous field
-        is used: returned as is for an unchanged map, relaxed locally (below), its deep
-        regions reused where nothing changed in or around them.
+        is used: returned as is for an unchanged map, corrected (below), or its deep regions
+        reused where nothing changed in or around them.
     :param local_max_updates: a warm re-solve toward the same goal corrects the old field
         (see ``correction_iterations``) and then relaxes log u where the Laplace residual is
         still above ``laplace_tolerance`` (work-list Gauss-Seidel); past this many cell
@@ -309,12 +309,12 @@ def _solve_local(
 
     Only when the goal is the same and the old field has no fallback cells; cells whose
     reachability changed count as changed. With U_c the largest old u next to a changed cell,
-    the
-    correction d = u_new - u_old solves A d = r, r the old field's residual on the new map at
-    the cells next to a change, in units of U_c (so its accuracy is relative to the cells it
-    moves), by multigrid CG to ``CORRECTION_RTOL``. By the maximum principle |d| <= U_c, so
-    only cells with u_old below 10 U_c / laplace_tolerance are solved for; cells more than
-    1e9 below U_c keep their values (CG cannot resolve them relative to their own size).
+    the correction d = u_new - u_old solves A d = r, r the old field's residual on the new
+    map at the cells next to a change, in units of U_c (so its accuracy is relative to the
+    cells it moves), by multigrid CG to ``CORRECTION_RTOL``. By the maximum principle
+    |d| <= U_c, so only cells with u_old below 10 U_c / laplace_tolerance are solved for;
+    cells more than 1e9 below U_c keep their values (CG cannot resolve them relative to
+    their own size).
     Then every cell whose value or a neighbour's moved is checked against
     ``laplace_tolerance`` and the ones above half of it are relaxed on log u (work list, at
     most ``local_max_updates`` updates): the check, not the CG rule, is the guarantee.
