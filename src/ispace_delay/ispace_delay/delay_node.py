@@ -2,9 +2,11 @@
 
 Glue around ``ispace_delay.link``: subscribes raw CDR bytes, asks the model when (and
 whether) each copy is released, and publishes the untouched bytes at that ROS time (sim
-time when ``use_sim_time`` is true). A single one-shot timer is re-armed for the earliest
-queued release, so each release is served by one executor wake-up at the right time and a
-zero-delay message is published straight from the subscription callback.
+time when ``use_sim_time`` is true). By default the input is taken by a thread of the relay
+that waits on that one subscription (``input_thread``) and, unless ROS time follows /clock,
+also releases the queue at the earliest release time; otherwise a single one-shot timer is
+re-armed for the earliest queued release, so each release is served by one executor
+wake-up at the right time. A zero-delay message is published by whoever took it.
 """
 
 from __future__ import annotations
