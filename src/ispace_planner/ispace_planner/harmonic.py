@@ -362,10 +362,7 @@ def _solve_local(
             m, off, hh, ww, hw, levels, np.ascontiguousarray(r[box]).ravel(), d,
             CORRECTION_RTOL, cfg.correction_iterations, cfg.smoothing_sweeps,
             cfg.coarse_sweeps, *_scratch(kernels.pcg_work_size(off, levels), CORRECTION_DTYPE))
-        new = scaled[box] + d.reshape(sub.shape)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            solved = np.where(new > 0.0, np.log(new) + top, -np.inf)
-        log_u[box] = np.where(sub, solved, log_u[box])
+        kernels.apply_correction(log_u, d, sub, r0 - 1, c0 - 1, scaled, top)
     moved = dom | changed
     check = kernels.dilate_cross(moved) & unknown
     with np.errstate(under='ignore'):

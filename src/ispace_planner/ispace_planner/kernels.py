@@ -747,13 +747,6 @@ def correction_domain(log_u, scaled, reach, changed, gr, gc, top, span, depth
     return dom, r, r0, r1, c0, c1
 
 
-@numba.njit(inline='always', **_NB)
-def _shifted(log_u, old_log_u, i, j, eps):  # pragma: no cover - compiled
-    """Whether log u at (i, j) moved by more than ``eps`` (or became finite or infinite)."""
-    a, b = log_u[i, j], old_log_u[i, j]
-    return not (abs(a - b) <= eps or (a == -np.inf and b == -np.inf))
-
-
 @numba.njit(**_NB)
 def refresh_cells(log_u, u, old_log_u, reach, gr, gc, cells, eps, vx, vy
                   ):  # pragma: no cover - compiled
@@ -764,27 +757,40 @@ def refresh_cells(log_u, u, old_log_u, reach, gr, gc, cells, eps, vx, vy
     :param u: exp(log_u).
     """
     h, w = log_u.shape
+    shifted = np.zeros((h, w), np.bool_)
+    for i in range(h):
+        for j in range(w):
+            a, b = log_u[i, j], old_log_u[i, j]
+            shifted[i, j] = not (abs(a - b) <= eps or (a == -np.inf and b == -np.inf))
     res = 0.0
     for i in range(1, h - 1):
         for j in range(1, w - 1):
             if not cells[i, j]:
                 continue
             goal = i == gr and j == gc
-            k = log_u[i, j]
             if reach[i, j] and not goal:
                 up, down, left, right = _ratios(log_u, u, i, j)
                 d = abs(up + down + left + right - 4.0) / 4.0
                 if d > res:
                     res = d
-            if not (_shifted(log_u, old_log_u, i, j, eps)
-                    or _shifted(log_u, old_log_u, i - 1, j, eps)
-                    or _shifted(log_u, old_log_u, i + 1, j, eps)
-                    or _shifted(log_u, old_log_u, i, j - 1, eps)
-                    or _shifted(log_u, old_log_u, i, j + 1, eps)):
+            if not (shifted[i, j] or shifted[i - 1, j] or shifted[i + 1, j]
+                    or shifted[i, j - 1] or shifted[i, j + 1]):
                 continue
-            if reach[i, j] and not goal and np.isfinite(k):
+            if reach[i, j] and not goal and np.isfinite(log_u[i, j]):
                 _set_unit_gradient(log_u, u, i, j, vx, vy)
             else:
                 vx[i, j] = 0.0
                 vy[i, j] = 0.0
     return res
+
+
+@numba.njit(**_NB)
+def apply_correction(log_u, d, sub, r0, c0, scaled, top):  # pragma: no cover - compiled
+    """log_u = log(scaled + d) + top on the ``sub`` cells of the box at (r0, c0) (-inf
+    where that is not positive), in place; d is the box's correction (flat)."""
+    bh, bw = sub.shape
+    for i in range(bh):
+        for j in range(bw):
+            if sub[i, j]:
+                v = scaled[r0 + i, c0 + j] + d[i * bw + j]
+                log_u[r0 + i, c0 + j] = np.log(v) + top if v > 0.0 else -np.inf
