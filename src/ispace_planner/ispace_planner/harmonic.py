@@ -46,9 +46,9 @@ SMALL_REGION = 400  # cells: unresolved regions up to this size are relaxed on l
 SMALL_SWEEPS = 400  # most log-domain Gauss-Seidel updates per cell of those regions
 BAND = 2  # resolved cells around an unresolved region that are re-solved with it
 CORRECTION_RTOL = 3e-5  # CG rule of a warm correction solve (the relaxation finishes it)
-CORRECTION_RTOL_DEEP = 1e-7  # and of its float64 continuation when that cannot finish
 CORRECTION_DEPTH = np.log(1e9)  # cells this far below U_c keep their old values
 DIRECTION_EPS = 1e-10  # a warm re-solve keeps the directions of cells that moved less
+CORRECTION_DTYPE = np.float32  # its CG: the rule 3e-5 is far above float32 rounding
 SHADOW_FRACTION = 0.1  # no correction when more of its domain is 1e3 below U_c
 
 
@@ -85,7 +85,7 @@ class SolverConfig:
     sor_omega: float = 1.9
     warm_fraction: float = 0.02
     max_iterations: int = 500
-    local_max_updates: int = 25000
+    local_max_updates: int = 50000
     correction_iterations: int = 12
     smoothing_sweeps: int = 2
     coarse_sweeps: int = 8
@@ -298,24 +298,6 @@ def _warm_guess(
     return warm.log_u
 
 
-def _relax_moved(
-    log_u: NDArray[np.float64], unknown: NDArray[np.bool_], check: NDArray[np.bool_],
-    cfg: SolverConfig,
-) -> tuple[int, NDArray[np.uint8], bool, NDArray[np.float64]]:
-    """Relax log u (in place) from the ``check`` cells above half the tolerance.
-
-    :returns: (updates, touched cells, converged within ``local_max_updates``, exp(log u)).
-    """
-    with np.errstate(under='ignore'):
-        u = np.exp(log_u)
-    seeds = kernels.residual_above(log_u, u, check, 0.5 * cfg.laplace_tolerance)
-    seeds |= check & ~np.isfinite(log_u)
-    updates, touched, ok = kernels.relax_log_local(
-        log_u, u, unknown.view(np.uint8), np.flatnonzero(seeds), 0.5 * cfg.laplace_tolerance,
-        cfg.local_max_updates)
-    return int(updates), touched, bool(ok), u
-
-
 def _solve_local(
     occupied: NDArray[np.bool_],
     goal: tuple[int, int],
@@ -335,10 +317,7 @@ def _solve_local(
     their own size).
     Then every cell whose value or a neighbour's moved is checked against
     ``laplace_tolerance`` and the ones above half of it are relaxed on log u (work list, at
-    most ``local_max_updates`` updates): the check, not the CG rule, is the guarantee. The
-    first CG runs in float32; when the relaxation cannot finish after it (a deep shadow
-    behind a change mid-field), the relaxation is undone and CG goes on in float64 to
-    ``CORRECTION_RTOL_DEEP`` before the check and relaxation run again.
+    most ``local_max_updates`` updates): the check, not the CG rule, is the guarantee.
     Directions are recomputed where log u moved by more than ``DIRECTION_EPS``. None when
     this does not apply, when more than ``SHADOW_FRACTION`` of the domain lies 1e3 below U_c
     (measured: then the check fails), or when the tolerance is not reached (the full solve
@@ -378,29 +357,21 @@ def _solve_local(
         box = (slice(r0 - 1, r1 + 1), slice(c0 - 1, c1 + 1))  # dom avoids the border
         sub = np.ascontiguousarray(dom[box])  # holds the near cell next to the top value
         m, off, hh, ww, hw, levels = kernels.build_levels(sub.view(np.uint8))
-        rhs = np.ascontiguousarray(r[box]).ravel()
         d = np.zeros(sub.size)
         iterations, _ = kernels.pcg(
-            m, off, hh, ww, hw, levels, rhs, d, CORRECTION_RTOL, cfg.correction_iterations,
-            cfg.smoothing_sweeps, cfg.coarse_sweeps,
-            *_scratch(kernels.pcg_work_size(off, levels), np.float32))
+            m, off, hh, ww, hw, levels, np.ascontiguousarray(r[box]).ravel(), d,
+            CORRECTION_RTOL, cfg.correction_iterations, cfg.smoothing_sweeps,
+            cfg.coarse_sweeps, *_scratch(kernels.pcg_work_size(off, levels), CORRECTION_DTYPE))
         kernels.apply_correction(log_u, d, sub, r0 - 1, c0 - 1, scaled, top)
     moved = dom | changed
     check = kernels.dilate_cross(moved) & unknown
-    corrected = log_u.copy() if iterations else None
-    updates, touched, ok, u = _relax_moved(log_u, unknown, check, cfg)
-    if not ok and corrected is not None:
-        # a deep shadow behind the change (cells far below U_c, where the robot came from):
-        # the float32 solve is not accurate enough there for the relaxation to finish, so
-        # the correction goes on in float64 from where it stopped (the relaxation undone)
-        log_u[:] = corrected
-        more, _ = kernels.pcg(
-            m, off, hh, ww, hw, levels, rhs, d, CORRECTION_RTOL_DEEP,
-            cfg.correction_iterations, cfg.smoothing_sweeps, cfg.coarse_sweeps,
-            *_scratch(kernels.pcg_work_size(off, levels), np.float64))
-        iterations += more
-        kernels.apply_correction(log_u, d, sub, r0 - 1, c0 - 1, scaled, top)
-        updates, touched, ok, u = _relax_moved(log_u, unknown, check, cfg)
+    with np.errstate(under='ignore'):
+        u = np.exp(log_u)
+    seeds = kernels.residual_above(log_u, u, check, 0.5 * cfg.laplace_tolerance)
+    seeds |= check & ~np.isfinite(log_u)
+    updates, touched, ok = kernels.relax_log_local(
+        log_u, u, unknown.view(np.uint8), np.flatnonzero(seeds), 0.5 * cfg.laplace_tolerance,
+        cfg.local_max_updates)
     if not ok or not np.isfinite(log_u[reach]).all():
         return None
     moved |= touched.reshape(moved.shape).view(bool)

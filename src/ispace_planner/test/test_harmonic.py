@@ -318,39 +318,3 @@ def test_warm_up_compiles_every_kernel_the_solver_calls():
                          text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == 'missing [] grown []', out.stdout
-
-
-def test_warm_correction_goes_on_in_float64_behind_a_deep_shadow(monkeypatch):
-    """A change mid-field (the robot half-way, the cells it came from far below U_c): the
-    float32 correction leaves too much for the relaxation, so it goes on in float64; the
-    result still meets the tolerance everywhere and matches the cold solve."""
-    from ispace_planner import kernels
-
-    occ = random_obstacles(90, 120, 14, seed=1)
-    goal = (45, 110)
-    occ[goal] = False
-    hf = solve(occ, goal)
-    free = np.argwhere(~ndimage.binary_dilation(occ, np.ones((3, 3), bool)) & hf.reachable)
-    depth = hf.log_u[tuple(free.T)]
-    r, c = free[np.argsort(depth)[len(depth) // 3]]
-    occ2 = occ.copy()
-    occ2[r, c:c + 2] = True
-    kinds = []
-    pcg = kernels.pcg
-
-    def recording_pcg(*args):
-        kinds.append(args[-2].dtype)
-        return pcg(*args)
-
-    monkeypatch.setattr(kernels, 'pcg', recording_pcg)
-    warm = solve(occ2, goal, warm=hf)
-    assert kinds == [np.float32, np.float64], kinds  # the correction, then its continuation
-    monkeypatch.undo()
-    cold = solve(occ2, goal)
-    cfg = SolverConfig()
-    cells = warm.reachable.copy()
-    cells[goal] = False
-    assert laplace_residual(warm.log_u, cells).max() <= cfg.laplace_tolerance
-    assert warm.stalls == 0 and warm.fallback_cells == 0
-    ok = warm.reachable
-    assert np.abs(warm.log_u[ok] - cold.log_u[ok]).max() < 1e-4
