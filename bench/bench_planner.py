@@ -40,8 +40,13 @@ def camera_map(world_name: str, w: int, h: int, advance: float = 0.0
     pose = (x + advance * np.cos(th), y + advance * np.sin(th), th)
     img = jpeg_roundtrip(render_overhead(world, {robot.id: pose}, RenderConfig(w, h)), 65)
     occ = process_frame(img, world.width / w, 0).cells >= 50
-    r, c = map_to_cell(robot.goal[0], robot.goal[1], world.width / w)
-    return occ, (int(np.rint(r)), int(np.rint(c)))
+    return occ, world_cell(robot.goal, world.width / w)
+
+
+def world_cell(xy: tuple[float, ...], resolution: float) -> tuple[int, int]:
+    """The grid cell (row, col) of map point ``xy`` [m] at ``resolution`` [m/cell]."""
+    r, c = map_to_cell(xy[0], xy[1], resolution)
+    return int(np.rint(r)), int(np.rint(c))
 
 
 def flicker(occ: np.ndarray, near: tuple[int, int]) -> np.ndarray:
@@ -59,15 +64,9 @@ def flicker(occ: np.ndarray, near: tuple[int, int]) -> np.ndarray:
 
 
 def robot_cell(world_name: str, w: int) -> tuple[int, int]:
+    """The start cell of the world's first robot on a ``w`` cells wide grid."""
     world = load_world(world_name)
-    r, c = map_to_cell(world.robots[0].start[0], world.robots[0].start[1], world.width / w)
-    return int(np.rint(r)), int(np.rint(c))
-
-
-def free_cell(occ: np.ndarray, near: tuple[int, int]) -> tuple[int, int]:
-    cells = np.argwhere(~occ[1:-1, 1:-1]) + 1
-    k = np.argmin(np.hypot(*(cells - np.array(near)).T))
-    return tuple(int(v) for v in cells[k])
+    return world_cell(world.robots[0].start, world.width / w)
 
 
 def fmm_time(occ: np.ndarray, goal: tuple[int, int]) -> float:

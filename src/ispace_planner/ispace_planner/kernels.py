@@ -109,6 +109,21 @@ def _from_planes(a, o, h, w, hw, out):  # pragma: no cover - compiled
             out[i * w + j] = a[_at(o, h, hw, i, j)]
 
 
+@numba.njit(inline='always', **_NB)
+def _row(o, h, w, hw, i, colour):  # pragma: no cover - compiled
+    """Where row i's interior cells of ``colour`` lie in the level at ``o`` (see ``_sweep``).
+
+    :returns: (rx, ry, n, p): flat index of the first such cell, of the other plane's cell in
+        the same row and column, the number of cells, and p = (i + colour) % 2 (the other
+        plane's left and right neighbours start at ry + p - 1 and ry + p).
+    """
+    p = (i + colour) & 1
+    lo = 1 - p  # first k with j >= 1
+    n = (w - 2 - p) // 2 + 1 - lo  # cells with 1 <= j <= w - 2
+    size = h * hw
+    return o + colour * size + i * hw + lo, o + (1 - colour) * size + i * hw + lo, n, p
+
+
 @numba.njit(**_NB)
 def _sweep(m, x, b, o, h, w, hw, colour):  # pragma: no cover - compiled
     """One Gauss-Seidel half-sweep over the cells with (row + col) % 2 == colour.
@@ -118,13 +133,8 @@ def _sweep(m, x, b, o, h, w, hw, colour):  # pragma: no cover - compiled
     over views that start at the first interior cell, so every index is a plain k >= 0 and
     the compiler vectorises it (a negative offset inside the loop keeps it scalar, 2x slower).
     """
-    size = h * hw
     for i in range(1, h - 1):
-        p = (i + colour) & 1
-        lo = 1 - p  # first k with j >= 1
-        n = (w - 2 - p) // 2 + 1 - lo  # cells with 1 <= j <= w - 2
-        rx = o + colour * size + i * hw + lo
-        ry = o + (1 - colour) * size + i * hw + lo
+        rx, ry, n, p = _row(o, h, w, hw, i, colour)
         xr = x[rx:rx + n]
         br = b[rx:rx + n]
         mr = m[rx:rx + n]
@@ -144,11 +154,7 @@ def _residual(m, x, b, r, o, h, w, hw):  # pragma: no cover - compiled
     r[o:o + 2 * size] = 0.0
     for c in range(2):
         for i in range(1, h - 1):
-            p = (i + c) & 1
-            lo = 1 - p
-            n = (w - 2 - p) // 2 + 1 - lo
-            rx = o + c * size + i * hw + lo
-            ry = o + (1 - c) * size + i * hw + lo
+            rx, ry, n, p = _row(o, h, w, hw, i, c)
             xr = x[rx:rx + n]
             br = b[rx:rx + n]
             mr = m[rx:rx + n]
@@ -255,11 +261,7 @@ def _matvec(m, p, q, h, w, hw):  # pragma: no cover - compiled
     q[:2 * size] = 0.0
     for c in range(2):
         for i in range(1, h - 1):
-            par = (i + c) & 1
-            lo = 1 - par
-            n = (w - 2 - par) // 2 + 1 - lo
-            rx = c * size + i * hw + lo
-            ry = (1 - c) * size + i * hw + lo
+            rx, ry, n, par = _row(0, h, w, hw, i, c)
             xr = p[rx:rx + n]
             mr = m[rx:rx + n]
             qr = q[rx:rx + n]

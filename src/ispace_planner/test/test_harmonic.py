@@ -9,6 +9,7 @@ import pytest
 from ispace_planner.fast_marching import plan
 from ispace_planner.gridmaps import load_map, load_scenarios, maze, random_obstacles
 from ispace_planner.harmonic import (
+    CROSS,
     SolverConfig,
     count_stalls,
     follow,
@@ -184,7 +185,7 @@ def test_warm_re_solve_of_an_unchanged_map_returns_the_same_field():
 
 
 
-CROSS = ndimage.generate_binary_structure(2, 1)
+
 
 
 def _small_changes(occ: np.ndarray, hf, rng: np.random.Generator) -> list[np.ndarray]:

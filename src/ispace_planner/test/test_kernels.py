@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from ispace_planner.gridmaps import random_obstacles
+from ispace_planner.harmonic import CROSS
 from scipy import ndimage
 
 from ispace_planner import kernels
-
-CROSS = ndimage.generate_binary_structure(2, 1)
 
 
 def _unknown(h: int, w: int, seed: int) -> np.ndarray:
