@@ -286,16 +286,18 @@ def _grown(box: tuple[slice, slice], shape: tuple[int, ...]) -> tuple[slice, sli
 
 def _warm_guess(
     warm: HarmonicField | None, occupied: NDArray[np.bool_], cfg: SolverConfig
-) -> NDArray[np.float64] | None:
-    """The previous field's log u when few enough cells changed, else None."""
+) -> NDArray[np.bool_] | None:
+    """The cells whose occupancy changed since ``warm`` when few enough did (so that its
+    field is worth using), else None."""
     if warm is None or warm.method != 'mg' or warm._cache.get('occupied') is None:
         return None
     old = warm._cache['occupied']
     if old.shape != occupied.shape:
         return None
-    if np.count_nonzero(old != occupied) > cfg.warm_fraction * old.size:
+    changed = old != occupied
+    if np.count_nonzero(changed) > cfg.warm_fraction * old.size:
         return None
-    return warm.log_u
+    return changed
 
 
 def _solve_local(
@@ -304,8 +306,10 @@ def _solve_local(
     reach: NDArray[np.bool_],
     cfg: SolverConfig,
     warm: HarmonicField,
+    changed: NDArray[np.bool_],
 ) -> HarmonicField | None:
-    """Re-solve after a small map change by a correction solve around the old field.
+    """Re-solve after a small map change (``changed``: the cells whose occupancy changed) by
+    a correction solve around the old field.
 
     Only when the goal is the same and the old field has no fallback cells; cells whose
     reachability changed count as changed. With U_c the largest old u next to a changed cell,
@@ -325,7 +329,6 @@ def _solve_local(
     """
     if warm.goal != goal or warm.fallback_cells or warm.stalls or warm.method != 'mg':
         return None
-    changed = warm._cache['occupied'] != occupied
     if not changed.any():  # the same problem: the same solution
         out = HarmonicField(**{**warm.__dict__, 'warm_started': True, 'local_updates': 0,
                                'iterations': 0, 'rescales': 0, 'reused_regions': 0})
@@ -333,7 +336,7 @@ def _solve_local(
         return out
     # cells whose occupancy or reachability changed (freeing a wall cell can open a pocket,
     # a new one can cut one off): they start from u = 0 or drop out
-    changed |= warm.reachable != reach
+    changed = changed | (warm.reachable != reach)
     unknown = reach.copy()
     unknown[goal] = False
     log_u = np.where(reach & ~changed, warm.log_u, -np.inf)
@@ -408,16 +411,17 @@ def _solve_mg(
     unknown[goal] = False
     fixed = np.zeros(shape)
     fixed[goal] = 1.0
-    prev = _warm_guess(warm, occupied, cfg)
-    if prev is not None and warm is not None:
-        local = _solve_local(occupied, goal, reach, cfg, warm)
+    occupancy_changed = _warm_guess(warm, occupied, cfg)
+    prev = None if occupancy_changed is None or warm is None else warm.log_u
+    if prev is not None:
+        local = _solve_local(occupied, goal, reach, cfg, warm, occupancy_changed)
         if local is not None:
             return local
     x0 = None  # no warm start of CG (see below)
     changed = None
     reused = 0
-    if prev is not None and warm is not None and warm.goal == goal:
-        changed = ndimage.binary_dilation(warm._cache['occupied'] != occupied, CROSS)
+    if prev is not None and warm.goal == goal:
+        changed = ndimage.binary_dilation(occupancy_changed, CROSS)
     # no warm start of CG: from the previous solution it meets its stopping rule before
     # the cells far down narrow passages are accurate (their small residual misleads)
     u, iterations, rel = _mg_solve(unknown, fixed, x0, cfg)
