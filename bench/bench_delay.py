@@ -83,7 +83,8 @@ def start_relay(kind: str) -> subprocess.Popen:
 
 def run_source(seconds: float) -> int:
     """The publishing process: wait for the relay and the sink, publish for ``seconds`` [s],
-    print one JSON line (messages sent by stream, own lateness [s] percentiles)."""
+    print one JSON line (messages sent by stream, own lateness [s] percentiles).
+    """
     ctx = Context()
     rclpy.init(context=ctx)
     source = Node('bench_delay_source', context=ctx)

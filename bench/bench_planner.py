@@ -51,7 +51,8 @@ def world_cell(xy: tuple[float, ...], resolution: float) -> tuple[int, int]:
 
 def flicker(occ: np.ndarray, near: tuple[int, int]) -> np.ndarray:
     """``occ`` with the 2 free cells next to an edge that are nearest ``near`` made edges
-    (what JPEG noise does to an edge map between two frames)."""
+    (what JPEG noise does to an edge map between two frames).
+    """
     free = ~occ
     edge_next = free & ndimage.binary_dilation(occ, ndimage.generate_binary_structure(2, 1))
     edge_next[:2, :] = edge_next[-2:, :] = False
@@ -80,7 +81,8 @@ def fmm_time(occ: np.ndarray, goal: tuple[int, int]) -> float:
 
 def camera_rows(repeats: int) -> list[list[str]]:
     """One row per world and size. The repeats go round all maps and measures in turn, so
-    that a slow spell of this shared machine lands on every row alike, not on one."""
+    that a slow spell of this shared machine lands on every row alike, not on one.
+    """
     cases = []
     for world in ('default', 'cluttered'):
         for h, w in ((240, 320), (480, 640)):
@@ -115,7 +117,8 @@ def camera_rows(repeats: int) -> list[list[str]]:
 
 def movingai_rows(n: int) -> list[list[str]]:
     """Success and path length with ``max_rescales=0`` (descent ordering below the solve's
-    floor), plus the default solver's time on the first 3 scenarios."""
+    floor), plus the default solver's time on the first 3 scenarios.
+    """
     rows = []
     cfg = SolverConfig(max_rescales=0)
     for mp in sorted(MOVINGAI.glob('*.map')):

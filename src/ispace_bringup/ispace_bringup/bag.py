@@ -111,7 +111,8 @@ def qos_to_bag(profile: QoSProfile) -> Qos:
 
 def qos_from_bag(qos: Qos) -> QoSProfile:
     """The rclpy profile of a recorded one (history UNKNOWN, as publishers report it, is kept
-    as KEEP_LAST with the depth :func:`playback_qos` would choose)."""
+    as KEEP_LAST with the depth :func:`playback_qos` would choose).
+    """
     history = HistoryPolicy(qos.history.value) if qos.history.value in (1, 2) else (
         HistoryPolicy.KEEP_LAST)
     return QoSProfile(
@@ -217,7 +218,7 @@ class BagWriter:
 
     @property
     def topics(self) -> dict[str, str]:
-        """topic -> message type of the topics added so far."""
+        """Topic -> message type of the topics added so far."""
         return {t: c.msgtype for t, c in self._connections.items()}
 
     def add_topic(self, topic: str, msgtype: str,
@@ -448,7 +449,8 @@ def compile_patterns(patterns: Sequence[str]) -> list[re.Pattern[str]]:
 def choose_topics(names: Iterable[str], topics: Iterable[str] | None,
                   exclude: Sequence[str]) -> list[str]:
     """The names kept by ``--topics`` (exact, made absolute; ``None``: all) and ``--exclude``
-    (regular expressions, matched anywhere in the name)."""
+    (regular expressions, matched anywhere in the name).
+    """
     wanted = None if topics is None else {absolute_topic(t) for t in topics}
     patterns = compile_patterns(exclude)
     return [n for n in names

@@ -40,7 +40,8 @@ def _error(text: str) -> int:
 @contextmanager
 def _ros(domain_id: int) -> Iterator[tuple[object, object]]:
     """An rclpy Context on ``domain_id`` seen by the other processes of this machine, and an
-    executor; SIGINT/SIGTERM are left to the caller (rclpy installs no handler)."""
+    executor; SIGINT/SIGTERM are left to the caller (rclpy installs no handler).
+    """
     # Record and replay are separate processes that must hear the others on this machine.
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     import rclpy

@@ -83,7 +83,7 @@ class Recorder(Node):
 
     @property
     def counts(self) -> dict[str, int]:
-        """topic -> messages written so far."""
+        """Topic -> messages written so far."""
         return dict(self.bag.counts)
 
     @property

@@ -101,7 +101,8 @@ def _lines(stream, into: list[str]) -> None:
 
 def test_record_a_publisher_process_until_sigint(tmp_path: Path) -> None:
     """Record first, then start the talker (its fresh announcements are found fastest);
-    SIGINT once both topics are subscribed and a second has passed."""
+    SIGINT once both topics are subscribed and a second has passed.
+    """
     env = _env(61)
     out = tmp_path / 'run'
     rec = subprocess.Popen([str(ISPACE), 'record', str(out), '--topics', 'cmd_vel',

@@ -1,5 +1,6 @@
 """Replaying recorded camera frames into fresh perception and planner nodes reproduces the
-recorded edge maps and guidance fields byte for byte (same parameters)."""
+recorded edge maps and guidance fields byte for byte (same parameters).
+"""
 
 from __future__ import annotations
 

@@ -28,7 +28,8 @@ def _twist(x: float) -> bytes:
 
 def make_bag(path: Path, span: float = 1.0, n: int = 21, storage: str = 'mcap') -> Path:
     """``n`` Twists on /a and /b evenly over ``span`` [s] from 1000 s, a latched grid first,
-    and Strings of growing length on /text (so byte counts differ per message)."""
+    and Strings of growing length on /text (so byte counts differ per message).
+    """
     bag = BagWriter(path, storage)
     bag.add_topic('/a', 'geometry_msgs/msg/Twist', [COMMAND_QOS])
     bag.add_topic('/b', 'geometry_msgs/msg/Twist', [COMMAND_QOS])

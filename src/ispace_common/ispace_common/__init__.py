@@ -1,3 +1,5 @@
-"""Shared conventions of the iSpace packages: message <-> numpy conversions, QoS profiles,
-parameter declaration, robot marker geometry.
+"""Shared conventions of the iSpace packages.
+
+Message <-> numpy conversions, geometry, QoS profiles, parameter declaration, the robot
+marker, codecs, eq. (1) and the one shim over private rclpy interfaces.
 """

@@ -36,25 +36,42 @@ def map_to_pixel(
 
 
 def map_to_cell(
-    x: ArrayLike, y: ArrayLike, resolution: float
+    x: ArrayLike, y: ArrayLike, resolution: float, *, origin: tuple[float, float] = (0.0, 0.0)
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Sub-cell grid coordinates (row, col) of map point (x, y) [m], grid origin at (0, 0).
+    """Sub-cell grid coordinates (row, col) of map point (x, y) [m].
 
-    Cell (r, c) covers x in [c, c + 1) * resolution and y in [r, r + 1) * resolution; its
-    centre has integer coordinates, so ``np.rint`` of the result gives the containing cell.
+    Cell (r, c) covers x in origin_x + [c, c + 1) * resolution and y in origin_y + [r, r + 1)
+    * resolution; its centre has integer coordinates, so ``np.rint`` of the result gives the
+    containing cell (see :func:`nearest_cell`).
+
+    :param resolution: metres per cell.
+    :param origin: map coordinates [m] of the grid's lower-left corner (an OccupancyGrid's
+        ``info.origin.position``, rotation not supported).
     """
-    col = np.asarray(x, dtype=float) / resolution - 0.5
-    row = np.asarray(y, dtype=float) / resolution - 0.5
+    col = (np.asarray(x, dtype=float) - origin[0]) / resolution - 0.5
+    row = (np.asarray(y, dtype=float) - origin[1]) / resolution - 0.5
     return row, col
 
 
 def cell_to_map(
-    row: ArrayLike, col: ArrayLike, resolution: float
+    row: ArrayLike, col: ArrayLike, resolution: float, *,
+    origin: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Map coordinates [m] of the centre of grid cell (row, col); inverse of map_to_cell."""
-    x = (np.asarray(col, dtype=float) + 0.5) * resolution
-    y = (np.asarray(row, dtype=float) + 0.5) * resolution
+    x = origin[0] + (np.asarray(col, dtype=float) + 0.5) * resolution
+    y = origin[1] + (np.asarray(row, dtype=float) + 0.5) * resolution
     return x, y
+
+
+def nearest_cell(
+    x: float, y: float, resolution: float, *, origin: tuple[float, float] = (0.0, 0.0)
+) -> tuple[int, int]:
+    """The (row, col) of the grid cell that contains map point (x, y) [m].
+
+    The result may lie outside the grid; callers check it against the shape.
+    """
+    row, col = map_to_cell(x, y, resolution, origin=origin)
+    return int(np.rint(row)), int(np.rint(col))
 
 
 def image_to_grid(image: NDArray) -> NDArray:

@@ -1,16 +1,16 @@
 """Declare a node's parameters once, with descriptions and ranges, and fail fast.
 
 A node lists its parameters as ``Param`` specs, calls ``declare_params`` in its constructor
-and builds the frozen dataclass its algorithm takes from the returned values. A bad value
-(out of range, not one of the choices, failing a check) raises ``ParameterError`` naming the
-parameter at start, and is refused with the same message when set while the node runs
-(``reject_bad_changes``).
+and builds the frozen dataclass its algorithm takes from the returned values, again in the
+``on_change`` callback whenever a value changes while it runs. A bad value (out of range,
+not one of the choices, failing a check) raises ``ParameterError`` naming the parameter at
+start, and is refused with the same message when set while the node runs.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -96,10 +96,49 @@ class Param:
             raise ParameterError(f'parameter {self.name!r}: {value!r}: {self.check_text}')
 
 
-def declare_params(node: Node, specs: Sequence[Param]) -> dict[str, Any]:
-    """Declare every spec on ``node`` and return the values, validated.
+OnChange = Callable[['NodeParams', frozenset[str]], None]
+ExtraCheck = Callable[[Mapping[str, Any]], 'str | None']
 
-    :raises ParameterError: the first bad value, with the parameter's name.
+
+class NodeParams(Mapping[str, Any]):
+    """A node's declared parameters: the current values, kept in step with every change.
+
+    Built by :func:`declare_params`. Reading ``params[name]`` is a dict look-up, not a
+    ``get_parameter`` call; the node rebuilds its algorithm's frozen config in ``on_change``.
+    """
+
+    def __init__(self, values: dict[str, Any]) -> None:
+        self._values = values
+
+    def __getitem__(self, name: str) -> Any:
+        return self._values[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+
+def declare_params(
+    node: Node,
+    specs: Sequence[Param],
+    *,
+    on_change: OnChange | None = None,
+    extra_check: ExtraCheck | None = None,
+) -> NodeParams:
+    """Declare every spec on ``node``, validate the values, and watch later changes.
+
+    The one pattern for parameters that change while a node runs: a change that fails a spec
+    (or ``extra_check``) is refused at set time with a reason naming the parameter; an
+    accepted one updates the returned :class:`NodeParams` and then calls
+    ``on_change(params, changed_names)``, on the thread that set it.
+
+    :param on_change: rebuilds what depends on the values; ``None`` when nothing does.
+    :param extra_check: at set time, sees the whole would-be set of values and returns a
+        reason to refuse a combination, or ``None`` (the start values are checked where the
+        node builds its config from them).
+    :raises ParameterError: the first bad value at start, with the parameter's name.
     """
     values: dict[str, Any] = {}
     for spec in specs:
@@ -110,23 +149,11 @@ def declare_params(node: Node, specs: Sequence[Param]) -> dict[str, Any]:
         value = node.get_parameter(spec.name).value
         spec.validate(value)
         values[spec.name] = value
-    return values
-
-
-def reject_bad_changes(
-    node: Node,
-    specs: Iterable[Param],
-    extra_check: Callable[[dict[str, Any]], str | None] | None = None,
-) -> None:
-    """Refuse, at set time, any change that fails a spec (the reason names the parameter).
-
-    :param extra_check: sees the whole would-be parameter set and returns a reason to refuse
-        a combination of values, or ``None``.
-    """
+    params = NodeParams(values)
     by_name = {spec.name: spec for spec in specs}
 
-    def on_set(params: list[Parameter]) -> SetParametersResult:
-        for p in params:
+    def on_set(changes: list[Parameter]) -> SetParametersResult:
+        for p in changes:
             spec = by_name.get(p.name)
             if spec is None:
                 continue
@@ -135,14 +162,24 @@ def reject_bad_changes(
             except ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         if extra_check is not None:
-            merged = {name: node.get_parameter(name).value for name in by_name}
-            merged.update({p.name: p.value for p in params})
+            merged = dict(values)
+            merged.update({p.name: p.value for p in changes if p.name in by_name})
             reason = extra_check(merged)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
+    def after_set(changes: list[Parameter]) -> None:
+        changed = frozenset(p.name for p in changes if p.name in by_name)
+        for p in changes:
+            if p.name in by_name:
+                values[p.name] = p.value
+        if changed and on_change is not None:
+            on_change(params, changed)
+
     node.add_on_set_parameters_callback(on_set)
+    node.add_post_set_parameters_callback(after_set)
+    return params
 
 
 def params_table(specs: Iterable[Param]) -> str:

@@ -1,4 +1,13 @@
-"""The QoS profiles of the iSpace topics, chosen once (see DESIGN.md's topic table)."""
+"""The QoS profiles of the iSpace topics, chosen once (see DESIGN.md's topic table).
+
+Also the one rule for a relay, recorder or player that must match whatever a topic's
+publishers offer (:func:`mirrored_policies`, :func:`keep_last`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
 
 from rclpy.qos import (
     DurabilityPolicy,
@@ -34,3 +43,33 @@ EVENT_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+def _policy_value(policy: Any) -> int:
+    """The rmw value of a policy enum of rclpy (an IntEnum) or of rosbags (an Enum)."""
+    return int(getattr(policy, 'value', policy))
+
+
+def mirrored_policies(offered: Sequence[Any]) -> tuple[bool, bool]:
+    """(reliable, transient_local) that a subscriber can ask of every offered profile.
+
+    Like ``ros2 bag record`` and ``topic_tools relay``: reliable only if every publisher is,
+    transient local only if every publisher is, so no publisher is refused and latched topics
+    stay latched. ``offered`` holds rclpy profiles or rosbags ``Qos`` records (anything with
+    ``reliability`` and ``durability``); an empty sequence gives (False, False).
+    """
+    reliable = bool(offered) and all(
+        _policy_value(p.reliability) == ReliabilityPolicy.RELIABLE.value for p in offered)
+    latched = bool(offered) and all(
+        _policy_value(p.durability) == DurabilityPolicy.TRANSIENT_LOCAL.value for p in offered)
+    return reliable, latched
+
+
+def keep_last(depth: int, *, reliable: bool, latched: bool) -> QoSProfile:
+    """A keep-last profile of ``depth``: reliable or best effort, transient local or volatile."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE),
+    )

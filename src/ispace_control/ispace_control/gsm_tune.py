@@ -52,7 +52,7 @@ SEEDS = (1, 2)
 
 
 def gain_row(b0: float, k: float) -> list[float]:
-    """beta over ABS_A for one (b0, k)."""
+    """Beta over ABS_A for one (b0, k)."""
     return [float(np.clip(b0 / (1.0 + k * a), MIN_GAIN, 1.0)) for a in ABS_A]
 
 

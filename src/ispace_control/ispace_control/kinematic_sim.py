@@ -83,7 +83,7 @@ class SimResult:
 
 
 def harmonic_field(occupied: NDArray[np.bool_], goal_cell: tuple[int, int]) -> NDArray:
-    """phi of Laplace's equation: 1 on ``occupied`` and the array border, 0 at the goal cell.
+    """Phi of Laplace's equation: 1 on ``occupied`` and the array border, 0 at the goal cell.
 
     Cells not connected to the goal stay at 1 (a flat, zero-gradient region).
     """

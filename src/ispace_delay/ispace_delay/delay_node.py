@@ -359,7 +359,8 @@ class DelayNode(Node):
 
     def _take(self, sub: Any, batch: list[bytes]) -> None:
         """Append what waits on ``sub`` to ``batch`` (up to _MAX_BATCH): one wake-up for a
-        backlog, not one each."""
+        backlog, not one each.
+        """
         with sub.handle:
             while len(batch) < _MAX_BATCH:
                 taken = sub.handle.take_message(self._msg_type, True)
@@ -372,7 +373,8 @@ class DelayNode(Node):
         that a message costs one wait-set wake-up and no executor pass (3x less latency and
         CPU than the executor's path for camera images, measured in bench/bench_delay.py).
         Unless ROS time follows /clock, it also releases the queued copies itself: its wait
-        ends at the earliest release, so no wake-up crosses to another thread."""
+        ends at the earliest release, so no wake-up crosses to another thread.
+        """
         context = self._in_node.context
         wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, context.handle)
         while not self._input_stop.is_set() and context.ok():
@@ -405,7 +407,8 @@ class DelayNode(Node):
 
     def _releases_here(self) -> bool:
         """Whether the input thread releases the queue (it cannot wait for /clock ticks: in
-        sim time the node's timer and jump callback do)."""
+        sim time the node's timer and jump callback do).
+        """
         return self._input_thread is not None and not self.get_clock().ros_time_is_active
 
     def _input_wait_ns(self) -> int:

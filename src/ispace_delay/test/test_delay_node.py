@@ -352,7 +352,7 @@ def test_sim_time_release_is_on_the_due_tick_not_the_next(ros) -> None:
 
 
 def test_an_idle_relay_has_no_timer_armed(ros) -> None:
-    """rclpy timers are periodic: once the queue is empty the release timer must be off."""
+    """Rclpy timers are periodic: once the queue is empty the release timer must be off."""
     relay = make_relay(ros, delay=0.05, message_type='geometry_msgs/msg/Twist')
     probe = Probe(ros, Twist)
     probe.connect(relay)
@@ -366,7 +366,8 @@ def test_the_input_thread_relays_while_the_executor_is_idle_and_stops_with_the_n
     threaded: bool,
 ) -> None:
     """``input_thread``: a zero-delay copy goes out from the relay's own thread, without its
-    executor spinning; destroy_node ends that thread. Without it, nothing moves."""
+    executor spinning; destroy_node ends that thread. Without it, nothing moves.
+    """
     import threading
 
     import rclpy

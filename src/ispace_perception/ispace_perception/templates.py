@@ -88,7 +88,8 @@ def match_template(image: NDArray, template: NDArray) -> NDArray[np.float32]:
 
 def window_std(image: NDArray, size_px: int) -> NDArray[np.float32]:
     """Standard deviation of ``image`` in every ``size_px`` window, laid out like
-    ``match_template``'s result (entry (v, u): window with top-left corner (u, v))."""
+    ``match_template``'s result (entry (v, u): window with top-left corner (u, v)).
+    """
     img = np.asarray(image, np.float32)
     ones = np.full((size_px, size_px), 1.0 / size_px**2, np.float32)
     mean = cv2.matchTemplate(img, ones, cv2.TM_CCORR)
@@ -145,7 +146,8 @@ def detect_obstacles(bgr: NDArray[np.uint8], resolution: float,
 def marker_template(size_px: int, radius_px: float, theta: float,
                     marker_id: int) -> NDArray[np.float32]:
     """The UGV top marker (``ispace_common.markers``) at heading ``theta`` on a grey floor,
-    as a BGR float image, ``size_px`` square, centred."""
+    as a BGR float image, ``size_px`` square, centred.
+    """
     scale = 16
     img = np.full((size_px * scale, size_px * scale, 3), 190, np.uint8)
     c = np.array([(size_px * scale - 1) / 2.0] * 2)

@@ -64,7 +64,8 @@ def test_missing_robot_keeps_every_edge():
 
 def test_grid_conventions_known_obstacle():
     """A square obstacle around image pixel (u, v) = (40, 30) of a 320 x 240 frame lands in
-    grid row H-1-v, column u, whose centre has the map coordinates of that pixel."""
+    grid row H-1-v, column u, whose centre has the map coordinates of that pixel.
+    """
     cfg = RenderConfig()
     res = 0.0125
     u, v = 40, 30

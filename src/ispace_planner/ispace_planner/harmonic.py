@@ -135,7 +135,7 @@ class HarmonicField:
 
     @property
     def phi(self) -> NDArray[np.float64]:
-        """phi = 1 - u (rounds to 1 in float wherever u < 1e-16)."""
+        """Phi = 1 - u (rounds to 1 in float wherever u < 1e-16)."""
         return 1.0 - np.exp(self.log_u)
 
     @property
@@ -174,7 +174,7 @@ def _shift(a: NDArray, dr: int, dc: int, fill: float) -> NDArray:
 
 
 def neighbour_sum_ratio(log_u: NDArray[np.float64]) -> NDArray[np.float64]:
-    """sum over 4-neighbours of u_n / u (computed as exp differences, no underflow)."""
+    """Sum over 4-neighbours of u_n / u (computed as exp differences, no underflow)."""
     with np.errstate(invalid='ignore', over='ignore'):
         total = np.zeros_like(log_u)
         for dr, dc in NEIGHBOURS:
@@ -208,7 +208,8 @@ def _scratch(sizes: tuple[int, int], dtype: type = np.float64
              ) -> tuple[NDArray[np.floating], NDArray[np.float32]]:
     """CG (``dtype``) and V-cycle (float32) work arrays of at least ``sizes``, kept per
     thread and reused, so that a solve does not page-fault fresh memory in (about 1 us per
-    4 KiB page here)."""
+    4 KiB page here).
+    """
     bufs = getattr(_SCRATCH, 'bufs', None)
     if bufs is None:
         bufs = _SCRATCH.bufs = {}
@@ -226,7 +227,7 @@ def _mg_solve(
     x0: NDArray[np.float64] | None,
     cfg: SolverConfig,
 ) -> tuple[NDArray[np.float64], int, NDArray[np.float64]]:
-    """u on ``unknown`` cells (Dirichlet values ``fixed`` elsewhere) by multigrid CG.
+    """U on ``unknown`` cells (Dirichlet values ``fixed`` elsewhere) by multigrid CG.
 
     :returns: (u as float[H, W], 0 off ``unknown``; CG iterations; relative Laplace
         residual |b - A u| / (4 u) per cell, inf where u <= 0).
@@ -265,14 +266,16 @@ def _accepted(unknown: NDArray[np.bool_], rel: NDArray[np.float64], accept: floa
               ) -> NDArray[np.bool_]:
     """Unknown cells whose relative residual and all their unknown 4-neighbours' are at
     most ``accept`` (a red-black sweep zeroes one colour's residual, so one cell alone
-    says little)."""
+    says little).
+    """
     ok = unknown & (rel <= accept)
     return ok & kernels.erode_cross(ok | ~unknown)  # unknown cells are never on the border
 
 
 def _banded(cells: NDArray[np.bool_], unknown: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """``cells`` grown by BAND cells (4-connected) inside ``unknown``: the region that is
-    re-solved, so that its Dirichlet boundary lies on accurately solved cells."""
+    re-solved, so that its Dirichlet boundary lies on accurately solved cells.
+    """
     if not cells.any():
         return cells
     return ndimage.binary_dilation(cells, CROSS, iterations=BAND) & unknown
@@ -288,7 +291,8 @@ def _warm_guess(
     warm: HarmonicField | None, occupied: NDArray[np.bool_], cfg: SolverConfig
 ) -> NDArray[np.bool_] | None:
     """The cells whose occupancy changed since ``warm`` when few enough did (so that its
-    field is worth using), else None."""
+    field is worth using), else None.
+    """
     if warm is None or warm.method != 'mg' or warm._cache.get('occupied') is None:
         return None
     old = warm._cache['occupied']
@@ -693,7 +697,8 @@ def warm_up() -> None:
     types it calls them with: a full solve with rescaled re-solves and small-region
     relaxation (a maze), an unchanged re-solve, a correction re-solve (a change far from the
     goal) and one that falls back to the full solve (a change next to the goal). Without
-    it the first small change on a fresh install would compile for several seconds."""
+    it the first small change on a fresh install would compile for several seconds.
+    """
     occ = maze(4, 2, seed=1)
     solve(occ, (1, 1))
     open_map = np.zeros((24, 32), bool)

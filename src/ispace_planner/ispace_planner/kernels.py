@@ -103,7 +103,7 @@ def _to_planes(a, o, h, w, hw, out):  # pragma: no cover - compiled
 
 @numba.njit(**_NB)
 def _from_planes(a, o, h, w, hw, out):  # pragma: no cover - compiled
-    """out (flat natural h x w) = the level at ``o`` of red-black ``a``."""
+    """Out (flat natural h x w) = the level at ``o`` of red-black ``a``."""
     for i in range(h):
         for j in range(w):
             out[i * w + j] = a[_at(o, h, hw, i, j)]
@@ -148,8 +148,9 @@ def _sweep(m, x, b, o, h, w, hw, colour):  # pragma: no cover - compiled
 
 @numba.njit(**_NB)
 def _residual(m, x, b, r, o, h, w, hw):  # pragma: no cover - compiled
-    """r = b - A x on the unknown cells of the level at ``o`` (0 elsewhere); loops as
-    ``_sweep``."""
+    """R = b - A x on the unknown cells of the level at ``o`` (0 elsewhere); loops as
+    ``_sweep``.
+    """
     size = h * hw
     r[o:o + 2 * size] = 0.0
     for c in range(2):
@@ -170,7 +171,8 @@ def _residual(m, x, b, r, o, h, w, hw):  # pragma: no cover - compiled
 @numba.njit(**_NB)
 def _restrict_residual(m, x, b, t, k, off, hh, ww, hw):  # pragma: no cover - compiled
     """b[level k + 1] = sum over the four children of the level-k residual b - A x
-    (``t``: scratch of level k's size); x[level k + 1] = 0."""
+    (``t``: scratch of level k's size); x[level k + 1] = 0.
+    """
     of, hf, wf, pf = off[k], hh[k], ww[k], hw[k]
     _residual(m, x, b, t, of, hf, wf, pf)
     sf = hf * pf
@@ -227,8 +229,9 @@ def _prolong_add(m, x, k, off, hh, ww, hw):  # pragma: no cover - compiled
 
 @numba.njit(**_NB)
 def vcycle(m, off, hh, ww, hw, levels, r, z, xs, bs, t, nu, coarse_sweeps):  # pragma: no cover
-    """z = one V(nu, nu) cycle from zero applied to the level-0 residual r (flat, red-black
-    layout); ``xs``, ``bs``, ``t`` are scratch of all levels' size, of m's dtype."""
+    """Z = one V(nu, nu) cycle from zero applied to the level-0 residual r (flat, red-black
+    layout); ``xs``, ``bs``, ``t`` are scratch of all levels' size, of m's dtype.
+    """
     n0 = off[1]
     bs[:n0] = r[:n0]
     xs[:n0] = 0.0
@@ -255,8 +258,9 @@ def vcycle(m, off, hh, ww, hw, levels, r, z, xs, bs, t, nu, coarse_sweeps):  # p
 
 @numba.njit(**_NB)
 def _matvec(m, p, q, h, w, hw):  # pragma: no cover - compiled
-    """q = A p on unknown cells (0 elsewhere); p is 0 on non-unknown cells (red-black
-    layout, loops as ``_sweep``)."""
+    """Q = A p on unknown cells (0 elsewhere); p is 0 on non-unknown cells (red-black
+    layout, loops as ``_sweep``).
+    """
     size = h * hw
     q[:2 * size] = 0.0
     for c in range(2):
@@ -275,7 +279,7 @@ def _matvec(m, p, q, h, w, hw):  # pragma: no cover - compiled
 
 @numba.njit(**_NB)
 def rhs(unknown, fixed):  # pragma: no cover - compiled
-    """b = sum of the Dirichlet neighbours' values at unknown cells (flat, 0 elsewhere)."""
+    """B = sum of the Dirichlet neighbours' values at unknown cells (flat, 0 elsewhere)."""
     h, w = unknown.shape
     b = np.zeros(h * w)
     for i in range(1, h - 1):
@@ -296,8 +300,9 @@ def rhs(unknown, fixed):  # pragma: no cover - compiled
 
 @numba.njit(fastmath={'reassoc'}, **_NB)
 def _dot(a, b):  # pragma: no cover - compiled
-    """sum a * b, reassociated so that it vectorises (the same order on every run of one
-    build, so solves stay reproducible)."""
+    """Sum a * b, reassociated so that it vectorises (the same order on every run of one
+    build, so solves stay reproducible).
+    """
     s = 0.0
     for k in range(a.size):
         s += a[k] * b[k]
@@ -516,7 +521,7 @@ def directions(key, u, reachable, gr, gc):  # pragma: no cover - compiled
 
 @numba.njit(**_NB)
 def max_laplace_residual(log_u, u, cells):  # pragma: no cover - compiled
-    """max |sum_n u_n / u - 4| / 4 over ``cells``; ``u = exp(log_u)``."""
+    """Max |sum_n u_n / u - 4| / 4 over ``cells``; ``u = exp(log_u)``."""
     h, w = log_u.shape
     res = 0.0
     for i in range(1, h - 1):
@@ -696,7 +701,8 @@ def erode_cross(mask):  # pragma: no cover - compiled
 @numba.njit(**_NB)
 def dilate_cross(mask):  # pragma: no cover - compiled
     """Cells of bool[H, W] ``mask`` or 4-adjacent to it (scipy's binary_dilation with the
-    cross, 10x faster on these grids)."""
+    cross, 10x faster on these grids).
+    """
     h, w = mask.shape
     out = mask.copy()
     for i in range(h):
@@ -789,7 +795,8 @@ def refresh_cells(log_u, u, old_log_u, reach, gr, gc, cells, eps, vx, vy
 @numba.njit(**_NB)
 def apply_correction(log_u, d, sub, r0, c0, scaled, top):  # pragma: no cover - compiled
     """log_u = log(scaled + d) + top on the ``sub`` cells of the box at (r0, c0) (-inf
-    where that is not positive), in place; d is the box's correction (flat)."""
+    where that is not positive), in place; d is the box's correction (flat).
+    """
     bh, bw = sub.shape
     for i in range(bh):
         for j in range(bw):

@@ -191,7 +191,8 @@ def test_warm_re_solve_of_an_unchanged_map_returns_the_same_field():
 def _small_changes(occ: np.ndarray, hf, rng: np.random.Generator) -> list[np.ndarray]:
     """Maps with 1-2 cells flipped: a new obstacle in open space far from the goal (where
     the robot is, early in a run), a 2-cell blob anywhere in open space (JPEG flicker), a
-    wall cell freed next to reachable space."""
+    wall cell freed next to reachable space.
+    """
     goal = hf.goal
     open_mask = ~ndimage.binary_dilation(occ, np.ones((3, 3), bool)) & hf.reachable
     open_cells = np.argwhere(open_mask)
@@ -216,7 +217,8 @@ def test_warm_re_solves_after_small_changes_match_a_cold_solve(seed):
     """Every warm re-solve (the correction, or the full solve it falls back to): the Laplace
     tolerance on every cell, the cold solve's reachability and (to the conditioning of a
     1e-6 residual) its field and directions, no stall; a change far from the goal takes the
-    correction path."""
+    correction path.
+    """
     occ = random_obstacles(90, 120, 14, seed=seed)
     goal = (45, 60)
     occ[goal] = False
@@ -246,7 +248,8 @@ def test_warm_re_solves_after_small_changes_match_a_cold_solve(seed):
 
 def test_warm_correction_keeps_directions_of_its_own_field():
     """vx, vy of a corrected field are the unit gradient of its own log u (recomputed where
-    log u moved by more than DIRECTION_EPS, kept within ~DIRECTION_EPS elsewhere)."""
+    log u moved by more than DIRECTION_EPS, kept within ~DIRECTION_EPS elsewhere).
+    """
     from ispace_planner import kernels
 
     occ = random_obstacles(90, 120, 14, seed=21)
@@ -262,7 +265,8 @@ def test_warm_correction_keeps_directions_of_its_own_field():
 
 def test_warm_re_solve_of_a_maze_change_meets_the_tolerance():
     """A change deep in a maze (where the correction cannot resolve the cells relative to
-    their size, or the old field has fallback cells) still ends within the tolerance."""
+    their size, or the old field has fallback cells) still ends within the tolerance.
+    """
     occ = maze(12, 4, seed=3)
     goal = (1, 1)
     hf = solve(occ, goal)
@@ -311,7 +315,8 @@ print('missing', missing, 'grown', grown)
 def test_warm_up_compiles_every_kernel_the_solver_calls():
     """After ``warm_up`` no solve or re-solve meets a kernel (or an argument type) it has not
     compiled yet: otherwise the planner's first small change on a fresh install would stop
-    for seconds of compilation."""
+    for seconds of compilation.
+    """
     import subprocess
     import sys
 

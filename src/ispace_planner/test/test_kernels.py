@@ -73,7 +73,8 @@ def test_matvec_is_the_five_point_laplacian():
 
 def test_v_cycle_is_symmetric_positive_definite():
     """CG needs an SPD preconditioner: <V r1, r2> = <r1, V r2> (to float32 rounding) and
-    <V r, r> > 0."""
+    <V r, r> > 0.
+    """
     unknown = _unknown(61, 80, seed=7)
     m, off, hh, ww, hw, levels = kernels.build_levels(unknown.view(np.uint8))
     n = off[1]
@@ -94,8 +95,9 @@ def test_v_cycle_is_symmetric_positive_definite():
 
 
 def test_pcg_reproduces_a_linear_field():
-    """u = a + b col + c row is discrete-harmonic: with it on every Dirichlet cell (walls
-    included), CG must return it on the unknown cells."""
+    """U = a + b col + c row is discrete-harmonic: with it on every Dirichlet cell (walls
+    included), CG must return it on the unknown cells.
+    """
     unknown = _unknown(33, 46, seed=6)
     rows, cols = np.indices(unknown.shape)
     exact = 0.3 + 0.01 * cols - 0.004 * rows
@@ -136,7 +138,8 @@ def test_dilate_cross_matches_scipy():
 
 def test_relax_log_local_keeps_u_in_step_and_meets_its_tolerance():
     """The work-list relaxation on log u: every reached cell within the tolerance, u kept
-    equal to exp(log u), at any depth (a corridor far below float range)."""
+    equal to exp(log u), at any depth (a corridor far below float range).
+    """
     h, w = 5, 1400
     unknown = np.zeros((h, w), np.uint8)
     unknown[1:4, 2:w - 1] = 1
