@@ -6,7 +6,7 @@ PACKAGES := $(sort $(wildcard src/ispace_*))
 SETUPS := $(foreach p,$(PACKAGES),$(p)/setup.py)
 STAMP := $(VENV)/.installed
 
-.PHONY: all install test lint demo bench clean
+.PHONY: all install test lint typecheck demo bench clean
 
 all: test
 
@@ -27,7 +27,11 @@ install: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
-test: lint
+# mypy --strict on every module that imports no rclpy (tools/typecheck.py finds them).
+typecheck: $(STAMP)
+	$(BIN)/python tools/typecheck.py
+
+test: lint typecheck
 	$(BIN)/python -m pytest
 
 # The whole loop on the default world with 0.3 s of delay, headless.

@@ -36,6 +36,7 @@ class RosHarness:
         return self.add(Node(name, context=self.context, **kwargs))
 
     def close(self) -> None:
+        """Shut the executor down, destroy the nodes newest first, then the Context."""
         self.executor.shutdown()
         for node in reversed(self.nodes):
             node.destroy_node()

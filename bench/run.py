@@ -13,6 +13,7 @@ from pathlib import Path
 
 
 def main() -> int:
+    """Run the selected benchmarks (all without arguments); 1 if any failed to run."""
     here = Path(__file__).resolve().parent
     scripts = sorted(here.glob('bench_*.py'))
     only = set(sys.argv[1:])

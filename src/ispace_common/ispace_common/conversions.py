@@ -32,7 +32,9 @@ IMAGE_ENCODINGS: dict[str, tuple[np.dtype, int]] = {
 
 
 def image_to_array(msg: Image, encoding: str | None = None) -> NDArray:
-    """A read-only view of an Image's pixels, shape (H, W) or (H, W, C), top row first.
+    """A view of an Image's pixels, shape (H, W) or (H, W, C), top row first.
+
+    Zero-copy unless rows are padded (``step`` > width x pixel size); do not write to it.
 
     :param encoding: the encoding required; ``None`` accepts any known one.
     :raises ValueError: unknown or unexpected encoding, big-endian data, or a ``step`` or
@@ -59,7 +61,7 @@ def image_to_array(msg: Image, encoding: str | None = None) -> NDArray:
     return pixels.reshape(shape)
 
 
-def array_to_image(pixels: NDArray, encoding: str, header: Header | None = None) -> Image:
+def array_to_image(pixels: NDArray, encoding: str, *, header: Header | None = None) -> Image:
     """An Image message holding ``pixels`` (top row first) in ``encoding``."""
     dtype, channels = IMAGE_ENCODINGS[encoding]
     data = np.ascontiguousarray(pixels, dtype=dtype)
@@ -89,20 +91,21 @@ def occupancy_grid_to_array(msg: OccupancyGrid) -> NDArray[np.int8]:
 
 
 def array_to_occupancy_grid(
-    cells: NDArray, resolution: float, header: Header | None = None, stamp: Time | None = None
+    cells: NDArray, resolution: float, *, header: Header | None = None,
+    stamp: Time | None = None,
 ) -> OccupancyGrid:
     """An OccupancyGrid of ``cells`` (int8-compatible, bottom row first), origin (0, 0)."""
     data = np.ascontiguousarray(cells, dtype=np.int8)
     msg = OccupancyGrid()
     if header is not None:
         msg.header = header
-    msg.info = make_map_info(data.shape[0], data.shape[1], resolution, stamp)
+    msg.info = make_map_info(data.shape[0], data.shape[1], resolution, stamp=stamp)
     msg.data = array.array('b', data.tobytes())
     return msg
 
 
 def make_map_info(
-    height: int, width: int, resolution: float, stamp: Time | None = None
+    height: int, width: int, resolution: float, *, stamp: Time | None = None
 ) -> MapMetaData:
     """MapMetaData of a grid whose bottom-left corner is the map origin."""
     info = MapMetaData()
@@ -125,12 +128,12 @@ def same_grid(a: MapMetaData, b: MapMetaData) -> bool:
     )
 
 
-def field_to_image(vx: NDArray, vy: NDArray, header: Header | None = None) -> Image:
+def field_to_image(vx: NDArray, vy: NDArray, *, header: Header | None = None) -> Image:
     """A ``32FC2`` Image of a guidance field: channel 0 along map x, 1 along map y.
 
     ``vx``, ``vy`` are (H, W) and stored as given: bottom row first, like the grid.
     """
-    return array_to_image(np.stack([vx, vy], axis=-1), '32FC2', header)
+    return array_to_image(np.stack([vx, vy], axis=-1), '32FC2', header=header)
 
 
 def image_to_field(msg: Image) -> tuple[NDArray[np.float32], NDArray[np.float32]]:

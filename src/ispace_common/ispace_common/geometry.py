@@ -9,8 +9,12 @@ those of its centre.
 
 from __future__ import annotations
 
+from typing import Any, TypeVar
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+_T = TypeVar('_T', bound=np.generic)
 
 
 def pixel_to_map(
@@ -74,12 +78,12 @@ def nearest_cell(
     return int(np.rint(row)), int(np.rint(col))
 
 
-def image_to_grid(image: NDArray) -> NDArray:
+def image_to_grid(image: NDArray[_T]) -> NDArray[_T]:
     """The image's rows reordered bottom row first (a view, no copy): grid[r] = image[H-1-r]."""
     return image[::-1]
 
 
-def grid_to_image(grid: NDArray) -> NDArray:
+def grid_to_image(grid: NDArray[_T]) -> NDArray[_T]:
     """Inverse of image_to_grid (a view): image[v] = grid[H-1-v]."""
     return grid[::-1]
 
@@ -99,14 +103,14 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
 
 
-def bilinear(array: NDArray, row: float, col: float) -> float:
+def bilinear(array: NDArray[Any], row: float, col: float) -> float:
     """The bilinear interpolation of a 2-D ``array`` at sub-cell (row, col).
 
     Cell (r, c) is the sample at integer coordinates. Inside the grid's extent (row in
     [-0.5, H - 0.5], col likewise) the coordinates are clamped to the cell centres; outside
     it the value is 0 (no guidance off the map).
     """
-    h, w = array.shape
+    h, w = int(array.shape[0]), int(array.shape[1])
     if not (-0.5 <= row <= h - 0.5 and -0.5 <= col <= w - 0.5):
         return 0.0
     r = min(max(row, 0.0), h - 1.0)

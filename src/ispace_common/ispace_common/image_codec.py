@@ -29,7 +29,7 @@ def decode_bgr(data: bytes | bytearray | memoryview | NDArray[np.uint8]) -> NDAr
     pixels = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
     if pixels is None:
         raise ValueError(f'{buf.size} bytes do not decode as an image')
-    return pixels
+    return np.asarray(pixels, dtype=np.uint8)
 
 
 def jpeg_roundtrip(bgr: NDArray[np.uint8], quality: int) -> NDArray[np.uint8]:
