@@ -62,6 +62,7 @@ def template(kind: str) -> bytearray:
 
 
 def sequence_of(raw: bytes, kind: str) -> int:
+    """The sequence number in bytes 4:8 of a message made from :func:`template`."""
     if kind == 'image':
         return struct.unpack_from('<i', raw, 4)[0]
     return int(struct.unpack_from('<d', raw, 4)[0])
@@ -74,6 +75,7 @@ def relay_cpu(pid: int) -> float:
 
 
 def start_relay(kind: str) -> subprocess.Popen:
+    """A zero-delay ``ispace-delay`` process relaying ``/bench/<kind>``."""
     exe = shutil.which('ispace-delay') or str(Path(sys.executable).parent / 'ispace-delay')
     args = [exe, '--ros-args', '-r', f'__node:=relay_{kind}',
             '-p', f'input_topic:=/bench/{kind}', '-p', f'output_topic:=/bench/{kind}_out',
@@ -82,8 +84,9 @@ def start_relay(kind: str) -> subprocess.Popen:
 
 
 def run_source(seconds: float) -> int:
-    """The publishing process: wait for the relay and the sink, publish for ``seconds`` [s],
-    print one JSON line (messages sent by stream, own lateness [s] percentiles).
+    """The publishing process: wait for the relay and the sink, publish for ``seconds`` [s].
+
+    Prints one JSON line: messages sent by stream, and its own lateness [s] percentiles.
     """
     ctx = Context()
     rclpy.init(context=ctx)
@@ -136,28 +139,20 @@ def run_source(seconds: float) -> int:
         rclpy.try_shutdown(context=ctx)
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seconds', type=float, default=10.0, help='measured duration [s]')
-    parser.add_argument('--streams', default='image,twist', help='comma-separated subset')
-    parser.add_argument('--source', action='store_true',
-                        help='(internal) be the publishing process')
-    opts = parser.parse_args()
-    global STREAMS
-    STREAMS = tuple(s for s in STREAMS if s[0] in opts.streams.split(','))
-    if opts.source:
-        return run_source(opts.seconds)
+Received = dict[tuple[str, str], dict[int, tuple[int, int]]]
 
-    relays = [start_relay(kind) for kind, *_ in STREAMS]
-    ctx = Context()
-    rclpy.init(context=ctx)
-    node = Node('bench_delay_sink', context=ctx)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    # by stream, path ('direct' / 'relayed') and sequence number: DDS reception time [ns]
-    received = {(kind, path): {} for kind, *_ in STREAMS for path in ('direct', 'relayed')}
+
+def subscribe_sink(node: Node) -> tuple[Received, dict, dict[str, dict[str, str]]]:
+    """The sink's subscriptions to the direct and relayed streams and to the diagnostics.
+
+    :returns: the reception times [ns] (DDS reception, source stamp) by (stream, path
+        'direct' / 'relayed') and sequence number, the subscriptions by (stream, path), and
+        the relays' own counters by node name (filled as diagnostics arrive).
+    """
+    received: Received = {(kind, path): {} for kind, *_ in STREAMS
+                          for path in ('direct', 'relayed')}
     outs = {}
-    relay_stats: dict[str, dict[str, str]] = {}  # the relays' own counters, by node name
+    relay_stats: dict[str, dict[str, str]] = {}
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -176,16 +171,26 @@ def main() -> int:
                     info['received_timestamp'], info['source_timestamp'])
 
             outs[(kind, path)] = node.create_subscription(msg_type, topic, on_msg, deep, raw=True)
+    return received, outs, relay_stats
+
+
+def measure(seconds: float, *, relays: list[subprocess.Popen],
+            executor: SingleThreadedExecutor, outs: dict) -> tuple[list[float], dict] | None:
+    """Run the source process for ``seconds`` while the sink spins.
+
+    :returns: each relay's CPU share and the source's report, or ``None`` (with a message)
+        when the source or the relays failed.
+    """
     source = None
     try:
-        cmd = [sys.executable, __file__, '--source', '--seconds', str(opts.seconds),
+        cmd = [sys.executable, __file__, '--source', '--seconds', str(seconds),
                '--streams', ','.join(kind for kind, *_ in STREAMS)]
         source = subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 30.0
         while not all(s.get_publisher_count() >= 1 for s in outs.values()):
             if time.monotonic() > deadline or source.poll() is not None:
                 print('error: the source or the relays did not connect', file=sys.stderr)
-                return 1
+                return None
             executor.spin_once(timeout_sec=0.05)
         cpu0 = [relay_cpu(r.pid) for r in relays]
         t0 = time.monotonic()
@@ -200,24 +205,18 @@ def main() -> int:
         if source.returncode != 0 or not lines:
             print(f'error: the source process failed (exit {source.returncode})',
                   file=sys.stderr)
-            return 1
-        report = json.loads(lines[-1])
-        sent, elapsed, late = report['sent'], report['seconds'], report['late']
+            return None
+        return cpu, json.loads(lines[-1])
     finally:
         if source is not None and source.poll() is None:
             source.kill()
-        for relay in relays:
-            relay.terminate()
-        for relay in relays:
-            try:
-                relay.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                relay.kill()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
 
-    print(f'## Delay relay: zero-delay throughput and added latency ({opts.seconds:.0f} s, '
+
+def print_table(seconds: float, *, cpu: list[float], report: dict, received: Received,
+                relay_stats: dict[str, dict[str, str]]) -> None:
+    """The Markdown table of the run and whether the targets were met."""
+    sent, elapsed, late = report['sent'], report['seconds'], report['late']
+    print(f'## Delay relay: zero-delay throughput and added latency ({seconds:.0f} s, '
           f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs)')
     print()
     print('| stream | sent | rate [Hz] | received direct | relay in / out | received relayed | '
@@ -254,6 +253,46 @@ def main() -> int:
           f'max {lmax:.1f} ms of its schedule)')
     print()
     print(f'Targets {"met" if all_met else "NOT met"}.')
+
+
+def main() -> int:
+    """Run the relays, the source and the sink; print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=10.0, help='measured duration [s]')
+    parser.add_argument('--streams', default='image,twist', help='comma-separated subset')
+    parser.add_argument('--source', action='store_true',
+                        help='(internal) be the publishing process')
+    opts = parser.parse_args()
+    global STREAMS
+    STREAMS = tuple(s for s in STREAMS if s[0] in opts.streams.split(','))
+    if opts.source:
+        return run_source(opts.seconds)
+
+    relays = [start_relay(kind) for kind, *_ in STREAMS]
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = Node('bench_delay_sink', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    received, outs, relay_stats = subscribe_sink(node)
+    try:
+        run = measure(opts.seconds, relays=relays, executor=executor, outs=outs)
+    finally:
+        for relay in relays:
+            relay.terminate()
+        for relay in relays:
+            try:
+                relay.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                relay.kill()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    if run is None:
+        return 1
+    cpu, report = run
+    print_table(opts.seconds, cpu=cpu, report=report, received=received,
+                relay_stats=relay_stats)
     return 0  # ran; the table says whether the targets were met
 
 

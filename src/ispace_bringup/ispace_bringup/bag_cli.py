@@ -16,7 +16,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
 
-from ispace_bringup.bag import STORAGES, BagError, format_info, read_info
+from ispace_bringup.bag import STORAGES, BagError
+from ispace_bringup.bag_reader import format_info, read_info
 from ispace_bringup.replay import DEFAULT_CLOCK_HZ, parse_remaps
 
 
@@ -39,8 +40,9 @@ def _error(text: str) -> int:
 
 @contextmanager
 def _ros(domain_id: int) -> Iterator[tuple[object, object]]:
-    """An rclpy Context on ``domain_id`` seen by the other processes of this machine, and an
-    executor; SIGINT/SIGTERM are left to the caller (rclpy installs no handler).
+    """An rclpy Context on ``domain_id`` and an executor, heard by this machine's processes.
+
+    SIGINT/SIGTERM are left to the caller (rclpy installs no handler).
     """
     # Record and replay are separate processes that must hear the others on this machine.
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

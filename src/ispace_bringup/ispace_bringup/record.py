@@ -1,6 +1,6 @@
 """The recorder node: every chosen topic of the graph into a rosbag2, as raw CDR bytes.
 
-Glue around :class:`ispace_bringup.bag.BagWriter`. The graph is scanned at once and then
+Glue around :class:`ispace_bringup.bag_writer.BagWriter`. The graph is scanned at once and then
 every ``scan_period`` seconds (wall time) for new topics; a topic is subscribed once it has a
 publisher, with ``raw=True`` (nothing is decoded) and a profile compatible with every
 offered one (transient local when all publishers latch, so grids and fields arrive at once).
@@ -28,14 +28,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
-from ispace_bringup.bag import (
-    BagError,
-    BagWriter,
-    compile_patterns,
-    import_message_class,
-    known_type,
-    subscription_qos,
-)
+from ispace_bringup.bag import BagError, compile_patterns, import_message_class, known_type
+from ispace_bringup.bag_qos import subscription_qos
+from ispace_bringup.bag_writer import BagWriter
 
 
 def _hidden(topic: str) -> bool:
@@ -54,7 +49,7 @@ class Recorder(Node):
     :param node_kwargs: for ``Node`` (``context=``, ``namespace=``, ``parameter_overrides=``).
     """
 
-    def __init__(self, output: Path | str, topics: Sequence[str] | None = None,
+    def __init__(self, output: Path | str, *, topics: Sequence[str] | None = None,
                  exclude: Sequence[str] = (), storage: str = 'mcap', scan_period: float = 0.5,
                  node_name: str = 'ispace_recorder', **node_kwargs: Any) -> None:
         patterns = compile_patterns(exclude)
@@ -79,6 +74,7 @@ class Recorder(Node):
 
     @property
     def output(self) -> Path:
+        """The bag folder (it exists once :meth:`close` returned)."""
         return self.bag.output
 
     @property
@@ -118,7 +114,7 @@ class Recorder(Node):
                 if not known_type(msgtype):
                     raise BagError(f'{msgtype} is not in the Jazzy type store')
                 cls = import_message_class(msgtype)
-                self.bag.add_topic(topic, msgtype, offered)
+                self.bag.add_topic(topic, msgtype, offered=offered)
             except BagError as exc:
                 self._skipped.add(topic)
                 self.get_logger().warning(f'not recording {topic}: {exc}')

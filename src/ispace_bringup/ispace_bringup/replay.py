@@ -1,6 +1,6 @@
 """The player node: a bag's raw CDR bytes published again, paced like the recording.
 
-Glue around :class:`ispace_bringup.bag.BagMessages`. The bag is checked in full when the
+Glue around :class:`ispace_bringup.bag_reader.BagMessages`. The bag is checked in full when the
 player is made (a truncated or corrupt bag raises :class:`BagError` before anything is
 published). Each chosen topic gets a publisher of the recorded type with the recorded
 reliability and durability (latched topics stay latched); :meth:`Player.start` plays the
@@ -23,13 +23,9 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from ispace_bringup.bag import (
-    BagError,
-    BagMessages,
-    absolute_topic,
-    import_message_class,
-    playback_qos,
-)
+from ispace_bringup.bag import BagError, absolute_topic, import_message_class
+from ispace_bringup.bag_qos import playback_qos
+from ispace_bringup.bag_reader import BagMessages
 
 _NS = 1_000_000_000
 CLOCK_TOPIC = '/clock'
@@ -67,7 +63,7 @@ class Player(Node):
         is not installed.
     """
 
-    def __init__(self, bag: Path | str, rate: float = 1.0, loop: bool = False,
+    def __init__(self, bag: Path | str, *, rate: float = 1.0, loop: bool = False,
                  topics: Sequence[str] | None = None, exclude: Sequence[str] = (),
                  start_offset: float = 0.0, clock_hz: float | None = None,
                  remap: Mapping[str, str] | None = None, check: bool = True,
@@ -78,7 +74,7 @@ class Player(Node):
             raise BagError(f'--start-offset must be >= 0, got {start_offset}')
         if clock_hz is not None and not clock_hz > 0.0:
             raise BagError(f'--clock must be > 0 Hz, got {clock_hz}')
-        self.source = BagMessages(bag, topics, exclude, check=check)
+        self.source = BagMessages(bag, topics=topics, exclude=exclude, check=check)
         if clock_hz is not None:
             self.source.topics = tuple(t for t in self.source.topics if t.name != CLOCK_TOPIC)
         remap = {absolute_topic(k): absolute_topic(v) for k, v in (remap or {}).items()}
@@ -134,6 +130,7 @@ class Player(Node):
             self._thread.join(timeout=5.0)
 
     def destroy_node(self) -> None:
+        """Stop playing, then destroy the node."""
         self.stop()
         super().destroy_node()
 

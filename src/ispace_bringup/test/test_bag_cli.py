@@ -12,7 +12,8 @@ import time
 from pathlib import Path
 
 from geometry_msgs.msg import Twist
-from ispace_bringup.bag import BagWriter, typestore
+from ispace_bringup.bag import typestore
+from ispace_bringup.bag_writer import BagWriter
 from ispace_common.qos import COMMAND_QOS, LATCHED_QOS
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
@@ -34,8 +35,8 @@ def _ispace(*args: str, domain: int, timeout: float = 30.0) -> subprocess.Comple
 
 def test_bag_info_prints_topics_and_counts_and_refuses_bad_bags(tmp_path: Path) -> None:
     bag = BagWriter(tmp_path / 'bag')
-    bag.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist', [COMMAND_QOS])
-    bag.add_topic('/note', 'std_msgs/msg/String', [LATCHED_QOS])
+    bag.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist', offered=[COMMAND_QOS])
+    bag.add_topic('/note', 'std_msgs/msg/String', offered=[LATCHED_QOS])
     for i in range(7):
         bag.write('/cmd_vel', 5_000_000_000 + i * 250_000_000, serialize_message(Twist()))
     bag.write('/note', 6_000_000_000, serialize_message(String(data='hi')))
@@ -100,8 +101,9 @@ def _lines(stream, into: list[str]) -> None:
 
 
 def test_record_a_publisher_process_until_sigint(tmp_path: Path) -> None:
-    """Record first, then start the talker (its fresh announcements are found fastest);
-    SIGINT once both topics are subscribed and a second has passed.
+    """Record first, then start the talker; SIGINT once both topics are subscribed.
+
+    The talker's fresh announcements are found fastest; a second passes before the SIGINT.
     """
     env = _env(61)
     out = tmp_path / 'run'

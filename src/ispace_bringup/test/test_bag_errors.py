@@ -8,7 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
-from ispace_bringup.bag import BagError, BagWriter, read_info
+from ispace_bringup.bag import BagError
+from ispace_bringup.bag_reader import read_info
+from ispace_bringup.bag_writer import BagWriter
 from ispace_bringup.replay import Player
 from ispace_common.qos import COMMAND_QOS
 from rclpy.serialization import serialize_message
@@ -18,7 +20,7 @@ N = 3000  # Twists: ~170 KB, several MCAP chunks and SQLite pages
 
 def _bag(path: Path, storage: str) -> Path:
     bag = BagWriter(path, storage)
-    bag.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist', [COMMAND_QOS])
+    bag.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist', offered=[COMMAND_QOS])
     for i in range(N):
         msg = Twist()
         msg.linear.x = float(i)

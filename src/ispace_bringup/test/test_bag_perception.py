@@ -1,5 +1,6 @@
-"""Replaying recorded camera frames into fresh perception and planner nodes reproduces the
-recorded edge maps and guidance fields byte for byte (same parameters).
+"""Replayed camera frames give fresh perception and planner nodes the recorded outputs.
+
+With the same parameters, the edge maps and guidance fields match byte for byte.
 """
 
 from __future__ import annotations
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import cv2
 from geometry_msgs.msg import PoseStamped
-from ispace_bringup.bag import BagMessages
+from ispace_bringup.bag_reader import BagMessages
 from ispace_bringup.record import Recorder
 from ispace_bringup.replay import Player
 from ispace_camera.render import RenderConfig, render_overhead
@@ -40,7 +41,7 @@ def _frames() -> list[Image]:
         u = 120 + 40 * i  # [px] 1.5 m + 0.5 m a frame, 1.25 m up
         cv2.rectangle(img, (u, 130), (u + 16, 146), (40, 40, 40), -1)
         stamp = sec_to_stamp(10.0 + 0.2 * i)
-        out.append(array_to_image(img, 'bgr8', Header(stamp=stamp, frame_id='camera')))
+        out.append(array_to_image(img, 'bgr8', header=Header(stamp=stamp, frame_id='camera')))
     return out
 
 
@@ -84,7 +85,7 @@ def test_replay_into_perception_and_planner_reproduces_maps_and_fields(
                           and recorder.counts['/ugv0/guidance_field'] == i + 1, 30.0), (
             i, recorder.counts)
     recorder.close()
-    recorded = {t: [raw for _, _, raw in BagMessages(recorder.output, [t]).messages()]
+    recorded = {t: [raw for _, _, raw in BagMessages(recorder.output, topics=[t]).messages()]
                 for t in (IMAGE, GOAL, *OUTPUTS)}
     assert [len(recorded[t]) for t in (IMAGE, GOAL, *OUTPUTS)] == [FRAMES, 1, FRAMES, FRAMES]
     assert recorded['/ugv0/edge_map'] == outputs.raw['edge_map']

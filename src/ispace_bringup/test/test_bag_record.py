@@ -7,7 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
-from ispace_bringup.bag import BagError, BagWriter, read_info, typestore
+from ispace_bringup.bag import BagError, typestore
+from ispace_bringup.bag_reader import read_info
+from ispace_bringup.bag_writer import BagWriter
 from ispace_bringup.record import Recorder
 from ispace_common.conversions import array_to_image, array_to_occupancy_grid
 from ispace_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
@@ -32,7 +34,7 @@ def _publish_run(ros, out: Path, storage: str) -> tuple[Recorder, OccupancyGrid]
     twist_pub = pub.create_publisher(Twist, 'cmd_vel', COMMAND_QOS)
     cells = np.zeros((4, 5), np.int8)
     cells[1, 2] = 100
-    grid = array_to_occupancy_grid(cells, 0.0125, Header(frame_id='map'), None)
+    grid = array_to_occupancy_grid(cells, 0.0125, header=Header(frame_id='map'))
     grid_pub.publish(grid)
     recorder = ros.add(Recorder(out, topics=['camera/image_raw', 'cmd_vel', '/edge_map'],
                                 exclude=[], storage=storage, context=ros.context))
@@ -41,7 +43,7 @@ def _publish_run(ros, out: Path, storage: str) -> tuple[Recorder, OccupancyGrid]
     spin_for(ros.executor, 0.3)  # best-effort image subscription matched
     for i in range(N_IMAGES):
         img = np.full((24, 32, 3), i * 10, np.uint8)
-        image_pub.publish(array_to_image(img, 'bgr8', Header(frame_id='camera')))
+        image_pub.publish(array_to_image(img, 'bgr8', header=Header(frame_id='camera')))
         spin_for(ros.executor, 0.02)
     for i in range(N_TWISTS):
         msg = Twist()

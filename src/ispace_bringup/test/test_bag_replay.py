@@ -7,7 +7,9 @@ from pathlib import Path
 
 import pytest
 from geometry_msgs.msg import Twist
-from ispace_bringup.bag import BagError, BagWriter, qos_to_bag
+from ispace_bringup.bag import BagError
+from ispace_bringup.bag_qos import qos_to_bag
+from ispace_bringup.bag_writer import BagWriter
 from ispace_bringup.replay import Player, parse_remaps
 from ispace_common.qos import COMMAND_QOS, LATCHED_QOS
 from ispace_common.testing import spin_for, spin_until
@@ -27,14 +29,15 @@ def _twist(x: float) -> bytes:
 
 
 def make_bag(path: Path, span: float = 1.0, n: int = 21, storage: str = 'mcap') -> Path:
-    """``n`` Twists on /a and /b evenly over ``span`` [s] from 1000 s, a latched grid first,
-    and Strings of growing length on /text (so byte counts differ per message).
+    """``n`` Twists on /a and /b evenly over ``span`` [s] from 1000 s, a latched grid first.
+
+    Strings of growing length go on /text, so byte counts differ per message.
     """
     bag = BagWriter(path, storage)
-    bag.add_topic('/a', 'geometry_msgs/msg/Twist', [COMMAND_QOS])
-    bag.add_topic('/b', 'geometry_msgs/msg/Twist', [COMMAND_QOS])
-    bag.add_topic('/text', 'std_msgs/msg/String', [COMMAND_QOS])
-    bag.add_topic('/grid', 'nav_msgs/msg/OccupancyGrid', [qos_to_bag(LATCHED_QOS)])
+    bag.add_topic('/a', 'geometry_msgs/msg/Twist', offered=[COMMAND_QOS])
+    bag.add_topic('/b', 'geometry_msgs/msg/Twist', offered=[COMMAND_QOS])
+    bag.add_topic('/text', 'std_msgs/msg/String', offered=[COMMAND_QOS])
+    bag.add_topic('/grid', 'nav_msgs/msg/OccupancyGrid', offered=[qos_to_bag(LATCHED_QOS)])
     grid = OccupancyGrid()
     grid.info.width, grid.info.height = 2, 2
     grid.data = [0, 100, 100, 0]

@@ -1,3 +1,4 @@
-"""Topic-level network impairment relay (netem semantics): delay, jitter, loss, duplication,
-reordering, rate, deadline.
+"""Topic-level network impairment relay with netem semantics.
+
+Delay, jitter, loss, duplication, reordering, rate, queue limit and deadline.
 """

@@ -76,7 +76,8 @@ class LinkConfigError(ValueError):
 
 
 def _pareto(u: float) -> float:
-    return min(4.0 / 3.0 * ((1.0 - u) ** (-1.0 / 3.0) - 1.5), _TABLE_LIMIT)
+    root: float = (1.0 - u) ** (-1.0 / 3.0)  # a float for u < 1 (typeshed says Any)
+    return min(4.0 / 3.0 * (root - 1.5), _TABLE_LIMIT)
 
 
 def _normal(u: float) -> float:
@@ -247,6 +248,7 @@ class Link:
         self.config = config
 
     def reseed(self, seed: int | None) -> None:
+        """Restart the random sequence from ``seed`` (``None``: from the OS)."""
         self._rng.seed(seed)
 
     def forget(self) -> None:
