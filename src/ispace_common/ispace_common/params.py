@@ -182,6 +182,23 @@ def declare_params(
     return params
 
 
+def refusal_of(build: Callable[[Mapping[str, Any]], object]) -> ExtraCheck:
+    """An ``extra_check`` that refuses the values for which ``build`` raises ValueError.
+
+    ``build`` is the function that makes the node's config from its values (raising
+    ``ParameterError``, a ValueError, on a bad combination), so the rule lives in one place.
+    """
+
+    def check(values: Mapping[str, Any]) -> str | None:
+        try:
+            build(values)
+        except ValueError as exc:
+            return str(exc)
+        return None
+
+    return check
+
+
 def params_table(specs: Iterable[Param]) -> str:
     """A Markdown table of the specs, for README.md (name, default, range, description)."""
     rows = ['| parameter | default | range | description |', '|---|---|---|---|']

@@ -5,7 +5,13 @@ from __future__ import annotations
 import math
 
 import pytest
-from ispace_common.params import Param, ParameterError, declare_params, params_table
+from ispace_common.params import (
+    Param,
+    ParameterError,
+    declare_params,
+    params_table,
+    refusal_of,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -87,3 +93,15 @@ def test_the_readme_table_has_a_row_per_parameter() -> None:
     assert table[4] == "| `mode` | `'a'` | a, b | Which mode |"
     assert table[5] == "| `name` | `'x'` | an identifier | A name |"
     assert len(table) == 2 + len(SPECS)
+
+
+def test_refusal_of_turns_a_config_builder_into_an_extra_check() -> None:
+    def build(values: object) -> int:
+        assert isinstance(values, dict)
+        if values['low'] > values['high']:
+            raise ParameterError("parameter 'low': above 'high'")
+        return 1
+
+    check = refusal_of(build)
+    assert check({'low': 1, 'high': 2}) is None
+    assert check({'low': 3, 'high': 2}) == "parameter 'low': above 'high'"

@@ -11,7 +11,7 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-from ispace_common.params import Param, ParameterError
+from ispace_common.params import Param, ParameterError, refusal_of
 
 from ispace_delay.link import (
     DISTRIBUTIONS,
@@ -101,10 +101,5 @@ def link_config(values: Mapping[str, Any]) -> LinkConfig:
         raise ParameterError(f'parameter {field!r}: {exc.text}') from exc
 
 
-def check_combination(values: Mapping[str, Any]) -> str | None:
-    """Why the link settings of ``values`` are refused, or ``None`` (an ``extra_check``)."""
-    try:
-        link_config(values)
-    except ParameterError as exc:
-        return str(exc)
-    return None
+# The extra_check of the relay: why a would-be set of link settings is refused, or None.
+check_combination = refusal_of(link_config)
