@@ -1,10 +1,10 @@
-"""Perception timing (issue 3): detect_edges vs cv2.Canny, the node callback, eq. (12).
+"""Perception timing: detect_edges vs cv2.Canny, the node callback, eq. (12).
 
 Targets: the whole node callback (decode, edges, pose, message construction) <= 5 ms per
 frame at 320 x 240 and <= 20 ms at 640 x 480. Also reported: detect_edges against
 cv2.Canny on the same frames, and the paper's eq. (12) k = time(20 x 20 template matching
 over the frame) / time(detect_edges) (the paper estimates k = 7.3 from operation counts).
-Runs single-threaded OpenCV so the figures do not depend on the other engineers' load.
+Runs single-threaded OpenCV so the figures do not depend on the machine's other load.
 """
 
 from __future__ import annotations
@@ -17,8 +17,9 @@ import cv2
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from ispace_camera.render import RenderConfig, encode_jpeg, render_overhead
+from ispace_camera.render import RenderConfig, render_overhead
 from ispace_common.conversions import array_to_image
+from ispace_common.image_codec import encode_jpeg
 from ispace_perception.edges import detect_edges, detect_edges_bgr
 from ispace_perception.perception_node import PerceptionNode
 from ispace_perception.templates import disc_template, match_template
@@ -33,6 +34,7 @@ TARGET_MS = {320: 5.0, 640: 20.0}
 
 
 def median_ms(fn: Callable[[], object], repeats: int) -> float:
+    """Median wall time [ms] of ``repeats`` calls of ``fn``, after one warm-up call."""
     fn()  # warm up (caches, first allocation)
     times = []
     for _ in range(repeats):
@@ -43,13 +45,15 @@ def median_ms(fn: Callable[[], object], repeats: int) -> float:
 
 
 def frame(width: int, height: int) -> np.ndarray:
+    """A rendered frame of the default world with lighting effects, noise and one UGV."""
     world = load_world('default')
     cfg = RenderConfig(width_px=width, height_px=height, gain=1.1, gradient=0.3,
                        noise_std=3.0)
-    return render_overhead(world, {'ugv0': (1.0, 1.0, 0.5)}, cfg)
+    return render_overhead(world, {'ugv0': (1.0, 1.0, 0.5)}, config=cfg)
 
 
-def bench_size(width: int, height: int, context: Context) -> tuple[str, list[str], str, bool]:
+def bench_size(width: int, height: int, *,
+               context: Context) -> tuple[str, list[str], str, bool]:
     """(edges row, node rows, eq. 12 row, node targets met) for one frame size."""
     img = frame(width, height)
     gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
@@ -73,7 +77,7 @@ def bench_size(width: int, height: int, context: Context) -> tuple[str, list[str
             Parameter('workspace_width', value=4.0),
             Parameter('stats_period', value=0.0)])
         if transport == 'raw':
-            msg = array_to_image(img, 'bgr8', header)
+            msg = array_to_image(img, 'bgr8', header=header)
             t_node = median_ms(lambda m=msg, n=node: n.on_image(m), reps)
         else:
             cmsg = CompressedImage(header=header, format='jpeg', data=encode_jpeg(img, 50))
@@ -90,6 +94,7 @@ def bench_size(width: int, height: int, context: Context) -> tuple[str, list[str
 
 
 def main() -> int:
+    """Print the perception tables; the exit status."""
     cv2.setNumThreads(1)
     rows_edges, rows_node, rows_k = [], [], []
     context = Context()
@@ -97,7 +102,7 @@ def main() -> int:
     ok = True
     try:
         for width, height in SIZES:
-            row_edges, node_rows, row_k, met = bench_size(width, height, context)
+            row_edges, node_rows, row_k, met = bench_size(width, height, context=context)
             rows_edges.append(row_edges)
             rows_node.extend(node_rows)
             rows_k.append(row_k)

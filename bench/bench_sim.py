@@ -1,4 +1,4 @@
-"""Simulator speed and camera render time (issue "Foundation").
+"""Simulator speed and camera render time.
 
 Targets: sim seconds per wall second at a 5 ms step >= 50 with one robot and >= 10 with
 five; render time per frame <= 5 ms at 320 x 240 and <= 20 ms at 640 x 480.
@@ -26,12 +26,12 @@ def sim_speed(n_robots: int, sim_seconds: float = 20.0) -> float:
     t0 = time.perf_counter()
     for k in range(steps):
         for rid in sim.robots:
-            sim.set_command(rid, 0.3, 0.5 if (k // 400) % 2 else -0.5)
+            sim.set_command(rid, v=0.3, omega=0.5 if (k // 400) % 2 else -0.5)
         sim.step()
     return sim_seconds / (time.perf_counter() - t0)
 
 
-def render_ms(width: int, height: int, repeats: int = 200) -> float:
+def render_ms(width: int, height: int, *, repeats: int = 200) -> float:
     """Median render time [ms] of a full frame with lighting effects and noise."""
     world = load_world('cluttered')
     cfg = RenderConfig(width_px=width, height_px=height, gain=1.2, gamma=0.8, gradient=0.3,
@@ -40,12 +40,13 @@ def render_ms(width: int, height: int, repeats: int = 200) -> float:
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        render_overhead(world, poses, cfg)
+        render_overhead(world, poses, config=cfg)
         times.append((time.perf_counter() - t0) * 1e3)
     return statistics.median(times)
 
 
 def main() -> None:
+    """Print the simulator and renderer table."""
     rows = [
         ('sim speed, 1 robot [sim s / wall s]', sim_speed(1), '>= 50', lambda x: x >= 50),
         ('sim speed, 5 robots [sim s / wall s]', sim_speed(5), '>= 10', lambda x: x >= 10),

@@ -1,3 +1,1 @@
-"""Overhead camera of the iSpace: renders the simulated floor, or reads a real camera through
-cv2.VideoCapture.
-"""
+"""Overhead camera of the iSpace: renders the simulated floor, or reads a real camera."""

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import math
 import sys
+from typing import Any
 
 import cv2
 import numpy as np
 from ispace_common.conversions import array_to_image, pose_to_xyyaw, stamp_to_sec
+from ispace_common.image_codec import encode_jpeg
 from ispace_common.node_main import run_node
-from ispace_common.params import Param, ParameterError, declare_params, reject_bad_changes
+from ispace_common.params import NodeParams, Param, ParameterError, declare_params
 from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
 from ispace_sim.world import World
 from ispace_sim.world_msgs import markers_to_world
@@ -19,7 +21,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-from ispace_camera.render import RenderConfig, encode_jpeg, render_overhead
+from ispace_camera.render import RenderConfig, render_overhead
 from ispace_camera.sources import open_source
 
 PARAMS = (
@@ -47,14 +49,21 @@ PARAMS = (
 )
 
 
+def _render_config(p: NodeParams) -> RenderConfig:
+    """The rendering settings of the current values (lighting may change while running)."""
+    return RenderConfig(
+        width_px=p['width_px'], height_px=p['height_px'], gain=p['gain'], gamma=p['gamma'],
+        gradient=p['gradient'], blur_sigma=p['blur_sigma'], noise_std=p['noise_std'])
+
+
 class CameraNode(Node):
     """Publishes the overhead image at ``rate``, stamped with its capture time."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__('camera', **kwargs)
-        p = declare_params(self, PARAMS)
-        reject_bad_changes(self, PARAMS)
+        p = declare_params(self, PARAMS, on_change=self._on_params)
         self.p = p
+        self.render_config = _render_config(p)
         self.frames = 0
         self.world: World | None = None
         self._odom: dict[str, Odometry] = {}
@@ -63,7 +72,7 @@ class CameraNode(Node):
         self._source = None
         if p['source']:
             try:
-                self._source = open_source(p['source'], p['loop'])
+                self._source = open_source(p['source'], loop=p['loop'])
             except ValueError as exc:
                 raise ParameterError(f"parameter 'source': {exc}") from exc
         else:
@@ -90,13 +99,8 @@ class CameraNode(Node):
                     lambda m, rid=robot.id: self._odom.__setitem__(rid, m), 10)
         self.world = world
 
-    def render_config(self) -> RenderConfig:
-        """The current rendering settings (lighting parameters may change while running)."""
-        g = self.get_parameter
-        return RenderConfig(
-            width_px=self.p['width_px'], height_px=self.p['height_px'],
-            gain=g('gain').value, gamma=g('gamma').value, gradient=g('gradient').value,
-            blur_sigma=g('blur_sigma').value, noise_std=g('noise_std').value)
+    def _on_params(self, p: NodeParams, changed: frozenset[str]) -> None:
+        self.render_config = _render_config(p)
 
     def poses_at(self, t: float) -> dict[str, tuple[float, float, float]]:
         """Each robot's pose extrapolated from its last ground truth to time ``t`` [s]."""
@@ -119,7 +123,7 @@ class CameraNode(Node):
             frame = self._source.read()
             if frame is None:
                 return
-            cfg = self.render_config()
+            cfg = self.render_config
             if (frame.shape[1], frame.shape[0]) != (cfg.width_px, cfg.height_px):
                 frame = cv2.resize(frame, (cfg.width_px, cfg.height_px),
                                    interpolation=cv2.INTER_AREA)
@@ -127,25 +131,27 @@ class CameraNode(Node):
             return
         else:
             frame = render_overhead(self.world, self.poses_at(now.nanoseconds * 1e-9),
-                                    self.render_config(), self._rng)
+                                    config=self.render_config, rng=self._rng)
         header = Header(stamp=now.to_msg(), frame_id=self.p['frame_id'])
         self.publish_frame(frame, header)
 
     def publish_frame(self, frame: np.ndarray, header: Header) -> None:
         """Publish a BGR frame on the raw and the compressed topic."""
         if self._raw_pub is not None:
-            self._raw_pub.publish(array_to_image(frame, 'bgr8', header))
+            self._raw_pub.publish(array_to_image(frame, 'bgr8', header=header))
         if self._jpeg_pub is not None:
             msg = CompressedImage(header=header, format='jpeg')
-            msg.data = encode_jpeg(frame, self.get_parameter('jpeg_quality').value)
+            msg.data = encode_jpeg(frame, self.p['jpeg_quality'])
             self._jpeg_pub.publish(msg)
         self.frames += 1
 
     def destroy_node(self) -> None:
+        """Release the real camera, if any, then destroy the node."""
         if self._source is not None:
             self._source.release()
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> None:
+    """Console entry point ``ispace-camera``."""
     sys.exit(run_node(CameraNode, args))

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -26,7 +27,7 @@ _SCALE = 1 << _SHIFT
 Pose2D = tuple[float, float, float]  # x [m], y [m], theta [rad]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RenderConfig:
     """What the camera sees and how (paper Table 1 and Case 5).
 
@@ -36,6 +37,7 @@ class RenderConfig:
         ``1 - gradient / 2`` at the left edge to ``1 + gradient / 2`` at the right.
     :param blur_sigma: Gaussian blur of the optics [px], 0 = none.
     :param noise_std: additive Gaussian sensor noise [grey levels].
+    :param seed: seed of the noise when no generator is passed to the renderer.
     """
 
     width_px: int = 320
@@ -53,13 +55,14 @@ def resolution_of(world: World, config: RenderConfig) -> float:
     return world.width / config.width_px
 
 
-def _to_fixed(points_m: NDArray, world: World, config: RenderConfig) -> NDArray[np.int32]:
+def _to_fixed(points_m: NDArray[np.float64], world: World,
+              config: RenderConfig) -> NDArray[np.int32]:
     u, v = map_to_pixel(points_m[..., 0], points_m[..., 1], resolution_of(world, config),
                         config.height_px)
     return np.rint(np.stack([u, v], axis=-1) * _SCALE).astype(np.int32)
 
 
-def _fill_circle(img: NDArray, center_m: tuple[float, float], radius_m: float,
+def _fill_circle(img: NDArray[np.uint8], center_m: tuple[float, float], radius_m: float,
                  color: tuple[int, int, int], world: World, config: RenderConfig) -> None:
     c = _to_fixed(np.asarray(center_m, dtype=float), world, config)
     r = round(radius_m / resolution_of(world, config) * _SCALE)
@@ -89,9 +92,10 @@ def _floor_image(floor_bgr: tuple[int, int, int], texture: float, w: int, h: int
     return np.clip(base, 0, 255).astype(np.uint8)
 
 
-def draw_scene(world: World, poses: Mapping[str, Pose2D], config: RenderConfig) -> NDArray:
+def draw_scene(world: World, poses: Mapping[str, Pose2D], *,
+               config: RenderConfig) -> NDArray[np.uint8]:
     """The ideal overhead image (no lighting effects, no noise) of the world and robots."""
-    img = _floor(world, config).copy()
+    img: NDArray[np.uint8] = _floor(world, config).copy()
     for ob in world.obstacles:
         if ob.kind == 'circle':
             _fill_circle(img, ob.center, ob.radius, ob.color_bgr, world, config)
@@ -100,29 +104,31 @@ def draw_scene(world: World, poses: Mapping[str, Pose2D], config: RenderConfig) 
             cv2.fillPoly(img, [pts], ob.color_bgr, cv2.LINE_AA, _SHIFT)
     for robot in world.robots:
         if robot.id in poses:
-            draw_robot(img, robot.body_radius, robot.marker_id, poses[robot.id], world, config)
+            draw_robot(img, poses[robot.id], body_radius=robot.body_radius,
+                       marker_id=robot.marker_id, world=world, config=config)
     return img
 
 
-def draw_robot(img: NDArray, body_radius: float, marker_id: int, pose: Pose2D, world: World,
-               config: RenderConfig) -> None:
+def draw_robot(img: NDArray[np.uint8], pose: Pose2D, *, body_radius: float, marker_id: int,
+               world: World, config: RenderConfig) -> None:
     """Draw one UGV top marker (ispace_common.markers) at ``pose`` into ``img``."""
     x, y, theta = pose
     heading = np.array([np.cos(theta), np.sin(theta)])
     r = body_radius
     _fill_circle(img, (x, y), r, markers.BODY_BGR, world, config)
     id_c = np.array([x, y]) + markers.ID_OFFSET * r * heading
-    _fill_circle(img, tuple(id_c), markers.ID_RADIUS * r,
+    _fill_circle(img, (float(id_c[0]), float(id_c[1])), markers.ID_RADIUS * r,
                  markers.MARKER_PALETTE_BGR[marker_id], world, config)
     hd_c = np.array([x, y]) + markers.HEADING_OFFSET * r * heading
-    _fill_circle(img, tuple(hd_c), markers.HEADING_RADIUS * r, markers.HEADING_BGR, world,
-                 config)
+    _fill_circle(img, (float(hd_c[0]), float(hd_c[1])), markers.HEADING_RADIUS * r,
+                 markers.HEADING_BGR, world, config)
 
 
 @lru_cache(maxsize=16)
 def _lighting_lut(gain: float, gamma: float) -> NDArray[np.uint8]:
     x = np.arange(256, dtype=np.float64) / 255.0
-    return np.clip(255.0 * gain * x**gamma, 0, 255).round().astype(np.uint8)
+    lut: NDArray[np.uint8] = np.clip(255.0 * gain * x**gamma, 0, 255).round().astype(np.uint8)
+    return lut
 
 
 @lru_cache(maxsize=8)
@@ -130,10 +136,10 @@ def _gradient_profile(width: int, gradient: float) -> NDArray[np.float32]:
     return np.linspace(1.0 - gradient / 2, 1.0 + gradient / 2, width, dtype=np.float32)
 
 
-def apply_camera_effects(img: NDArray, config: RenderConfig,
-                         rng: np.random.Generator | None = None) -> NDArray:
+def apply_camera_effects(img: NDArray[np.uint8], config: RenderConfig, *,
+                         rng: np.random.Generator | None = None) -> NDArray[np.uint8]:
     """Lighting (gain, gamma, gradient), optical blur and sensor noise, in that order."""
-    out = img
+    out: NDArray[Any] = img
     if config.gain != 1.0 or config.gamma != 1.0:
         out = cv2.LUT(out, _lighting_lut(config.gain, config.gamma))
     if config.gradient != 0.0:
@@ -146,7 +152,7 @@ def apply_camera_effects(img: NDArray, config: RenderConfig,
         noise = _noise_window(rng, out.size).reshape(out.shape)
         out = cv2.scaleAdd(noise, config.noise_std, out.astype(np.float32))
         out = np.clip(out, 0, 255).astype(np.uint8)
-    return out
+    return cast('NDArray[np.uint8]', out)  # every branch above ends in uint8
 
 
 _NOISE_POOL: dict[int, NDArray[np.float32]] = {}
@@ -155,8 +161,8 @@ _NOISE_POOL: dict[int, NDArray[np.float32]] = {}
 def _noise_window(rng: np.random.Generator, size: int) -> NDArray[np.float32]:
     """``size`` unit Gaussian samples: a window at a random offset into a pool of four frames.
 
-    Drawing fresh samples costs ~3 ms a frame at 320 x 240, most of the render budget; a
-    random window of a fixed pool is white within a frame and differs from frame to frame.
+    Drawing fresh samples would take most of the render budget; a random window of a fixed
+    pool is white within a frame and differs from frame to frame.
     """
     pool = _NOISE_POOL.get(size)
     if pool is None:
@@ -166,23 +172,10 @@ def _noise_window(rng: np.random.Generator, size: int) -> NDArray[np.float32]:
     return pool[start:start + size]
 
 
-def render_overhead(world: World, poses: Mapping[str, Pose2D], config: RenderConfig,
+def render_overhead(world: World, poses: Mapping[str, Pose2D], *, config: RenderConfig,
                     rng: np.random.Generator | None = None) -> NDArray[np.uint8]:
     """One camera frame: ``draw_scene`` then ``apply_camera_effects``."""
-    return apply_camera_effects(draw_scene(world, poses, config), config, rng)
-
-
-def encode_jpeg(img: NDArray, quality: int) -> bytes:
-    """JPEG bytes of a BGR image at ``quality`` (1-100)."""
-    ok, buf = cv2.imencode('.jpg', img, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
-    if not ok:
-        raise ValueError('JPEG encoding failed')
-    return buf.tobytes()
-
-
-def jpeg_roundtrip(img: NDArray, quality: int) -> NDArray[np.uint8]:
-    """The image as a receiver sees it after JPEG compression at ``quality``."""
-    return cv2.imdecode(np.frombuffer(encode_jpeg(img, quality), np.uint8), cv2.IMREAD_COLOR)
+    return apply_camera_effects(draw_scene(world, poses, config=config), config, rng=rng)
 
 
 def obstacle_mask(world: World, config: RenderConfig) -> NDArray[np.bool_]:
@@ -196,7 +189,7 @@ def obstacle_mask(world: World, config: RenderConfig) -> NDArray[np.bool_]:
     return mask >= 128
 
 
-def robot_mask(world: World, poses: Mapping[str, Pose2D], config: RenderConfig,
+def robot_mask(world: World, poses: Mapping[str, Pose2D], *, config: RenderConfig,
                only: str | None = None) -> NDArray[np.bool_]:
     """True on the body discs of the robots in ``poses`` (or of robot ``only``)."""
     mask = np.zeros((config.height_px, config.width_px), np.uint8)
@@ -212,4 +205,5 @@ def boundary_pixels(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
     m = mask.astype(np.uint8)
     inner = cv2.erode(m, np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8),
                       borderType=cv2.BORDER_CONSTANT, borderValue=0)
-    return mask & (inner == 0)
+    edge: NDArray[np.bool_] = mask & (inner == 0)
+    return edge

@@ -7,6 +7,7 @@ No ROS imports. ``open_source`` picks the reader from the ``source`` string; eac
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import cv2
 import numpy as np
@@ -18,29 +19,30 @@ IMAGE_SUFFIXES = ('.png', '.jpg', '.jpeg', '.bmp', '.tif', '.tiff', '.ppm', '.pg
 class FolderSource:
     """The images of a folder in name order, looping at the end when ``loop`` is set."""
 
-    def __init__(self, folder: Path, loop: bool = True) -> None:
+    def __init__(self, folder: Path, *, loop: bool = True) -> None:
         self.files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not self.files:
             raise ValueError(f'no images ({", ".join(IMAGE_SUFFIXES)}) in {folder}')
         self.loop, self.index = loop, 0
 
     def read(self) -> NDArray[np.uint8] | None:
+        """The next image, or None at the end of the folder when not looping."""
         if self.index >= len(self.files):
             if not self.loop:
                 return None
             self.index = 0
         frame = cv2.imread(str(self.files[self.index]), cv2.IMREAD_COLOR)
         self.index += 1
-        return frame
+        return cast('NDArray[np.uint8] | None', frame)  # IMREAD_COLOR: 8-bit BGR
 
     def release(self) -> None:
-        pass
+        """Nothing to release: the files are read one at a time."""
 
 
 class CaptureSource:
     """A cv2.VideoCapture: device index, video file or stream URL."""
 
-    def __init__(self, source: str | int, loop: bool = True) -> None:
+    def __init__(self, source: str | int, *, loop: bool = True) -> None:
         self.source, self.loop = source, loop
         self.capture = cv2.VideoCapture(source)
         if not self.capture.isOpened():
@@ -48,26 +50,28 @@ class CaptureSource:
         self.is_file = isinstance(source, str) and Path(source).is_file()
 
     def read(self) -> NDArray[np.uint8] | None:
+        """The next frame, or None when there is none (yet, or at the end of a file)."""
         ok, frame = self.capture.read()
         if not ok and self.is_file and self.loop:
             self.capture.set(cv2.CAP_PROP_POS_FRAMES, 0)
             ok, frame = self.capture.read()
-        return frame if ok else None
+        return cast('NDArray[np.uint8]', frame) if ok else None  # VideoCapture gives 8-bit BGR
 
     def release(self) -> None:
+        """Close the device, file or stream."""
         self.capture.release()
 
 
-def open_source(source: str, loop: bool = True) -> FolderSource | CaptureSource:
+def open_source(source: str, *, loop: bool = True) -> FolderSource | CaptureSource:
     """A reader for ``source``: digits = V4L2 device index, a folder, a file, or a URL.
 
     :raises ValueError: when it cannot be opened.
     """
     if source.isdigit():
-        return CaptureSource(int(source), loop)
+        return CaptureSource(int(source), loop=loop)
     path = Path(source)
     if path.is_dir():
-        return FolderSource(path, loop)
+        return FolderSource(path, loop=loop)
     if '://' not in source and not path.exists():
         raise ValueError(f'camera source {source!r}: no such file, folder or device')
-    return CaptureSource(source, loop)
+    return CaptureSource(source, loop=loop)

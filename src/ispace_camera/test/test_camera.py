@@ -11,12 +11,12 @@ from ispace_camera.camera_node import CameraNode
 from ispace_camera.render import (
     RenderConfig,
     boundary_pixels,
-    jpeg_roundtrip,
     obstacle_mask,
     render_overhead,
 )
 from ispace_common.conversions import image_to_array, pose_to_xyyaw, stamp_to_sec
 from ispace_common.geometry import map_to_pixel
+from ispace_common.image_codec import jpeg_roundtrip
 from ispace_common.qos import SENSOR_QOS
 from ispace_common.testing import spin_until
 from ispace_sim.sim_node import SimNode
@@ -50,7 +50,7 @@ def marker_centre_px(img: np.ndarray, marker_id: int = 0) -> tuple[float, float]
 @pytest.mark.parametrize('pose', [(0.45, 0.45, 0.0), (2.0, 1.3, 2.1), (3.3, 2.6, -1.0)])
 def test_marker_drawn_at_the_true_pixel(pose: tuple[float, float, float]) -> None:
     world = load_world('empty')
-    img = render_overhead(world, {'ugv0': pose}, RenderConfig())
+    img = render_overhead(world, {'ugv0': pose}, config=RenderConfig())
     u, v = marker_centre_px(img)
     ue, ve = map_to_pixel(pose[0], pose[1], 4.0 / 320, 240)
     assert np.hypot(u - ue, v - ve) < 0.5
@@ -61,7 +61,7 @@ def test_obstacle_mask_boundary_is_where_the_colours_change() -> None:
     cfg = RenderConfig()
     mask = obstacle_mask(world, cfg)
     edge = boundary_pixels(mask)
-    img = render_overhead(world, {}, cfg).astype(int)
+    img = render_overhead(world, {}, config=cfg).astype(int)
     floor_colour = np.array(world.floor_bgr)
     # Inside obstacles, away from the boundary, no pixel has the floor colour.
     inner = mask & ~cv2.dilate(edge.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
@@ -71,14 +71,14 @@ def test_obstacle_mask_boundary_is_where_the_colours_change() -> None:
 
 def test_lighting_and_jpeg_effects_change_the_image_as_told() -> None:
     world = load_world('empty')
-    base = render_overhead(world, {}, RenderConfig()).astype(float)
-    darker = render_overhead(world, {}, RenderConfig(gain=0.5)).astype(float)
+    base = render_overhead(world, {}, config=RenderConfig()).astype(float)
+    darker = render_overhead(world, {}, config=RenderConfig(gain=0.5)).astype(float)
     assert darker.mean() == pytest.approx(base.mean() * 0.5, rel=0.02)
-    grad = render_overhead(world, {}, RenderConfig(gradient=0.4)).astype(float)
+    grad = render_overhead(world, {}, config=RenderConfig(gradient=0.4)).astype(float)
     ratio = grad.mean(axis=(0, 2)) / base.mean(axis=(0, 2))  # per column, texture cancels
     assert ratio[0] == pytest.approx(0.8, abs=0.02) and ratio[-1] == pytest.approx(1.2, abs=0.02)
     assert (np.diff(ratio) > -0.01).all()
-    noisy = render_overhead(world, {}, RenderConfig(noise_std=8.0, seed=1)).astype(float)
+    noisy = render_overhead(world, {}, config=RenderConfig(noise_std=8.0, seed=1)).astype(float)
     assert (noisy - base).std() == pytest.approx(8.0, rel=0.1)
     jpeg = jpeg_roundtrip(base.astype(np.uint8), 50).astype(float)
     assert 0 < np.abs(jpeg - base).mean() < 5
@@ -130,3 +130,14 @@ def test_camera_refuses_a_missing_source(ros) -> None:
     with pytest.raises(ParameterError, match='source'):
         CameraNode(context=ros.context,
                    parameter_overrides=[Parameter('source', value='/nonexistent/video.mp4')])
+
+
+def test_lighting_changes_while_running_and_the_frame_size_does_not(ros) -> None:
+    camera = ros.add(CameraNode(context=ros.context))
+    assert camera.set_parameters([Parameter('gain', value=0.5)])[0].successful
+    assert camera.set_parameters([Parameter('noise_std', value=4.0)])[0].successful
+    assert (camera.render_config.gain, camera.render_config.noise_std) == (0.5, 4.0)
+    assert not camera.set_parameters([Parameter('gamma', value=0.0)])[0].successful
+    assert camera.render_config.gamma == 1.0
+    assert not camera.set_parameters([Parameter('width_px', value=640)])[0].successful
+    assert camera.render_config.width_px == 320

@@ -1,3 +1,1 @@
-"""Quadratic-curve path tracker in goal-seeking mode on the HPF guidance field, with delay
-compensation.
-"""
+"""Quadratic-curve path tracker on the HPF guidance field, with delay compensation."""

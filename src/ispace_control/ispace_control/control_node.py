@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -16,11 +17,10 @@ import yaml
 from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
 from ispace_common.conversions import image_to_field, pose_to_xyyaw, stamp_to_sec
 from ispace_common.node_main import run_node
-from ispace_common.params import Param, ParameterError, declare_params, reject_bad_changes
+from ispace_common.params import NodeParams, Param, ParameterError, declare_params
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from nav_msgs.msg import MapMetaData
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64
 
@@ -73,17 +73,18 @@ PARAMS = (
 
 
 class ControlNode(Node):
-    """Subscribes ``ugv_pose``, ``guidance_field``, ``guidance_field/info``, ``goal_pose``;
-    publishes ``nc/cmd_vel`` once per pose, ``~/reference`` and ``~/lookahead``.
+    """The tracker node: one ``nc/cmd_vel`` per ``ugv_pose``, on the latest guidance field.
+
+    Subscribes ``ugv_pose``, ``guidance_field``, ``guidance_field/info`` and ``goal_pose``;
+    publishes ``nc/cmd_vel``, ``~/reference`` and ``~/lookahead``.
     """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('control', **kwargs)
-        self._values = declare_params(self, PARAMS)
+        self._values = declare_params(self, PARAMS, on_change=self._on_params,
+                                      extra_check=self._check_combination)
         self._gain_tables = self._load_tables(self._values)
         self.controller = self._make_controller(self._values)
-        reject_bad_changes(self, PARAMS, self._check_combination)
-        self.add_post_set_parameters_callback(self._on_params_set)
 
         self.field: GuidanceField | None = None
         self.field_shape: tuple[int, int] | None = None
@@ -109,7 +110,7 @@ class ControlNode(Node):
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, EVENT_QOS)
 
     # -- parameters -------------------------------------------------------------------
-    def _load_tables(self, v: dict[str, Any]) -> dict[str, GainTable]:
+    def _load_tables(self, v: Mapping[str, Any]) -> dict[str, GainTable]:
         tables: dict[str, GainTable] = {}
         for mode in ('gsm', 'gsm+predictor'):
             try:
@@ -120,13 +121,13 @@ class ControlNode(Node):
                 self.get_logger().warning(f'no {mode} gain table: {exc}')
         return tables
 
-    def _check_combination(self, merged: dict[str, Any]) -> str | None:
+    def _check_combination(self, merged: Mapping[str, Any]) -> str | None:
         mode = merged['compensation']
         if mode in ('gsm', 'gsm+predictor') and mode not in self._gain_tables:
             return f"parameter 'compensation': {mode!r} needs a gain table, none was loaded"
         return None
 
-    def _make_controller(self, v: dict[str, Any]) -> Controller:
+    def _make_controller(self, v: Mapping[str, Any]) -> Controller:
         tracker = TrackerConfig(
             dmax=v['dmax'], beta=v['beta'], alpha=v['alpha'],
             max_linear_speed=v['max_linear_speed'], max_angular_speed=v['max_angular_speed'],
@@ -138,16 +139,14 @@ class ControlNode(Node):
                 "parameter 'command_latency': needs use_stamped_cmd_vel, the robot schedules "
                 'commands by their stamps'
             )
-        cfg = ControllerConfig(tracker, v['compensation'], v['downlink_delay'],
-                               v['command_latency'])
+        cfg = ControllerConfig(tracker=tracker, compensation=v['compensation'],
+                               downlink_delay=v['downlink_delay'],
+                               command_latency=v['command_latency'])
         return Controller(cfg, self._gain_tables.get(v['compensation']))
 
-    def _on_params_set(self, params: list[Parameter]) -> None:
-        for p in params:
-            if p.name in self._values:
-                self._values[p.name] = p.value
+    def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
         old = self.controller
-        self.controller = self._make_controller(self._values)
+        self.controller = self._make_controller(values)
         self.controller.history = old.history  # keep the commands already sent
         self.controller.prev_abs_a = old.prev_abs_a
 
@@ -183,10 +182,9 @@ class ControlNode(Node):
         if self.field_shape != (self.info.height, self.info.width):
             self.field = None
             return
-        self.field = GuidanceField(
-            self._vx, self._vy, float(self.info.resolution),
-            float(self.info.origin.position.x), float(self.info.origin.position.y),
-        )
+        origin = self.info.origin.position
+        self.field = GuidanceField(self._vx, self._vy, float(self.info.resolution),
+                                   origin=(float(origin.x), float(origin.y)))
         self.controller.prev_abs_a = None
 
     def _on_goal(self, msg: PoseStamped) -> None:
@@ -219,7 +217,8 @@ class ControlNode(Node):
         elif not self.field_finite:
             self._reject('nan_field', 'guidance_field has NaN')
         else:
-            step = self.controller.step((x, y, yaw), capture, now, self.field, self.goal)
+            step = self.controller.step((x, y, yaw), capture, now=now, guidance=self.field,
+                                        goal=self.goal)
             self._publish(msg, step.v, step.omega)
             out = step.tracker
             ref = PointStamped()

@@ -24,7 +24,7 @@ from ispace_control.qcfpt import GuidanceField, TrackerConfig, TrackerOutput, tr
 COMPENSATIONS = ('none', 'gsm', 'predictor', 'gsm+predictor')
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ControllerConfig:
     """The tracker plus the delay compensation.
 
@@ -46,7 +46,7 @@ class ControllerConfig:
             raise ValueError(f'compensation {self.compensation!r} not in {COMPENSATIONS}')
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ControlStep:
     """What one step decided.
 
@@ -85,12 +85,12 @@ class Controller:
     def _record(self, now: float, capture_time: float, v: float, omega: float) -> None:
         """Keep a sent command for the predictor, keyed by its send or its effect time."""
         if self.cfg.command_latency <= 0.0:
-            self.history.add(now, v, omega)
+            self.history.add(now, v=v, omega=omega)
             return
         t_effect = capture_time + self.cfg.command_latency
         # A command for an older frame than the last one is dropped by the robot as stale.
         if not len(self.history) or t_effect >= self.history.last_time():
-            self.history.add(t_effect, v, omega)
+            self.history.add(t_effect, v=v, omega=omega)
 
     def hold(self, now: float, capture_time: float | None = None) -> None:
         """Record that a zero command was sent at ``now`` [s] (a rejected input)."""
@@ -100,6 +100,7 @@ class Controller:
         self,
         pose: tuple[float, float, float],
         capture_time: float,
+        *,
         now: float,
         guidance: GuidanceField,
         goal: tuple[float, float] | None,
@@ -111,15 +112,17 @@ class Controller:
             delay = cfg.command_latency
             if cfg.compensation in ('predictor', 'gsm+predictor'):
                 # The history holds effect times: predict to this command's own.
-                use = predict_pose(pose, capture_time, capture_time + cfg.command_latency,
-                                   self.history.effects(0.0))
+                use = predict_pose(pose, t_from=capture_time,
+                                   t_to=capture_time + cfg.command_latency,
+                                   effects=self.history.effects(0.0))
         else:
             delay = max(0.0, now - capture_time) + cfg.downlink_delay
             if cfg.compensation in ('predictor', 'gsm+predictor'):
                 use = predict_with_history(
-                    pose, capture_time, now, self.history, cfg.downlink_delay
+                    pose, capture_time=capture_time, now=now, history=self.history,
+                    downlink_delay=cfg.downlink_delay,
                 )
-        out = track(use[0], use[1], use[2], guidance, cfg.tracker, goal, self.prev_abs_a)
+        out = track(use, guidance, cfg=cfg.tracker, goal=goal, prev_abs_a=self.prev_abs_a)
         gain = 1.0
         if out.status == 'track':
             self.prev_abs_a = abs(out.a)
@@ -129,4 +132,4 @@ class Controller:
             self.prev_abs_a = None
         v, omega = out.v * gain, out.omega * gain
         self._record(now, capture_time, v, omega)
-        return ControlStep(v, omega, gain, delay, use, out)
+        return ControlStep(v=v, omega=omega, gain=gain, delay=delay, pose_used=use, tracker=out)

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 DEFAULT_TABLE = Path(__file__).resolve().parent / 'data' / 'gsm_table.yaml'
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class GainTable:
     """beta on a rectilinear (delay [s], |A| [1/m]) grid."""
 
@@ -62,7 +62,7 @@ def load_gain_table(path: str | Path | None, mode: str) -> GainTable:
     except (KeyError, TypeError) as exc:
         raise ValueError(f'{p}: no gain table for mode {mode!r}') from exc
     return GainTable(
-        np.asarray(doc['delays'], dtype=float),
-        np.asarray(doc['abs_a'], dtype=float),
-        np.asarray(gain, dtype=float),
+        delays=np.asarray(doc['delays'], dtype=float),
+        abs_a=np.asarray(doc['abs_a'], dtype=float),
+        gain=np.asarray(gain, dtype=float),
     )

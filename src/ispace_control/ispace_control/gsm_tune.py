@@ -31,6 +31,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -57,16 +58,17 @@ def gain_row(b0: float, k: float) -> list[float]:
 
 
 def run_loop(
-    compensation: str, delay: float, table: GainTable | None, seed: int, reverse: bool,
+    compensation: str, delay: float, *, table: GainTable | None, seed: int, reverse: bool,
     tracker: TrackerConfig | None = None,
 ) -> SimResult:
     """One kinematic closed-loop run at total delay ``delay`` [s] (half each way)."""
-    cfg = ControllerConfig(tracker or TrackerConfig(), compensation, delay / 2.0)
+    cfg = ControllerConfig(tracker=tracker or TrackerConfig(), compensation=compensation,
+                           downlink_delay=delay / 2.0)
     loop = LoopConfig(
         uplink_delay=delay / 2.0, downlink_delay=delay / 2.0, jitter=0.1,
         pose_noise_xy=0.003, pose_noise_yaw=0.02, time_limit=TIME_LIMIT, seed=seed,
     )
-    return simulate(Controller(cfg, table), default_scenario(reverse_start=reverse), loop)
+    return simulate(Controller(cfg, table), default_scenario(reverse_start=reverse), loop=loop)
 
 
 def cost(results: Sequence[SimResult]) -> float:
@@ -80,12 +82,11 @@ def cost(results: Sequence[SimResult]) -> float:
 
 def constant_table(row: list[float]) -> GainTable:
     """A table with the same |A| row for every delay (for evaluating one candidate)."""
-    return GainTable(
-        np.asarray([0.0, 100.0]), np.asarray(ABS_A, dtype=float), np.asarray([row, row])
-    )
+    return GainTable(delays=np.asarray([0.0, 100.0]), abs_a=np.asarray(ABS_A, dtype=float),
+                     gain=np.asarray([row, row]))
 
 
-def tune(mode: str, log: bool = True) -> tuple[list[list[float]], list[dict]]:
+def tune(mode: str, log: bool = True) -> tuple[list[list[float]], list[dict[str, float]]]:
     """The best gain row per delay for ``mode``, and the chosen (b0, k, J) per delay."""
     gains, chosen = [], []
     for delay in DELAYS:
@@ -93,7 +94,7 @@ def tune(mode: str, log: bool = True) -> tuple[list[list[float]], list[dict]]:
         for b0, k in itertools.product(sorted(B0_GRID, reverse=True), K_GRID):
             table = constant_table(gain_row(b0, k))
             results = [
-                run_loop(mode, delay, table, seed, reverse)
+                run_loop(mode, delay, table=table, seed=seed, reverse=reverse)
                 for seed in SEEDS for reverse in (False, True)
             ]
             j = cost(results)
@@ -109,7 +110,7 @@ def tune(mode: str, log: bool = True) -> tuple[list[list[float]], list[dict]]:
 
 def write_table(path: Path) -> None:
     """Tune both GSM modes and write the YAML table."""
-    doc: dict = {
+    doc: dict[str, Any] = {
         'description': (
             'GSM gain beta(delay, |A|) for ispace_control; rows: delays [s] (pose age + '
             'expected downlink delay), columns: abs_a [1/m]. Computed by '
@@ -140,7 +141,8 @@ def figures(delays: Sequence[float] = (0.0, 0.3, 0.6, 1.2)) -> str:
     for mode in ('none', 'gsm', 'predictor', 'gsm+predictor'):
         table = load_gain_table(None, mode) if 'gsm' in mode else None
         for delay in delays:
-            rs = [run_loop(mode, delay, table, s, rev) for s in SEEDS for rev in (False, True)]
+            rs = [run_loop(mode, delay, table=table, seed=s, reverse=rev)
+                  for s in SEEDS for rev in (False, True)]
             ok = [r for r in rs if r.arrived]
             t = f'{np.mean([r.total_time for r in ok]):.1f}' if ok else '-'
             lines.append(
@@ -151,6 +153,7 @@ def figures(delays: Sequence[float] = (0.0, 0.3, 0.6, 1.2)) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Write the table, or print the figures with ``--figures``; the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--out', type=Path, default=DEFAULT_TABLE, help='table to write')
     parser.add_argument('--figures', action='store_true', help='print the README table only')

@@ -1,7 +1,7 @@
-"""A self-contained closed-loop kinematic simulation of the controller (numpy/scipy, no ROS).
+"""A closed-loop kinematic simulation of the controller (numpy, no ROS).
 
 Used by the tests, by ``ispace_control.gsm_tune`` (the GSM table) and for the figures in
-README.md. It is NOT the project's closed-loop simulator (ispace_sim): the robot is an
+README.md. It is not the project's closed-loop simulator (ispace_sim): the robot is an
 ideal unicycle, the camera a noisy pose sampler, the network two fixed delays with
 optional uniform jitter.
 
@@ -11,9 +11,8 @@ dropped), the controller answers at once, and its command takes effect on the ro
 ``downlink_delay`` after that and holds until the next command arrives. Time advances in
 ``tick`` steps; motion within a tick is the exact unicycle arc.
 
-Scenario field: the harmonic potential (Laplace's equation, phi = 1 on obstacles inflated
-by the robot's clearance and on the map border, phi = 0 at the goal, solved by a sparse
-direct solve) and its unit negative gradient, as the planner computes it (eqs. 7, 9).
+Scenario field: the planner's harmonic potential field (``ispace_planner.harmonic.solve``,
+eqs. 7, 9) on the obstacles inflated by the robot's clearance.
 """
 
 from __future__ import annotations
@@ -23,8 +22,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+from ispace_common.geometry import cell_to_map, map_to_cell, nearest_cell
+from ispace_planner.harmonic import solve
 from numpy.typing import NDArray
 
 from ispace_control.controller import Controller
@@ -32,7 +31,7 @@ from ispace_control.predictor import integrate_unicycle
 from ispace_control.qcfpt import GuidanceField, field_direction
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Scenario:
     """A field, a start pose (x, y, yaw) [m, rad] and a goal (x, y) [m]."""
 
@@ -42,7 +41,7 @@ class Scenario:
     occupied: NDArray[np.bool_]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class LoopConfig:
     """The simulated camera and network.
 
@@ -67,11 +66,15 @@ class LoopConfig:
     actuator_tau: float = 0.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SimResult:
-    """One run: arrival, total time [s] (first command effect -> arrival; inf if it did
-    not arrive), mean and max distance [m] from the true position to the ideal path, the
-    final distance to the goal [m], and the true trajectory rows (t, x, y, yaw).
+    """One run of the closed loop.
+
+    :param total_time: first command effect -> arrival [s]; inf if it did not arrive.
+    :param mean_error: mean distance [m] from the true position to the ideal path.
+    :param max_error: the largest such distance [m].
+    :param final_distance: distance [m] from the last position to the goal.
+    :param trajectory: the true trajectory, rows (t, x, y, yaw).
     """
 
     arrived: bool
@@ -82,54 +85,9 @@ class SimResult:
     trajectory: NDArray[np.float64]
 
 
-def harmonic_field(occupied: NDArray[np.bool_], goal_cell: tuple[int, int]) -> NDArray:
-    """Phi of Laplace's equation: 1 on ``occupied`` and the array border, 0 at the goal cell.
-
-    Cells not connected to the goal stay at 1 (a flat, zero-gradient region).
-    """
-    h, w = occupied.shape
-    fixed = occupied.copy()
-    fixed[0, :] = fixed[-1, :] = fixed[:, 0] = fixed[:, -1] = True
-    phi = np.ones((h, w))
-    phi[goal_cell] = 0.0
-    fixed[goal_cell] = True
-    free = ~fixed
-    index = -np.ones((h, w), dtype=np.int64)
-    n = int(free.sum())
-    index[free] = np.arange(n)
-    rows, cols, vals = [np.arange(n)], [np.arange(n)], [np.full(n, 4.0)]
-    rhs = np.zeros(n)
-    fr, fc = np.nonzero(free)
-    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-        nr, nc = fr + dr, fc + dc
-        nidx = index[nr, nc]
-        inner = nidx >= 0
-        rows.append(index[fr[inner], fc[inner]])
-        cols.append(nidx[inner])
-        vals.append(-np.ones(int(inner.sum())))
-        rhs[index[fr[~inner], fc[~inner]]] += phi[nr[~inner], nc[~inner]]
-    lap = sp.csr_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
-    )
-    phi[free] = spla.spsolve(lap.tocsc(), rhs)
-    return phi
-
-
-def unit_negative_gradient(
-    phi: NDArray, occupied: NDArray[np.bool_]
-) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """(vx along +col, vy along +row) of eq. (9), zero on obstacles and flat cells."""
-    gy, gx = np.gradient(phi)
-    norm = np.hypot(gx, gy)
-    ok = (norm > 1e-12) & ~occupied
-    vx = np.where(ok, -gx / np.where(ok, norm, 1.0), 0.0)
-    vy = np.where(ok, -gy / np.where(ok, norm, 1.0), 0.0)
-    return vx.astype(np.float32), vy.astype(np.float32)
-
-
 @functools.lru_cache(maxsize=4)
 def default_scenario(
-    resolution: float = 0.0125, clearance: float = 0.2, reverse_start: bool = False
+    *, resolution: float = 0.0125, clearance: float = 0.2, reverse_start: bool = False
 ) -> Scenario:
     """A 4 m x 3 m workspace with two disc obstacles between start and goal.
 
@@ -137,9 +95,8 @@ def default_scenario(
     :param reverse_start: start facing away from the goal (the reversal manoeuvre).
     """
     w, h = round(4.0 / resolution), round(3.0 / resolution)
-    yy, xx = np.mgrid[0:h, 0:w]
-    x = (xx + 0.5) * resolution
-    y = (yy + 0.5) * resolution
+    rows, cols = np.mgrid[0:h, 0:w]
+    x, y = cell_to_map(rows, cols, resolution)
     occupied = np.zeros((h, w), dtype=bool)
     for cx, cy, r in ((1.6, 1.45, 0.35), (2.6, 1.9, 0.3)):
         occupied |= np.hypot(x - cx, y - cy) <= r + clearance
@@ -147,20 +104,20 @@ def default_scenario(
     occupied[:border, :] = occupied[-border:, :] = True
     occupied[:, :border] = occupied[:, -border:] = True
     goal = (3.5, 1.5)
-    goal_cell = (int(goal[1] / resolution), int(goal[0] / resolution))
-    phi = harmonic_field(occupied, goal_cell)
-    vx, vy = unit_negative_gradient(phi, occupied)
+    hpf = solve(occupied, nearest_cell(goal[0], goal[1], resolution))
+    field = GuidanceField(hpf.vx.astype(np.float32), hpf.vy.astype(np.float32), resolution)
     yaw = math.pi if reverse_start else 0.0
-    field = GuidanceField(vx, vy, resolution)
-    return Scenario(field, (0.5, 1.4, yaw), goal, occupied)
+    return Scenario(field=field, start=(0.5, 1.4, yaw), goal=goal, occupied=occupied)
 
 
 def follow_field(
-    field: GuidanceField, start: tuple[float, float], goal: tuple[float, float],
+    field: GuidanceField, start: tuple[float, float], *, goal: tuple[float, float],
     max_steps: int = 5000,
 ) -> NDArray[np.float64]:
-    """The ideal path (N, 2) in map coordinates [m]: eq. (10) unit steps from ``start``
-    until the walk is within one cell of ``goal`` or the field vanishes.
+    """The ideal path (N, 2) in map coordinates [m] from ``start`` by eq. (10) unit steps.
+
+    The walk ends within one cell of ``goal``, where the field vanishes, or after
+    ``max_steps``.
     """
     row, col = field.to_cell(*start)
     g_row, g_col = field.to_cell(*goal)
@@ -177,10 +134,14 @@ def follow_field(
     return np.asarray(points, dtype=float)
 
 
-def distance_to_path(points: NDArray, path: NDArray) -> NDArray[np.float64]:
+def distance_to_path(
+    points: NDArray[np.float64], path: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Distance [m] from each point (N, 2) to the polyline ``path`` (M, 2)."""
     if len(path) == 1:
-        return np.hypot(*(points - path[0]).T)
+        offset = points - path[0]
+        single: NDArray[np.float64] = np.hypot(offset[:, 0], offset[:, 1])
+        return single
     a, b = path[:-1], path[1:]
     ab = b - a
     len2 = np.maximum((ab**2).sum(axis=1), 1e-18)
@@ -193,9 +154,10 @@ def distance_to_path(points: NDArray, path: NDArray) -> NDArray[np.float64]:
     return out
 
 
-def simulate(controller: Controller, scenario: Scenario, loop: LoopConfig) -> SimResult:
-    """Run the closed loop until arrival (true position within the controller's
-    goal_tolerance of the goal) or ``loop.time_limit``.
+def simulate(controller: Controller, scenario: Scenario, *, loop: LoopConfig) -> SimResult:
+    """Run the closed loop until arrival or ``loop.time_limit``.
+
+    Arrival: the true position within the controller's goal_tolerance of the goal.
     """
     rng = np.random.default_rng(loop.seed)
     tol = controller.cfg.tracker.goal_tolerance
@@ -216,7 +178,7 @@ def simulate(controller: Controller, scenario: Scenario, loop: LoopConfig) -> Si
     last_capture = -math.inf
     first_effect: float | None = None
     arrived_at: float | None = None
-    traj = []
+    traj: list[tuple[float, float, float, float]] = []
     n_ticks = math.ceil(loop.time_limit / loop.tick)
     for k in range(n_ticks + 1):
         t = k * loop.tick
@@ -225,11 +187,7 @@ def simulate(controller: Controller, scenario: Scenario, loop: LoopConfig) -> Si
             arrived_at = t
             break
         if t + 1e-9 >= next_capture:
-            meas = (
-                x + rng.normal(0.0, loop.pose_noise_xy) if loop.pose_noise_xy else x,
-                y + rng.normal(0.0, loop.pose_noise_xy) if loop.pose_noise_xy else y,
-                yaw + rng.normal(0.0, loop.pose_noise_yaw) if loop.pose_noise_yaw else yaw,
-            )
+            meas = _measure((x, y, yaw), loop, rng)
             frames.append((t + delayed(loop.uplink_delay), t, meas))
             next_capture += 1.0 / loop.camera_rate
         due = [f for f in frames if f[0] <= t + 1e-9]
@@ -239,7 +197,8 @@ def simulate(controller: Controller, scenario: Scenario, loop: LoopConfig) -> Si
                 if capture <= last_capture:
                     continue  # out of order: older than a frame already used
                 last_capture = capture
-                step = controller.step(meas, capture, t, scenario.field, scenario.goal)
+                step = controller.step(meas, capture, now=t, guidance=scenario.field,
+                                       goal=scenario.goal)
                 commands.append((t + delayed(loop.downlink_delay), step.v, step.omega))
         due_c = [c for c in commands if c[0] <= t + 1e-9]
         if due_c:
@@ -249,24 +208,43 @@ def simulate(controller: Controller, scenario: Scenario, loop: LoopConfig) -> Si
                 first_effect = t
         v_act += lag * (v - v_act)
         w_act += lag * (omega - w_act)
-        x, y, yaw = integrate_unicycle(x, y, yaw, v_act, w_act, loop.tick)
-    traj_arr = np.asarray(traj, dtype=float)
-    path = follow_field(scenario.field, scenario.start[:2], scenario.goal)
-    err = distance_to_path(traj_arr[:, 1:3], path)
-    final = math.hypot(traj_arr[-1, 1] - scenario.goal[0], traj_arr[-1, 2] - scenario.goal[1])
-    total = (arrived_at - (first_effect or 0.0)) if arrived_at is not None else math.inf
-    return SimResult(
-        arrived_at is not None, total, float(err.mean()), float(err.max()), final, traj_arr
+        x, y, yaw = integrate_unicycle((x, y, yaw), v=v_act, omega=w_act, dt=loop.tick)
+    return _result(scenario, traj, arrived_at, first_effect)
+
+
+def _measure(pose: tuple[float, float, float], loop: LoopConfig,
+             rng: np.random.Generator) -> tuple[float, float, float]:
+    """The camera's pose: the true one plus the loop's Gaussian noise (x, y, then yaw)."""
+    x, y, yaw = pose
+    return (
+        x + rng.normal(0.0, loop.pose_noise_xy) if loop.pose_noise_xy else x,
+        y + rng.normal(0.0, loop.pose_noise_xy) if loop.pose_noise_xy else y,
+        yaw + rng.normal(0.0, loop.pose_noise_yaw) if loop.pose_noise_yaw else yaw,
     )
 
 
-def collided(scenario: Scenario, trajectory: NDArray) -> bool:
-    """Whether the trajectory's centre left the map or entered an inflated obstacle cell
-    (inflated by the clearance, so this is a body contact with a margin).
+def _result(scenario: Scenario, traj: list[tuple[float, float, float, float]],
+            arrived_at: float | None, first_effect: float | None) -> SimResult:
+    """The figures of a run from its trajectory rows (t, x, y, yaw)."""
+    traj_arr = np.asarray(traj, dtype=float)
+    path = follow_field(scenario.field, scenario.start[:2], goal=scenario.goal)
+    err = distance_to_path(traj_arr[:, 1:3], path)
+    final = math.hypot(traj_arr[-1, 1] - scenario.goal[0], traj_arr[-1, 2] - scenario.goal[1])
+    total = (arrived_at - (first_effect or 0.0)) if arrived_at is not None else math.inf
+    return SimResult(arrived=arrived_at is not None, total_time=total,
+                     mean_error=float(err.mean()), max_error=float(err.max()),
+                     final_distance=final, trajectory=traj_arr)
+
+
+def collided(scenario: Scenario, trajectory: NDArray[np.float64]) -> bool:
+    """Whether the trajectory's centre left the map or entered an inflated obstacle cell.
+
+    The obstacles are inflated by the clearance, so this is a body contact with a margin.
     """
     f = scenario.field
-    rows = np.rint((trajectory[:, 2] - f.origin_y) / f.resolution - 0.5).astype(int)
-    cols = np.rint((trajectory[:, 1] - f.origin_x) / f.resolution - 0.5).astype(int)
+    sub_rows, sub_cols = map_to_cell(trajectory[:, 1], trajectory[:, 2], f.resolution,
+                                     origin=f.origin)
+    rows, cols = np.rint(sub_rows).astype(int), np.rint(sub_cols).astype(int)
     h, w = scenario.occupied.shape
     inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
     if not inside.all():

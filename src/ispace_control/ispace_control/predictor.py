@@ -14,13 +14,15 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+Pose = tuple[float, float, float]  # x [m], y [m], yaw [rad]
 
-def integrate_unicycle(
-    x: float, y: float, yaw: float, v: float, omega: float, dt: float
-) -> tuple[float, float, float]:
-    """The exact unicycle motion for ``dt`` [s] at constant (v [m/s], omega [rad/s]):
-    a circular arc of radius v / omega (a straight line when omega is ~0).
+
+def integrate_unicycle(pose: Pose, *, v: float, omega: float, dt: float) -> Pose:
+    """The pose after ``dt`` [s] of exact unicycle motion at constant (v [m/s], omega [rad/s]).
+
+    The path is a circular arc of radius v / omega (a straight line when omega is ~0).
     """
+    x, y, yaw = pose
     if dt <= 0.0:
         return x, y, yaw
     dth = omega * dt
@@ -36,11 +38,12 @@ def integrate_unicycle(
 
 
 def predict_pose(
-    pose: tuple[float, float, float],
+    pose: Pose,
+    *,
     t_from: float,
     t_to: float,
     effects: Sequence[tuple[float, float, float]],
-) -> tuple[float, float, float]:
+) -> Pose:
     """The pose at ``t_to`` [s] of a robot at ``pose`` (x, y, yaw) at ``t_from`` [s].
 
     :param effects: (t_effect [s], v, omega) sorted by t_effect: from t_effect on, the robot
@@ -57,7 +60,7 @@ def predict_pose(
         v, omega = (effects[i][1], effects[i][2]) if i >= 0 else (0.0, 0.0)
         t_next = effects[i + 1][0] if i + 1 < len(effects) else math.inf
         t_end = min(t_next, t_to)
-        x, y, yaw = integrate_unicycle(x, y, yaw, v, omega, t_end - t)
+        x, y, yaw = integrate_unicycle((x, y, yaw), v=v, omega=omega, dt=t_end - t)
         t = t_end
         i += 1
     return x, y, yaw
@@ -74,7 +77,7 @@ class CommandHistory:
     horizon: float = 5.0
     _sent: list[tuple[float, float, float]] = field(default_factory=list)
 
-    def add(self, t_sent: float, v: float, omega: float) -> None:
+    def add(self, t_sent: float, *, v: float, omega: float) -> None:
         """Record a command sent at ``t_sent`` [s] (times must not go backwards)."""
         if self._sent and t_sent < self._sent[-1][0]:
             self._sent.clear()  # time jumped back (sim restart): the history is void
@@ -102,17 +105,17 @@ class CommandHistory:
 
 
 def predict_with_history(
-    pose: tuple[float, float, float],
+    pose: Pose,
+    *,
     capture_time: float,
     now: float,
     history: CommandHistory,
     downlink_delay: float,
-) -> tuple[float, float, float]:
+) -> Pose:
     """The pose predicted for the time a command sent ``now`` takes effect.
 
     :param capture_time: the pose's capture stamp [s].
     :param now: the controller's clock [s] (same time base as the stamp).
     """
-    return predict_pose(
-        pose, capture_time, now + downlink_delay, history.effects(downlink_delay)
-    )
+    return predict_pose(pose, t_from=capture_time, t_to=now + downlink_delay,
+                        effects=history.effects(downlink_delay))

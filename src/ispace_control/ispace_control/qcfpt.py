@@ -18,20 +18,24 @@ drives: the paper's reversal manoeuvre). As ex -> 0 the limit is v -> 0 and
 The look-ahead uses the PREVIOUS step's |A| (the caller keeps it; the first step uses
 delta_L = 1 as the paper does, when no |A| is known yet). See README.md for why.
 
-Field arrays ``vx``, ``vy`` are (H, W), bottom row first like the grid they were solved on:
-index [row, col] with row = (y - origin_y) / G_D - 0.5 and col = (x - origin_x) / G_D - 0.5
-(``ispace_common.geometry.map_to_cell``); ``vx`` is the unit component along map x (+col),
-``vy`` along map y (+row); zero where undefined (obstacles, unreachable cells).
+Field arrays ``vx``, ``vy`` are (H, W), bottom row first like the grid they were solved on,
+indexed [row, col] as ``ispace_common.geometry.map_to_cell`` gives them; ``vx`` is the unit
+component along map x (+col), ``vy`` along map y (+row); zero where undefined (obstacles,
+unreachable cells).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
+from typing import Any
 
 import numpy as np
-from ispace_common.geometry import bilinear, map_to_cell
+from ispace_common.geometry import bilinear, cell_to_map, map_to_cell
+from ispace_common.kinematics import wheel_speeds
 from numpy.typing import NDArray
+
+Pose = tuple[float, float, float]  # x [m], y [m], yaw [rad]
 
 # A bilinear read whose vector is shorter than this counts as "no guidance here".
 MIN_FIELD_NORM = 0.05
@@ -39,7 +43,7 @@ MIN_FIELD_NORM = 0.05
 EX_EPSILON = 1e-6
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class TrackerConfig:
     """Parameters of the tracker and the robot's limits.
 
@@ -72,27 +76,24 @@ class GuidanceField:
     """A guidance field on a grid: unit vectors of -grad(phi), bottom row first.
 
     :param resolution: G_D [m/cell].
-    :param origin_x: map x of the grid's bottom-left corner [m].
-    :param origin_y: map y of the grid's bottom-left corner [m].
+    :param origin: map (x, y) of the grid's bottom-left corner [m].
     """
 
-    vx: NDArray[np.floating]
-    vy: NDArray[np.floating]
+    vx: NDArray[np.floating[Any]]
+    vy: NDArray[np.floating[Any]]
     resolution: float
-    origin_x: float = 0.0
-    origin_y: float = 0.0
+    _: KW_ONLY
+    origin: tuple[float, float] = (0.0, 0.0)
 
     def to_cell(self, x: float, y: float) -> tuple[float, float]:
         """Sub-cell (row, col) of map point (x, y) [m]."""
-        row, col = map_to_cell(x - self.origin_x, y - self.origin_y, self.resolution)
+        row, col = map_to_cell(x, y, self.resolution, origin=self.origin)
         return float(row), float(col)
 
     def to_map(self, row: float, col: float) -> tuple[float, float]:
         """Map point (x, y) [m] of sub-cell (row, col)."""
-        return (
-            (col + 0.5) * self.resolution + self.origin_x,
-            (row + 0.5) * self.resolution + self.origin_y,
-        )
+        x, y = cell_to_map(row, col, self.resolution, origin=self.origin)
+        return float(x), float(y)
 
 
 @dataclass(frozen=True)
@@ -117,6 +118,7 @@ class TrackerOutput:
     omega: float
     ref_x: float
     ref_y: float
+    _: KW_ONLY
     ex: float = 0.0
     ey: float = 0.0
     a: float = 0.0
@@ -140,7 +142,7 @@ def field_direction(field: GuidanceField, row: float, col: float) -> tuple[float
 
 
 def reference_point(
-    field: GuidanceField, row: float, col: float, steps: int
+    field: GuidanceField, row: float, col: float, *, steps: int
 ) -> tuple[float, float, int]:
     """Eq. (10) iterated ``steps`` times from sub-cell (row, col): one cell per step.
 
@@ -158,11 +160,10 @@ def reference_point(
     return row, col, taken
 
 
-def robot_frame_error(
-    x: float, y: float, yaw: float, x_ref: float, y_ref: float
-) -> tuple[float, float]:
-    """(ex, ey) [m]: the reference in the robot frame (ex ahead, ey to the left)."""
-    dx, dy = x_ref - x, y_ref - y
+def robot_frame_error(pose: Pose, ref: tuple[float, float]) -> tuple[float, float]:
+    """(ex, ey) [m]: the reference (x, y) in the frame of the robot at ``pose`` (ex ahead)."""
+    x, y, yaw = pose
+    dx, dy = ref[0] - x, ref[1] - y
     c, s = math.cos(yaw), math.sin(yaw)
     return c * dx + s * dy, -s * dx + c * dy
 
@@ -174,17 +175,17 @@ def curve_coefficient(ex: float, ey: float) -> float:
     return math.copysign(1.0, ex) * ey / (ex * ex)
 
 
-def lookahead_distance(abs_a: float, dmax: float, beta: float) -> float:
+def lookahead_distance(abs_a: float, *, dmax: float, beta: float) -> float:
     """d0 = dmax / (1 + beta |A|) [m] (eq. 11a; the paper's floor(A) read as |A|)."""
     return dmax / (1.0 + beta * abs_a)
 
 
-def lookahead_steps(d0: float, resolution: float, minimum: int = 1) -> int:
+def lookahead_steps(d0: float, resolution: float, *, minimum: int = 1) -> int:
     """delta_L = floor(d0 / G_D) [cells], at least ``minimum`` (eq. 11a)."""
     return max(int(minimum), math.floor(d0 / resolution + 1e-9))
 
 
-def quadratic_curve_command(ex: float, ey: float, alpha: float) -> tuple[float, float]:
+def quadratic_curve_command(ex: float, ey: float, *, alpha: float) -> tuple[float, float]:
     """(v [m/s], omega [rad/s]) of eq. (11b) for a reference at (ex, ey) in the robot frame.
 
     ex -> 0 (reference beside the robot) is the turn in place v = 0,
@@ -200,20 +201,12 @@ def quadratic_curve_command(ex: float, ey: float, alpha: float) -> tuple[float, 
     return k_n, 2.0 * a * k_n
 
 
-def wheel_speeds(
-    v: float, omega: float, wheel_radius: float, track_width: float
-) -> tuple[float, float]:
-    """(omega_R, omega_L) [rad/s] of eq. (1)."""
-    half = track_width / 2.0
-    return (v + half * omega) / wheel_radius, (v - half * omega) / wheel_radius
+def clip_to_limits(v: float, omega: float, *, cfg: TrackerConfig) -> tuple[float, float]:
+    """Scale (v, omega) by one factor in (0, 1] so every limit holds, keeping omega / v.
 
-
-def clip_to_limits(v: float, omega: float, cfg: TrackerConfig) -> tuple[float, float]:
-    """Scale (v, omega) by one factor in (0, 1] so every limit holds: the curvature
-    omega / v (and the turning direction) is kept.
-
-    Limits: |v| <= max_linear_speed, |omega| <= max_angular_speed and, when
-    max_wheel_speed > 0, both wheel speeds of eq. (1) within +-max_wheel_speed.
+    The curvature and the turning direction are kept. Limits: |v| <= max_linear_speed,
+    |omega| <= max_angular_speed and, when max_wheel_speed > 0, both wheel speeds of eq. (1)
+    within +-max_wheel_speed.
     """
     scale = 1.0
     if abs(v) > cfg.max_linear_speed:
@@ -221,7 +214,8 @@ def clip_to_limits(v: float, omega: float, cfg: TrackerConfig) -> tuple[float, f
     if abs(omega) > cfg.max_angular_speed:
         scale = min(scale, cfg.max_angular_speed / abs(omega))
     if cfg.max_wheel_speed > 0.0:
-        wr, wl = wheel_speeds(v, omega, cfg.wheel_radius, cfg.track_width)
+        wr, wl = wheel_speeds(v, omega, wheel_radius=cfg.wheel_radius,
+                              track_width=cfg.track_width)
         fastest = max(abs(wr), abs(wl))
         if fastest > cfg.max_wheel_speed:
             scale = min(scale, cfg.max_wheel_speed / fastest)
@@ -229,20 +223,20 @@ def clip_to_limits(v: float, omega: float, cfg: TrackerConfig) -> tuple[float, f
 
 
 def track(
-    x: float,
-    y: float,
-    yaw: float,
+    pose: Pose,
     field: GuidanceField,
+    *,
     cfg: TrackerConfig,
     goal: tuple[float, float] | None = None,
     prev_abs_a: float | None = None,
 ) -> TrackerOutput:
-    """One tracker step at pose (x [m], y [m], yaw [rad]).
+    """One tracker step at ``pose`` (x [m], y [m], yaw [rad]).
 
     :param goal: the goal (x, y) [m] for the goal_tolerance stop (None: no goal stop).
     :param prev_abs_a: the previous step's |A| [1/m] for d0; None uses delta_L =
         ``cfg.min_lookahead_steps`` (the paper's start, delta_L = 1).
     """
+    x, y = pose[0], pose[1]
     if goal is not None and math.hypot(goal[0] - x, goal[1] - y) <= cfg.goal_tolerance:
         return TrackerOutput('goal', 0.0, 0.0, x, y)
     row, col = field.to_cell(x, y)
@@ -250,14 +244,14 @@ def track(
         d0 = cfg.min_lookahead_steps * field.resolution
         steps = cfg.min_lookahead_steps
     else:
-        d0 = lookahead_distance(prev_abs_a, cfg.dmax, cfg.beta)
-        steps = lookahead_steps(d0, field.resolution, cfg.min_lookahead_steps)
-    r_ref, c_ref, taken = reference_point(field, row, col, steps)
+        d0 = lookahead_distance(prev_abs_a, dmax=cfg.dmax, beta=cfg.beta)
+        steps = lookahead_steps(d0, field.resolution, minimum=cfg.min_lookahead_steps)
+    r_ref, c_ref, taken = reference_point(field, row, col, steps=steps)
     if taken == 0:
         return TrackerOutput('no_field', 0.0, 0.0, x, y, d0=d0, delta_l=steps)
     x_ref, y_ref = field.to_map(r_ref, c_ref)
-    ex, ey = robot_frame_error(x, y, yaw, x_ref, y_ref)
+    ex, ey = robot_frame_error(pose, (x_ref, y_ref))
     a = curve_coefficient(ex, ey)
-    v, omega = quadratic_curve_command(ex, ey, cfg.alpha)
-    v, omega = clip_to_limits(v, omega, cfg)
-    return TrackerOutput('track', v, omega, x_ref, y_ref, ex, ey, a, d0, steps)
+    v, omega = quadratic_curve_command(ex, ey, alpha=cfg.alpha)
+    v, omega = clip_to_limits(v, omega, cfg=cfg)
+    return TrackerOutput('track', v, omega, x_ref, y_ref, ex=ex, ey=ey, a=a, d0=d0, delta_l=steps)

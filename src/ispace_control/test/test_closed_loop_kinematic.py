@@ -1,7 +1,7 @@
-"""Pure-numpy closed loop: unicycle + camera sampling + delays + the controller on an HPF.
+"""Kinematic closed loop: unicycle, camera sampling, delays, the controller on the HPF.
 
-The field is the kinematic sim's own harmonic potential around two discs (not the
-planner's): this checks the controller, not the planner.
+The field is the planner's harmonic potential around two discs; the robot is an ideal
+unicycle, so this checks the controller and its delay compensation.
 """
 
 from __future__ import annotations
@@ -18,21 +18,21 @@ from ispace_control.kinematic_sim import (
     follow_field,
     simulate,
 )
-from ispace_control.qcfpt import TrackerConfig
 
 NOISE = {'pose_noise_xy': 0.002, 'pose_noise_yaw': 0.01, 'jitter': 0.1}
 
 
 def run(compensation: str, delay: float, reverse: bool = False):
-    cfg = ControllerConfig(TrackerConfig(), compensation, delay / 2.0)
-    loop = LoopConfig(delay / 2.0, delay / 2.0, time_limit=60.0, seed=3, **NOISE)
+    cfg = ControllerConfig(compensation=compensation, downlink_delay=delay / 2.0)
+    loop = LoopConfig(uplink_delay=delay / 2.0, downlink_delay=delay / 2.0, time_limit=60.0,
+                      seed=3, **NOISE)
     scenario = default_scenario(reverse_start=reverse)
-    return scenario, simulate(Controller(cfg), scenario, loop)
+    return scenario, simulate(Controller(cfg), scenario, loop=loop)
 
 
 def test_ideal_path_reaches_the_goal() -> None:
     sc = default_scenario()
-    path = follow_field(sc.field, sc.start[:2], sc.goal)
+    path = follow_field(sc.field, sc.start[:2], goal=sc.goal)
     assert np.hypot(*(path[-1] - sc.goal)) < 0.02
     assert len(path) * sc.field.resolution > 3.0  # longer than the straight line: it detours
 
@@ -72,25 +72,8 @@ def test_predictor_beats_none_at_one_second_delay() -> None:
 def test_gsm_modes_arrive_at_one_second(mode: str) -> None:
     from ispace_control.gsm import load_gain_table
 
-    cfg = ControllerConfig(TrackerConfig(), mode, 0.5)
-    loop = LoopConfig(0.5, 0.5, time_limit=90.0, seed=3, **NOISE)
+    cfg = ControllerConfig(compensation=mode, downlink_delay=0.5)
+    loop = LoopConfig(uplink_delay=0.5, downlink_delay=0.5, time_limit=90.0, seed=3, **NOISE)
     sc = default_scenario()
-    r = simulate(Controller(cfg, load_gain_table(None, mode)), sc, loop)
+    r = simulate(Controller(cfg, load_gain_table(None, mode)), sc, loop=loop)
     assert r.arrived and not collided(sc, r.trajectory)
-
-
-def test_on_the_planners_hpf_predictor_arrives_at_one_second() -> None:
-    harmonic = pytest.importorskip('ispace_planner.harmonic')
-    import dataclasses
-
-    from ispace_control.qcfpt import GuidanceField
-
-    sc = default_scenario()
-    res = sc.field.resolution
-    hf = harmonic.solve(sc.occupied, (int(sc.goal[1] / res), int(sc.goal[0] / res)))
-    field = GuidanceField(hf.vx.astype(np.float32), hf.vy.astype(np.float32), res)
-    sc = dataclasses.replace(sc, field=field)
-    loop = LoopConfig(0.5, 0.5, time_limit=60.0, seed=3, **NOISE)
-    r = simulate(Controller(ControllerConfig(TrackerConfig(), 'predictor', 0.5)), sc, loop)
-    assert r.arrived and not collided(sc, r.trajectory)
-    assert r.mean_error < 0.02

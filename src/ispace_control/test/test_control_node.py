@@ -45,7 +45,7 @@ class Rig:
         self.goal_pub = self.io.create_publisher(PoseStamped, 'goal_pose', EVENT_QOS)
 
     def send_field(self, vx: np.ndarray, vy: np.ndarray, info_hw: tuple[int, int] = (H, W)):
-        self.field_pub.publish(field_to_image(vx, vy, Header(frame_id='map')))
+        self.field_pub.publish(field_to_image(vx, vy, header=Header(frame_id='map')))
         self.info_pub.publish(make_map_info(info_hw[0], info_hw[1], RES))
         ok = spin_until(
             self.ros.executor,

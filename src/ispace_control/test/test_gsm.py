@@ -10,7 +10,8 @@ from ispace_control.gsm import GainTable, load_gain_table
 
 
 def test_interpolation_and_clamping() -> None:
-    t = GainTable(np.array([0.0, 1.0]), np.array([0.0, 10.0]), np.array([[1.0, 0.8], [0.6, 0.2]]))
+    t = GainTable(delays=np.array([0.0, 1.0]), abs_a=np.array([0.0, 10.0]),
+                  gain=np.array([[1.0, 0.8], [0.6, 0.2]]))
     assert t(0.0, 0.0) == pytest.approx(1.0)
     assert t(0.5, 5.0) == pytest.approx((1.0 + 0.8 + 0.6 + 0.2) / 4)
     assert t(5.0, 100.0) == pytest.approx(0.2)
@@ -20,9 +21,11 @@ def test_interpolation_and_clamping() -> None:
 
 def test_bad_table_is_refused() -> None:
     with pytest.raises(ValueError):
-        GainTable(np.array([0.0, 1.0]), np.array([0.0]), np.array([[1.5], [0.5]]))
+        GainTable(delays=np.array([0.0, 1.0]), abs_a=np.array([0.0]),
+                  gain=np.array([[1.5], [0.5]]))
     with pytest.raises(ValueError):
-        GainTable(np.array([1.0, 0.0]), np.array([0.0]), np.array([[1.0], [0.5]]))
+        GainTable(delays=np.array([1.0, 0.0]), abs_a=np.array([0.0]),
+                  gain=np.array([[1.0], [0.5]]))
 
 
 @pytest.mark.parametrize('mode', ['gsm', 'gsm+predictor'])

@@ -23,13 +23,13 @@ from ispace_perception.localise import MarkerConfig, RobotDetection, detect_robo
 OCCUPIED = 100  # OccupancyGrid value of an edge cell
 FREE = 0
 
-# Measured on rendered 320 x 240 JPEG q50 frames: a UGV's own edges (rim, and JPEG ringing
-# in the colour channels around it) reach 0.05 to 0.07 m beyond its body radius.
+# A UGV's own edges (its rim, and JPEG ringing in the colour channels around it) reach a few
+# centimetres beyond its body radius (README.md gives the measurement).
 DEFAULT_FOOTPRINT_MARGIN = 0.06  # [m]
-DEFAULT_INFLATION_RADIUS = 0.0  # [m] provisional: to be chosen in the closed loop
+DEFAULT_INFLATION_RADIUS = 0.0  # [m] provisional
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class EdgeMapConfig:
     """How a UGV's edge map is made.
 
@@ -49,10 +49,10 @@ class EdgeMapConfig:
             raise ValueError(f'inflation_radius must be >= 0, got {self.inflation_radius}')
 
 
-def clear_disc(mask: NDArray[np.bool_], u: float, v: float,
+def clear_disc(mask: NDArray[np.bool_], u: float, v: float, *,
                radius_px: float) -> NDArray[np.bool_]:
     """A copy of ``mask`` with False on pixels whose centre is within ``radius_px`` of (u, v)."""
-    out = mask.copy()
+    out: NDArray[np.bool_] = mask.copy()
     h, w = mask.shape
     r = radius_px
     v0, v1 = max(0, math.floor(v - r)), min(h, math.ceil(v + r) + 1)
@@ -70,10 +70,11 @@ def inflate(mask: NDArray[np.bool_], radius_px: float) -> NDArray[np.bool_]:
     if r < 1:
         return mask
     disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    return cv2.dilate(mask.astype(np.uint8), disc).astype(bool)
+    grown: NDArray[np.bool_] = cv2.dilate(mask.astype(np.uint8), disc).astype(bool)
+    return grown
 
 
-def robot_edge_map(edges: NDArray[np.bool_], own: RobotDetection | None, resolution: float,
+def robot_edge_map(edges: NDArray[np.bool_], own: RobotDetection | None, *, resolution: float,
                    config: EdgeMapConfig) -> NDArray[np.bool_]:
     """The edge map of one UGV: ``edges`` minus its footprint, inflated (image rows).
 
@@ -82,7 +83,7 @@ def robot_edge_map(edges: NDArray[np.bool_], own: RobotDetection | None, resolut
     out = edges
     if own is not None:
         radius = (config.markers.body_radius + config.footprint_margin) / resolution
-        out = clear_disc(out, own.u, own.v, radius)
+        out = clear_disc(out, own.u, own.v, radius_px=radius)
     return inflate(out, config.inflation_radius / resolution)
 
 
@@ -92,7 +93,7 @@ def occupancy_cells(edge_image: NDArray[np.bool_]) -> NDArray[np.int8]:
     return np.ascontiguousarray(cells, dtype=np.int8)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class FrameResult:
     """What one camera frame gives one UGV.
 
@@ -108,7 +109,7 @@ class FrameResult:
     own: RobotDetection | None
 
 
-def process_frame(bgr: NDArray[np.uint8], resolution: float, marker_id: int,
+def process_frame(bgr: NDArray[np.uint8], resolution: float, *, marker_id: int,
                   config: EdgeMapConfig = EdgeMapConfig(),
                   last_seen: RobotDetection | None = None) -> FrameResult:
     """Edges, robot poses and the edge map of UGV ``marker_id`` for one BGR frame.
@@ -119,7 +120,9 @@ def process_frame(bgr: NDArray[np.uint8], resolution: float, marker_id: int,
         unreachable to the planner.
     """
     edges = detect_edges_bgr(bgr, config.edges)
-    robots = detect_robots(bgr, resolution, config.markers)
+    robots = detect_robots(bgr, resolution, config=config.markers)
     own = next((r for r in robots if r.marker_id == marker_id), None)
-    edge_map = robot_edge_map(edges, own if own is not None else last_seen, resolution, config)
-    return FrameResult(edge_map, occupancy_cells(edge_map), robots, own)
+    edge_map = robot_edge_map(edges, own if own is not None else last_seen,
+                              resolution=resolution, config=config)
+    return FrameResult(edge_map=edge_map, cells=occupancy_cells(edge_map), robots=robots,
+                       own=own)

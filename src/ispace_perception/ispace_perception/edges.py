@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -41,7 +42,7 @@ DEFAULT_CONTRAST = 8.0  # [grey levels / px] zeta (see README.md, "Detector para
 CHANNEL_MODES = ('max', 'gray')
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class EdgeConfig:
     """Parameters of ``detect_edges``.
 
@@ -99,13 +100,13 @@ def gaussian_kernels(
     return g.astype(np.float32), d1.astype(np.float32), d2.astype(np.float32)
 
 
-def _as_float(image: NDArray) -> NDArray[np.float32]:
+def _as_float(image: NDArray[Any]) -> NDArray[np.float32]:
     if image.dtype == np.float32:
         return image
     return image.astype(np.float32)
 
 
-def laplacian_of_gaussian(image: NDArray, sigma: float = DEFAULT_SIGMA,
+def laplacian_of_gaussian(image: NDArray[Any], *, sigma: float = DEFAULT_SIGMA,
                           ksize: int = 0) -> NDArray[np.float32]:
     """I convolved with the LoG of eq. (4) [grey levels / px^2]; any number of channels."""
     g, _, d2 = gaussian_kernels(float(sigma), int(ksize))
@@ -116,7 +117,7 @@ def laplacian_of_gaussian(image: NDArray, sigma: float = DEFAULT_SIGMA,
     return lxx + lyy
 
 
-def gradient_magnitude(image: NDArray, sigma: float = DEFAULT_SIGMA,
+def gradient_magnitude(image: NDArray[Any], *, sigma: float = DEFAULT_SIGMA,
                        ksize: int = 0) -> NDArray[np.float32]:
     """|I convolved with the gradient of eq. (3)| (eq. 5) [grey levels / px]."""
     g, d1, _ = gaussian_kernels(float(sigma), int(ksize))
@@ -124,10 +125,10 @@ def gradient_magnitude(image: NDArray, sigma: float = DEFAULT_SIGMA,
     border = cv2.BORDER_REPLICATE
     gx = cv2.sepFilter2D(src, cv2.CV_32F, d1, g, borderType=border)
     gy = cv2.sepFilter2D(src, cv2.CV_32F, g, d1, borderType=border)
-    return cv2.magnitude(gx, gy)
+    return cast('NDArray[np.float32]', cv2.magnitude(gx, gy))  # CV_32F in, CV_32F out
 
 
-def zero_crossings(log: NDArray) -> NDArray[np.bool_]:
+def zero_crossings(log: NDArray[np.floating[Any]]) -> NDArray[np.bool_]:
     """Pixels where ``log`` changes sign towards a 4-neighbour, the nearer-to-zero of each pair.
 
     Works on (H, W) or (H, W, C) arrays (channels independently).
@@ -148,7 +149,7 @@ def zero_crossings(log: NDArray) -> NDArray[np.bool_]:
     return out
 
 
-def detect_edges(gray: NDArray, sigma: float = DEFAULT_SIGMA,
+def detect_edges(gray: NDArray[Any], *, sigma: float = DEFAULT_SIGMA,
                  contrast: float = DEFAULT_CONTRAST, ksize: int = 0) -> NDArray[np.bool_]:
     """The edge map E of eq. (2): LoG zero crossings with contrast >= zeta (Fig. 6).
 
@@ -174,12 +175,12 @@ def detect_edges(gray: NDArray, sigma: float = DEFAULT_SIGMA,
 
 def _edges_of_plane(plane: NDArray[np.float32], sigma: float, contrast: float,
                     ksize: int) -> NDArray[np.bool_]:
-    return zero_crossings(laplacian_of_gaussian(plane, sigma, ksize)) & (
-        gradient_magnitude(plane, sigma, ksize) >= contrast
+    return zero_crossings(laplacian_of_gaussian(plane, sigma=sigma, ksize=ksize)) & (
+        gradient_magnitude(plane, sigma=sigma, ksize=ksize) >= contrast
     )
 
 
-def detect_edges_bgr(bgr: NDArray, config: EdgeConfig = EdgeConfig()) -> NDArray[np.bool_]:
+def detect_edges_bgr(bgr: NDArray[Any], config: EdgeConfig = EdgeConfig()) -> NDArray[np.bool_]:
     """``detect_edges`` of a BGR (or grey) image with ``config``.
 
     With ``channels='max'`` each of B, G, R is filtered and an edge in any one is kept: a
@@ -189,4 +190,4 @@ def detect_edges_bgr(bgr: NDArray, config: EdgeConfig = EdgeConfig()) -> NDArray
     image = np.asarray(bgr)
     if image.ndim == 3 and config.channels == 'gray':
         image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    return detect_edges(image, config.sigma, config.contrast, config.ksize)
+    return detect_edges(image, sigma=config.sigma, contrast=config.contrast, ksize=config.ksize)

@@ -33,16 +33,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
+from cv2.typing import MatLike
 from ispace_common.geometry import pixel_to_map
 from numpy.typing import NDArray
 
 from ispace_common import markers
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class MarkerConfig:
     """Parameters of ``detect_robots``.
 
@@ -55,8 +57,8 @@ class MarkerConfig:
     :param max_centre_mismatch: allowed distance between the body centroid and the centre
         implied by the discs [R].
     :param max_hue_error: largest hue distance from the nearest palette colour [deg].
-    :param min_score: least score of a detection: over 200 random rendered frames true
-        markers scored >= 0.66 and the false candidates (obstacle corners) <= 0.18.
+    :param min_score: least score of a detection (README.md gives the scores of true markers
+        and of false candidates).
     """
 
     body_radius: float = 0.12  # [m]
@@ -76,7 +78,7 @@ class MarkerConfig:
             raise ValueError(f'closing_size must exceed sqrt(2) (R), got {self.closing_size}')
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RobotDetection:
     """One marker found in the image.
 
@@ -95,7 +97,7 @@ class RobotDetection:
     score: float
 
 
-def _hue_deg(bgr: NDArray) -> float:
+def _hue_deg(bgr: NDArray[np.floating[Any]]) -> float:
     """Hue [deg, 0-360) of one BGR colour (float, any scale)."""
     b, g, r = (float(c) for c in bgr)
     hi, lo = max(b, g, r), min(b, g, r)
@@ -132,7 +134,7 @@ def _weighted_centroid(weight: NDArray[np.float32]) -> tuple[float, float, float
     return m['m10'] / m['m00'], m['m01'] / m['m00'], m['m00']
 
 
-def detect_robots(bgr: NDArray[np.uint8], resolution: float,
+def detect_robots(bgr: NDArray[np.uint8], resolution: float, *,
                   config: MarkerConfig = MarkerConfig()) -> list[RobotDetection]:
     """Every UGV marker in a BGR image, at most one per marker id, sorted by id.
 
@@ -184,70 +186,112 @@ class _Frame:
     """The per-frame images ``detect_robots`` shares among its candidates."""
 
     bgr: NDArray[np.uint8]
-    value: NDArray[np.uint8]  # max over channels
-    low: NDArray[np.uint8]  # min over channels
-    floor: NDArray[np.uint8]  # closing of ``low``: the local floor level
-    floor_v: NDArray[np.uint8]  # closing of ``value``: the floor level in the max channel
+    value: MatLike  # max over channels (uint8)
+    low: MatLike  # min over channels (uint8)
+    floor: MatLike  # closing of ``low``: the local floor level (uint8)
+    floor_v: MatLike  # closing of ``value``: the floor level in the max channel (uint8)
     r_px: float  # body radius [px]
     resolution: float  # [m/px]
     config: MarkerConfig
 
     def measure(self, u0: float, v0: float) -> RobotDetection | None:
         """The marker near (u0, v0) [px], or None when the candidate is not one."""
-        r_px, cfg = self.r_px, self.config
-        half = math.ceil(1.5 * r_px) + 1
+        p = self._crop(u0, v0)
+        body = self._body(p, u0, v0)
+        if body is None:
+            return None
+        cu, cv, body_lo, darkness = body
+        discs = self._discs(p, cu, cv, body_lo, darkness)
+        if discs is None:
+            return None
+        hd, idc, w_col, sep, mismatch = discs
+        # Id from the hue of the coloured disc's mean colour (weighted).
+        roi = self.bgr[p.va:p.vb, p.ua:p.ub].astype(np.float32)
+        wsum = float(w_col.sum())
+        mean_bgr = (roi * w_col[..., None]).reshape(-1, 3).sum(axis=0) / wsum
+        marker_id = classify_hue(_hue_deg(mean_bgr), self.config.max_hue_error)
+        if marker_id is None:
+            return None
+        x, y = pixel_to_map(cu, cv, self.resolution, self.bgr.shape[0])
+        # Heading: mostly centre -> heading disc (the white disc's centroid is the sharpest),
+        # a little id -> centre, weighted by their inverse error variances (README.md).
+        # Image rows grow downwards, map y upwards.
+        ua, va = p.ua, p.va
+        hu, hv = hd[0] + ua - cu, hd[1] + va - cv
+        iu, iv = cu - idc[0] - ua, cv - idc[1] - va
+        hn, inorm = max(math.hypot(hu, hv), 1e-9), max(math.hypot(iu, iv), 1e-9)
+        theta = math.atan2(-(hv / hn + ID_WEIGHT * iv / inorm), hu / hn + ID_WEIGHT * iu / inorm)
+        expected_sep = (markers.HEADING_OFFSET - markers.ID_OFFSET) * self.r_px
+        score = (1.0 - mismatch / self.config.max_centre_mismatch) * min(1.0, sep / expected_sep)
+        return RobotDetection(marker_id=marker_id, x=float(x), y=float(y), theta=theta,
+                              u=float(cu), v=float(cv), score=float(max(0.0, min(1.0, score))))
+
+    def _crop(self, u0: float, v0: float) -> _Patch:
+        """The float images of the window around candidate (u0, v0) [px]."""
+        half = math.ceil(1.5 * self.r_px) + 1
         ua, va = max(0, int(u0) - half), max(0, int(v0) - half)
         ub = min(self.bgr.shape[1], int(u0) + half + 2)
         vb = min(self.bgr.shape[0], int(v0) + half + 2)
         lo = self.low[va:vb, ua:ub].astype(np.float32)
         val = self.value[va:vb, ua:ub].astype(np.float32)
-        fl = self.floor[va:vb, ua:ub].astype(np.float32)
-        sat = val - lo
         uu, vv = np.meshgrid(np.arange(ua, ub, dtype=np.float32),
                              np.arange(va, vb, dtype=np.float32))
+        return _Patch(ua=ua, va=va, ub=ub, vb=vb, lo=lo, val=val, sat=val - lo, uu=uu, vv=vv)
+
+    def _body(self, p: _Patch, u0: float, v0: float
+              ) -> tuple[float, float, float, NDArray[np.float32]] | None:
+        """(centre u, v [px], body level in the min channel, rim darkness), or None."""
+        r_px, cfg = self.r_px, self.config
+        fl = self.floor[p.va:p.vb, p.ua:p.ub].astype(np.float32)
         # Body level: the darkest 40 % of the pixels in the inner disc (body and id disc).
         cu, cv = u0, v0
-        dist2 = (uu - cu) ** 2 + (vv - cv) ** 2
+        dist2 = (p.uu - cu) ** 2 + (p.vv - cv) ** 2
         inner = dist2 <= (0.85 * r_px) ** 2
         if inner.sum() < 10:
             return None
-        body_lo = float(np.percentile(lo[inner], 20))
+        body_lo = float(np.percentile(p.lo[inner], 20))
         floor_lo = float(np.median(fl[inner]))
         if floor_lo - body_lo < cfg.min_disc_contrast:
             return None
         # The body's darkness in the max channel: a coloured obstacle next to the body is
         # bright there, so it neither pulls the centroid nor darkens the ring.
-        fv = self.floor_v[va:vb, ua:ub].astype(np.float32)
-        body_v = float(np.percentile(val[inner], 20))
+        fv = self.floor_v[p.va:p.vb, p.ua:p.ub].astype(np.float32)
+        body_v = float(np.percentile(p.val[inner], 20))
         floor_v = float(np.median(fv[inner]))
         if floor_v - body_v < cfg.min_disc_contrast:
             return None
-        darkness = np.clip((floor_v - val) / (floor_v - body_v), 0.0, 1.0)
+        darkness = np.clip((floor_v - p.val) / (floor_v - body_v), 0.0, 1.0)
         # Position: the disc of known radius, its inside set to 1 (the white heading disc
         # is part of the robot), its rim weighted by darkness; two fixed-point steps.
         for _ in range(3):
-            dist2 = (uu - cu) ** 2 + (vv - cv) ** 2
+            dist2 = (p.uu - cu) ** 2 + (p.vv - cv) ** 2
             weight = np.where(dist2 <= (0.85 * r_px) ** 2, 1.0,
                               np.where(dist2 <= (1.3 * r_px) ** 2, darkness, 0.0))
             c = _weighted_centroid(weight.astype(np.float32))
             if c is None:
                 return None
-            cu, cv = c[0] + ua, c[1] + va
-        dist2 = (uu - cu) ** 2 + (vv - cv) ** 2
+            cu, cv = c[0] + p.ua, c[1] + p.va
+        return cu, cv, body_lo, darkness
+
+    def _discs(self, p: _Patch, cu: float, cv: float, body_lo: float,
+               darkness: NDArray[np.float32]) -> _Discs | None:
+        """The heading and id discs inside the body centred at (cu, cv), or None."""
+        r_px, cfg = self.r_px, self.config
+        dist2 = (p.uu - cu) ** 2 + (p.vv - cv) ** 2
         inner = dist2 <= (0.88 * r_px) ** 2
         if inner.sum() < 10:
             return None
-        white_peak = float(lo[inner].max())
-        body_sat = float(np.percentile(sat[inner], 30))
-        sat_peak = float(sat[inner].max())
+        white_peak = float(p.lo[inner].max())
+        body_sat = float(np.percentile(p.sat[inner], 30))
+        sat_peak = float(p.sat[inner].max())
         if white_peak - body_lo < cfg.min_disc_contrast:
             return None
         if sat_peak - body_sat < cfg.min_disc_contrast:
             return None
         # White: min channel high. Coloured: saturated and not white.
-        w_white = np.clip((lo - body_lo) / (white_peak - body_lo), 0.0, 1.0)
+        w_white = np.clip((p.lo - body_lo) / (white_peak - body_lo), 0.0, 1.0)
         w_white = np.where(inner, np.clip(2.0 * w_white - 0.5, 0.0, 1.0), 0.0)
-        w_col = np.clip((sat - body_sat) / (sat_peak - body_sat), 0.0, 1.0) * (1.0 - w_white)
+        w_col = np.clip((p.sat - body_sat) / (sat_peak - body_sat), 0.0, 1.0) * (1.0 - w_white)
         w_col = np.where(inner, w_col, 0.0)
         hd = _weighted_centroid(w_white.astype(np.float32))
         idc = _weighted_centroid(w_col.astype(np.float32))
@@ -258,8 +302,8 @@ class _Frame:
         expected_sep = (markers.HEADING_OFFSET - markers.ID_OFFSET) * r_px
         if not 0.6 * expected_sep <= sep <= 1.4 * expected_sep:
             return None
-        mu = idc[0] + ua + markers.CENTRE_FRACTION * du
-        mv = idc[1] + va + markers.CENTRE_FRACTION * dv
+        mu = idc[0] + p.ua + markers.CENTRE_FRACTION * du
+        mv = idc[1] + p.va + markers.CENTRE_FRACTION * dv
         mismatch = math.hypot(mu - cu, mv - cv) / r_px
         if mismatch > cfg.max_centre_mismatch:
             return None
@@ -267,21 +311,25 @@ class _Frame:
         ring = (dist2 <= (0.98 * r_px) ** 2) & (w_white < 0.1) & (w_col < 0.3)
         if ring.sum() < 0.2 * math.pi * r_px**2 or float(darkness[ring].mean()) < 0.5:
             return None
-        # Id from the hue of the coloured disc's mean colour (weighted).
-        roi = self.bgr[va:vb, ua:ub].astype(np.float32)
-        wsum = float(w_col.sum())
-        mean_bgr = (roi * w_col[..., None]).reshape(-1, 3).sum(axis=0) / wsum
-        marker_id = classify_hue(_hue_deg(mean_bgr), cfg.max_hue_error)
-        if marker_id is None:
-            return None
-        x, y = pixel_to_map(cu, cv, self.resolution, self.bgr.shape[0])
-        # Heading: mostly centre -> heading disc (the white disc's centroid is the sharpest),
-        # a little id -> centre; weights ~ inverse error variances measured on rendered
-        # frames (1.4 and 3.2 deg RMS). Image rows grow downwards, map y upwards.
-        hu, hv = hd[0] + ua - cu, hd[1] + va - cv
-        iu, iv = cu - idc[0] - ua, cv - idc[1] - va
-        hn, inorm = max(math.hypot(hu, hv), 1e-9), max(math.hypot(iu, iv), 1e-9)
-        theta = math.atan2(-(hv / hn + ID_WEIGHT * iv / inorm), hu / hn + ID_WEIGHT * iu / inorm)
-        score = (1.0 - mismatch / cfg.max_centre_mismatch) * min(1.0, sep / expected_sep)
-        return RobotDetection(marker_id, float(x), float(y), theta, float(cu), float(cv),
-                              float(max(0.0, min(1.0, score))))
+        return hd, idc, w_col, sep, mismatch
+
+
+# (heading disc centroid, id disc centroid, id disc weights, their separation [px], centre
+# mismatch [R]); the centroids are (u, v, mass) in the window's pixels.
+_Discs = tuple[tuple[float, float, float], tuple[float, float, float], 'NDArray[np.float32]',
+               float, float]
+
+
+@dataclass
+class _Patch:
+    """The window around one candidate: its corner and extent [px] and float32 images."""
+
+    ua: int
+    va: int
+    ub: int
+    vb: int
+    lo: NDArray[np.float32]  # min over channels
+    val: NDArray[np.float32]  # max over channels
+    sat: NDArray[np.float32]  # max - min: saturation
+    uu: NDArray[np.float32]  # pixel columns
+    vv: NDArray[np.float32]  # pixel rows

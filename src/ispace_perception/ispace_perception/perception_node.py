@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import cv2
@@ -24,8 +25,9 @@ from ispace_common.conversions import (
     stamp_to_sec,
     xyyaw_to_pose,
 )
+from ispace_common.image_codec import decode_bgr
 from ispace_common.node_main import run_node
-from ispace_common.params import Param, declare_params, reject_bad_changes
+from ispace_common.params import NodeParams, Param, declare_params, refusal_of
 from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
 from nav_msgs.msg import OccupancyGrid
 from numpy.typing import NDArray
@@ -76,11 +78,8 @@ PARAMS = (
           low=0.0, high=3600.0, read_only=True),
 )
 
-_TUNABLE = ('body_radius', 'footprint_margin', 'inflation_radius', 'sigma', 'contrast',
-            'kernel_size', 'channels')
 
-
-def _config_from(values: dict[str, Any]) -> EdgeMapConfig:
+def _config_from(values: Mapping[str, Any]) -> EdgeMapConfig:
     return EdgeMapConfig(
         edges=EdgeConfig(sigma=float(values['sigma']), contrast=float(values['contrast']),
                          ksize=int(values['kernel_size']), channels=str(values['channels'])),
@@ -90,15 +89,18 @@ def _config_from(values: dict[str, Any]) -> EdgeMapConfig:
     )
 
 
+# The extra_check of the node: why would-be values make no edge map config, or None.
+_config_refusal = refusal_of(_config_from)
+
+
 class PerceptionNode(Node):
     """LoG edge map (``edge_map``) and UGV pose (``ugv_pose``) from the NC's camera frames."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('perception', **kwargs)
-        self.values = declare_params(self, PARAMS)
-        reject_bad_changes(self, PARAMS)
+        self.values = declare_params(self, PARAMS, on_change=self._on_params,
+                                     extra_check=_config_refusal)
         self.config = _config_from(self.values)
-        self.add_post_set_parameters_callback(self._on_params_set)
         self.frames_received = 0
         self.frames_processed = 0
         self.frames_bad = 0
@@ -121,11 +123,8 @@ class PerceptionNode(Node):
         if self.values['stats_period'] > 0:
             self.create_timer(float(self.values['stats_period']), self._log_stats)
 
-    def _on_params_set(self, params: list) -> None:
-        changed = {p.name: p.value for p in params if p.name in _TUNABLE}
-        if changed:
-            self.values.update(changed)
-            self.config = _config_from(self.values)
+    def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
+        self.config = _config_from(values)
 
     def _log_stats(self) -> None:
         self.get_logger().info(
@@ -158,12 +157,12 @@ class PerceptionNode(Node):
         self.last_process_time = time.perf_counter() - start
 
     def on_compressed(self, msg: CompressedImage) -> None:
-        """A compressed frame (JPEG or PNG bytes, decoded with cv2.imdecode)."""
+        """A compressed frame (JPEG or PNG bytes, any format OpenCV decodes)."""
         start = time.perf_counter()
         self.frames_received += 1
-        buf = np.frombuffer(msg.data, dtype=np.uint8)
-        pixels = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
-        if pixels is None:
+        try:
+            pixels = decode_bgr(msg.data)
+        except ValueError:
             self._reject(f'compressed image ({len(msg.data)} bytes, format '
                          f'{msg.format!r}) does not decode')
             return
@@ -180,16 +179,17 @@ class PerceptionNode(Node):
                 f'{self.values["workspace_width"]} x {self.values["workspace_height"]} m; '
                 f'using {resolution:.5f} m/px from the width', throttle_duration_sec=5.0)
         now = stamp_to_sec(header.stamp)
-        hold = float(self.get_parameter('footprint_hold').value)
+        hold = float(self.values['footprint_hold'])
         last = self._last_own if (self._last_own is not None
                                   and 0.0 <= now - self._last_own_t <= hold) else None
-        result = process_frame(bgr, resolution, int(self.values['marker_id']), self.config,
-                               last)
+        result = process_frame(bgr, resolution, marker_id=int(self.values['marker_id']),
+                               config=self.config, last_seen=last)
         if result.own is not None:
             self._last_own, self._last_own_t = result.own, now
         out_header = Header(frame_id='map', stamp=header.stamp)
         self.edge_pub.publish(
-            array_to_occupancy_grid(result.cells, resolution, out_header, header.stamp))
+            array_to_occupancy_grid(result.cells, resolution, header=out_header,
+                                    stamp=header.stamp))
         if result.own is not None:
             own = result.own
             self.pose_pub.publish(make_pose_stamped(own.x, own.y, own.theta, out_header))
@@ -206,4 +206,5 @@ class PerceptionNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Console entry point ``ispace-perception``."""
     sys.exit(run_node(lambda: PerceptionNode(), args))

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -29,7 +30,7 @@ from numpy.typing import NDArray
 from ispace_common import markers
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class TemplateConfig:
     """Parameters of the template-matching baseline.
 
@@ -53,7 +54,7 @@ class TemplateConfig:
     min_ugv_contrast: float = 25.0  # [grey levels]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ObstacleMatch:
     """An obstacle centre found by template matching, with the safety radius around it [m].
 
@@ -73,22 +74,26 @@ def disc_template(size_px: int = 20, radius_px: float | None = None) -> NDArray[
     c = (size_px - 1) / 2.0
     yy, xx = np.mgrid[0:size_px, 0:size_px].astype(np.float32)
     d = np.hypot(xx - c, yy - c)
-    return np.clip(r + 0.5 - d, 0.0, 1.0).astype(np.float32)
+    disc: NDArray[np.float32] = np.clip(r + 0.5 - d, 0.0, 1.0).astype(np.float32)
+    return disc
 
 
-def match_template(image: NDArray, template: NDArray) -> NDArray[np.float32]:
+def match_template(image: NDArray[Any], template: NDArray[Any]) -> NDArray[np.float32]:
     """Normalised correlation (TM_CCOEFF_NORMED) of ``template`` at every position.
 
     The result has shape (H - h + 1, W - w + 1); entry (v, u) is the match with the
     template's top-left corner at (u, v).
     """
-    return cv2.matchTemplate(np.asarray(image, np.float32), np.asarray(template, np.float32),
-                             cv2.TM_CCOEFF_NORMED)
+    score = cv2.matchTemplate(np.asarray(image, np.float32), np.asarray(template, np.float32),
+                              cv2.TM_CCOEFF_NORMED)
+    return cast('NDArray[np.float32]', score)  # float32 in, float32 out
 
 
-def window_std(image: NDArray, size_px: int) -> NDArray[np.float32]:
-    """Standard deviation of ``image`` in every ``size_px`` window, laid out like
-    ``match_template``'s result (entry (v, u): window with top-left corner (u, v)).
+def window_std(image: NDArray[Any], size_px: int) -> NDArray[np.float32]:
+    """Standard deviation of ``image`` in every ``size_px`` window.
+
+    Laid out like ``match_template``'s result: entry (v, u) is the window with top-left
+    corner (u, v).
     """
     img = np.asarray(image, np.float32)
     ones = np.full((size_px, size_px), 1.0 / size_px**2, np.float32)
@@ -97,7 +102,7 @@ def window_std(image: NDArray, size_px: int) -> NDArray[np.float32]:
     return np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))
 
 
-def find_peaks(response: NDArray[np.float32], threshold: float,
+def find_peaks(response: NDArray[np.float32], *, threshold: float,
                min_separation: int) -> list[tuple[int, int, float]]:
     """Local maxima (u, v, score) of a response above ``threshold``, best first.
 
@@ -120,10 +125,11 @@ def objectness(bgr: NDArray[np.uint8]) -> NDArray[np.float32]:
     """Each pixel's colour distance to the floor, taken as the image's median colour."""
     img = bgr.astype(np.float32)
     floor = np.median(bgr.reshape(-1, 3)[::7], axis=0).astype(np.float32)
-    return np.sqrt(((img - floor) ** 2).sum(axis=2))
+    distance: NDArray[np.float32] = np.sqrt(((img - floor) ** 2).sum(axis=2))
+    return distance
 
 
-def detect_obstacles(bgr: NDArray[np.uint8], resolution: float,
+def detect_obstacles(bgr: NDArray[np.uint8], resolution: float, *,
                      config: TemplateConfig = TemplateConfig()) -> list[ObstacleMatch]:
     """Obstacle centres by 20 x 20 disc-template matching, each with ``safety_radius``.
 
@@ -133,20 +139,24 @@ def detect_obstacles(bgr: NDArray[np.uint8], resolution: float,
     # Matched filter (TM_CCORR with the disc normalised to sum 1): the mean objectness
     # under the disc. Unlike TM_CCOEFF_NORMED it also peaks inside obstacles larger than
     # the template, which then get several centres.
-    response = cv2.matchTemplate(objectness(bgr), tmpl / tmpl.sum(), cv2.TM_CCORR)
+    response = cast('NDArray[np.float32]',  # float32 in, float32 out
+                    cv2.matchTemplate(objectness(bgr), tmpl / tmpl.sum(), cv2.TM_CCORR))
     half = (config.size_px - 1) / 2.0
     found = []
-    for u, v, mean in find_peaks(response, config.min_objectness, config.min_separation_px):
+    for u, v, mean in find_peaks(response, threshold=config.min_objectness,
+                                 min_separation=config.min_separation_px):
         x, y = pixel_to_map(u + half, v + half, resolution, bgr.shape[0])
-        found.append(ObstacleMatch(float(x), float(y), config.safety_radius, mean / 441.7))
+        found.append(ObstacleMatch(x=float(x), y=float(y), radius=config.safety_radius,
+                                   score=mean / 441.7))
     return found
 
 
 @lru_cache(maxsize=64)
-def marker_template(size_px: int, radius_px: float, theta: float,
+def marker_template(size_px: int, radius_px: float, *, theta: float,
                     marker_id: int) -> NDArray[np.float32]:
-    """The UGV top marker (``ispace_common.markers``) at heading ``theta`` on a grey floor,
-    as a BGR float image, ``size_px`` square, centred.
+    """The UGV top marker (``ispace_common.markers``) at heading ``theta`` on a grey floor.
+
+    The template is a BGR float image, ``size_px`` square, centred.
     """
     scale = 16
     img = np.full((size_px * scale, size_px * scale, 3), 190, np.uint8)
@@ -164,14 +174,16 @@ def marker_template(size_px: int, radius_px: float, theta: float,
 
 
 @lru_cache(maxsize=16)
-def circular_marker_template(size_px: int, radius_px: float, marker_id: int = 0,
+def circular_marker_template(size_px: int, radius_px: float, *, marker_id: int = 0,
                              steps: int = 36) -> NDArray[np.float32]:
     """The marker averaged over all headings: a rotation-invariant (circular) template."""
-    return np.mean([marker_template(size_px, radius_px, 2 * math.pi * k / steps, marker_id)
-                    for k in range(steps)], axis=0).astype(np.float32)
+    rotated = [marker_template(size_px, radius_px, theta=2 * math.pi * k / steps,
+                               marker_id=marker_id) for k in range(steps)]
+    mean: NDArray[np.float32] = np.mean(rotated, axis=0).astype(np.float32)
+    return mean
 
 
-def locate_ugv(bgr: NDArray[np.uint8], resolution: float, marker_id: int = 0,
+def locate_ugv(bgr: NDArray[np.uint8], resolution: float, *, marker_id: int = 0,
                config: TemplateConfig = TemplateConfig()) -> tuple[float, float, float] | None:
     """(x, y, theta) [m, rad] of the best UGV match, or ``None`` below ``threshold``.
 
@@ -182,8 +194,8 @@ def locate_ugv(bgr: NDArray[np.uint8], resolution: float, marker_id: int = 0,
     size = config.size_px
     r_px = config.body_radius / resolution
     img = bgr.astype(np.float32)
-    response = match_template(img, circular_marker_template(size, r_px, marker_id,
-                                                            config.heading_steps))
+    response = match_template(img, circular_marker_template(
+        size, r_px, marker_id=marker_id, steps=config.heading_steps))
     # Normalised correlation ignores contrast: a faint floor blotch can match the shape.
     low = bgr.min(axis=2).astype(np.float32)
     response = np.where(window_std(low, size) >= config.min_ugv_contrast, response, -1.0)
@@ -197,7 +209,7 @@ def locate_ugv(bgr: NDArray[np.uint8], resolution: float, marker_id: int = 0,
     scores = np.empty(steps)
     where = []
     for k in range(steps):  # a few dozen small matches, not a loop over pixels
-        t = marker_template(size, r_px, 2 * math.pi * k / steps, marker_id)
+        t = marker_template(size, r_px, theta=2 * math.pi * k / steps, marker_id=marker_id)
         res = match_template(patch, t)
         _, s, _, loc = cv2.minMaxLoc(res)
         scores[k] = s

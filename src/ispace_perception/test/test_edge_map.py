@@ -6,8 +6,9 @@ import dataclasses
 import math
 
 import numpy as np
-from ispace_camera.render import RenderConfig, jpeg_roundtrip, render_overhead, resolution_of
+from ispace_camera.render import RenderConfig, render_overhead, resolution_of
 from ispace_common.geometry import cell_to_map, map_to_pixel, pixel_to_map
+from ispace_common.image_codec import jpeg_roundtrip
 from ispace_perception.edge_map import (
     OCCUPIED,
     EdgeMapConfig,
@@ -32,10 +33,11 @@ def test_own_disc_cleared_and_other_robots_stay():
     specs = tuple(RobotSpec(rid, mid, pose) for rid, (mid, pose) in robots.items())
     w = dataclasses.replace(world, robots=specs)
     cfg = RenderConfig(noise_std=3.0, gain=0.8)
-    img = jpeg_roundtrip(render_overhead(w, {k: p for k, (_, p) in robots.items()}, cfg), 50)
+    poses = {k: p for k, (_, p) in robots.items()}
+    img = jpeg_roundtrip(render_overhead(w, poses, config=cfg), 50)
     res = resolution_of(world, cfg)
     config = EdgeMapConfig()
-    result = process_frame(img, res, 0, config)
+    result = process_frame(img, res, marker_id=0, config=config)
     assert result.own is not None and result.own.marker_id == 0
     assert [r.marker_id for r in result.robots] == [0, 1, 2]
     r_px = 0.12 / res
@@ -49,22 +51,23 @@ def test_own_disc_cleared_and_other_robots_stay():
         rim = _ring_count(result.edge_map, u, v, r_px - 1.5, r_px + 1.5)
         assert rim >= 0.7 * 2 * math.pi * r_px
     # The other robots' maps clear their own disc and keep robot 0.
-    other = process_frame(img, res, 1, config)
+    other = process_frame(img, res, marker_id=1, config=config)
     assert _ring_count(other.edge_map, u0, v0, r_px - 1.5, r_px + 1.5) >= 0.7 * 2 * math.pi * r_px
 
 
 def test_missing_robot_keeps_every_edge():
     world = load_world('default')
     cfg = RenderConfig(noise_std=3.0)
-    img = render_overhead(world, {}, cfg)
-    result = process_frame(img, resolution_of(world, cfg), 0)
+    img = render_overhead(world, {}, config=cfg)
+    result = process_frame(img, resolution_of(world, cfg), marker_id=0)
     assert result.own is None and result.robots == []
     assert result.edge_map.any()
 
 
 def test_grid_conventions_known_obstacle():
-    """A square obstacle around image pixel (u, v) = (40, 30) of a 320 x 240 frame lands in
-    grid row H-1-v, column u, whose centre has the map coordinates of that pixel.
+    """A square obstacle around image pixel (u, v) = (40, 30) lands in grid row H-1-v, col u.
+
+    The frame is 320 x 240; the cell's centre has the map coordinates of that pixel.
     """
     cfg = RenderConfig()
     res = 0.0125
@@ -74,9 +77,10 @@ def test_grid_conventions_known_obstacle():
     square = np.array([[x - half, y - half], [x + half, y - half], [x + half, y + half],
                        [x - half, y + half]])
     world = dataclasses.replace(load_world('empty'), floor_texture=0.0, robots=(),
-                                obstacles=(Obstacle('rectangle', (0, 0, 0), square, (x, y)),))
-    img = render_overhead(world, {}, cfg)
-    result = process_frame(img, res, 0)
+                                obstacles=(Obstacle('rectangle', (0, 0, 0), vertices=square,
+                                                   center=(x, y)),))
+    img = render_overhead(world, {}, config=cfg)
+    result = process_frame(img, res, marker_id=0)
     cells = result.cells
     assert cells.dtype == np.int8 and set(np.unique(cells)) <= {0, OCCUPIED}
     rows, cols = np.nonzero(cells == OCCUPIED)
@@ -91,7 +95,7 @@ def test_grid_conventions_known_obstacle():
 def test_clear_disc_and_inflate():
     mask = np.zeros((21, 21), bool)
     mask[10, :] = True
-    cleared = clear_disc(mask, 10.0, 10.0, 3.0)
+    cleared = clear_disc(mask, 10.0, 10.0, radius_px=3.0)
     assert cleared[10, :7].all() and not cleared[10, 7:14].any() and cleared[10, 14:].all()
     assert mask[10, 10]  # a copy
     grown = inflate(mask, 2.0)
@@ -108,15 +112,15 @@ def test_a_robot_lost_for_a_frame_is_cleared_where_it_was_last_seen():
     cfg = RenderConfig()
     res = resolution_of(world, cfg)
     pose = (2.0, 1.5, 0.3)
-    seen = process_frame(render_overhead(world, {'ugv0': pose}, cfg), res, 0)
+    seen = process_frame(render_overhead(world, {'ugv0': pose}, config=cfg), res, marker_id=0)
     assert seen.own is not None
     # The next frame hides the marker's discs (a glare, say): the body's outline is left.
-    img = render_overhead(world, {'ugv0': pose}, cfg)
+    img = render_overhead(world, {'ugv0': pose}, config=cfg)
     u, v = map_to_pixel(pose[0], pose[1], res, cfg.height_px)
     cv2.circle(img, (round(float(u)), round(float(v))), 8, (40, 40, 40), -1)
     r_px = 0.12 / res
-    lost = process_frame(img, res, 0)
+    lost = process_frame(img, res, marker_id=0)
     assert lost.own is None and _ring_count(lost.edge_map, u, v, 0.0, 1.5 * r_px) > 20
-    held = process_frame(img, res, 0, last_seen=seen.own)
+    held = process_frame(img, res, marker_id=0, last_seen=seen.own)
     assert held.own is None  # no pose is made up
     assert _ring_count(held.edge_map, u, v, 0.0, 1.5 * r_px) == 0

@@ -8,11 +8,11 @@ import pytest
 from ispace_camera.render import (
     RenderConfig,
     boundary_pixels,
-    jpeg_roundtrip,
     obstacle_mask,
     render_overhead,
     robot_mask,
 )
+from ispace_common.image_codec import jpeg_roundtrip
 from ispace_perception.edges import (
     EdgeConfig,
     detect_edges,
@@ -76,7 +76,7 @@ def _frame(world_name: str, variation: str) -> tuple:
     world = load_world(world_name)
     poses = {r.id: r.start for r in world.robots}
     cfg = RenderConfig(**VARIATIONS[variation], seed=7)
-    img = jpeg_roundtrip(render_overhead(world, poses, cfg), 50)
+    img = jpeg_roundtrip(render_overhead(world, poses, config=cfg), 50)
     return world, poses, cfg, img
 
 
@@ -86,7 +86,7 @@ def test_rendered_frames_recall_and_false_edges(world_name):
         world, poses, cfg, img = _frame(world_name, variation)
         edges = detect_edges_bgr(img)
         obstacles = obstacle_mask(world, cfg)
-        robots = robot_mask(world, poses, cfg)
+        robots = robot_mask(world, poses, config=cfg)
         truth = boundary_pixels(obstacles)
         near_edge = cv2.dilate(edges.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
         if truth.any():

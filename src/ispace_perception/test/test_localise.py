@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from ispace_camera.render import (
     RenderConfig,
-    jpeg_roundtrip,
     obstacle_mask,
     render_overhead,
     resolution_of,
 )
+from ispace_common.image_codec import jpeg_roundtrip
 from ispace_perception.localise import PALETTE_HUES_DEG, classify_hue, detect_robots
 from ispace_sim.world import RobotSpec, load_world
 
@@ -47,7 +47,7 @@ def _render(world, robots: dict[str, tuple[int, tuple[float, float, float]]], cf
     specs = tuple(RobotSpec(rid, mid, pose) for rid, (mid, pose) in robots.items())
     w = dataclasses.replace(world, robots=specs)
     poses = {rid: pose for rid, (_, pose) in robots.items()}
-    return jpeg_roundtrip(render_overhead(w, poses, cfg), 50)
+    return jpeg_roundtrip(render_overhead(w, poses, config=cfg), 50)
 
 
 def test_palette_hues_are_told_apart():
@@ -126,11 +126,11 @@ def test_640x480():
 def test_robot_touching_a_coloured_obstacle_is_found(pose: tuple[float, float, float],
                                                      quality: int | None) -> None:
     """Saturated obstacles are dark in the min channel: a touching body must not merge."""
-    from ispace_camera.render import RenderConfig, jpeg_roundtrip, render_overhead
+    from ispace_camera.render import RenderConfig, render_overhead
     from ispace_sim.world import load_world
 
     world = load_world('cluttered')  # poses where a closed-loop run once lost the robot
-    img = render_overhead(world, {'ugv0': pose}, RenderConfig())
+    img = render_overhead(world, {'ugv0': pose}, config=RenderConfig())
     if quality is not None:
         img = jpeg_roundtrip(img, quality)
     found = [d for d in detect_robots(img, 4.0 / 320) if d.marker_id == 0]

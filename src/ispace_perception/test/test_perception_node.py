@@ -7,8 +7,9 @@ import array
 import pytest
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
-from ispace_camera.render import RenderConfig, encode_jpeg, render_overhead
+from ispace_camera.render import RenderConfig, render_overhead
 from ispace_common.conversions import array_to_image, occupancy_grid_to_array, pose_to_xyyaw
+from ispace_common.image_codec import encode_jpeg
 from ispace_common.params import ParameterError
 from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
 from ispace_common.testing import spin_until
@@ -25,7 +26,7 @@ POSE = (1.0, 1.0, 0.5)
 def _frame(with_robot: bool = True):
     world = load_world('default')
     return render_overhead(world, {'ugv0': POSE} if with_robot else {},
-                           RenderConfig(noise_std=2.0))
+                           config=RenderConfig(noise_std=2.0))
 
 
 def _setup(ros, transport: str):
@@ -47,7 +48,7 @@ def _setup(ros, transport: str):
 
 
 def _raw(img, sec: int) -> Image:
-    return array_to_image(img, 'bgr8', Header(frame_id='camera', stamp=Time(sec=sec)))
+    return array_to_image(img, 'bgr8', header=Header(frame_id='camera', stamp=Time(sec=sec)))
 
 
 def _publish_until(ros, pub, msg, condition) -> bool:
@@ -109,3 +110,15 @@ def test_bad_parameter_fails_fast(ros):
     with pytest.raises(ParameterError, match='contrast'):
         PerceptionNode(context=ros.context,
                        parameter_overrides=[Parameter('contrast', value=-1.0)])
+
+
+def test_detector_parameters_change_while_running_and_read_only_ones_do_not(ros):
+    node = ros.add(PerceptionNode(context=ros.context))
+    assert node.set_parameters([Parameter('contrast', value=20.0)])[0].successful
+    assert node.config.edges.contrast == 20.0
+    assert node.set_parameters([Parameter('footprint_margin', value=0.1)])[0].successful
+    assert node.config.footprint_margin == 0.1 and node.config.edges.contrast == 20.0
+    assert not node.set_parameters([Parameter('kernel_size', value=4)])[0].successful
+    assert node.config.edges.ksize == 0
+    assert not node.set_parameters([Parameter('transport', value='compressed')])[0].successful
+    assert node.values['transport'] == 'raw'

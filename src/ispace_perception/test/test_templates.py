@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ispace_camera.render import RenderConfig, jpeg_roundtrip, render_overhead
+from ispace_camera.render import RenderConfig, render_overhead
+from ispace_common.image_codec import jpeg_roundtrip
 from ispace_perception.templates import (
     TemplateConfig,
     detect_obstacles,
@@ -21,14 +22,15 @@ def test_disc_template_and_peaks():
     assert t.shape == (20, 20) and t[10, 10] == 1.0 and t[0, 0] == 0.0
     response = np.zeros((30, 30), np.float32)
     response[5, 5], response[6, 6], response[20, 25] = 0.9, 0.8, 0.7
-    assert find_peaks(response, 0.5, 5) == [(5, 5, np.float32(0.9)), (25, 20, np.float32(0.7))]
+    peaks = find_peaks(response, threshold=0.5, min_separation=5)
+    assert peaks == [(5, 5, np.float32(0.9)), (25, 20, np.float32(0.7))]
 
 
 def test_locate_ugv_by_template():
     world = load_world('default')
     for pose in ((1.0, 1.0, 0.7), (3.0, 2.5, -2.0), (0.5, 0.5, 3.0)):
-        img = jpeg_roundtrip(render_overhead(world, {'ugv0': pose}, RenderConfig(noise_std=3)),
-                             50)
+        img = jpeg_roundtrip(
+            render_overhead(world, {'ugv0': pose}, config=RenderConfig(noise_std=3)), 50)
         found = locate_ugv(img, 0.0125)
         assert found is not None
         x, y, theta = found
@@ -38,8 +40,8 @@ def test_locate_ugv_by_template():
 
 def test_obstacles_reported_as_centres_with_safety_radius():
     world = load_world('default')
-    img = render_overhead(world, {}, RenderConfig(noise_std=3))
-    found = detect_obstacles(img, 0.0125, TemplateConfig(safety_radius=0.25))
+    img = render_overhead(world, {}, config=RenderConfig(noise_std=3))
+    found = detect_obstacles(img, 0.0125, config=TemplateConfig(safety_radius=0.25))
     assert found and all(o.radius == 0.25 for o in found)
     for ob in world.obstacles:  # every obstacle is covered by some reported centre
         if ob.kind == 'circle':

@@ -1,3 +1,1 @@
-"""pymunk simulator of the iSpace floor: differential-drive UGVs among static obstacles, sim
-time on /clock.
-"""
+"""pymunk simulator of the iSpace floor: differential-drive UGVs among static obstacles."""

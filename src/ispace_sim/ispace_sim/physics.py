@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pymunk
+from ispace_common.geometry import wrap_angle
+from ispace_common.kinematics import body_velocity, clip_wheel_speeds, wheel_speeds
 
 from ispace_sim.world import RobotSpec, World
 
@@ -22,7 +24,7 @@ _WALL_TYPE = 3
 _WALL_THICKNESS = 0.05  # [m], the workspace boundary walls, outside the floor
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SimConfig:
     """Simulation settings.
 
@@ -39,7 +41,7 @@ class SimConfig:
     motor_angular_accel: float = 200.0  # [rad/s^2]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class CollisionEvent:
     """A UGV began touching an obstacle, a wall or another UGV."""
 
@@ -47,24 +49,6 @@ class CollisionEvent:
     robot_id: str
     other: str  # 'obstacle <i>', 'wall' or 'robot <id>'
     point: tuple[float, float]  # [m]
-
-
-def wheel_speeds(v: float, omega: float, r: float, w: float) -> tuple[float, float]:
-    """Eq. (1): (omega_R, omega_L) [rad/s] from (v [m/s], omega [rad/s])."""
-    return v / r + w * omega / (2 * r), v / r - w * omega / (2 * r)
-
-
-def body_velocity(w_right: float, w_left: float, r: float, w: float) -> tuple[float, float]:
-    """Inverse of eq. (1): (v [m/s], omega [rad/s]) from wheel speeds [rad/s]."""
-    return r * (w_right + w_left) / 2, r * (w_right - w_left) / w
-
-
-def clip_wheel_speeds(w_right: float, w_left: float, limit: float) -> tuple[float, float]:
-    """Scale both wheels down together so neither exceeds ``limit``: the curvature is kept."""
-    peak = max(abs(w_right), abs(w_left))
-    if peak <= limit:
-        return w_right, w_left
-    return w_right * limit / peak, w_left * limit / peak
 
 
 @dataclass
@@ -99,6 +83,7 @@ class Simulation:
     def _add_static(self, world: World) -> None:
         static = self.space.static_body
         for i, ob in enumerate(world.obstacles):
+            shape: pymunk.Shape
             if ob.kind == 'circle':
                 shape = pymunk.Circle(static, ob.radius, ob.center)
             else:
@@ -145,14 +130,19 @@ class Simulation:
     def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         a, b = arbiter.shapes
         names = [self._shape_names.get(a, '?'), self._shape_names.get(b, '?')]
-        point = arbiter.contact_point_set.points
-        p = point[0].point_a if point else a.body.position
+        points = arbiter.contact_point_set.points
+        if points:
+            p = points[0].point_a
+        else:
+            assert a.body is not None  # a shape in contact is attached to a body
+            p = a.body.position
         for me, other in ((names[0], names[1]), (names[1], names[0])):
             if me.startswith('robot '):
-                self.events.append(CollisionEvent(self.time, me[6:], other, (p.x, p.y)))
+                self.events.append(CollisionEvent(time=self.time, robot_id=me[6:], other=other,
+                                                  point=(p.x, p.y)))
                 self.collision_count += 1
 
-    def set_command(self, robot_id: str, v: float, omega: float) -> None:
+    def set_command(self, robot_id: str, *, v: float, omega: float) -> None:
         """Command a UGV with linear speed ``v`` [m/s] and turn rate ``omega`` [rad/s]."""
         if not (math.isfinite(v) and math.isfinite(omega)):
             raise ValueError(f'non-finite command ({v}, {omega}) for {robot_id}')
@@ -175,12 +165,14 @@ class Simulation:
         if self.time - robot.command_time > self.config.cmd_timeout:
             target = (0.0, 0.0)  # watchdog: the paper's safe state when the link is cut
         else:
-            target = wheel_speeds(*robot.command, spec.wheel_radius, spec.track_width)
+            target = wheel_speeds(*robot.command, wheel_radius=spec.wheel_radius,
+                                  track_width=spec.track_width)
             target = clip_wheel_speeds(*target, spec.max_wheel_speed)
         step = spec.max_wheel_accel * dt
         for i in (0, 1):
             robot.wheels[i] += float(np.clip(target[i] - robot.wheels[i], -step, step))
-        v, omega = body_velocity(*robot.wheels, spec.wheel_radius, spec.track_width)
+        v, omega = body_velocity(*robot.wheels, wheel_radius=spec.wheel_radius,
+                                 track_width=spec.track_width)
         # Mid-step heading: second-order accurate arcs at a 5 ms step.
         heading = robot.body.angle + 0.5 * omega * dt
         robot.control.velocity = (v * math.cos(heading), v * math.sin(heading))
@@ -189,8 +181,7 @@ class Simulation:
     def pose(self, robot_id: str) -> tuple[float, float, float]:
         """(x [m], y [m], theta [rad], wrapped to [-pi, pi)) of a UGV's centre."""
         body = self.robots[robot_id].body
-        theta = (body.angle + math.pi) % (2 * math.pi) - math.pi
-        return body.position.x, body.position.y, theta
+        return body.position.x, body.position.y, float(wrap_angle(body.angle))
 
     def twist(self, robot_id: str) -> tuple[float, float, float]:
         """(v_forward [m/s], v_lateral [m/s], omega [rad/s]) of a UGV in its body frame."""

@@ -131,7 +131,7 @@ class SimNode(Node):
 
     def _apply(self, rid: str, v: float, omega: float) -> None:
         try:
-            self.sim.set_command(rid, v, omega)
+            self.sim.set_command(rid, v=v, omega=omega)
         except ValueError as exc:
             self.get_logger().warning(f'{exc}: command ignored', throttle_duration_sec=5.0)
 
@@ -199,4 +199,5 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Console entry point ``ispace-sim``."""
     sys.exit(run_node(SimNode, args))

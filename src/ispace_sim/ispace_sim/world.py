@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +50,7 @@ class Obstacle:
 
     kind: str  # 'rectangle', 'polygon' or 'circle'
     color_bgr: tuple[int, int, int]
+    _: KW_ONLY
     vertices: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
     center: tuple[float, float] = (0.0, 0.0)  # [m]
     radius: float = 0.0  # [m], circles only
@@ -62,6 +63,7 @@ class RobotSpec:
     id: str
     marker_id: int
     start: tuple[float, float, float]  # x [m], y [m], theta [rad]
+    _: KW_ONLY
     body_radius: float = 0.12  # [m]
     wheel_radius: float = 0.03  # r [m]
     track_width: float = 0.2  # W [m]
@@ -71,7 +73,7 @@ class RobotSpec:
     goal: tuple[float, float] | None = None  # a default goal for runs [m]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class World:
     """A workspace of ``width`` x ``height`` metres, origin at its bottom-left corner."""
 
@@ -130,7 +132,7 @@ def load_world(name_or_path: str | Path) -> World:
         raise WorldError(f'world {path}: {exc}') from None
 
 
-def parse_world(data: Any, default_name: str = 'world') -> World:
+def parse_world(data: Any, *, default_name: str = 'world') -> World:
     """Validate a world document (the parsed YAML) into a World."""
     doc = _Fields(data, '')
     name = doc.get('name', str, default_name)
@@ -158,7 +160,8 @@ def parse_world(data: Any, default_name: str = 'world') -> World:
     if len(set(marker_ids)) != len(marker_ids):
         raise WorldError(f'robots: marker_id must be unique, got {marker_ids}')
     doc.reject_unknown()
-    return World(name, width, height, floor_bgr, texture, obstacles, robots)
+    return World(name=name, width=width, height=height, floor_bgr=floor_bgr,
+                 floor_texture=texture, obstacles=obstacles, robots=robots)
 
 
 def _parse_obstacle(item: Any, where: str, width: float, height: float) -> Obstacle:
@@ -172,13 +175,11 @@ def _parse_obstacle(item: Any, where: str, width: float, height: float) -> Obsta
         return Obstacle('circle', color, center=(cx, cy), radius=radius)
     if kind == 'rectangle':
         cx, cy = f.point('center')
-        sx, sy = f.point('size', low=1e-3)
+        size = f.point('size', low=1e-3)
         yaw = f.number('yaw', default=0.0)
         f.reject_unknown()
-        c, s = math.cos(yaw), math.sin(yaw)
-        corners = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) / 2.0
-        rot = np.array([[c, -s], [s, c]])
-        return Obstacle('rectangle', color, corners @ rot.T + (cx, cy), center=(cx, cy))
+        return Obstacle('rectangle', color, vertices=rectangle_vertices((cx, cy), size, yaw=yaw),
+                        center=(cx, cy))
     if kind == 'polygon':
         pts = f.get('points', list)
         if len(pts) < 3:
@@ -192,8 +193,21 @@ def _parse_obstacle(item: Any, where: str, width: float, height: float) -> Obsta
             raise WorldError(f'{where}.points: the polygon has no area')
         if area < 0:
             verts = verts[::-1].copy()
-        return Obstacle('polygon', color, verts, center=tuple(verts.mean(axis=0)))
+        centre = verts.mean(axis=0)
+        return Obstacle('polygon', color, vertices=verts,
+                        center=(float(centre[0]), float(centre[1])))
     raise WorldError(f'{where}.type: {kind!r} is not one of circle, rectangle, polygon')
+
+
+def rectangle_vertices(center: tuple[float, float], size: tuple[float, float], *,
+                       yaw: float) -> NDArray[np.float64]:
+    """The corners [m] of a rectangle of ``size`` turned by ``yaw``, counter-clockwise."""
+    sx, sy = size
+    c, s = math.cos(yaw), math.sin(yaw)
+    corners = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) / 2.0
+    rot = np.array([[c, -s], [s, c]])
+    vertices: NDArray[np.float64] = corners @ rot.T + center
+    return vertices
 
 
 def _parse_robot(item: Any, where: str, index: int, width: float, height: float) -> RobotSpec:
@@ -251,7 +265,8 @@ class _Fields:
             data = {}
         if not isinstance(data, Mapping):
             raise WorldError(f'{where or "document"}: expected a mapping, got {data!r}')
-        self.data, self.where, self.used = data, where, set()
+        self.data, self.where = data, where
+        self.used: set[str] = set()
 
     def _key(self, key: str) -> str:
         return f'{self.where}.{key}' if self.where else key
@@ -276,6 +291,7 @@ class _Fields:
     def number(
         self,
         key: str,
+        *,
         low: float | None = None,
         high: float | None = None,
         default: Any = _MISSING,

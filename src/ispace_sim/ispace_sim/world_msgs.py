@@ -23,7 +23,7 @@ from ispace_common.markers import MARKER_PALETTE_BGR
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ispace_sim.world import Obstacle, RobotSpec, World
+from ispace_sim.world import Obstacle, RobotSpec, World, rectangle_vertices
 
 _HEIGHT = 0.3  # [m] obstacle height for 3-D viewers
 
@@ -104,15 +104,16 @@ def markers_to_world(msg: MarkerArray, name: str = 'world') -> World:
             if m.type == Marker.CYLINDER:
                 obstacles.append(Obstacle('circle', color, center=(x, y), radius=m.scale.x / 2))
             elif m.type == Marker.CUBE:
-                sx, sy = m.scale.x, m.scale.y
-                corners = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) / 2.0
-                rot = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
-                obstacles.append(Obstacle('rectangle', color, corners @ rot.T + (x, y), (x, y)))
+                corners = rectangle_vertices((x, y), (m.scale.x, m.scale.y), yaw=yaw)
+                obstacles.append(Obstacle('rectangle', color, vertices=corners, center=(x, y)))
             elif m.type == Marker.LINE_STRIP and len(m.points) >= 4:
                 verts = np.array([[p.x, p.y] for p in m.points[:-1]])
-                obstacles.append(Obstacle('polygon', color, verts, tuple(verts.mean(axis=0))))
+                centre = verts.mean(axis=0)
+                obstacles.append(Obstacle('polygon', color, vertices=verts,
+                                          center=(float(centre[0]), float(centre[1]))))
         elif m.ns == 'robots':
             robots.append(RobotSpec(id=m.text, marker_id=m.id, start=pose_to_xyyaw(m.pose),
                                     body_radius=m.scale.x / 2))
-    return World(name, floor.scale.x, floor.scale.y, _bgr(floor.color), float(floor.text or 0),
-                 tuple(obstacles), tuple(robots))
+    return World(name=name, width=floor.scale.x, height=floor.scale.y,
+                 floor_bgr=_bgr(floor.color), floor_texture=float(floor.text or 0),
+                 obstacles=tuple(obstacles), robots=tuple(robots))
