@@ -1,12 +1,12 @@
-"""Closed-loop figures (issues "Closed loop" and "Controller"): runs of `ispace run`.
+r"""Closed-loop figures: lockstep runs of `ispace run`, one table row per condition.
 
-Default: the issue's targets table: the default and cluttered worlds, 5 seeds, at no
-delay, 0.3 s, and 1.2 s with 0.2 s jitter and 10 % loss on both links. ``--modes`` adds a
-table per compensation mode. Every run is a lockstep run, so the figures do not depend on
-the machine; runs go two at a time (``--jobs``), each in its own process.
+Default: the targets table: the default and cluttered worlds, 5 seeds, at no delay, 0.3 s,
+and 1.2 s with 0.2 s jitter and 10 % loss on both links. ``--modes`` adds a table per
+compensation mode. Every run is a lockstep run, so the figures do not depend on the
+machine; runs go two at a time (``--jobs``), each in its own process.
 
     python bench/bench_closed_loop.py                 # targets table
-    python bench/bench_closed_loop.py --modes none gsm predictor gsm+predictor \\
+    python bench/bench_closed_loop.py --modes none gsm predictor gsm+predictor \
         --worlds default --seeds 2 --delays 0 0.3 0.6 1.2
 """
 
@@ -20,6 +20,7 @@ from pathlib import Path
 
 
 def one_run(args: tuple) -> dict:
+    """One lockstep run of (world, delay, jitter, loss, seed, mode, out): its summary."""
     from ispace_bringup.system import RunConfig, run
 
     world, delay, jitter, loss, seed, mode, out = args
@@ -36,6 +37,7 @@ def _conditions(delays: list[float]) -> list[tuple[float, float, float]]:
 
 
 def main() -> None:
+    """Run every condition and print the Markdown tables."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--worlds', nargs='+', default=['default', 'cluttered'])
     ap.add_argument('--seeds', type=int, default=5)

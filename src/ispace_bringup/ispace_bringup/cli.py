@@ -137,6 +137,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of every ``ispace`` command."""
     parser = argparse.ArgumentParser(prog='ispace', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
     demo = sub.add_parser('snapshot', help='start sim and camera, save one overhead frame')
@@ -187,6 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """Run one ``ispace`` command and exit with its status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -1,45 +1,81 @@
-"""The run metrics of DESIGN.md (no ROS imports): distance error, curvature, D_M.
+"""The run metrics of DESIGN.md (no ROS imports): ideal path, distance error, curvature, D_M.
 
 Points are map coordinates [m], arrays of shape (N, 2) with columns (x, y).
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from numpy.typing import NDArray
+from ispace_common.geometry import cell_to_map, map_to_cell, nearest_cell
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from ispace_planner.harmonic import HarmonicField
+
+Points = NDArray[np.float64]
 
 
-def distance_to_polyline(points: NDArray, path: NDArray, chunk: int = 2048) -> NDArray:
+def solve_edges(edges: NDArray[np.bool_], goal: tuple[float, float], *, resolution: float,
+                origin: tuple[float, float] = (0.0, 0.0)) -> HarmonicField:
+    """The harmonic field of an edge map (bottom row first) to ``goal`` [m], goal cell freed.
+
+    :param resolution: metres per cell; ``origin``: the grid's lower-left corner [m].
+    """
+    from ispace_planner.harmonic import solve
+
+    goal_cell = nearest_cell(goal[0], goal[1], resolution, origin=origin)
+    occupied = edges.copy()
+    occupied[goal_cell] = False
+    return solve(occupied, goal_cell)
+
+
+def ideal_path(field: HarmonicField, start: tuple[float, float], *, resolution: float,
+               origin: tuple[float, float] = (0.0, 0.0)) -> Points:
+    """The ideal path [m]: ``follow`` on a field from the UGV's start point [m].
+
+    :param resolution: metres per cell; ``origin``: the grid's lower-left corner [m].
+    """
+    from ispace_planner.harmonic import follow
+
+    r0, c0 = map_to_cell(start[0], start[1], resolution, origin=origin)
+    path_rc = follow(field, (float(r0), float(c0)))
+    x, y = cell_to_map(path_rc[:, 0], path_rc[:, 1], resolution, origin=origin)
+    return np.stack([x, y], axis=1)
+
+
+def distance_to_polyline(points: ArrayLike, path: ArrayLike, *, chunk: int = 2048) -> Points:
     """Distance [m] from each point to the nearest point of the polyline ``path``.
 
     :param points: (N, 2) query points.
     :param path: (M, 2) vertices; a single vertex is a point, none gives ``inf``.
     """
-    points = np.asarray(points, dtype=float).reshape(-1, 2)
-    path = np.asarray(path, dtype=float).reshape(-1, 2)
-    if len(path) == 0:
-        return np.full(len(points), np.inf)
-    if len(path) == 1:
-        return np.linalg.norm(points - path[0], axis=1)
-    a, b = path[:-1], path[1:]
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    poly = np.asarray(path, dtype=float).reshape(-1, 2)
+    if len(poly) == 0:
+        return np.full(len(pts), np.inf)
+    if len(poly) == 1:
+        return np.asarray(np.linalg.norm(pts - poly[0], axis=1), dtype=float)
+    a, b = poly[:-1], poly[1:]
     ab = b - a
     len2 = np.maximum((ab**2).sum(axis=1), 1e-18)
-    out = np.empty(len(points))
-    for i in range(0, len(points), chunk):
-        p = points[i:i + chunk, None, :]  # (n, 1, 2) against (1, M-1, 2) segments
+    out = np.empty(len(pts))
+    for i in range(0, len(pts), chunk):
+        p = pts[i:i + chunk, None, :]  # (n, 1, 2) against (1, M-1, 2) segments
         t = np.clip(((p - a) * ab).sum(axis=2) / len2, 0.0, 1.0)
         nearest = a + t[..., None] * ab
         out[i:i + chunk] = np.sqrt(((p - nearest) ** 2).sum(axis=2)).min(axis=1)
     return out
 
 
-def path_length(path: NDArray) -> float:
+def path_length(path: ArrayLike) -> float:
     """Length [m] of a polyline."""
-    path = np.asarray(path, dtype=float).reshape(-1, 2)
-    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    poly = np.asarray(path, dtype=float).reshape(-1, 2)
+    return float(np.linalg.norm(np.diff(poly, axis=0), axis=1).sum())
 
 
-def discrete_curvature(trajectory: NDArray, min_step: float = 0.005) -> NDArray:
+def discrete_curvature(trajectory: ArrayLike, min_step: float = 0.005) -> Points:
     """Menger curvature [1/m] at the interior vertices of a trajectory (paper Figs. 20, 21).
 
     The trajectory is first resampled so that consecutive vertices are at least
@@ -61,27 +97,28 @@ def discrete_curvature(trajectory: NDArray, min_step: float = 0.005) -> NDArray:
     cross = ab[:, 0] * bc[:, 1] - ab[:, 1] * bc[:, 0]
     denom = (np.linalg.norm(ab, axis=1) * np.linalg.norm(bc, axis=1)
              * np.linalg.norm(ca, axis=1))
-    return 2.0 * cross / np.maximum(denom, 1e-18)
+    return np.asarray(2.0 * cross / np.maximum(denom, 1e-18), dtype=float)
 
 
-def min_pairwise_distance(positions: dict[str, NDArray]) -> NDArray:
+def min_pairwise_distance(positions: dict[str, ArrayLike]) -> Points:
     """D_M(t): the smallest distance [m] between any two UGVs at each sample (Figs. 28, 29).
 
     :param positions: robot id -> (N, 2) positions, all sampled at the same N times.
     """
     ids = sorted(positions)
     if len(ids) < 2:
-        n = len(next(iter(positions.values()))) if positions else 0
+        n = len(np.asarray(next(iter(positions.values())))) if positions else 0
         return np.full(n, np.inf)
     stacked = np.stack([np.asarray(positions[i], dtype=float) for i in ids])  # (R, N, 2)
     diff = stacked[:, None] - stacked[None, :]
     dist = np.linalg.norm(diff, axis=3)
     r = len(ids)
     dist[np.arange(r), np.arange(r)] = np.inf
-    return dist.min(axis=(0, 1))
+    return np.asarray(dist.min(axis=(0, 1)), dtype=float)
 
 
-def arrival_index(positions: NDArray, goal: tuple[float, float], tolerance: float) -> int | None:
+def arrival_index(positions: ArrayLike, goal: tuple[float, float], *,
+                  tolerance: float) -> int | None:
     """The first sample within ``tolerance`` [m] of ``goal``, or None."""
     d = np.linalg.norm(np.asarray(positions, dtype=float) - np.asarray(goal), axis=1)
     hits = np.nonzero(d <= tolerance)[0]

@@ -9,11 +9,12 @@ are map coordinates [m]; all are converted with ``ispace_common.geometry``.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 from ispace_common.geometry import grid_to_image, map_to_pixel
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 _EDGE_BGR = (40, 40, 235)
 _FIELD_BGR = (150, 150, 150)
@@ -22,7 +23,8 @@ _DRIVEN_BGR = (30, 170, 30)
 _GOAL_BGR = (0, 160, 255)
 
 
-def _polyline_px(points_m: NDArray, resolution: float, height: int, scale: int) -> NDArray:
+def _polyline_px(points_m: NDArray[np.float64], resolution: float, height: int,
+                 scale: int) -> NDArray[np.int32]:
     u, v = map_to_pixel(points_m[:, 0], points_m[:, 1], resolution, height)
     return np.rint(np.stack([(u + 0.5) * scale, (v + 0.5) * scale], axis=1)).astype(np.int32)
 
@@ -30,10 +32,11 @@ def _polyline_px(points_m: NDArray, resolution: float, height: int, scale: int) 
 def draw_overlay(
     frame: NDArray[np.uint8],
     resolution: float,
+    *,
     edges: NDArray[np.bool_] | None = None,
-    field: tuple[NDArray, NDArray] | None = None,
-    ideal_path: NDArray | None = None,
-    trajectory: NDArray | None = None,
+    field: tuple[NDArray[np.floating[Any]], NDArray[np.floating[Any]]] | None = None,
+    ideal_path: ArrayLike | None = None,
+    trajectory: ArrayLike | None = None,
     goal: tuple[float, float] | None = None,
     scale: int = 2,
     arrow_every: int = 12,
@@ -45,7 +48,8 @@ def draw_overlay(
     :param field: (vx, vy), bottom row first, unit vectors along map x and y.
     """
     h, w = frame.shape[:2]
-    out = cv2.resize(frame, (w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
+    out = np.asarray(cv2.resize(frame, (w * scale, h * scale),
+                                interpolation=cv2.INTER_NEAREST), dtype=np.uint8)
     if edges is not None:
         img_edges = grid_to_image(np.asarray(edges, dtype=bool))
         big = cv2.resize(img_edges.astype(np.uint8), (w * scale, h * scale),
@@ -65,8 +69,9 @@ def draw_overlay(
                 cv2.arrowedLine(out, tuple(map(round, p0)), tuple(map(round, p1)),
                                 _FIELD_BGR, 1, cv2.LINE_AA, tipLength=0.35)
     for path, colour in ((ideal_path, _IDEAL_BGR), (trajectory, _DRIVEN_BGR)):
-        if path is not None and len(path) >= 2:
-            pts = _polyline_px(np.asarray(path, dtype=float), resolution, h, scale)
+        points = np.asarray(path, dtype=float).reshape(-1, 2) if path is not None else None
+        if points is not None and len(points) >= 2:
+            pts = _polyline_px(points, resolution, h, scale)
             cv2.polylines(out, [pts], False, colour, 2, cv2.LINE_AA)
     if goal is not None:
         g = _polyline_px(np.asarray([goal], dtype=float), resolution, h, scale)[0]
@@ -74,7 +79,8 @@ def draw_overlay(
     return out
 
 
-def plot_error(path: Path, times: NDArray, error_cm: NDArray, title: str) -> None:
+def plot_error(path: Path, *, times: NDArray[np.float64], error_cm: NDArray[np.float64],
+               title: str) -> None:
     """Distance error [cm] against time [s], with its mean and max (paper Fig. 18)."""
     import matplotlib
 

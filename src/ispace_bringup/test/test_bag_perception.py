@@ -37,7 +37,7 @@ def _frames() -> list[Image]:
     x, y, theta = robot.start
     out = []
     for i in range(FRAMES):  # the UGV moves 10 cm a frame and a box appears: new edge maps
-        img = render_overhead(world, {robot.id: (x + 0.1 * i, y, theta)}, RenderConfig())
+        img = render_overhead(world, {robot.id: (x + 0.1 * i, y, theta)}, config=RenderConfig())
         u = 120 + 40 * i  # [px] 1.5 m + 0.5 m a frame, 1.25 m up
         cv2.rectangle(img, (u, 130), (u + 16, 146), (40, 40, 40), -1)
         stamp = sec_to_stamp(10.0 + 0.2 * i)

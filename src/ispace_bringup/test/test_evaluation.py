@@ -6,8 +6,10 @@ from ispace_bringup.evaluation import (
     arrival_index,
     discrete_curvature,
     distance_to_polyline,
+    ideal_path,
     min_pairwise_distance,
     path_length,
+    solve_edges,
 )
 
 
@@ -45,6 +47,22 @@ def test_min_pairwise_distance() -> None:
 
 def test_arrival_and_length() -> None:
     traj = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0]])
-    assert arrival_index(traj, (2.0, 0.05), 0.1) == 2
-    assert arrival_index(traj, (9.0, 9.0), 0.1) is None
+    assert arrival_index(traj, (2.0, 0.05), tolerance=0.1) == 2
+    assert arrival_index(traj, (9.0, 9.0), tolerance=0.1) is None
     assert path_length(traj) == pytest.approx(3.0)
+
+
+def test_the_ideal_path_runs_from_start_to_goal_and_follows_the_grid_origin() -> None:
+    res = 0.05
+    edges = np.zeros((40, 60), dtype=bool)
+    edges[0, :] = edges[-1, :] = edges[:, 0] = edges[:, -1] = True
+    edges[8:, 30] = True  # a wall to go around, open at the bottom rows
+    base = ideal_path(solve_edges(edges, (2.5, 1.0), resolution=res), (0.5, 1.0),
+                      resolution=res)
+    assert np.linalg.norm(base[0] - [0.5, 1.0]) < 1e-9
+    assert np.linalg.norm(base[-1] - [2.5, 1.0]) < res
+    assert base[:, 1].min() < 8 * res  # around the wall, not through it
+    origin = (1.0, -0.5)
+    field = solve_edges(edges, (3.5, 0.5), resolution=res, origin=origin)
+    shifted = ideal_path(field, (1.5, 0.5), resolution=res, origin=origin)
+    assert np.allclose(shifted, base + origin)

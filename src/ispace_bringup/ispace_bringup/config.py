@@ -1,0 +1,141 @@
+"""What a run is asked to do, the world it runs on and the parameters of every node.
+
+The robots come from the world's ``robots:`` list and the nodes from the graph table
+(:mod:`ispace_bringup.graph`); a parameter file (``--params``) may add to or change any
+node's parameters except those the run itself must set.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from ispace_sim.world import World, WorldError, load_world, world_path
+
+from ispace_bringup.graph import NodeSetup, expand
+from ispace_bringup.params_file import load_params_file, params_for
+
+# Slack of the playout buffer beyond the links' worst delay [s]: a clock tick and the
+# processing time of a paced run.
+PLAYOUT_MARGIN = 0.05
+# Parameters the run itself must set: a parameter file cannot change them.
+_RUN_OWNED = ('world', 'lockstep', 'real_time_factor', 'use_sim_time', 'clock_period',
+              'input_topic', 'output_topic', 'message_type', 'use_stamped_cmd_vel',
+              'command_latency')
+
+
+class RunError(ValueError):
+    """A run that cannot start (bad option, world or parameter); exit status 2."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What ``ispace run`` was asked to do; see ``ispace run --help`` for each option.
+
+    ``goal`` and ``start`` replace those of the world's robot.
+
+    :param goal_tolerance: arrival radius of the evaluation [m]; the controller is told to
+        stop within half of it, so a UGV that stops where it was told counts as arrived.
+    """
+
+    world: str = 'default'
+    goal: tuple[float, float] | None = None
+    start: tuple[float, float, float] | None = None
+    uplink_delay: float = 0.0  # [s]
+    downlink_delay: float = 0.0  # [s]
+    jitter: float = 0.0  # [s], on each link
+    loss: float = 0.0  # probability, on each link
+    compensation: str | None = None  # None: the controller's default
+    params_file: Path | None = None
+    realtime: bool = False
+    processes: bool = False
+    time_limit: float = 60.0  # [s] of sim time
+    seed: int = 0
+    out: Path = Path('results/run')
+    camera_rate: float = 5.0  # [Hz]
+    goal_tolerance: float = 0.10  # [m]
+    transport: str = 'compressed'  # what the uplink carries: 'raw' or 'compressed'
+    record: Path | None = None
+    domain_id: int | None = None  # processes mode; None: from the process id
+    unreachable_hold: float = 3.0  # [s] of sim time watched after 'unreachable'
+    # Commands as TwistStamped (stamp = the pose's capture time): the robot drops one that
+    # a jittery downlink delivers after a newer one.
+    stamped_commands: bool = True
+    # The robot's playout buffer [s]: each command acts at its pose's capture time + this.
+    # None: the links' worst delay (delays + jitters) + PLAYOUT_MARGIN when there is any
+    # delay, else 0 (on arrival).
+    command_latency: float | None = None
+
+    def playout(self) -> float:
+        """The command latency the run uses [s]."""
+        if self.command_latency is not None:
+            return self.command_latency
+        worst = self.uplink_delay + self.downlink_delay + 2 * self.jitter
+        return worst + PLAYOUT_MARGIN if worst > 0 and self.stamped_commands else 0.0
+
+
+def prepare_out(config: RunConfig) -> Path:
+    """The results folder, created."""
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def prepare_world(config: RunConfig, out: Path) -> tuple[World, Path]:
+    """The world with the run's start and goal, written to ``out/world.yaml``.
+
+    :raises RunError: an unreadable world, one without exactly one robot (only one robot is
+        driven), or a goal that is missing or outside the workspace.
+    """
+    try:
+        src = world_path(config.world)
+        doc = yaml.safe_load(src.read_text())
+        robots = (doc.get('robots') or []) if isinstance(doc, dict) else None
+        if not isinstance(robots, list) or not all(isinstance(r, dict) for r in robots):
+            load_world(src)  # says what is wrong with the file
+            raise RunError(f'world {src}: robots must be a list of mappings')
+        if len(robots) != 1:
+            raise RunError(f'world {src}: {len(robots)} robots; only one robot is driven yet'
+                           if robots else f'world {src}: no robot')
+        robot = robots[0]
+        if config.start is not None:
+            robot['start'] = [float(v) for v in config.start]
+        if config.goal is not None:
+            robot['goal'] = [float(v) for v in config.goal]
+        path = out / 'world.yaml'
+        path.write_text(yaml.safe_dump(doc, sort_keys=False))
+        world = load_world(path)
+    except (WorldError, OSError, yaml.YAMLError) as exc:
+        raise RunError(str(exc)) from exc
+    spec = world.robots[0]
+    if spec.goal is None:
+        raise RunError(f'no goal: give --goal X Y (world {config.world} has none for '
+                       f'{spec.id})')
+    gx, gy = spec.goal
+    if not (0.0 <= gx <= world.width and 0.0 <= gy <= world.height):
+        raise RunError(f'--goal ({gx}, {gy}) is outside the {world.width} x {world.height} m '
+                       'workspace')
+    return world, path
+
+
+def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, Any]]:
+    """The parameters of every node of the run, by fully qualified node name, in graph order.
+
+    Every robot of the world gets its NC nodes' parameters.
+    """
+    world = load_world(world_file)
+    params: dict[str, dict[str, Any]] = {}
+    for placed in expand([r.id for r in world.robots]):
+        robot = world.robot(placed.robot) if placed.robot is not None else None
+        setup = NodeSetup(config, world, world_file, placed.entry, robot)
+        params[placed.fqn] = placed.entry.parameters(setup)
+    if config.params_file is not None:
+        entries = load_params_file(config.params_file)
+        for name in params:
+            user = params_for(entries, name)
+            # The run's own options win over the file where both set a parameter.
+            keep = {k: params[name][k] for k in _RUN_OWNED if k in params[name]}
+            params[name] = {**params[name], **user, **keep}
+    return params

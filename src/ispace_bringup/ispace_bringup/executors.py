@@ -1,0 +1,70 @@
+"""Deterministic callback order and per-callback timing for the in-process runner."""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from typing import Any
+
+from rclpy.executors import SingleThreadedExecutor, TimeoutException
+from rclpy.node import Node
+
+
+class OrderedExecutor(SingleThreadedExecutor):
+    """A single-threaded executor that visits its nodes in the order they were added.
+
+    rclpy keeps an executor's nodes in a set, whose order follows the nodes' addresses and
+    so changes from process to process: which of two ready callbacks runs first (the
+    planner's or the controller's, say) would then differ between two runs of one seed.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._ordered: list[Node] = []
+
+    def add_node(self, node: Node) -> bool:
+        """Add ``node`` after the nodes added before it."""
+        added = super().add_node(node)
+        if node not in self._ordered:
+            self._ordered.append(node)
+        return added
+
+    def remove_node(self, node: Node) -> None:
+        """Remove ``node``; the others keep their order."""
+        super().remove_node(node)
+        if node in self._ordered:
+            self._ordered.remove(node)
+
+    def get_nodes(self) -> list[Node]:
+        """The executor's nodes in the order they were added."""
+        present = set(super().get_nodes())
+        return [n for n in self._ordered if n in present]
+
+
+class CallbackTimer:
+    """Runs ready callbacks of an executor one at a time, timing each by its node."""
+
+    def __init__(self, executor: SingleThreadedExecutor) -> None:
+        self.executor = executor
+        # (fully qualified node name, last part of the topic name or 'timer') -> durations [s]
+        self.times: dict[tuple[str, str], list[float]] = defaultdict(list)
+
+    def run_one(self, timeout: float) -> bool:
+        """Run one ready callback (waiting up to ``timeout`` [s]); whether one ran."""
+        try:
+            handler, entity, node = self.executor.wait_for_ready_callbacks(timeout_sec=timeout)
+        except TimeoutException:
+            return False
+        t0 = time.perf_counter()
+        handler()
+        topic = getattr(entity, 'topic_name', None) or 'timer'
+        key = (node.get_fully_qualified_name(), topic.rsplit('/', 1)[-1])
+        self.times[key].append(time.perf_counter() - t0)
+        if handler.exception() is not None:
+            raise handler.exception()
+        return True
+
+    def drain(self) -> None:
+        """Run callbacks until none is ready."""
+        while self.run_one(0.0):
+            pass

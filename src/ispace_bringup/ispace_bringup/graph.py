@@ -1,0 +1,312 @@
+"""The run graph as one table: every node of the loop, what it is and how it is wired.
+
+Site nodes (the simulator, the overhead camera) run once, at the root namespace; NC nodes
+run once per UGV of the world's ``robots:`` list, in the robot's namespace (``/ugv0``). An
+entry names the node's class (``module:Class``, imported only when a runner builds it), its
+console script, its topics, how its parameters follow from the run's options, and the
+callbacks that do its stage's work (what the latency accounting times). The runners, the
+monitor and the latency accounting read this table, so adding a node to the loop is one
+entry here.
+
+Topic names are templates: ``{ns}`` is a robot's namespace (``/ugv0``) and ``{image}`` the
+uplink's transport suffix (``/compressed`` or nothing). A site node's ``{ns}`` topic exists
+once for every robot (the simulator takes each robot's ``cmd_vel``).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
+
+from ispace_sim.world import RobotSpec, World
+
+if TYPE_CHECKING:
+    from ispace_bringup.config import RunConfig
+
+Scope = Literal['site', 'ugv']
+Parameters = dict[str, Any]
+
+# /clock every 10 ms of sim time: timers and link releases are exact to 10 ms, and the
+# executor has half the clock callbacks to run as with one every 5 ms physics step.
+CLOCK_PERIOD = 0.01  # [s]
+# Copies of each command sent over a lossy downlink (the robot keeps one per stamp).
+COMMAND_COPIES = 2
+# Width of the camera image [px]; its height follows the workspace's aspect ratio.
+CAMERA_WIDTH_PX = 320
+# What the uplink carries, as the suffix of the camera topic it relays.
+IMAGE_SUFFIX = {'compressed': '/compressed', 'raw': ''}
+# The evaluation node of the run (never part of the NC), in the driven robot's namespace.
+MONITOR_NAME = 'run_monitor'
+# Topics the run itself publishes for each robot (the monitor is their only writer).
+RUN_OUTPUTS = {'goal_pose': '{ns}/goal_pose', 'overlay': '{ns}/overlay'}
+
+
+def topic_name(template: str, *, robot: str | None, transport: str = 'compressed') -> str:
+    """The topic name of a template for one robot (None: a topic without ``{ns}``).
+
+    :param transport: what the uplink carries, ``compressed`` or ``raw``; only the names of
+        the relayed image topics depend on it.
+    """
+    return template.format(ns=f'/{robot}' if robot is not None else '',
+                           image=IMAGE_SUFFIX[transport])
+
+
+@dataclass(frozen=True)
+class NodeSetup:
+    """What a parameter builder sees: the run's options, its world and the node's place."""
+
+    config: RunConfig
+    world: World
+    world_file: Path
+    entry: Entry
+    robot: RobotSpec | None  # None for a site node
+
+    @property
+    def sim_time(self) -> bool:
+        """Whether the node follows /clock itself (paced runs and processes)."""
+        # In lockstep the runner hands every node's clock to one shared time source instead.
+        return self.config.realtime or self.config.processes
+
+    @property
+    def ugv(self) -> RobotSpec:
+        """The robot of an NC node."""
+        if self.robot is None:
+            raise ValueError(f'{self.entry.name} is a site node: it has no robot')
+        return self.robot
+
+    def topic(self, role: str) -> str:
+        """The resolved name of this node's input or output ``role``."""
+        template = {**self.entry.inputs, **self.entry.outputs}[role]
+        rid = self.robot.id if self.robot is not None else None
+        return topic_name(template, robot=rid, transport=self.config.transport)
+
+
+Builder = Callable[[NodeSetup], Parameters]
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One node of the loop.
+
+    :param name: the node's name (``/name`` or ``/<robot>/name``); also its stage's name.
+    :param cls: ``module:Class``; the module holds the node's ``PARAMS`` specs.
+    :param script: the console script that runs the node in a process of its own.
+    :param scope: ``site`` (once) or ``ugv`` (once per robot, in its namespace).
+    :param parameters: the node's parameters for a run (before any parameter file).
+    :param inputs: role -> topic template of what the node subscribes.
+    :param outputs: role -> topic template of what the node publishes (roles are unique
+        across an entry's inputs and outputs).
+    :param work: the callbacks of its stage's work, by the last part of the topic they take
+        (or ``timer``); empty: not a stage of the latency accounting.
+    :param command_path: whether its stage lies between a frame and the command it gives.
+    :param in_process: extra parameters when the node runs in the run's own process.
+    :param takes_name: the class is generic and takes its node name as first argument.
+    """
+
+    name: str
+    cls: str
+    script: str
+    scope: Scope
+    parameters: Builder
+    inputs: Mapping[str, str] = field(default_factory=dict)
+    outputs: Mapping[str, str] = field(default_factory=dict)
+    work: tuple[str, ...] = ()
+    command_path: bool = True
+    in_process: Mapping[str, Any] = field(default_factory=dict)
+    takes_name: bool = False
+
+    @property
+    def module(self) -> str:
+        """The module of the node's class (and of its ``PARAMS``)."""
+        return self.cls.split(':', 1)[0]
+
+    def load(self) -> type[Any]:
+        """The node's class, imported now."""
+        cls: type[Any] = getattr(importlib.import_module(self.module), self.cls.split(':', 1)[1])
+        return cls
+
+    def default(self, parameter: str) -> Any:
+        """The default of one of the node's declared parameters (its ``PARAMS`` spec)."""
+        for spec in importlib.import_module(self.module).PARAMS:
+            if spec.name == parameter:
+                return spec.default
+        raise KeyError(f'{self.cls} declares no parameter {parameter!r}')
+
+
+class Placed(NamedTuple):
+    """An entry placed in the graph: a site node, or an NC node of one robot."""
+
+    entry: Entry
+    robot: str | None
+
+    @property
+    def namespace(self) -> str:
+        """The node's namespace without its leading slash ('' for a site node)."""
+        return self.robot or ''
+
+    @property
+    def fqn(self) -> str:
+        """The fully qualified node name, the key of its parameters."""
+        return f'/{self.robot}/{self.entry.name}' if self.robot else f'/{self.entry.name}'
+
+    def value(self, params: Mapping[str, Mapping[str, Any]], name: str) -> Any:
+        """The node's parameter ``name`` in a run: the run's value, else its declared default."""
+        values = params.get(self.fqn, {})
+        return values[name] if name in values else self.entry.default(name)
+
+    def topics(self, side: Literal['inputs', 'outputs'], *, robots: Sequence[str],
+               transport: str) -> list[str]:
+        """The node's input or output topic names (a site node's for every robot)."""
+        templates = self.entry.inputs if side == 'inputs' else self.entry.outputs
+        out = []
+        for template in templates.values():
+            if '{ns}' not in template:
+                out.append(topic_name(template, robot=None, transport=transport))
+            else:
+                for rid in [self.robot] if self.robot is not None else robots:
+                    out.append(topic_name(template, robot=rid, transport=transport))
+        return out
+
+
+def _sim(s: NodeSetup) -> Parameters:
+    c = s.config
+    return {'world': str(s.world_file),
+            # Processes talk over DDS, which no lockstep can order: they pace to the wall.
+            'real_time_factor': 1.0 if s.sim_time else 0.0, 'lockstep': not s.sim_time,
+            'clock_period': CLOCK_PERIOD, 'use_stamped_cmd_vel': c.stamped_commands,
+            'command_latency': c.playout()}
+
+
+def _camera(s: NodeSetup) -> Parameters:
+    return {'use_sim_time': s.sim_time, 'rate': float(s.config.camera_rate),
+            'seed': s.config.seed, 'width_px': CAMERA_WIDTH_PX,
+            'height_px': round(CAMERA_WIDTH_PX * s.world.height / s.world.width)}
+
+
+def _link(s: NodeSetup, *, delay: float, seed: int, message_type: str) -> Parameters:
+    c = s.config
+    return {'use_sim_time': s.sim_time, 'input_topic': s.topic('input'),
+            'output_topic': s.topic('output'), 'message_type': message_type,
+            'delay': float(delay), 'jitter': float(c.jitter),
+            'distribution': 'uniform',  # netem's default with a jitter
+            'loss': float(c.loss), 'seed': seed}
+
+
+def _uplink(s: NodeSetup) -> Parameters:
+    c = s.config
+    image_type = ('sensor_msgs/msg/CompressedImage' if IMAGE_SUFFIX[c.transport]
+                  else 'sensor_msgs/msg/Image')
+    return _link(s, delay=c.uplink_delay, seed=2 * c.seed + 1, message_type=image_type)
+
+
+def _downlink(s: NodeSetup) -> Parameters:
+    c = s.config
+    cmd_type = ('geometry_msgs/msg/TwistStamped' if c.stamped_commands
+                else 'geometry_msgs/msg/Twist')
+    return _link(s, delay=c.downlink_delay, seed=2 * c.seed + 2, message_type=cmd_type)
+
+
+def _perception(s: NodeSetup) -> Parameters:
+    return {'use_sim_time': s.sim_time, 'workspace_width': s.world.width,
+            'workspace_height': s.world.height, 'marker_id': s.ugv.marker_id,
+            'body_radius': s.ugv.body_radius, 'transport': s.config.transport}
+
+
+def _planner(s: NodeSetup) -> Parameters:
+    return {'use_sim_time': s.sim_time}
+
+
+def _control(s: NodeSetup) -> Parameters:
+    c, robot = s.config, s.ugv
+    params: Parameters = {
+        'use_sim_time': s.sim_time, 'goal_tolerance': c.goal_tolerance / 2,
+        'downlink_delay': float(c.downlink_delay), 'wheel_radius': robot.wheel_radius,
+        'track_width': robot.track_width, 'max_wheel_speed': robot.max_wheel_speed,
+        'max_linear_speed': robot.max_wheel_speed * robot.wheel_radius}
+    if c.compensation is not None:
+        params['compensation'] = c.compensation
+    params['use_stamped_cmd_vel'] = c.stamped_commands
+    params['command_latency'] = c.playout()
+    if c.stamped_commands and c.loss > 0:
+        params['command_copies'] = COMMAND_COPIES
+    return params
+
+
+# The relays take their input in the run's executor: one thread, so lockstep runs stay
+# reproducible.
+_RELAY_IN_PROCESS = {'input_thread': False}
+
+# In the order the executor visits them (the order of ready callbacks of one step).
+GRAPH: tuple[Entry, ...] = (
+    Entry('sim', 'ispace_sim.sim_node:SimNode', 'ispace-sim', 'site', _sim,
+          inputs={'cmd_vel': '{ns}/cmd_vel'},
+          outputs={'clock': '/clock', 'world_markers': '/world_markers',
+                   'ground_truth': '{ns}/ground_truth', 'collision': '{ns}/collision',
+                   'collision_count': '{ns}/collision_count'}),
+    Entry('camera', 'ispace_camera.camera_node:CameraNode', 'ispace-camera', 'site', _camera,
+          inputs={'world_markers': '/world_markers', 'ground_truth': '{ns}/ground_truth'},
+          outputs={'image_raw': '/camera/image_raw',
+                   'compressed': '/camera/image_raw/compressed'},
+          work=('timer',)),
+    Entry('uplink', 'ispace_delay.delay_node:DelayNode', 'ispace-delay', 'ugv', _uplink,
+          inputs={'input': '/camera/image_raw{image}'},
+          outputs={'output': '{ns}/nc/camera/image_raw{image}'},
+          # a relay's work is taking a message in and releasing it
+          work=('compressed', 'image_raw', 'timer'), in_process=_RELAY_IN_PROCESS,
+          takes_name=True),
+    Entry('perception', 'ispace_perception.perception_node:PerceptionNode',
+          'ispace-perception', 'ugv', _perception,
+          inputs={'image': '{ns}/nc/camera/image_raw{image}'},
+          outputs={'edge_map': '{ns}/edge_map', 'ugv_pose': '{ns}/ugv_pose'},
+          work=('compressed', 'image_raw')),
+    Entry('planner', 'ispace_planner.planner_node:PlannerNode', 'ispace-planner', 'ugv',
+          _planner,
+          inputs={'edge_map': '{ns}/edge_map', 'goal_pose': '{ns}/goal_pose',
+                  'ugv_pose': '{ns}/ugv_pose'},
+          outputs={'guidance_field': '{ns}/guidance_field',
+                   'guidance_field/info': '{ns}/guidance_field/info',
+                   'goal_reachable': '{ns}/goal_reachable'},
+          # control runs on the newest field it has, so in a deployment (one process per
+          # node) the planner's solve is not on the command's own path
+          work=('edge_map',), command_path=False),
+    Entry('control', 'ispace_control.control_node:ControlNode', 'ispace-control', 'ugv',
+          _control,
+          inputs={'ugv_pose': '{ns}/ugv_pose', 'guidance_field': '{ns}/guidance_field',
+                  'guidance_field/info': '{ns}/guidance_field/info',
+                  'goal_pose': '{ns}/goal_pose'},
+          outputs={'cmd_vel': '{ns}/nc/cmd_vel'},
+          work=('ugv_pose',)),
+    Entry('downlink', 'ispace_delay.delay_node:DelayNode', 'ispace-delay', 'ugv', _downlink,
+          inputs={'input': '{ns}/nc/cmd_vel'}, outputs={'output': '{ns}/cmd_vel'},
+          work=('cmd_vel', 'timer'), in_process=_RELAY_IN_PROCESS, takes_name=True),
+)
+
+STAGES = tuple(entry.name for entry in GRAPH if entry.work)
+
+
+def entry(name: str) -> Entry:
+    """The table's entry of a node name."""
+    return next(e for e in GRAPH if e.name == name)
+
+
+def topic(node: str, role: str, *, robot: str, transport: str = 'compressed') -> str:
+    """The name of a node's input or output ``role`` for ``robot`` (see :func:`entry`)."""
+    e = entry(node)
+    return topic_name({**e.inputs, **e.outputs}[role], robot=robot, transport=transport)
+
+
+def expand(robots: Sequence[str]) -> tuple[Placed, ...]:
+    """Every node of a run: the site nodes, then each robot's NC nodes, in table order."""
+    site = [Placed(e, None) for e in GRAPH if e.scope == 'site']
+    ugv = [Placed(e, rid) for rid in robots for e in GRAPH if e.scope == 'ugv']
+    return (*site, *ugv)
+
+
+
+def place(name: str, *, robot: str) -> Placed:
+    """The node ``name`` of the graph as placed for ``robot`` (site nodes have no robot)."""
+    e = entry(name)
+    return Placed(e, robot if e.scope == 'ugv' else None)

@@ -1,0 +1,172 @@
+"""The run's watcher: one node that subscribes the loop's topics into a RunState.
+
+The topics come from the graph table (:mod:`ispace_bringup.graph`): ground truth and
+collisions from the sim, the NC's pose estimate and edge map from perception, the field
+and reachability from the planner, the commands on both sides of the downlink, and the
+site's JPEG stream for the overlay. The monitor also publishes the goal and, on demand,
+the overlay picture.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from ispace_common.conversions import (
+    array_to_image,
+    image_to_field,
+    make_pose_stamped,
+    occupancy_grid_to_array,
+    pose_to_xyyaw,
+    stamp_to_sec,
+)
+from ispace_common.image_codec import decode_bgr
+from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
+from nav_msgs.msg import OccupancyGrid, Odometry
+from numpy.typing import NDArray
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from sensor_msgs.msg import CompressedImage, Image
+from std_msgs.msg import Bool, Header, UInt32
+
+from ispace_bringup.evaluation import ideal_path, solve_edges
+from ispace_bringup.graph import MONITOR_NAME, RUN_OUTPUTS, topic, topic_name
+from ispace_bringup.overlay import draw_overlay
+from ispace_bringup.run_state import RunState, Sample
+
+
+def monitor_node(robot: str, **node_kwargs: Any) -> Node:
+    """The monitor's node, on sim time, in the robot's namespace."""
+    return Node(MONITOR_NAME, namespace=robot, **node_kwargs,
+                parameter_overrides=[Parameter('use_sim_time', value=True)])
+
+
+class Monitor:
+    """Fills a RunState from the loop's topics of one robot.
+
+    :param occupied_threshold: edge-map cells at or above it are obstacles (the planner's).
+    :param planner: the in-process planner node, whose field gives the ideal path; None:
+        the first edge map is solved again here, the same way.
+    :param out: the results folder, for the first camera frame (``overhead.png``).
+    """
+
+    def __init__(self, node: Node, state: RunState, *, robot: str, stamped: bool,
+                 occupied_threshold: int, planner: Any = None, out: Path | None = None) -> None:
+        self.node = node
+        self.state = state
+        self.planner = planner
+        self.out = out
+        self.occupied_threshold = occupied_threshold
+        self._clock = node.get_clock()
+
+        def sub(msg_type: Any, name: str, role: str, callback: Any, qos: Any) -> None:
+            node.create_subscription(msg_type, topic(name, role, robot=robot), callback, qos)
+
+        # Subscribed in this order: within one step the executor runs ready callbacks of a
+        # node in the order they were created.
+        sub(Odometry, 'sim', 'ground_truth', self._on_truth, 10)
+        sub(PoseStamped, 'perception', 'ugv_pose', self._on_pose, SENSOR_QOS)
+        cmd_type = TwistStamped if stamped else Twist
+        sub(cmd_type, 'control', 'cmd_vel', self._on_command, COMMAND_QOS)
+        sub(cmd_type, 'downlink', 'output', self._on_delivered, COMMAND_QOS)
+        sub(OccupancyGrid, 'perception', 'edge_map', self._on_edges, LATCHED_QOS)
+        sub(Image, 'planner', 'guidance_field', self._on_field, LATCHED_QOS)
+        sub(Bool, 'planner', 'goal_reachable', self._on_reachable, LATCHED_QOS)
+        sub(UInt32, 'sim', 'collision_count', self._on_count, LATCHED_QOS)
+        # The monitor watches the site's JPEG stream for the overlay (not the NC's copy).
+        sub(CompressedImage, 'camera', 'compressed', self._on_frame, SENSOR_QOS)
+        self.overlay_pub: Publisher = node.create_publisher(
+            Image, topic_name(RUN_OUTPUTS['overlay'], robot=robot),
+            SENSOR_QOS)
+        self.goal_pub: Publisher = node.create_publisher(
+            PoseStamped, topic_name(RUN_OUTPUTS['goal_pose'], robot=robot), EVENT_QOS)
+        self._goal_msg = make_pose_stamped(state.goal[0], state.goal[1], 0.0,
+                                           Header(frame_id='map'))
+
+    def _now(self) -> float:
+        return float(self._clock.now().nanoseconds * 1e-9)
+
+    def publish_goal(self) -> None:
+        """Send the state's goal to the robot's planner and control."""
+        self.goal_pub.publish(self._goal_msg)
+
+    def _on_truth(self, msg: Odometry) -> None:
+        x, y, th = pose_to_xyyaw(msg.pose.pose)
+        s = self.state
+        s.samples.append(Sample(stamp_to_sec(msg.header.stamp), x, y, th, s.estimate,
+                                s.delivered))
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        self.state.estimate = pose_to_xyyaw(msg.pose)
+
+    def _on_command(self, msg: Twist | TwistStamped) -> None:
+        self.state.commands += 1
+        if self.state.first_command_t is None:
+            self.state.first_command_t = self._now()
+
+    def _on_delivered(self, msg: Twist | TwistStamped) -> None:
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        self.state.delivered = (twist.linear.x, twist.angular.z)
+
+    def _on_edges(self, msg: OccupancyGrid) -> None:
+        try:
+            edges = occupancy_grid_to_array(msg) >= self.occupied_threshold
+        except ValueError:
+            return
+        s = self.state
+        s.last_edges = edges.copy()
+        if s.first_edges is None:
+            s.first_edges = s.last_edges
+            s.origin = (msg.info.origin.position.x, msg.info.origin.position.y)
+
+    def _on_field(self, msg: Image) -> None:
+        try:
+            vx, vy = image_to_field(msg)
+        except ValueError:
+            return
+        s = self.state
+        s.last_field = (vx.copy(), vy.copy())
+        if s.first_field is None:
+            s.first_field = s.last_field
+            s.ideal = self._ideal_path()
+
+    def _ideal_path(self) -> NDArray[np.float64]:
+        """The ideal path [m]: ``follow`` on the first frame's field from the UGV's start."""
+        s = self.state
+        hf = getattr(self.planner, 'field', None)
+        if hf is None and s.first_edges is not None:
+            hf = solve_edges(s.first_edges, s.goal, resolution=s.resolution, origin=s.origin)
+        if hf is None:
+            return np.zeros((0, 2))
+        return ideal_path(hf, s.start, resolution=s.resolution, origin=s.origin)
+
+    def _on_reachable(self, msg: Bool) -> None:
+        s = self.state
+        s.reachable = bool(msg.data)
+        if not msg.data and s.unreachable_since is None:
+            s.unreachable_since = self._now()
+        elif msg.data:
+            s.unreachable_since = None
+
+    def _on_count(self, msg: UInt32) -> None:
+        self.state.collisions = int(msg.data)
+
+    def _on_frame(self, msg: CompressedImage) -> None:
+        s = self.state
+        s.frames += 1
+        try:
+            frame = decode_bgr(msg.data)
+        except ValueError:
+            return
+        s.last_frame = frame
+        if s.frames == 1 and self.out is not None:  # the clean first view of the floor
+            cv2.imwrite(str(self.out / 'overhead.png'), frame)
+        if self.overlay_pub.get_subscription_count() > 0:  # drawing takes time: on demand
+            trajectory = np.array([[p.x, p.y] for p in s.samples]) if s.samples else None
+            img = draw_overlay(frame, s.resolution, edges=s.last_edges, field=s.last_field,
+                               ideal_path=s.ideal, trajectory=trajectory, goal=s.goal)
+            self.overlay_pub.publish(array_to_image(img, 'bgr8', header=msg.header))

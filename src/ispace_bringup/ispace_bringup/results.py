@@ -1,0 +1,139 @@
+"""A run's results folder and summary, and the ending both runners share (no ROS imports).
+
+The folder holds ``trajectory.csv`` (every ground-truth sample with the NC's estimate, the
+delivered command and the distance to the ideal path), ``ideal_path.csv``,
+``summary.json`` (see README.md), ``overlay.png`` and ``error.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ispace_bringup.config import RunConfig
+from ispace_bringup.evaluation import arrival_index, discrete_curvature, distance_to_polyline
+from ispace_bringup.graph import Placed
+from ispace_bringup.overlay import draw_overlay, plot_error
+from ispace_bringup.run_state import RunState
+
+Log = Callable[[str], None]
+# (fully qualified node name, last part of the topic name or 'timer') -> durations [s]
+CallbackTimes = Mapping[tuple[str, str], Sequence[float]]
+
+
+def _quantile_ms(values: Sequence[float], q: float) -> float:
+    return round(float(np.quantile(values, q)) * 1e3, 3) if values else 0.0
+
+
+def stage_latency(times: CallbackTimes, stages: Sequence[Placed], *,
+                  q: float) -> dict[str, float]:
+    """The ``q`` quantile [ms] of each stage's work, their total, by stage name.
+
+    A stage's figure is the sum over its work callbacks (see the graph's ``work``).
+    """
+    out = {p.entry.name: round(sum(_quantile_ms(times.get((p.fqn, key), []), q)
+                                   for key in p.entry.work), 3) for p in stages}
+    out['total'] = round(sum(out.values()), 3)
+    return out
+
+
+def latency_figures(times: CallbackTimes, stages: Sequence[Placed]) -> dict[str, Any]:
+    """The summary's ``latency_ms`` (medians, with the command's own path) and p90s."""
+    latency = stage_latency(times, stages, q=0.5)
+    off_path = [latency[p.entry.name] for p in stages if not p.entry.command_path]
+    latency['command_path'] = round(latency['total'] - sum(off_path), 3)
+    # The tail: frames whose edge map changed make the planner re-solve.
+    return {'latency_ms': latency, 'latency_p90_ms': stage_latency(times, stages, q=0.9)}
+
+
+def _write_trajectory(path: Path, state: RunState, err: NDArray[np.float64]) -> None:
+    with open(path, 'w', newline='') as fh:
+        w = csv.writer(fh)
+        w.writerow(['t', 'x', 'y', 'theta', 'est_x', 'est_y', 'est_theta', 'cmd_v', 'cmd_omega',
+                    'error_m'])
+        for s, e in zip(state.samples, err, strict=True):
+            est = s.est if s.est is not None else (math.nan,) * 3
+            w.writerow([f'{s.t:.4f}', f'{s.x:.5f}', f'{s.y:.5f}', f'{s.theta:.5f}',
+                        *(f'{v:.5f}' for v in est), f'{s.cmd[0]:.4f}', f'{s.cmd[1]:.4f}',
+                        f'{e:.5f}'])
+
+
+def write_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
+                  extra: Mapping[str, Any]) -> dict[str, Any]:
+    """trajectory.csv, ideal_path.csv, summary.json, overlay.png, error.png; the summary.
+
+    :param extra: the runner's own figures, placed before ``out`` in the summary.
+    """
+    ideal = state.ideal if state.ideal is not None else np.zeros((0, 2))
+    t0 = state.first_command_t if state.first_command_t is not None else 0.0
+    samples = state.samples
+    pos = np.array([[s.x, s.y] for s in samples]) if samples else np.zeros((0, 2))
+    err = distance_to_polyline(pos, ideal) if len(ideal) else np.full(len(pos), np.nan)
+    # The error of the run: from the first command to the end (arrival or the limit).
+    arrive = arrival_index(pos, state.goal, tolerance=config.goal_tolerance) if len(pos) else None
+    moving = np.array([s.t >= t0 for s in samples], dtype=bool)
+    if arrive is not None:
+        moving[arrive + 1:] = False
+    run_err = err[moving] if len(err) else err
+    start_xy = pos[0] if len(pos) else np.zeros(2)
+    _write_trajectory(out / 'trajectory.csv', state, err)
+    np.savetxt(out / 'ideal_path.csv', ideal, delimiter=',', header='x,y', comments='',
+               fmt='%.5f')
+    curvature = discrete_curvature(pos)
+    finite = run_err[np.isfinite(run_err)] if len(run_err) else run_err
+    summary = {
+        'reached': reason == 'arrived',
+        'reason': reason,
+        'unreachable': reason == 'unreachable',
+        'total_time_s': (round(samples[arrive].t - t0, 3) if arrive is not None else None),
+        'mean_error_cm': round(float(finite.mean()) * 100, 3) if len(finite) else None,
+        'max_error_cm': round(float(finite.max()) * 100, 3) if len(finite) else None,
+        'collisions': state.collisions,
+        'frames': state.frames,
+        'commands': state.commands,
+        'moved_m': round(float(np.linalg.norm(pos - start_xy, axis=1).max()), 4)
+        if len(pos) else 0.0,
+        'mean_abs_curvature': round(float(np.abs(curvature).mean()), 4) if len(curvature)
+        else 0.0,
+        'world': config.world,
+        'goal': list(state.goal),
+        'delay_s': {'uplink': config.uplink_delay, 'downlink': config.downlink_delay},
+        'jitter_s': config.jitter,
+        'loss': config.loss,
+        'seed': config.seed,
+        'sim_time_s': round(samples[-1].t, 3) if samples else 0.0,
+        **extra,
+        'out': str(out),
+    }
+    (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
+    if state.last_frame is not None:
+        img = draw_overlay(state.last_frame, state.resolution, edges=state.last_edges,
+                           field=state.last_field, ideal_path=ideal, trajectory=pos,
+                           goal=state.goal)
+        cv2.imwrite(str(out / 'overlay.png'), img)
+    times = np.array([s.t - t0 for s in samples])
+    plot_error(out / 'error.png', times=times[moving], error_cm=err[moving] * 100,
+               title=f'{config.world}, delay {config.uplink_delay + config.downlink_delay:.2f}'
+               f' s, {summary["reason"]}')
+    return summary
+
+
+def conclude(config: RunConfig, state: RunState, *, out: Path, reason: str, world: str,
+             extra: Mapping[str, Any], log: Log, how: str = '') -> dict[str, Any]:
+    """The end of every run: the results folder, one log line; the summary.
+
+    :param extra: the runner's figures, with ``wall_time_s``.
+    :param how: said after the wall time in the log line (how the nodes ran).
+    """
+    summary = write_results(config, state, out=out, reason=reason, extra=extra)
+    log(f'{world}: {reason} after {summary["sim_time_s"]:.1f} s sim '
+        f'({extra["wall_time_s"]:.1f} s wall{how}); results in {out}')
+    return summary

@@ -1,0 +1,79 @@
+"""Run options -> world and node parameters; what a run refuses before any node starts."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_world
+from ispace_bringup.system import run
+from ispace_sim.world import world_path
+
+
+def _world(tmp_path: Path, robots: int) -> Path:
+    doc = yaml.safe_load(world_path('default').read_text())
+    first = doc['robots'][0]
+    doc['robots'] = [dict(first, id=f'ugv{k}', marker_id=k, start=[0.5 + k, 0.5, 0.0])
+                     for k in range(robots)]
+    path = tmp_path / f'robots{robots}.yaml'
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def test_the_robot_comes_from_the_world_with_the_runs_start_and_goal(tmp_path: Path) -> None:
+    assert 'robot_id' not in {f.name for f in dataclasses.fields(RunConfig)}
+    config = RunConfig(goal=(3.0, 2.0), start=(0.4, 0.6, 1.5))
+    world, path = prepare_world(config, tmp_path)
+    assert path == tmp_path / 'world.yaml'
+    robot = world.robots[0]
+    assert robot.id == 'ugv0' and robot.goal == (3.0, 2.0) and robot.start == (0.4, 0.6, 1.5)
+
+
+@pytest.mark.parametrize(('robots', 'text'), [(2, 'only one robot is driven yet'),
+                                               (0, 'no robot')])
+def test_a_world_without_exactly_one_robot_is_refused(tmp_path: Path, robots: int,
+                                                      text: str) -> None:
+    config = RunConfig(world=str(_world(tmp_path, robots)), out=tmp_path / 'out')
+    with pytest.raises(RunError, match=text):
+        run(config, log=lambda s: None)
+    assert not (tmp_path / 'out' / 'trajectory.csv').exists()
+
+
+def test_the_command_line_exits_2_on_a_world_of_two_robots(tmp_path: Path) -> None:
+    ispace = str(Path(sys.executable).parent / 'ispace')
+    result = subprocess.run([ispace, 'run', '--world', str(_world(tmp_path, 2)), '--out',
+                             str(tmp_path / 'out')], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result
+    assert 'only one robot is driven yet' in result.stderr
+
+
+def test_a_goal_outside_the_workspace_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(RunError, match='outside'):
+        prepare_world(RunConfig(goal=(9.0, 1.0)), tmp_path)
+
+
+def test_a_parameter_file_changes_any_parameter_but_those_the_run_sets(tmp_path: Path) -> None:
+    file = tmp_path / 'p.yaml'
+    file.write_text('/**:\n  ros__parameters:\n    use_sim_time: true\n'
+                    '/*/planner:\n  ros__parameters:\n    occupied_threshold: 80\n'
+                    '/ugv0/uplink:\n  ros__parameters:\n    input_topic: /elsewhere\n'
+                    '    queue_limit: 7\n')
+    config = RunConfig(params_file=file, uplink_delay=0.1)
+    _, world_file = prepare_world(config, tmp_path)
+    params = node_parameters(config, world_file)
+    assert params['/ugv0/planner']['occupied_threshold'] == 80
+    assert params['/ugv0/uplink']['queue_limit'] == 7
+    assert params['/ugv0/uplink']['input_topic'] == '/camera/image_raw/compressed'
+    assert all(p['use_sim_time'] is False for name, p in params.items() if name != '/sim')
+
+
+def test_playout_covers_the_worst_delay_of_the_links() -> None:
+    assert RunConfig().playout() == 0.0
+    assert RunConfig(uplink_delay=0.2, downlink_delay=0.3, jitter=0.1).playout() == (
+        pytest.approx(0.75))
+    assert RunConfig(uplink_delay=0.2, stamped_commands=False).playout() == 0.0
+    assert RunConfig(uplink_delay=0.2, command_latency=1.0).playout() == 1.0

@@ -1,0 +1,70 @@
+"""The results folder and the summary of a run, from a made-up state (no ROS)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ispace_bringup.config import RunConfig
+from ispace_bringup.graph import expand
+from ispace_bringup.results import conclude, latency_figures
+from ispace_bringup.run_state import RunState, Sample
+
+
+def _state() -> RunState:
+    state = RunState(goal=(2.0, 0.5), start=(0.5, 0.5), resolution=0.0125)
+    for k in range(31):  # along y = 0.52 from x = 0.5 to 2.0, one sample per 0.1 s
+        state.samples.append(Sample(0.1 * k, 0.5 + 0.05 * k, 0.52, 0.0, None, (0.5, 0.0)))
+    state.ideal = np.array([[0.5, 0.5], [2.0, 0.5]])
+    state.first_command_t = 0.5
+    state.commands, state.frames, state.collisions = 12, 16, 1
+    return state
+
+
+def test_the_summary_measures_from_the_first_command_to_arrival(tmp_path: Path) -> None:
+    lines: list[str] = []
+    config = RunConfig(world='default', goal_tolerance=0.1, uplink_delay=0.1)
+    summary = conclude(config, _state(), out=tmp_path, reason='arrived', world='default',
+                       extra={'wall_time_s': 1.25, 'mode': 'lockstep'}, log=lines.append)
+    assert summary['reached'] and not summary['unreachable']
+    assert summary['total_time_s'] == pytest.approx(2.9 - 0.5)  # first sample within 0.1 m
+    assert summary['mean_error_cm'] == pytest.approx(2.0)
+    assert summary['max_error_cm'] == pytest.approx(2.0)
+    assert (summary['collisions'], summary['frames'], summary['commands']) == (1, 16, 12)
+    assert summary['moved_m'] == pytest.approx(1.5)
+    assert list(summary)[-3:] == ['wall_time_s', 'mode', 'out']
+    assert json.loads((tmp_path / 'summary.json').read_text()) == summary
+    assert lines == [f'default: arrived after 3.0 s sim (1.2 s wall); results in {tmp_path}']
+    with open(tmp_path / 'trajectory.csv') as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0][:4] == ['t', 'x', 'y', 'theta'] and rows[0][-1] == 'error_m'
+    assert len(rows) == 32 and rows[1][4] == 'nan' and rows[1][-1] == '0.02000'
+    for name in ('ideal_path.csv', 'error.png'):
+        assert (tmp_path / name).is_file()
+
+
+def test_a_run_without_an_ideal_path_has_no_error_figures(tmp_path: Path) -> None:
+    state = _state()
+    state.ideal = None
+    summary = conclude(RunConfig(), state, out=tmp_path, reason='time_limit', world='w',
+                       extra={'wall_time_s': 0.0}, log=lambda s: None, how=', paced')
+    assert summary['mean_error_cm'] is None and summary['max_error_cm'] is None
+    assert not summary['reached'] and summary['total_time_s'] is not None
+
+
+def test_latency_adds_the_work_of_each_stage_and_leaves_the_planner_off_the_command_path(
+) -> None:
+    stages = [p for p in expand(['ugv0']) if p.entry.work]
+    times = {('/camera', 'timer'): [0.001, 0.003, 0.002],
+             ('/ugv0/uplink', 'compressed'): [0.0005], ('/ugv0/uplink', 'timer'): [0.0005],
+             ('/ugv0/planner', 'edge_map'): [0.010],
+             ('/ugv0/control', 'ugv_pose'): [0.002],
+             ('/ugv1/control', 'ugv_pose'): [9.0]}  # another robot's node: not counted
+    figures = latency_figures(times, stages)
+    median = figures['latency_ms']
+    assert median == {'camera': 2.0, 'uplink': 1.0, 'perception': 0.0, 'planner': 10.0,
+                      'control': 2.0, 'downlink': 0.0, 'total': 15.0, 'command_path': 5.0}
+    assert figures['latency_p90_ms']['camera'] == pytest.approx(2.8)
