@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import struct
 import subprocess
 import sys
@@ -33,6 +34,7 @@ import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
+from ispace_common.processes import stop_processes  # noqa: E402
 from ispace_common.qos import COMMAND_QOS, SENSOR_QOS  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -278,13 +280,7 @@ def main() -> int:
     try:
         run = measure(opts.seconds, relays=relays, executor=executor, outs=outs)
     finally:
-        for relay in relays:
-            relay.terminate()
-        for relay in relays:
-            try:
-                relay.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                relay.kill()
+        stop_processes(relays, sig=signal.SIGTERM, timeout=5.0)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)

@@ -19,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 import skfmm
-from ispace_camera.render import RenderConfig, jpeg_roundtrip, render_overhead
-from ispace_common.geometry import map_to_cell
+from ispace_camera.render import RenderConfig, render_overhead
+from ispace_common.geometry import nearest_cell
+from ispace_common.image_codec import jpeg_roundtrip
 from ispace_perception.edge_map import process_frame
 from ispace_planner.gridmaps import load_map, load_scenarios
-from ispace_planner.harmonic import SolverConfig, follow, path_length, solve
+from ispace_planner.harmonic import SolverConfig, follow, path_length, solve, warm_up
 from ispace_sim.world import load_world
 from scipy import ndimage
 
@@ -31,27 +32,27 @@ MOVINGAI = Path(__file__).resolve().parents[1] / '..' / 'shared' / 'benchmarks' 
 STEP = 0.08  # [m] robot motion between the two frames of the re-solve
 
 
-def camera_map(world_name: str, w: int, h: int, advance: float = 0.0
+def camera_map(world_name: str, shape: tuple[int, int], *, advance: float = 0.0
                ) -> tuple[np.ndarray, tuple[int, int]]:
-    """The occupied grid (bottom row first) of one camera frame and the goal cell."""
+    """The occupied grid (bottom row first) of one camera frame of ``shape`` and the goal cell.
+
+    :param advance: [m] how far the robot has moved along its heading from its start.
+    """
+    h, w = shape
     world = load_world(world_name)
     robot = world.robots[0]
     x, y, th = robot.start
     pose = (x + advance * np.cos(th), y + advance * np.sin(th), th)
-    img = jpeg_roundtrip(render_overhead(world, {robot.id: pose}, RenderConfig(w, h)), 65)
-    occ = process_frame(img, world.width / w, 0).cells >= 50
-    return occ, world_cell(robot.goal, world.width / w)
-
-
-def world_cell(xy: tuple[float, ...], resolution: float) -> tuple[int, int]:
-    """The grid cell (row, col) of map point ``xy`` [m] at ``resolution`` [m/cell]."""
-    r, c = map_to_cell(xy[0], xy[1], resolution)
-    return int(np.rint(r)), int(np.rint(c))
+    img = jpeg_roundtrip(render_overhead(world, {robot.id: pose},
+                                         config=RenderConfig(width_px=w, height_px=h)), 65)
+    occ = process_frame(img, world.width / w, marker_id=0).cells >= 50
+    return occ, nearest_cell(robot.goal[0], robot.goal[1], world.width / w)
 
 
 def flicker(occ: np.ndarray, near: tuple[int, int]) -> np.ndarray:
-    """``occ`` with the 2 free cells next to an edge that are nearest ``near`` made edges
-    (what JPEG noise does to an edge map between two frames).
+    """``occ`` with the 2 free cells next to an edge that are nearest ``near`` made edges.
+
+    That is what JPEG noise does to an edge map between two frames.
     """
     free = ~occ
     edge_next = free & ndimage.binary_dilation(occ, ndimage.generate_binary_structure(2, 1))
@@ -67,10 +68,12 @@ def flicker(occ: np.ndarray, near: tuple[int, int]) -> np.ndarray:
 def robot_cell(world_name: str, w: int) -> tuple[int, int]:
     """The start cell of the world's first robot on a ``w`` cells wide grid."""
     world = load_world(world_name)
-    return world_cell(world.robots[0].start, world.width / w)
+    x, y, _ = world.robots[0].start
+    return nearest_cell(x, y, world.width / w)
 
 
 def fmm_time(occ: np.ndarray, goal: tuple[int, int]) -> float:
+    """Seconds of one scikit-fmm travel time solve from ``goal``."""
     phi = np.ones(occ.shape)
     phi[goal] = -1
     m = np.ma.MaskedArray(phi, occ)
@@ -80,14 +83,16 @@ def fmm_time(occ: np.ndarray, goal: tuple[int, int]) -> float:
 
 
 def camera_rows(repeats: int) -> list[list[str]]:
-    """One row per world and size. The repeats go round all maps and measures in turn, so
-    that a slow spell of this shared machine lands on every row alike, not on one.
+    """One row per world and size.
+
+    The repeats go round all maps and measures in turn, so that a slow spell of this shared
+    machine lands on every row alike, not on one.
     """
     cases = []
     for world in ('default', 'cluttered'):
         for h, w in ((240, 320), (480, 640)):
-            occ, goal = camera_map(world, w, h)
-            moved, _ = camera_map(world, w, h, STEP)
+            occ, goal = camera_map(world, (h, w))
+            moved, _ = camera_map(world, (h, w), advance=STEP)
             hf = solve(occ, goal)
             maps = {'moved': moved, 'robot': flicker(occ, robot_cell(world, w)),
                     'goal': flicker(occ, goal)}
@@ -116,8 +121,10 @@ def camera_rows(repeats: int) -> list[list[str]]:
 
 
 def movingai_rows(n: int) -> list[list[str]]:
-    """Success and path length with ``max_rescales=0`` (descent ordering below the solve's
-    floor), plus the default solver's time on the first 3 scenarios.
+    """Success and path length with ``max_rescales=0``, and the default solver's time.
+
+    Without rescaled re-solves the descent ordering below the solve's floor is under test;
+    the default solver is timed on the first 3 scenarios.
     """
     rows = []
     cfg = SolverConfig(max_rescales=0)
@@ -145,7 +152,8 @@ def movingai_rows(n: int) -> list[list[str]]:
     return rows
 
 
-def table(title: str, head: list[str], rows: list[list[str]]) -> str:
+def table(title: str, head: list[str], *, rows: list[list[str]]) -> str:
+    """A Markdown table under a ``###`` title."""
     lines = [f'### {title}', '', '| ' + ' | '.join(head) + ' |',
              '|' + '---|' * len(head)]
     lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
@@ -153,14 +161,13 @@ def table(title: str, head: list[str], rows: list[list[str]]) -> str:
 
 
 def main() -> None:
+    """Print the camera-map and Moving AI tables."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument('--scenarios', type=int, default=200, help='Moving AI scenarios per map')
     ap.add_argument('--repeats', type=int, default=9, help='solves per camera map')
     args = ap.parse_args()
     t0 = time.perf_counter()
-    warm_up = np.zeros((40, 40), bool)
-    solve(warm_up, (20, 20))
-    solve(warm_up, (20, 20), warm=solve(warm_up, (20, 20)))
+    warm_up()
     print(f'solver defaults: {SolverConfig()}')
     print(f'numba kernels compiled or loaded in {time.perf_counter() - t0:.1f} s (not timed)\n')
     print(table('Planner: harmonic field (mg) vs. skfmm.travel_time on camera edge maps, '
@@ -168,14 +175,14 @@ def main() -> None:
                 ['world', 'size', 'HPF', 'FMM', 'ratio', 'target <= 1.0', 'must',
                  'cells changed', 're-solve', 'must <= 10', '2 cells at robot',
                  '2 cells at goal', 'CG it / rescales',
-                 'fallback cells', 'stalls'], camera_rows(args.repeats)))
+                 'fallback cells', 'stalls'], rows=camera_rows(args.repeats)))
     print()
     if MOVINGAI.is_dir():
         print(table(f'Planner on Moving AI maps ({args.scenarios} scenarios per map, '
                     'max_rescales=0)',
                     ['map', 'success', 'must 100%', 'median length / optimal',
                      'target <= 1.2', 'solve [ms]', 'default solve [ms]', 'fallback cells'],
-                    movingai_rows(args.scenarios)))
+                    rows=movingai_rows(args.scenarios)))
     else:
         print(f'Moving AI maps not found at {MOVINGAI}')
 

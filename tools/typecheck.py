@@ -37,7 +37,7 @@ def _imports_ros(path: Path) -> bool:
 def pure_modules() -> list[Path]:
     """The package modules (tests and setup.py aside) that import no ROS."""
     found = []
-    for path in sorted(ROOT.glob('src/ispace_*/ispace_*/*.py')):
+    for path in sorted(ROOT.glob('src/ispace_*/ispace_*/**/*.py')):
         if not _imports_ros(path):
             found.append(path.relative_to(ROOT))
     return found

@@ -18,6 +18,7 @@ from typing import Any
 
 import rclpy
 import yaml
+from ispace_common.processes import stop_processes
 from ispace_common.rclpy_shim import share_time_source
 from ispace_sim.world import World
 from rclpy.context import Context
@@ -256,14 +257,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
             reason, wall = _watch_processes(config, mon, CallbackTimer(executor),
                                             listeners=listeners)
     finally:
-        for proc in procs:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        for proc in procs:
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+        stop_processes(procs, sig=signal.SIGINT, timeout=10.0)
         executor.shutdown()
     try:
         extra = {'dropped_uplink': None, 'dropped_downlink': None, 'latency_ms': {},

@@ -13,7 +13,7 @@ from scipy import ndimage
 
 
 def travel_time(
-    occupied: NDArray[np.bool_], goal: tuple[int, int], safety_radius: float = 0.0
+    occupied: NDArray[np.bool_], goal: tuple[int, int], *, safety_radius: float = 0.0
 ) -> NDArray[np.float64]:
     """Travel time [cells] from ``goal`` (row, col); inf on masked or unreached cells.
 
@@ -31,7 +31,7 @@ def travel_time(
 
 
 def descend(
-    t: NDArray[np.float64], start: tuple[float, float], max_steps: int | None = None
+    t: NDArray[np.float64], start: tuple[float, float], *, max_steps: int | None = None
 ) -> NDArray[np.float64]:
     """(row, col) path from ``start`` down the travel time to its minimum (the goal).
 
@@ -77,8 +77,9 @@ def descend(
 def plan(
     occupied: NDArray[np.bool_],
     goal: tuple[int, int],
+    *,
     start: tuple[float, float],
     safety_radius: float = 0.0,
 ) -> NDArray[np.float64]:
     """Fast marching path (row, col points) from ``start`` to ``goal``."""
-    return descend(travel_time(occupied, goal, safety_radius), start)
+    return descend(travel_time(occupied, goal, safety_radius=safety_radius), start)

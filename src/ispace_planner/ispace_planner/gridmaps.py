@@ -8,11 +8,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 
-def random_obstacles(h: int, w: int, n: int, seed: int) -> NDArray[np.bool_]:
-    """Random filled rectangles and 1-px outlines (closed and broken)."""
+def random_obstacles(h: int, w: int, *, count: int, seed: int) -> NDArray[np.bool_]:
+    """``count`` random filled rectangles and 1-px outlines (closed and broken) on h x w."""
     rng = np.random.default_rng(seed)
     occ = np.zeros((h, w), bool)
-    for _ in range(n):
+    for _ in range(count):
         r, c = rng.integers(0, h), rng.integers(0, w)
         dh, dw = rng.integers(2, h // 4), rng.integers(2, w // 4)
         kind = rng.integers(3)
@@ -30,7 +30,7 @@ def random_obstacles(h: int, w: int, n: int, seed: int) -> NDArray[np.bool_]:
     return occ
 
 
-def maze(cells: int, corridor: int, seed: int) -> NDArray[np.bool_]:
+def maze(cells: int, corridor: int, *, seed: int) -> NDArray[np.bool_]:
     """A perfect maze (depth-first backtracker) of ``cells`` x ``cells`` rooms, 1-px walls."""
     rng = np.random.default_rng(seed)
     pitch = corridor + 1

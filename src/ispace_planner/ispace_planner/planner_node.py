@@ -12,24 +12,26 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from ispace_common.conversions import field_to_image, occupancy_grid_to_array
-from ispace_common.geometry import map_to_cell
+from ispace_common.geometry import nearest_cell
 from ispace_common.node_main import run_node
-from ispace_common.params import Param, declare_params, reject_bad_changes
+from ispace_common.params import NodeParams, Param, declare_params, refusal_of
 from ispace_common.qos import EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from nav_msgs.msg import MapMetaData, OccupancyGrid
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Header
 
-from ispace_planner.harmonic import ALIASES, METHODS, HarmonicField, SolverConfig, solve, warm_up
+from ispace_planner.harmonic import METHODS, HarmonicField, SolverConfig, solve, warm_up
 
 PARAMS = (
-    Param('method', 'mg', "Field solver: multigrid CG on 1 - phi, or the paper's SOR "
-          "('amg' = 'mg').", choices=METHODS + tuple(ALIASES)),
+    Param('method', 'mg', "Field solver: multigrid CG on 1 - phi, or the paper's SOR.",
+          choices=METHODS),
     Param('tolerance', 1e-13, 'CG stopping rule: relative residual of the linear system.',
           low=1e-16, high=1e-4),
     Param('laplace_tolerance', 1e-6,
@@ -48,14 +50,25 @@ PARAMS = (
 )
 
 
+def solver_config(values: Mapping[str, Any]) -> SolverConfig:
+    """The solver's configuration from the node's parameter values."""
+    return SolverConfig(
+        method=values['method'], tolerance=values['tolerance'],
+        laplace_tolerance=values['laplace_tolerance'], max_rescales=values['max_rescales'],
+        sor_iterations=values['sor_iterations'], sor_omega=values['sor_omega'],
+        warm_fraction=values['warm_fraction'],
+    )
+
+
 class PlannerNode(Node):
     """Solves the harmonic field when the goal or the edge map changes."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__('planner', **kwargs)
-        self.values = declare_params(self, PARAMS)
-        reject_bad_changes(self, PARAMS)
-        warm_up()  # compile the numba kernels now (~5 s without a cache), not on the first map
+        self.values = declare_params(self, PARAMS, on_change=self._on_params,
+                                     extra_check=refusal_of(solver_config))
+        self.config = solver_config(self.values)
+        warm_up()  # compile (or load) the numba kernels now, not on the first map
         # latched: the controller may start after the planner and needs the last field now
         self.field_pub = self.create_publisher(Image, 'guidance_field', LATCHED_QOS)
         self.info_pub = self.create_publisher(MapMetaData, 'guidance_field/info', LATCHED_QOS)
@@ -75,14 +88,9 @@ class PlannerNode(Node):
         self.skipped_maps = 0
         self.rejected = 0
 
-    def config(self) -> SolverConfig:
-        p = {s.name: self.get_parameter(s.name).value for s in PARAMS}
-        return SolverConfig(
-            method=p['method'], tolerance=p['tolerance'],
-            laplace_tolerance=p['laplace_tolerance'], max_rescales=p['max_rescales'],
-            sor_iterations=p['sor_iterations'], sor_omega=p['sor_omega'],
-            warm_fraction=p['warm_fraction'],
-        )
+    def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
+        """Rebuild the solver's configuration after an accepted parameter change."""
+        self.config = solver_config(values)
 
     def _reject(self, text: str) -> None:
         self.rejected += 1
@@ -91,14 +99,14 @@ class PlannerNode(Node):
     def _cell(self, x: float, y: float) -> tuple[int, int] | None:
         """Grid cell (row, col) of map point (x, y), None outside the grid."""
         info = self.map_msg.info
-        row, col = map_to_cell(x - info.origin.position.x, y - info.origin.position.y,
-                               info.resolution)
-        r, c = int(np.rint(row)), int(np.rint(col))
+        r, c = nearest_cell(x, y, info.resolution,
+                            origin=(info.origin.position.x, info.origin.position.y))
         if 0 <= r < info.height and 0 <= c < info.width:
             return r, c
         return None
 
     def on_map(self, msg: OccupancyGrid) -> None:
+        """Take a new edge map (byte-identical ones are skipped) and re-solve."""
         data = bytes(msg.data)
         if self.map_msg is not None and data == self.map_bytes and (
             msg.info.width, msg.info.height) == (self.map_msg.info.width,
@@ -115,10 +123,11 @@ class PlannerNode(Node):
             return
         self.map_msg = msg
         self.map_bytes = data
-        self.occupied = cells >= self.get_parameter('occupied_threshold').value
+        self.occupied = cells >= self.values['occupied_threshold']
         self.replan()
 
     def on_goal(self, msg: PoseStamped) -> None:
+        """Take a new goal and re-solve; a goal the map cannot take keeps the last field."""
         x, y = msg.pose.position.x, msg.pose.position.y
         if msg.header.frame_id not in ('map', ''):
             self._reject(f'goal refused: frame {msg.header.frame_id!r} is not map')
@@ -132,6 +141,7 @@ class PlannerNode(Node):
         self.replan()
 
     def on_pose(self, msg: PoseStamped) -> None:
+        """Track the robot's position, for ``goal_reachable``."""
         x, y = msg.pose.position.x, msg.pose.position.y
         if math.isfinite(x) and math.isfinite(y):
             self.robot_xy = (x, y)
@@ -139,6 +149,7 @@ class PlannerNode(Node):
                 self.publish_reachable()
 
     def _goal_ok(self, x: float, y: float) -> bool:
+        """Whether map point (x, y) is a free interior cell of the map (else logged)."""
         cell = self._cell(x, y)
         info = self.map_msg.info
         if cell is None or not (0 < cell[0] < info.height - 1 and 0 < cell[1] < info.width - 1):
@@ -152,19 +163,19 @@ class PlannerNode(Node):
         return True
 
     def replan(self) -> None:
+        """Solve toward the goal (warm from the last field) and publish the field."""
         if self.map_msg is None or self.goal_xy is None:
             return
         if not self._goal_ok(*self.goal_xy):
             return
         goal = self._cell(*self.goal_xy)
         warm = self.field if self.field is not None and self.field.goal == goal else None
-        hf = solve(self.occupied, goal, method=self.get_parameter('method').value, warm=warm,
-                   config=self.config())
+        hf = solve(self.occupied, goal, warm=warm, config=self.config)
         self.field = hf
         self.solves += 1
         header = Header(stamp=self.map_msg.header.stamp, frame_id='map')
         self.field_pub.publish(field_to_image(hf.vx.astype(np.float32),
-                                              hf.vy.astype(np.float32), header))
+                                              hf.vy.astype(np.float32), header=header))
         self.info_pub.publish(self.map_msg.info)
         self.get_logger().debug(
             f'field solved in {hf.seconds * 1e3:.1f} ms ({hf.method}, {hf.iterations} it, '
@@ -172,6 +183,7 @@ class PlannerNode(Node):
         self.publish_reachable(force=True)
 
     def publish_reachable(self, force: bool = False) -> None:
+        """Publish whether the robot's cell reaches the goal, when it changed or ``force``."""
         hf = self.field
         reachable = hf.reachable_goal
         if self.robot_xy is not None:
@@ -186,4 +198,5 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Console script ``ispace-planner``."""
     sys.exit(run_node(lambda: PlannerNode(), args))

@@ -1,4 +1,8 @@
-"""Invariants, no-stall and benchmark-map tests of ispace_planner.harmonic and fast_marching."""
+"""Invariants, no-stall and benchmark-map tests of ispace_planner.harmonic and fast_marching.
+
+The solver's results are checked with numpy oracles: the compiled kernels' arithmetic
+written again independently (exponentials of log-u differences, shifted arrays).
+"""
 
 from __future__ import annotations
 
@@ -8,17 +12,47 @@ import numpy as np
 import pytest
 from ispace_planner.fast_marching import plan
 from ispace_planner.gridmaps import load_map, load_scenarios, maze, random_obstacles
-from ispace_planner.harmonic import (
-    CROSS,
-    SolverConfig,
-    count_stalls,
-    follow,
-    laplace_residual,
-    solve,
-)
+from ispace_planner.harmonic import SolverConfig, follow, solve
+from ispace_planner.kernels import grid_ops, log_field
 from scipy import ndimage
 
 MOVINGAI = Path(__file__).resolve().parents[3] / '..' / 'shared' / 'benchmarks' / 'movingai'
+CROSS = ndimage.generate_binary_structure(2, 1)  # 4-connectivity
+NEIGHBOURS = ((0, 1), (0, -1), (1, 0), (-1, 0))  # (d_row, d_col)
+
+
+def _shift(a: np.ndarray, dr: int, dc: int, fill: float) -> np.ndarray:
+    """out[r, c] = a[r + dr, c + dc], ``fill`` outside."""
+    out = np.full_like(a, fill)
+    h, w = a.shape
+    out[max(0, -dr):h - max(0, dr), max(0, -dc):w - max(0, dc)] = a[
+        max(0, dr):h - max(0, -dr), max(0, dc):w - max(0, -dc)
+    ]
+    return out
+
+
+def neighbour_sum_ratio(log_u: np.ndarray) -> np.ndarray:
+    """Oracle: sum over 4-neighbours of u_n / u (as exp differences, no underflow)."""
+    with np.errstate(invalid='ignore', over='ignore'):
+        total = np.zeros_like(log_u)
+        for dr, dc in NEIGHBOURS:
+            total += np.exp(_shift(log_u, dr, dc, -np.inf) - log_u)
+    return total
+
+
+def laplace_residual(log_u: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Oracle: relative discrete-Laplacian residual |sum_n u_n - 4 u| / (4 u) on ``cells``."""
+    return np.abs(neighbour_sum_ratio(log_u)[cells] - 4.0) / 4.0
+
+
+def count_stalls(key: np.ndarray, reachable: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
+    """Oracle: reachable non-goal cells with no strictly higher 4-neighbour."""
+    best = np.full_like(key, -np.inf)
+    for dr, dc in NEIGHBOURS:
+        np.maximum(best, _shift(key, dr, dc, -np.inf), out=best)
+    stalled = reachable & ~(best > key)
+    stalled[goal] = False
+    return stalled
 
 
 def reaches(hf, start) -> bool:
@@ -27,7 +61,7 @@ def reaches(hf, start) -> bool:
 
 
 def test_boundary_values_and_laplace_residual():
-    occ = random_obstacles(40, 50, 6, seed=4)
+    occ = random_obstacles(40, 50, count=6, seed=4)
     goal = (20, 25)
     occ[goal] = False
     hf = solve(occ, goal)
@@ -64,7 +98,7 @@ def test_corridor_solution_is_exact_far_below_float_range():
 
 
 def test_reachable_matches_flood_fill():
-    occ = random_obstacles(60, 80, 15, seed=2)
+    occ = random_obstacles(60, 80, count=15, seed=2)
     occ[30, 40] = False
     hf = solve(occ, (30, 40))
     free = ~occ
@@ -90,7 +124,7 @@ def _check_no_stalls(occ, goal, samples=150, seed=0):
 
 @pytest.mark.parametrize('seed', [3, 4, 5])
 def test_no_stalls_random_maps(seed):
-    _check_no_stalls(random_obstacles(120, 160, 25, seed), (60, 80), seed=seed)
+    _check_no_stalls(random_obstacles(120, 160, count=25, seed=seed), (60, 80), seed=seed)
 
 
 @pytest.mark.parametrize('corridor', [2, 4, 8, 16])
@@ -130,11 +164,11 @@ def test_bad_goal_raises():
 
 
 def test_fast_marching_reaches_goal():
-    occ = random_obstacles(80, 100, 12, seed=8)
+    occ = random_obstacles(80, 100, count=12, seed=8)
     occ[40, 50] = False
     hf = solve(occ, (40, 50))
     start = tuple(np.argwhere(hf.reachable)[0])
-    path = plan(occ, (40, 50), start, safety_radius=0.0)
+    path = plan(occ, (40, 50), start=start, safety_radius=0.0)
     assert tuple(np.rint(path[-1]).astype(int)) == (40, 50)
 
 
@@ -153,7 +187,7 @@ def test_movingai_longest_scenarios(name):
 
 
 def test_warm_re_solve_after_a_small_change_meets_the_tolerance():
-    occ = random_obstacles(60, 80, 10, seed=6)
+    occ = random_obstacles(60, 80, count=10, seed=6)
     goal = (30, 40)
     occ[goal] = False
     hf = solve(occ, goal)
@@ -175,7 +209,7 @@ def test_warm_re_solve_after_a_small_change_meets_the_tolerance():
 
 
 def test_warm_re_solve_of_an_unchanged_map_returns_the_same_field():
-    occ = random_obstacles(40, 50, 6, seed=9)
+    occ = random_obstacles(40, 50, count=6, seed=9)
     occ[20, 25] = False
     hf = solve(occ, (20, 25))
     again = solve(occ.copy(), (20, 25), warm=hf)
@@ -184,14 +218,12 @@ def test_warm_re_solve_of_an_unchanged_map_returns_the_same_field():
     np.testing.assert_array_equal(again.vx, hf.vx)
 
 
-
-
-
-
 def _small_changes(occ: np.ndarray, hf, rng: np.random.Generator) -> list[np.ndarray]:
-    """Maps with 1-2 cells flipped: a new obstacle in open space far from the goal (where
-    the robot is, early in a run), a 2-cell blob anywhere in open space (JPEG flicker), a
-    wall cell freed next to reachable space.
+    """Maps with 1-2 cells flipped.
+
+    A new obstacle in open space far from the goal (where the robot is, early in a run), a
+    2-cell blob anywhere in open space (JPEG flicker), a wall cell freed next to reachable
+    space.
     """
     goal = hf.goal
     open_mask = ~ndimage.binary_dilation(occ, np.ones((3, 3), bool)) & hf.reachable
@@ -214,12 +246,13 @@ def _small_changes(occ: np.ndarray, hf, rng: np.random.Generator) -> list[np.nda
 
 @pytest.mark.parametrize('seed', [11, 12, 13])
 def test_warm_re_solves_after_small_changes_match_a_cold_solve(seed):
-    """Every warm re-solve (the correction, or the full solve it falls back to): the Laplace
-    tolerance on every cell, the cold solve's reachability and (to the conditioning of a
-    1e-6 residual) its field and directions, no stall; a change far from the goal takes the
-    correction path.
+    """Every warm re-solve (the correction, or the full solve it falls back to) holds.
+
+    The Laplace tolerance on every cell, the cold solve's reachability and (to the
+    conditioning of a 1e-6 residual) its field and directions, no stall; a change far from
+    the goal takes the correction path.
     """
-    occ = random_obstacles(90, 120, 14, seed=seed)
+    occ = random_obstacles(90, 120, count=14, seed=seed)
     goal = (45, 60)
     occ[goal] = False
     cfg = SolverConfig()
@@ -247,25 +280,28 @@ def test_warm_re_solves_after_small_changes_match_a_cold_solve(seed):
 
 
 def test_warm_correction_keeps_directions_of_its_own_field():
-    """vx, vy of a corrected field are the unit gradient of its own log u (recomputed where
-    log u moved by more than DIRECTION_EPS, kept within ~DIRECTION_EPS elsewhere).
-    """
-    from ispace_planner import kernels
+    """vx, vy of a corrected field are the unit gradient of its own log u.
 
-    occ = random_obstacles(90, 120, 14, seed=21)
+    They are recomputed where log u moved by more than DIRECTION_EPS and kept within
+    ~DIRECTION_EPS elsewhere.
+    """
+    occ = random_obstacles(90, 120, count=14, seed=21)
     goal = (45, 60)
     occ[goal] = False
     hf = solve(occ, goal)
     occ2 = _small_changes(occ, hf, np.random.default_rng(21))[0]
     warm = solve(occ2, goal, warm=hf)
     assert 0 < warm.iterations <= SolverConfig().correction_iterations
-    vx, vy = kernels.directions(warm.key, np.exp(warm.key), warm.reachable, *goal)
+    vx, vy = log_field.directions(warm.key, np.exp(warm.key), reachable=warm.reachable,
+                                  goal=goal)
     assert np.abs(vx - warm.vx).max() < 1e-6 and np.abs(vy - warm.vy).max() < 1e-6
 
 
 def test_warm_re_solve_of_a_maze_change_meets_the_tolerance():
-    """A change deep in a maze (where the correction cannot resolve the cells relative to
-    their size, or the old field has fallback cells) still ends within the tolerance.
+    """A change deep in a maze still ends within the tolerance.
+
+    There the correction cannot resolve the cells relative to their size, or the old field
+    has fallback cells.
     """
     occ = maze(12, 4, seed=3)
     goal = (1, 1)
@@ -285,42 +321,47 @@ def test_warm_re_solve_of_a_maze_change_meets_the_tolerance():
     assert reaches(warm, tuple(free[len(free) // 2]))
 
 
-WARM_UP_CHECK = """
-import re, sys
-import numba
-import numpy as np
-from ispace_planner import harmonic, kernels
-from ispace_planner.gridmaps import maze, random_obstacles
-
-harmonic.warm_up()
-called = set(re.findall(r'kernels\\.(\\w+)\\(', open(harmonic.__file__).read()))
-dispatchers = {n: getattr(kernels, n) for n in called
-               if isinstance(getattr(kernels, n), numba.core.registry.CPUDispatcher)}
-before = {n: len(d.signatures) for n, d in dispatchers.items()}
-missing = sorted(n for n, k in before.items() if k == 0)
-occ = random_obstacles(60, 80, 10, seed=2)
-occ[30, 40] = False
-hf = harmonic.solve(occ, (30, 40))
-for cell in [(5, 5), (30, 38), (50, 70)]:
-    changed = occ.copy()
-    changed[cell] = not changed[cell]
-    harmonic.solve(changed, (30, 40), warm=hf)
-harmonic.solve(maze(8, 3, seed=4), (1, 1))
-after = {n: len(d.signatures) for n, d in dispatchers.items()}
-grown = sorted(n for n in before if after[n] != before[n])
-print('missing', missing, 'grown', grown)
-"""
+def test_unknown_method_is_refused():
+    occ = np.zeros((10, 10), bool)
+    with pytest.raises(ValueError, match="method 'amg' is not one of mg, sor"):
+        solve(occ, (5, 5), method='amg')
+    with pytest.raises(ValueError, match="method 'multigrid' is not one of mg, sor"):
+        solve(occ, (5, 5), config=SolverConfig(method='multigrid'))
+    assert solve(occ, (5, 5), method='sor', config=SolverConfig()).method == 'sor'
 
 
-def test_warm_up_compiles_every_kernel_the_solver_calls():
-    """After ``warm_up`` no solve or re-solve meets a kernel (or an argument type) it has not
-    compiled yet: otherwise the planner's first small change on a fresh install would stop
-    for seconds of compilation.
+def _solved_random_field(seed: int):
+    occ = random_obstacles(70, 90, count=12, seed=seed)
+    occ[35, 45] = False
+    return solve(occ, (35, 45))
+
+
+@pytest.mark.parametrize('seed', [1, 2])
+def test_stall_mask_matches_the_numpy_oracle(seed):
+    hf = _solved_random_field(seed)
+    rng = np.random.default_rng(seed)
+    # a key with plateaus and stalls: the solved key, rounded to a coarse step
+    key = np.where(hf.reachable, np.round(hf.key * rng.uniform(0.5, 2.0)), -np.inf)
+    got = grid_ops.stall_mask(key, hf.reachable, goal=hf.goal)
+    np.testing.assert_array_equal(got, count_stalls(key, hf.reachable, hf.goal))
+    assert got.any()
+
+
+@pytest.mark.parametrize('seed', [1, 2])
+def test_laplace_residual_kernels_match_the_numpy_oracle(seed):
+    """max_laplace_residual and residual_above agree with the oracle.
+
+    On a solved field and on one disturbed so that residuals span many decades.
     """
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, '-c', WARM_UP_CHECK], capture_output=True,
-                         text=True, timeout=600)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().splitlines()[-1] == 'missing [] grown []', out.stdout
+    hf = _solved_random_field(seed)
+    cells = hf.reachable.copy()
+    cells[hf.goal] = False
+    rng = np.random.default_rng(seed)
+    for log_u in (hf.log_u, hf.log_u + np.where(cells, rng.normal(0, 1e-3, cells.shape), 0)):
+        want = laplace_residual(log_u, cells)
+        got = log_field.max_laplace_residual(log_u, np.exp(log_u), cells=cells)
+        assert got == pytest.approx(want.max(), rel=1e-9, abs=1e-14)
+        tol = float(np.median(want))
+        above = log_field.residual_above(log_u, np.exp(log_u), cells=cells, tol=tol)
+        clear = np.abs(want - tol) > 1e-9 * tol + 1e-14  # away from rounding at the threshold
+        np.testing.assert_array_equal(above[cells][clear], (want > tol)[clear])

@@ -39,7 +39,7 @@ class Probe:
     def send_map(self, cells, t=1.0):
         stamp = sec_to_stamp(t)
         self.map_pub.publish(array_to_occupancy_grid(
-            cells, RES, Header(stamp=stamp, frame_id='map'), stamp))
+            cells, RES, header=Header(stamp=stamp, frame_id='map'), stamp=stamp))
 
     def send_goal(self, x, y, frame='map'):
         self.goal_pub.publish(make_pose_stamped(x, y, 0.0, Header(frame_id=frame)))
@@ -99,3 +99,20 @@ def test_unreachable_goal(ros):
     assert probe.reach[-1] is False
     vx, vy = image_to_field(probe.fields[-1])
     assert np.all(vx[:, :40] == 0) and np.all(vy[:, :40] == 0)
+
+
+def test_parameter_changes_reach_the_solver_and_bad_ones_are_refused(ros):
+    from rclpy.parameter import Parameter
+
+    planner, probe = setup(ros)
+    assert planner.config.method == 'mg'
+    bad = planner.set_parameters([Parameter('method', value='amg')])[0]
+    assert not bad.successful and 'method' in bad.reason
+    done = planner.set_parameters([Parameter('method', value='sor'),
+                                   Parameter('sor_iterations', value=50)])
+    assert all(r.successful for r in done)
+    assert (planner.config.method, planner.config.sor_iterations) == ('sor', 50)
+    probe.send_map(edge_map())
+    probe.send_goal(0.6, 0.3)
+    assert spin_until(ros.executor, lambda: planner.solves == 1, 10.0)
+    assert planner.field.method == 'sor' and planner.field.iterations == 50

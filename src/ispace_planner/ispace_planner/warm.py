@@ -1,0 +1,169 @@
+"""Warm re-solves: which cells changed since a previous field, and its correction.
+
+After a small map change toward the same goal, the previous field is corrected instead of
+solved again: with U_c the largest old u next to a changed cell, the correction
+d = u_new - u_old solves A d = r, r the old field's residual on the new map at the cells next
+to a change, in units of U_c (so its accuracy is relative to the cells it moves), by
+multigrid CG to ``CORRECTION_RTOL``. By the maximum principle |d| <= U_c, so only cells with
+u_old below 10 U_c / laplace_tolerance are solved for; cells more than 1e9 below U_c keep
+their values (CG cannot resolve them relative to their own size). Then every cell whose
+value or a neighbour's moved is checked against ``laplace_tolerance`` and the ones above
+half of it are relaxed on log u (work list, at most ``local_max_updates`` updates): the
+check, not the CG rule, is the guarantee. Directions are recomputed where log u moved by
+more than ``DIRECTION_EPS``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ispace_planner.field import HarmonicField, SolverConfig
+from ispace_planner.kernels import cg, correction, grid_ops, log_field, multigrid
+
+CORRECTION_RTOL = 3e-5  # CG rule of a warm correction solve (the relaxation finishes it)
+CORRECTION_DEPTH = np.log(1e9)  # cells this far below U_c keep their old values
+DIRECTION_EPS = 1e-10  # a warm re-solve keeps the directions of cells that moved less
+CORRECTION_DTYPE = np.float32  # its CG: the rule 3e-5 is far above float32 rounding
+SHADOW_FRACTION = 0.1  # no correction when more of its domain is 1e3 below U_c
+
+
+def changed_cells(
+    warm: HarmonicField | None, occupied: NDArray[np.bool_], *, config: SolverConfig
+) -> NDArray[np.bool_] | None:
+    """The cells whose occupancy changed since ``warm``, or None when ``warm`` is unusable.
+
+    None also when more than ``warm_fraction`` of the cells changed: then the previous
+    field is not worth using.
+    """
+    if warm is None or warm.method != 'mg' or warm._cache.get('occupied') is None:
+        return None
+    old: NDArray[np.bool_] = warm._cache['occupied']
+    if old.shape != occupied.shape:
+        return None
+    changed: NDArray[np.bool_] = old != occupied
+    if np.count_nonzero(changed) > config.warm_fraction * old.size:
+        return None
+    return changed
+
+
+def correct(
+    occupied: NDArray[np.bool_],
+    goal: tuple[int, int],
+    *,
+    reach: NDArray[np.bool_],
+    config: SolverConfig,
+    warm: HarmonicField,
+    changed: NDArray[np.bool_],
+) -> HarmonicField | None:
+    """The field on ``occupied`` as a correction of ``warm`` (see the module text).
+
+    :param reach: the goal's component on the new map.
+    :param changed: the cells whose occupancy changed since ``warm``.
+    :returns: the corrected field, or None when the correction does not apply (another
+        goal, or an old field with fallback cells or stalls), when more than
+        ``SHADOW_FRACTION`` of its domain lies 1e3 below U_c (where the check would fail) or
+        when the tolerance is not reached: the full solve follows.
+    """
+    if warm.goal != goal or warm.fallback_cells or warm.stalls or warm.method != 'mg':
+        return None
+    if not changed.any():  # the same problem: the same solution
+        out = HarmonicField(**{**warm.__dict__, 'warm_started': True, 'local_updates': 0,
+                               'iterations': 0, 'rescales': 0, 'reused_regions': 0})
+        out._cache = {'occupied': occupied.copy()}
+        return out
+    # cells whose occupancy or reachability changed (freeing a wall cell can open a pocket,
+    # a new one can cut one off): they start from u = 0 or drop out
+    changed = changed | (warm.reachable != reach)
+    unknown = reach.copy()
+    unknown[goal] = False
+    log_u = np.where(reach & ~changed, warm.log_u, -np.inf)
+    log_u[goal] = 0.0
+    solved = _solve_correction(log_u, goal, reach=reach, unknown=unknown, changed=changed,
+                               config=config)
+    if solved is None:
+        return None
+    dom, iterations = solved
+    return _relax_and_check(occupied, goal, log_u=log_u, moved=dom | changed, reach=reach,
+                            unknown=unknown, warm=warm, config=config, iterations=iterations)
+
+
+def _solve_correction(
+    log_u: NDArray[np.float64], goal: tuple[int, int], *, reach: NDArray[np.bool_],
+    unknown: NDArray[np.bool_], changed: NDArray[np.bool_], config: SolverConfig,
+) -> tuple[NDArray[np.bool_], int] | None:
+    """Add the CG correction to ``log_u`` in place.
+
+    :returns: (the cells solved for, CG iterations), or None when too much of the domain
+        lies in the change's shadow.
+    """
+    near = grid_ops.dilate_cross(changed) & unknown  # their equation changed
+    ring = grid_ops.dilate_cross(near) & reach
+    top = float(log_u[ring].max()) if ring.any() else -np.inf  # log U_c
+    iterations = 0
+    dom = np.zeros_like(unknown)
+    if np.isfinite(top) and near.any():
+        with np.errstate(under='ignore', over='ignore'):
+            scaled = np.exp(np.minimum(log_u - top, 700.0))
+        # solved for: cells whose u could move by more than a tenth of the tolerance
+        dom, r, r0, r1, c0, c1 = correction.correction_domain(
+            log_u, scaled, reach=reach, changed=changed, goal=goal, top=top,
+            span=np.log(10.0 / config.laplace_tolerance), depth=CORRECTION_DEPTH)
+        if np.count_nonzero(dom & (scaled < 1e-3)) > SHADOW_FRACTION * np.count_nonzero(dom):
+            # a change high up the field (near the goal) with much of the grid far below
+            # U_c: the correction cannot resolve those cells and the check would fail
+            return None
+        box = (slice(r0 - 1, r1 + 1), slice(c0 - 1, c1 + 1))  # dom avoids the border
+        sub = np.ascontiguousarray(dom[box])  # holds the near cell next to the top value
+        lv = multigrid.build_levels(sub.view(np.uint8))
+        d = np.zeros(sub.size)
+        work, work32 = cg.pcg_scratch(lv, CORRECTION_DTYPE)
+        iterations, _ = cg.pcg(
+            lv, np.ascontiguousarray(r[box]).ravel(), x=d, rtol=CORRECTION_RTOL,
+            maxiter=config.correction_iterations, nu=config.smoothing_sweeps,
+            coarse_sweeps=config.coarse_sweeps, work=work, work32=work32)
+        correction.apply_correction(log_u, d, sub=sub, corner=(r0 - 1, c0 - 1), scaled=scaled,
+                                    top=top)
+    return dom, int(iterations)
+
+
+def _relax_and_check(
+    occupied: NDArray[np.bool_], goal: tuple[int, int], *, log_u: NDArray[np.float64],
+    moved: NDArray[np.bool_], reach: NDArray[np.bool_], unknown: NDArray[np.bool_],
+    warm: HarmonicField, config: SolverConfig, iterations: int,
+) -> HarmonicField | None:
+    """Relax the ``moved`` cells' neighbourhood on log u, then check it.
+
+    :returns: the corrected field, or None when the relaxation or the tolerance fails or a
+        cell stalls.
+    """
+    tol = config.laplace_tolerance
+    check = grid_ops.dilate_cross(moved) & unknown
+    with np.errstate(under='ignore'):
+        u = np.exp(log_u)
+    seeds = log_field.residual_above(log_u, u, cells=check, tol=0.5 * tol)
+    seeds |= check & ~np.isfinite(log_u)
+    updates, touched, ok = log_field.relax_log_local(
+        log_u, u, unknown=unknown.view(np.uint8), seeds=np.flatnonzero(seeds), tol=0.5 * tol,
+        max_updates=config.local_max_updates)
+    if not ok or not np.isfinite(log_u[reach]).all():
+        return None
+    moved |= touched.reshape(moved.shape).view(bool)
+    if grid_ops.stall_mask(log_u, reach, goal=goal).any():
+        return None
+    # the residual of every cell whose value or a neighbour's moved, and the directions
+    # where log u moved by more than DIRECTION_EPS (or a neighbour's did); elsewhere the old
+    # direction is within ~DIRECTION_EPS of the new one
+    vx, vy = warm.vx.copy(), warm.vy.copy()
+    residual = float(correction.refresh_cells(
+        log_u, u, old_log_u=warm.log_u, reach=reach, goal=goal,
+        cells=grid_ops.dilate_cross(moved), eps=DIRECTION_EPS, vx=vx, vy=vy))
+    if not residual <= tol:
+        return None
+    out = HarmonicField(
+        log_u=log_u, key=log_u.copy(), vx=vx, vy=vy, reachable=reach, goal=goal, method='mg',
+        iterations=iterations, residual=max(warm.residual, residual), warm_started=True,
+        local_updates=int(updates),
+    )
+    out._cache = {'occupied': occupied.copy()}
+    return out
