@@ -136,20 +136,28 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
 
     try:
         placed = expand([r.id for r in world.robots])
+        for p in placed:  # import every class first: no import between two constructions
+            p.entry.load()
+        # The monitor's node exists first (it joins the executor after the loop's nodes).
+        watcher = monitor_node(robot, context=context)
+        built: dict[str, Node] = {}
         try:
-            built = {p.fqn: add(_build(p, params[p.fqn], context)) for p in placed}
+            for p in placed:
+                node = add(_build(p, params[p.fqn], context))
+                built[p.fqn] = node
+                if not config.realtime and p.entry.name != 'sim':
+                    # One /clock subscription for the whole process instead of one per node:
+                    # each node's clock follows the monitor's time source (their use_sim_time
+                    # stays off, their clocks run on sim time all the same), which halves the
+                    # executor's work. Shared at once, so no timer runs a wall-clock period
+                    # before its clock turns to sim time.
+                    share_time_source(watcher, node.get_clock())
         except ParameterError as exc:
+            watcher.destroy_node()
             raise RunError(str(exc)) from exc
         by_name = {p.entry.name: built[p.fqn] for p in placed if p.robot in (None, robot)}
         sim = by_name['sim']
-        watcher = add(monitor_node(robot, context=context))
-        if not config.realtime:
-            # One /clock subscription for the whole process instead of one per node: each
-            # node's clock follows the monitor's time source (their use_sim_time stays off,
-            # their clocks run on sim time all the same). Halves the executor's work.
-            for node in nodes:
-                if node is not sim and node is not watcher:
-                    share_time_source(watcher, node.get_clock())
+        add(watcher)
         mon = _watch(config, world, params, watcher, planner=by_name['planner'], out=out)
         recorder = _recorder(config, context)
         if recorder is not None:
