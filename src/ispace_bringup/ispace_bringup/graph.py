@@ -79,9 +79,8 @@ class NodeSetup:
 
     def topic(self, role: str) -> str:
         """The resolved name of this node's input or output ``role``."""
-        template = {**self.entry.inputs, **self.entry.outputs}[role]
         rid = self.robot.id if self.robot is not None else None
-        return topic_name(template, robot=rid, transport=self.config.transport)
+        return topic_name(self.entry.template(role), robot=rid, transport=self.config.transport)
 
 
 Builder = Callable[[NodeSetup], Parameters]
@@ -122,6 +121,10 @@ class Entry:
     def module(self) -> str:
         """The module of the node's class (and of its ``PARAMS``)."""
         return self.cls.split(':', 1)[0]
+
+    def template(self, role: str) -> str:
+        """The topic template of one of the node's input or output roles."""
+        return {**self.inputs, **self.outputs}[role]
 
     def load(self) -> type[Any]:
         """The node's class, imported now."""
@@ -294,8 +297,7 @@ def entry(name: str) -> Entry:
 
 def topic(node: str, role: str, *, robot: str, transport: str = 'compressed') -> str:
     """The name of a node's input or output ``role`` for ``robot`` (see :func:`entry`)."""
-    e = entry(node)
-    return topic_name({**e.inputs, **e.outputs}[role], robot=robot, transport=transport)
+    return topic_name(entry(node).template(role), robot=robot, transport=transport)
 
 
 def expand(robots: Sequence[str]) -> tuple[Placed, ...]:
@@ -303,7 +305,6 @@ def expand(robots: Sequence[str]) -> tuple[Placed, ...]:
     site = [Placed(e, None) for e in GRAPH if e.scope == 'site']
     ugv = [Placed(e, rid) for rid in robots for e in GRAPH if e.scope == 'ugv']
     return (*site, *ugv)
-
 
 
 def place(name: str, *, robot: str) -> Placed:

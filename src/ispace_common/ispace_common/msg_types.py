@@ -35,8 +35,3 @@ def import_message_type(name: str) -> type:
         raise LookupError(f'{name!r} is not a message class')
     return cls
 
-
-def type_name_of(cls: type) -> str:
-    """The ``'pkg/msg/Type'`` name of a message class (inverse of import_message_type)."""
-    package, kind = cls.__module__.split('.')[:2]
-    return f'{package}/{kind}/{cls.__name__}'

@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import pytest
 from geometry_msgs.msg import Twist
-from ispace_common.msg_types import import_message_type, split_type_name, type_name_of
+from ispace_common.msg_types import import_message_type, split_type_name
 from sensor_msgs.msg import CompressedImage
 
 
 def test_both_name_forms_and_the_inverse() -> None:
     assert import_message_type('geometry_msgs/msg/Twist') is Twist
     assert import_message_type('geometry_msgs/Twist') is Twist
-    assert type_name_of(CompressedImage) == 'sensor_msgs/msg/CompressedImage'
-    assert import_message_type(type_name_of(CompressedImage)) is CompressedImage
+    assert import_message_type('sensor_msgs/msg/CompressedImage') is CompressedImage
     assert split_type_name('a/b') == ('a', 'msg', 'b')
 
 
