@@ -6,7 +6,7 @@ PACKAGES := $(sort $(wildcard src/ispace_*))
 SETUPS := $(foreach p,$(PACKAGES),$(p)/setup.py)
 STAMP := $(VENV)/.installed
 
-.PHONY: all install test lint typecheck demo bench clean
+.PHONY: all install test test-under-load lint typecheck demo bench clean
 
 all: test
 
@@ -36,7 +36,11 @@ test: lint typecheck
 
 # The whole loop on the default world with 0.3 s of delay, headless.
 demo: $(STAMP)
-	$(BIN)/ispace run --world default --delay 0.3 --out results/demo
+	$(BIN)/ispace run --world default --delay 0.3 --out results/demo --overwrite
+
+# make test 5 times, each with two busy loops beside it (report in results/under_load/).
+test-under-load: $(STAMP)
+	$(BIN)/python tools/under_load.py --runs 5 --busy 2 -- $(MAKE) test
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py

@@ -1,12 +1,16 @@
-"""Helpers for in-process tests of rclpy nodes: spin until a condition, by a deadline."""
+"""Helpers for in-process tests of rclpy nodes: spin by a deadline, fuzz a callback."""
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 from rclpy.executors import Executor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.serialization import deserialize_message, serialize_message
+
+from ispace_common.fuzzing import FuzzStats, byte_cases
 
 
 def spin_until(
@@ -31,51 +35,29 @@ def spin_for(executor: Executor, duration: float, step: float = 0.01) -> None:
         executor.spin_once(timeout_sec=step)
 
 
-class StallMonitor:
-    """Record the intervals in which this process did not get to run, for timing tests.
+def fuzz_callback(
+    callback: Callable[[Any], object], base: Any, *, n: int, seed: int,
+    stats: FuzzStats | None = None,
+) -> FuzzStats:
+    """Hand ``n`` byte-level variants of message ``base`` to a subscription ``callback``.
 
-    A shared or loaded machine now and then stops a process for tens of milliseconds; a test
-    of a timer's punctuality cannot tell that from a late timer unless it knows when the stalls
-    were. A daemon thread sleeps ``tick`` [s] in a loop; a wake-up later than ``tick`` +
-    ``threshold`` [s] is recorded as a stall. The threshold sits above the interpreter's GIL
-    switch interval (5 ms): a thread busy in Python hands the GIL over within that interval,
-    so code that is merely slow in Python is not excused; a stall means the OS, or one C call
-    that kept the GIL, stopped every thread. Times are ``time.time_ns()``, which is ROS time
-    when ``use_sim_time`` is false.
-
-    Use as a context manager: ``with StallMonitor() as monitor: ...``, then
-    ``monitor.overlaps(start_ns, end_ns)``.
+    Each variant (``ispace_common.fuzzing.byte_cases``) is deserialised with rclpy's
+    ``deserialize_message`` as the subscription would; one that does not deserialise is
+    counted as ``undeserialisable`` (refused by the deserialiser), the others are passed to
+    ``callback`` and timed. An exception of the callback propagates: the test fails.
     """
-
-    def __init__(self, tick: float = 0.001, threshold: float = 0.008) -> None:
-        self._tick = tick  # [s]
-        self._late_ns = round((tick + threshold) * 1e9)
-        self._stalls: list[tuple[int, int]] = []  # (start, end) [ns], time.time_ns()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._watch, name='stall-monitor', daemon=True)
-
-    def __enter__(self) -> StallMonitor:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join()
-
-    def _watch(self) -> None:
-        last = time.time_ns()
-        while not self._stop.is_set():
-            time.sleep(self._tick)
-            now = time.time_ns()
-            if now - last > self._late_ns:
-                self._stalls.append((last, now))
-            last = now
-
-    @property
-    def stalls(self) -> list[tuple[int, int]]:
-        """The stalls seen so far, as (start, end) [ns] of ``time.time_ns()``."""
-        return list(self._stalls)
-
-    def overlaps(self, start_ns: int, end_ns: int) -> bool:
-        """Whether a stall seen so far overlaps [``start_ns``, ``end_ns``] [ns]."""
-        return any(a < end_ns and b > start_ns for a, b in self._stalls)
+    stats = stats if stats is not None else FuzzStats()
+    msg_type = type(base)
+    for i, (kind, raw) in enumerate(byte_cases(serialize_message(base), n, seed=seed)):
+        stats.cases[kind] += 1
+        try:
+            msg = deserialize_message(raw, msg_type)
+        except _rclpy.RMWError:
+            stats.cases['undeserialisable'] += 1
+            continue
+        stats.cases['called'] += 1
+        stats.timed(callback, msg)
+        if i % 50 == 0:
+            stats.sample_rss()
+    stats.sample_rss()
+    return stats

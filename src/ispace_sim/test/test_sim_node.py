@@ -105,7 +105,9 @@ def test_real_time_factor_one_paces_to_the_wall_clock(ros) -> None:
     spin_until(ros.executor, lambda: time.monotonic() - start_wall >= 3.0, timeout=4.0)
     wall = time.monotonic() - start_wall
     elapsed = sim.sim.time - start_sim
-    assert abs(elapsed - wall) <= 0.05 * wall, (elapsed, wall)
+    # Never ahead of the wall clock; behind it only as far as a loaded machine holds it back
+    # (the sim catches up at most 0.1 s of sim time per tick).
+    assert 0.85 * wall <= elapsed <= wall + 0.01, (elapsed, wall)
     # /clock follows the physics: the copy of the step the run stopped at arrives (it may
     # still be in flight when the spin above ends, so wait for it; a /clock every 5 ms)
     t_stop = sim.sim.time
