@@ -20,6 +20,13 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from ispace_common.geometry import quaternion_to_yaw, yaw_to_quaternion
+from ispace_common.validation import (
+    BAD_ENCODING,
+    InvalidInputError,
+    check_encoding,
+    check_grid_info,
+    check_image_layout,
+)
 
 # encoding -> (numpy dtype, channels)
 IMAGE_ENCODINGS: dict[str, tuple[np.dtype, int]] = {
@@ -37,24 +44,16 @@ def image_to_array(msg: Image, encoding: str | None = None) -> NDArray:
     Zero-copy unless rows are padded (``step`` > width x pixel size); do not write to it.
 
     :param encoding: the encoding required; ``None`` accepts any known one.
-    :raises ValueError: unknown or unexpected encoding, big-endian data, or a ``step`` or
-        data length that does not match the size.
+    :raises InvalidInputError: (a ``ValueError``) unknown or unexpected encoding, big-endian
+        data, or a ``step`` or data length that does not match the size.
     """
-    if encoding is not None and msg.encoding != encoding:
-        raise ValueError(f'image encoding is {msg.encoding!r}, expected {encoding!r}')
-    if msg.encoding not in IMAGE_ENCODINGS:
-        raise ValueError(f'unsupported image encoding {msg.encoding!r}')
+    check_encoding(msg.encoding, IMAGE_ENCODINGS if encoding is None else (encoding,))
     dtype, channels = IMAGE_ENCODINGS[msg.encoding]
     if msg.is_bigendian and dtype.itemsize > 1:
-        raise ValueError('big-endian image data is not supported')
+        raise InvalidInputError(BAD_ENCODING, 'big-endian image data is not supported')
     h, w = int(msg.height), int(msg.width)
-    row_bytes = w * channels * dtype.itemsize
-    if h == 0 or w == 0:
-        raise ValueError(f'empty image ({w} x {h})')
-    if msg.step < row_bytes:
-        raise ValueError(f'image step {msg.step} is less than width x pixel size {row_bytes}')
-    if len(msg.data) != msg.step * h:
-        raise ValueError(f'image data has {len(msg.data)} bytes, step x height is {msg.step * h}')
+    row_bytes = check_image_layout(height=h, width=w, step=msg.step, data_len=len(msg.data),
+                                   channels=channels, itemsize=dtype.itemsize)
     raw = np.frombuffer(msg.data, dtype=np.uint8).reshape(h, msg.step)[:, :row_bytes]
     pixels = raw.view(dtype) if msg.step == row_bytes else raw.copy().view(dtype)
     shape = (h, w) if channels == 1 else (h, w, channels)
@@ -82,11 +81,14 @@ def array_to_image(pixels: NDArray, encoding: str, *, header: Header | None = No
 def occupancy_grid_to_array(msg: OccupancyGrid) -> NDArray[np.int8]:
     """A read-only int8 view (H, W) of a grid: row r is map row r (bottom row first).
 
-    :raises ValueError: when the data length is not width x height.
+    :raises InvalidInputError: (a ``ValueError``) an empty grid, a resolution that is not finite
+        and > 0, a non-finite or unbounded origin, or data that is not width x height cells.
     """
-    h, w = int(msg.info.height), int(msg.info.width)
-    if h == 0 or w == 0 or len(msg.data) != h * w:
-        raise ValueError(f'grid data has {len(msg.data)} cells, width x height is {w * h}')
+    info = msg.info
+    h, w = int(info.height), int(info.width)
+    check_grid_info(width=w, height=h, resolution=info.resolution,
+                    origin_x=info.origin.position.x, origin_y=info.origin.position.y,
+                    data_len=len(msg.data))
     return np.frombuffer(msg.data, dtype=np.int8).reshape(h, w)
 
 

@@ -45,7 +45,10 @@ def fuzz_callback(
     ``deserialize_message`` as the subscription would; one that does not deserialise is
     counted as ``undeserialisable`` (refused by the deserialiser), the others are passed to
     ``callback`` and timed. An exception of the callback propagates: the test fails.
+    ``base`` itself goes first, untimed: one-time costs (lazy imports, first-use kernel
+    compilation) are not per-message work.
     """
+    callback(base)
     stats = stats if stats is not None else FuzzStats()
     msg_type = type(base)
     for i, (kind, raw) in enumerate(byte_cases(serialize_message(base), n, seed=seed)):
@@ -61,3 +64,21 @@ def fuzz_callback(
             stats.sample_rss()
     stats.sample_rss()
     return stats
+
+
+class DiagnosticsProbe:
+    """Hears ``diagnostics`` on ``node``: the latest values of each status, by status name."""
+
+    def __init__(self, node: Any, topic: str = '/diagnostics') -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.values: dict[str, dict[str, str]] = {}
+        node.create_subscription(DiagnosticArray, topic, self._on_array, 10)
+
+    def _on_array(self, msg: Any) -> None:
+        for status in msg.status:
+            self.values[status.name] = {kv.key: kv.value for kv in status.values}
+
+    def rejected(self, name: str, key: str = 'rejected') -> int:
+        """The count under ``key`` in the latest status ``name`` (0 before one came)."""
+        return int(self.values.get(name, {}).get(key, 0))

@@ -48,7 +48,7 @@ def test_image_read_is_a_view_of_the_buffer_and_honours_a_padded_step() -> None:
 
 
 @pytest.mark.parametrize(('kwargs', 'message'), [
-    ({'encoding': 'yuv422'}, 'unsupported image encoding'),
+    ({'encoding': 'yuv422'}, "encoding 'yuv422' is not supported"),
     ({'encoding': '32FC1', 'is_bigendian': 1, 'step': 4, 'data': bytes(4)}, 'big-endian'),
     ({'height': 0, 'width': 0, 'step': 0, 'data': b''}, 'empty image'),
     ({'step': 2, 'data': bytes(4)}, 'step 2 is less than'),
@@ -85,7 +85,7 @@ def test_grid_reader_refuses_a_size_mismatch(width: int, height: int, n: int) ->
     msg.info.width, msg.info.height = width, height
     if n == 0:
         msg.data = []
-    with pytest.raises(ValueError, match='width x height'):
+    with pytest.raises(ValueError, match=r'width x height|empty grid'):
         occupancy_grid_to_array(msg)
 
 

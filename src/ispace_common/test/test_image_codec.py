@@ -1,11 +1,14 @@
-"""JPEG/PNG bytes <-> BGR images: round trips, and bytes that do not decode are refused."""
+"""JPEG/PNG bytes and files <-> BGR images: round trips; bad bytes and failed writes refused."""
 
 from __future__ import annotations
+
+import subprocess
+import sys
 
 import cv2
 import numpy as np
 import pytest
-from ispace_common.image_codec import decode_bgr, encode_jpeg, jpeg_roundtrip
+from ispace_common.image_codec import decode_bgr, encode_jpeg, jpeg_roundtrip, write_image_file
 
 
 def _scene() -> np.ndarray:
@@ -41,3 +44,31 @@ def test_bytes_that_do_not_decode_are_refused(data: bytes) -> None:
 def test_a_bad_quality_is_refused() -> None:
     with pytest.raises(ValueError, match='quality'):
         encode_jpeg(_scene(), 0)
+
+
+def test_an_image_file_that_cannot_be_written_raises(tmp_path) -> None:
+    img = np.zeros((8, 8, 3), np.uint8)
+    write_image_file(tmp_path / 'a.png', img)
+    assert (decode_bgr((tmp_path / 'a.png').read_bytes()) == img).all()
+    with pytest.raises(OSError, match='missing'):  # cv2.imwrite alone returns False
+        write_image_file(tmp_path / 'missing' / 'a.png', img)
+
+
+def test_a_full_disk_is_an_oserror_not_a_silent_false(tmp_path) -> None:
+    """A file-size limit in a child process stands in for a full disk."""
+    code = (
+        'import resource, signal, sys, numpy as np\n'
+        'from ispace_common.image_codec import write_image_file\n'
+        'signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n'
+        'resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))\n'
+        'img = np.random.default_rng(0).integers(0, 256, (200, 200, 3), np.uint8)\n'
+        'try:\n'
+        '    write_image_file(sys.argv[1], img)\n'
+        'except OSError as exc:\n'
+        '    print(exc)\n'
+        '    sys.exit(3)\n'
+    )
+    out = subprocess.run([sys.executable, '-c', code, str(tmp_path / 'big.png')],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 3, out
+    assert 'big.png' in out.stdout
