@@ -10,13 +10,23 @@ import cv2
 import numpy as np
 from ispace_common.conversions import array_to_image, pose_to_xyyaw, stamp_to_sec
 from ispace_common.image_codec import encode_jpeg
+from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, Param, ParameterError, declare_params
 from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
+from ispace_common.validation import (
+    MAX_COORDINATE,
+    InvalidInputError,
+    check_bounded,
+    check_frame,
+    check_stamp,
+    unit_quaternion,
+)
 from ispace_sim.world import World
 from ispace_sim.world_msgs import markers_to_world
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -67,7 +77,8 @@ class CameraNode(Node):
         self.frames = 0
         self.world: World | None = None
         self._odom: dict[str, Odometry] = {}
-        self._subscribed: set[str] = set()
+        self._subscribed: dict[str, Subscription] = {}  # robot id -> its ground truth's
+        self.guard = InputGuard(self)  # refused input, counted on diagnostics
         self._rng = np.random.default_rng(p['seed'])
         self._source = None
         if p['source']:
@@ -86,18 +97,38 @@ class CameraNode(Node):
         self._timer = self.create_timer(1.0 / p['rate'], self.capture)
 
     def _on_markers(self, msg: MarkerArray) -> None:
+        """A new world: the ground truth subscriptions follow its robots."""
         try:
             world = markers_to_world(msg)
         except ValueError as exc:
-            self.get_logger().warning(f'world_markers ignored: {exc}', throttle_duration_sec=5.0)
+            self.guard.reject('world_markers', getattr(exc, 'reason', 'bad_world'), str(exc))
             return
-        for robot in world.robots:
-            if robot.id not in self._subscribed:
-                self._subscribed.add(robot.id)
-                self.create_subscription(
-                    Odometry, f'{robot.id}/ground_truth',
-                    lambda m, rid=robot.id: self._odom.__setitem__(rid, m), 10)
+        ids = {robot.id for robot in world.robots}
+        for rid in set(self._subscribed) - ids:
+            self.destroy_subscription(self._subscribed.pop(rid))
+            self._odom.pop(rid, None)
+        for rid in sorted(ids - set(self._subscribed)):
+            self._subscribed[rid] = self.create_subscription(
+                Odometry, f'{rid}/ground_truth',
+                lambda m, rid=rid: self._on_ground_truth(rid, m), 10)
         self.world = world
+
+    def _on_ground_truth(self, rid: str, msg: Odometry) -> None:
+        """A robot's pose and twist for the next frame; garbage is refused."""
+        try:
+            check_stamp('ground_truth', msg.header.stamp.sec, msg.header.stamp.nanosec)
+            check_frame('ground_truth', msg.header.frame_id)
+            pose, twist = msg.pose.pose, msg.twist.twist
+            check_bounded('ground_truth position', pose.position.x, pose.position.y,
+                          bound=MAX_COORDINATE)
+            q = pose.orientation
+            pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = (
+                unit_quaternion('ground_truth', q.x, q.y, q.z, q.w))
+            check_bounded('ground_truth twist', twist.linear.x, twist.angular.z, bound=1e3)
+        except InvalidInputError as exc:
+            self.guard.refuse(f'{rid}/ground_truth', exc)
+            return
+        self._odom[rid] = msg
 
     def _on_params(self, p: NodeParams, changed: frozenset[str]) -> None:
         self.render_config = _render_config(p)

@@ -15,18 +15,32 @@ from typing import Any
 import numpy as np
 import yaml
 from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
-from ispace_common.conversions import image_to_field, pose_to_xyyaw, stamp_to_sec
+from ispace_common.conversions import image_to_field, sec_to_stamp, stamp_to_sec
+from ispace_common.geometry import quaternion_to_yaw
+from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, Param, ParameterError, declare_params
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
+from ispace_common.validation import (
+    InvalidInputError,
+    check_finite_array,
+    check_frame,
+    check_grid_info,
+    check_point,
+    check_stamp,
+    unit_quaternion,
+)
 from nav_msgs.msg import MapMetaData
 from rclpy.node import Node
 from sensor_msgs.msg import Image
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Header
 
 from ispace_control.controller import COMPENSATIONS, Controller, ControllerConfig
 from ispace_control.gsm import GainTable, load_gain_table
 from ispace_control.qcfpt import GuidanceField, TrackerConfig
+
+# Period of the pose watchdog [s of ROS time].
+WATCHDOG_PERIOD = 0.1
 
 PARAMS = (
     Param('dmax', 0.3, 'maximum look-ahead distance d_max [m] (eq. 11a)', low=0.02, high=5.0),
@@ -42,8 +56,17 @@ PARAMS = (
     ),
     Param('goal_tolerance', 0.05, 'stop within this distance of the goal [m]', low=0.0, high=2.0),
     Param(
-        'pose_timeout', 2.0, 'a pose older than this [s] (now - capture stamp) gives a stop',
+        'pose_timeout', 1.5,
+        'a pose older than this [s] (now - capture stamp) gives a stop, and so does a newest '
+        'pose this old when no other comes (the watchdog sends zero commands)',
         low=0.01, high=60.0,
+    ),
+    Param(
+        'field_timeout', 1.5,
+        'a guidance field whose source edge map was captured longer ago than this [s] '
+        '(guidance_field/info map_load_time) gives a stop; 0: track the last field however '
+        'old. A zero map_load_time is never stale',
+        low=0.0, high=3600.0,
     ),
     Param(
         'compensation', 'predictor', 'delay compensation (predictor measures best: README)',
@@ -88,10 +111,12 @@ class ControlNode(Node):
 
         self.field: GuidanceField | None = None
         self.field_shape: tuple[int, int] | None = None
-        self.field_finite = True
         self.info: MapMetaData | None = None
         self.goal: tuple[float, float] | None = None
-        self.rejected: dict[str, int] = {}
+        self.field_stamp = 0.0  # [s] capture time of the newest edge map the planner took
+        self._newest_pose: tuple[float, float] | None = None  # (received, capture) [s]
+        self.watchdog_stops = 0  # zero commands the pose watchdog sent
+        self.guard = InputGuard(self)  # refused input, counted on diagnostics
         self.commands_sent = 0
 
         self._stamped = bool(self._values['use_stamped_cmd_vel'])
@@ -108,6 +133,8 @@ class ControlNode(Node):
         self.create_subscription(MapMetaData, 'guidance_field/info', self._on_info, LATCHED_QOS)
         # Goals: reliable, volatile events.
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, EVENT_QOS)
+        # Commands are sent per pose: with no pose the watchdog sends the stops.
+        self.create_timer(WATCHDOG_PERIOD, self._on_watchdog)
 
     # -- parameters -------------------------------------------------------------------
     def _load_tables(self, v: Mapping[str, Any]) -> dict[str, GainTable]:
@@ -151,30 +178,70 @@ class ControlNode(Node):
         self.controller.prev_abs_a = old.prev_abs_a
 
     # -- inputs -----------------------------------------------------------------------
+    @property
+    def rejected(self) -> dict[str, int]:
+        """Refused inputs and zero commands so far, per reason (every topic)."""
+        return dict(self.guard.by_reason())
+
     def _reject(self, reason: str, text: str) -> None:
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
-        self.get_logger().warning(
-            f'{text}: sending a zero command ({self.rejected[reason]} so far)',
-            throttle_duration_sec=5.0,
-        )
+        """A pose that gives a zero command, counted and logged (throttled) by the guard."""
+        self.guard.reject('ugv_pose', reason, f'{text}: sending a zero command')
 
     def _on_field(self, msg: Image) -> None:
+        """A new field; a malformed or non-finite one is refused and the last one kept."""
         try:
+            check_frame('guidance_field', msg.header.frame_id)
             vx, vy = image_to_field(msg)
-        except ValueError as exc:
-            self.rejected['bad_field'] = self.rejected.get('bad_field', 0) + 1
-            self.get_logger().warning(
-                f'guidance_field ignored: {exc}', throttle_duration_sec=5.0
-            )
+            check_finite_array('guidance_field', vx)
+            check_finite_array('guidance_field', vy)
+        except InvalidInputError as exc:
+            self.guard.refuse('guidance_field', exc)
             return
         self.field_shape = vx.shape
-        self.field_finite = bool(np.isfinite(vx).all() and np.isfinite(vy).all())
         self._vx, self._vy = np.array(vx, dtype=np.float32), np.array(vy, dtype=np.float32)
         self._rebuild_field()
 
     def _on_info(self, msg: MapMetaData) -> None:
-        self.info = msg
+        """The field's grid; bad metadata is refused and the last one kept."""
+        try:
+            check_grid_info(width=msg.width, height=msg.height, resolution=msg.resolution,
+                            origin_x=msg.origin.position.x, origin_y=msg.origin.position.y)
+            check_stamp('guidance_field/info map_load_time', msg.map_load_time.sec,
+                        msg.map_load_time.nanosec)
+        except InvalidInputError as exc:
+            self.guard.refuse('guidance_field/info', exc)
+            return
+        # The planner sends info again for every edge map it takes: a fresh stamp alone
+        # keeps the field (and the tracker's state) as it is.
+        self.field_stamp = stamp_to_sec(msg.map_load_time)
+        old, self.info = self.info, msg
+        if old is not None and self.field is not None and (
+                old.width, old.height, old.resolution, old.origin) == (
+                msg.width, msg.height, msg.resolution, msg.origin):
+            return
         self._rebuild_field()
+
+    def _field_age(self, now: float) -> float:
+        """How long ago [s] the field's newest source edge map was captured (0: unknown)."""
+        return now - self.field_stamp if self.field_stamp > 0.0 else 0.0
+
+    def _on_watchdog(self) -> None:
+        """Send a zero command while the newest pose is older than ``pose_timeout``."""
+        if self._newest_pose is None:
+            return
+        now = self.get_clock().now().nanoseconds * 1e-9
+        received, capture = self._newest_pose
+        timeout = float(self._values['pose_timeout'])
+        if now - capture <= timeout:
+            return
+        self._reject('pose_lost', f'no ugv_pose for {now - capture:.2f} s (> {timeout} s)')
+        # Stamped as a pose arriving now would be (now - the uplink's last age): due at the
+        # robot as the commands were, and older than the first pose after the link returns.
+        stamp = now - max(0.0, received - capture)
+        self.controller.hold(now, stamp)
+        zero = PoseStamped(header=Header(stamp=sec_to_stamp(stamp), frame_id='map'))
+        self._publish(zero, 0.0, 0.0)
+        self.watchdog_stops += 1
 
     def _rebuild_field(self) -> None:
         if self.field_shape is None or self.info is None:
@@ -188,20 +255,40 @@ class ControlNode(Node):
         self.controller.prev_abs_a = None
 
     def _on_goal(self, msg: PoseStamped) -> None:
+        """The goal of the goal_tolerance stop; one off the field's map is refused."""
         x, y = msg.pose.position.x, msg.pose.position.y
-        if not (math.isfinite(x) and math.isfinite(y)):
-            self.get_logger().warning('goal_pose with NaN ignored', throttle_duration_sec=5.0)
+        try:
+            check_frame('goal_pose', msg.header.frame_id)
+            check_point('goal_pose position', x, y)
+        except InvalidInputError as exc:
+            self.guard.refuse('goal_pose', exc)
             return
+        if self.field is not None:
+            row, col = self.field.to_cell(x, y)
+            h, w = self.field.vx.shape
+            if not (-0.5 <= row <= h - 0.5 and -0.5 <= col <= w - 0.5):
+                self.guard.reject('goal_pose', 'off_map',
+                                  f'goal ({x:.3f}, {y:.3f}) m is off the map')
+                return
         self.goal = (x, y)
         self.controller.prev_abs_a = None
 
     def _on_pose(self, msg: PoseStamped) -> None:
         now = self.get_clock().now().nanoseconds * 1e-9
         capture = stamp_to_sec(msg.header.stamp)
-        x, y, yaw = pose_to_xyyaw(msg.pose)
+        try:
+            x, y, yaw = self._read_pose(msg)
+            bad = None
+        except InvalidInputError as exc:
+            x = y = yaw = math.nan
+            bad = exc
         timeout = float(self._values['pose_timeout'])
-        if not all(math.isfinite(c) for c in (x, y, yaw)):
-            self._reject('nan_pose', 'ugv_pose has NaN')
+        field_timeout = float(self._values['field_timeout'])
+        if (all(math.isfinite(c) for c in (x, y, yaw, capture)) and abs(now - capture) <= timeout
+                and (self._newest_pose is None or capture > self._newest_pose[1])):
+            self._newest_pose = (now, capture)  # what the watchdog goes by
+        if bad is not None:
+            self._reject(bad.reason, str(bad))
         elif now - capture > timeout:
             self._reject('stale_pose', f'ugv_pose is {now - capture:.2f} s old (> {timeout} s)')
         elif capture - now > timeout:
@@ -214,8 +301,9 @@ class ControlNode(Node):
                 f'guidance_field is {self.field_shape[1]} x {self.field_shape[0]}, its info '
                 f'says {self.info.width} x {self.info.height}',
             )
-        elif not self.field_finite:
-            self._reject('nan_field', 'guidance_field has NaN')
+        elif 0.0 < field_timeout < self._field_age(now):
+            self._reject('stale_field', f'guidance_field is {self._field_age(now):.2f} s old '
+                         f'(> {field_timeout} s): no planner?')
         else:
             step = self.controller.step((x, y, yaw), capture, now=now, guidance=self.field,
                                         goal=self.goal)
@@ -228,10 +316,50 @@ class ControlNode(Node):
             self.ref_pub.publish(ref)
             self.lookahead_pub.publish(Float64(data=float(out.d0)))
             return
+        # a refused stamp is not the zero's: it could run ahead of every later command's
+        if bad is not None or abs(now - capture) > timeout:
+            capture = now
+            msg.header.stamp = sec_to_stamp(now)
         self.controller.hold(now, capture)
         self._publish(msg, 0.0, 0.0)
 
+    def _read_pose(self, msg: PoseStamped) -> tuple[float, float, float]:
+        """(x, y, yaw) of a ``ugv_pose``, its quaternion normalised.
+
+        :raises InvalidInputError: a bad stamp or frame, a position that is not a bounded map
+            point, or a quaternion that is not (near) unit.
+        """
+        stamp = msg.header.stamp
+        check_stamp('ugv_pose', stamp.sec, stamp.nanosec)
+        check_frame('ugv_pose', msg.header.frame_id)
+        p, q = msg.pose.position, msg.pose.orientation
+        check_point('ugv_pose position', p.x, p.y)
+        qx, qy, qz, qw = unit_quaternion('ugv_pose', q.x, q.y, q.z, q.w)
+        return p.x, p.y, quaternion_to_yaw(qx, qy, qz, qw)
+
+    def _safe_command(self, v: float, omega: float) -> tuple[float, float]:
+        """The last check before a command leaves: finite and within the speed limits.
+
+        The controller clips its commands already; this one triggering is a bug, and is
+        counted and logged as a refusal on ``nc/cmd_vel``.
+        """
+        v_max = float(self._values['max_linear_speed'])
+        w_max = float(self._values['max_angular_speed'])
+        if not (math.isfinite(v) and math.isfinite(omega)):
+            self.guard.reject('nc/cmd_vel', 'non_finite_command',
+                              f'command ({v}, {omega}) is not finite: sending zero')
+            return 0.0, 0.0
+        if abs(v) > v_max or abs(omega) > w_max:
+            self.guard.reject('nc/cmd_vel', 'over_limit_command',
+                              f'command ({v:.4g}, {omega:.4g}) exceeds the limits: scaled down')
+            scale = min(v_max / abs(v) if abs(v) > v_max else 1.0,
+                        w_max / abs(omega) if abs(omega) > w_max else 1.0)
+            v = math.copysign(min(abs(v) * scale, v_max), v)
+            omega = math.copysign(min(abs(omega) * scale, w_max), omega)
+        return v, omega
+
     def _publish(self, pose: PoseStamped, v: float, omega: float) -> None:
+        v, omega = self._safe_command(v, omega)
         twist = Twist()
         twist.linear.x, twist.angular.z = float(v), float(omega)
         if self._stamped:

@@ -19,7 +19,13 @@ from dataclasses import dataclass, field
 
 from ispace_control.gsm import GainTable
 from ispace_control.predictor import CommandHistory, predict_pose, predict_with_history
-from ispace_control.qcfpt import GuidanceField, TrackerConfig, TrackerOutput, track
+from ispace_control.qcfpt import (
+    GuidanceField,
+    TrackerConfig,
+    TrackerOutput,
+    clip_to_limits,
+    track,
+)
 
 COMPENSATIONS = ('none', 'gsm', 'predictor', 'gsm+predictor')
 
@@ -130,6 +136,7 @@ class Controller:
                 gain = self.gain_table(delay, abs(out.a))
         else:
             self.prev_abs_a = None
-        v, omega = out.v * gain, out.omega * gain
+        # a gain above 1 must not lift the command over the robot's limits
+        v, omega = clip_to_limits(out.v * gain, out.omega * gain, cfg=cfg.tracker)
         self._record(now, capture_time, v, omega)
         return ControlStep(v=v, omega=omega, gain=gain, delay=delay, pose_used=use, tracker=out)

@@ -176,13 +176,26 @@ def curve_coefficient(ex: float, ey: float) -> float:
 
 
 def lookahead_distance(abs_a: float, *, dmax: float, beta: float) -> float:
-    """d0 = dmax / (1 + beta |A|) [m] (eq. 11a; the paper's floor(A) read as |A|)."""
+    """d0 = dmax / (1 + beta |A|) [m] (eq. 11a; the paper's floor(A) read as |A|).
+
+    beta = 0 is no shrink at all (d0 = dmax, also for |A| = inf, the turn in place).
+    """
+    if beta == 0.0:
+        return dmax
     return dmax / (1.0 + beta * abs_a)
 
 
-def lookahead_steps(d0: float, resolution: float, *, minimum: int = 1) -> int:
-    """delta_L = floor(d0 / G_D) [cells], at least ``minimum`` (eq. 11a)."""
-    return max(int(minimum), math.floor(d0 / resolution + 1e-9))
+def lookahead_steps(
+    d0: float, resolution: float, *, minimum: int = 1, maximum: int | None = None
+) -> int:
+    """delta_L = floor(d0 / G_D) [cells], in [``minimum``, ``maximum``] (eq. 11a).
+
+    A ratio that is not finite (NaN |A|, a degenerate resolution) gives ``minimum``.
+    """
+    ratio = d0 / resolution if resolution > 0.0 else math.nan
+    steps = math.floor(ratio + 1e-9) if math.isfinite(ratio) else int(minimum)
+    steps = max(int(minimum), steps)
+    return steps if maximum is None else min(steps, max(int(minimum), int(maximum)))
 
 
 def quadratic_curve_command(ex: float, ey: float, *, alpha: float) -> tuple[float, float]:
@@ -206,8 +219,10 @@ def clip_to_limits(v: float, omega: float, *, cfg: TrackerConfig) -> tuple[float
 
     The curvature and the turning direction are kept. Limits: |v| <= max_linear_speed,
     |omega| <= max_angular_speed and, when max_wheel_speed > 0, both wheel speeds of eq. (1)
-    within +-max_wheel_speed.
+    within +-max_wheel_speed. A command that is not finite is (0, 0).
     """
+    if not (math.isfinite(v) and math.isfinite(omega)):
+        return 0.0, 0.0
     scale = 1.0
     if abs(v) > cfg.max_linear_speed:
         scale = min(scale, cfg.max_linear_speed / abs(v))
@@ -235,6 +250,9 @@ def track(
     :param goal: the goal (x, y) [m] for the goal_tolerance stop (None: no goal stop).
     :param prev_abs_a: the previous step's |A| [1/m] for d0; None uses delta_L =
         ``cfg.min_lookahead_steps`` (the paper's start, delta_L = 1).
+
+    The walk is at most twice the grid's height plus width (a longer one can only circle in
+    a malformed field); a reference that is not a finite point is no guidance.
     """
     x, y = pose[0], pose[1]
     if goal is not None and math.hypot(goal[0] - x, goal[1] - y) <= cfg.goal_tolerance:
@@ -245,12 +263,15 @@ def track(
         steps = cfg.min_lookahead_steps
     else:
         d0 = lookahead_distance(prev_abs_a, dmax=cfg.dmax, beta=cfg.beta)
-        steps = lookahead_steps(d0, field.resolution, minimum=cfg.min_lookahead_steps)
+        steps = lookahead_steps(d0, field.resolution, minimum=cfg.min_lookahead_steps,
+                                maximum=2 * (field.vx.shape[0] + field.vx.shape[1]))
     r_ref, c_ref, taken = reference_point(field, row, col, steps=steps)
     if taken == 0:
         return TrackerOutput('no_field', 0.0, 0.0, x, y, d0=d0, delta_l=steps)
     x_ref, y_ref = field.to_map(r_ref, c_ref)
     ex, ey = robot_frame_error(pose, (x_ref, y_ref))
+    if not (math.isfinite(ex) and math.isfinite(ey)):
+        return TrackerOutput('no_field', 0.0, 0.0, x, y, d0=d0, delta_l=steps)
     a = curve_coefficient(ex, ey)
     v, omega = quadratic_curve_command(ex, ey, alpha=cfg.alpha)
     v, omega = clip_to_limits(v, omega, cfg=cfg)

@@ -111,17 +111,21 @@ def test_nan_pose_gives_zero(ros) -> None:
     rig.send_field(*uniform())
     cmd, _ = rig.send_pose(math.nan, 0.3, 0.0)
     assert (cmd.linear.x, cmd.angular.z) == (0.0, 0.0)
-    assert rig.ctl.rejected.get('nan_pose', 0) >= 1
+    assert rig.ctl.guard.counts[('ugv_pose', 'non_finite')] >= 1
 
 
-def test_nan_field_gives_zero(ros) -> None:
+def test_nan_field_refused_and_the_last_one_kept(ros) -> None:
     rig = Rig(ros)
+    rig.send_field(*uniform())
     vx, vy = uniform()
     vx[10, 10] = np.nan
-    rig.send_field(vx, vy)
+    vy[:, :] = 1.0  # a field that would turn the robot, were it taken
+    rig.field_pub.publish(field_to_image(vx, vy, header=Header(frame_id='map')))
+    assert spin_until(ros.executor,
+                      lambda: rig.ctl.guard.counts[('guidance_field', 'non_finite')] >= 1, 5.0)
+    rig.send_pose(0.3, 0.3, 0.0)
     cmd, _ = rig.send_pose(0.3, 0.3, 0.0)
-    assert (cmd.linear.x, cmd.angular.z) == (0.0, 0.0)
-    assert rig.ctl.rejected.get('nan_field', 0) >= 1
+    assert cmd.linear.x == pytest.approx(0.3, rel=1e-6) and abs(cmd.angular.z) < 1e-6
 
 
 def test_field_info_mismatch_gives_zero(ros) -> None:

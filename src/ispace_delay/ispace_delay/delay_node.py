@@ -24,12 +24,14 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from ispace_common.input_guard import InputGuard
 from ispace_common.msg_types import import_message_type
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, ParameterError, declare_params
 from ispace_common.qos import mirrored_policies
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from ispace_delay.link import DROP_CAUSES, Link
@@ -86,6 +88,8 @@ class DelayNode(Node):
         self._dropped: Counter[str] = Counter({c: 0 for c in (*DROP_CAUSES, 'clock_reset')})
         self._delays: deque[float] = deque(maxlen=_DELAY_WINDOW)  # [s] measured
         self._late_max = 0.0  # [s] worst release after the scheduled time, this period
+        # bytes the output refuses (larger than a bounded type's most), on the diagnostics
+        self.guard = InputGuard(self, publish=False)
         self._transport = Transport(
             self, name=node_name, in_domain=in_domain, out_domain=out_domain,
             threaded=values['input_thread'], lock=self._lock, on_batch=self._accept,
@@ -220,7 +224,11 @@ class DelayNode(Node):
         pub = self._transport.pub
         assert pub is not None  # copies are queued only once both ends exist
         for release_ns, (raw, received_ns) in self._queue.due(now):
-            pub.publish(raw)
+            try:
+                pub.publish(raw)
+            except _rclpy.RCLError as exc:
+                self.guard.reject(self._output_topic, 'unpublishable', f'{len(raw)} bytes: {exc}')
+                continue
             self._count_out += 1
             self._delays.append((now - received_ns) * 1e-9)
             late = (now - release_ns) * 1e-9
@@ -319,6 +327,7 @@ class DelayNode(Node):
             for k, v in stats.items()
         ]
         status.values.append(KeyValue(key='message_type', value=self._type_name))
+        status.values += self.guard.key_values()
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)

@@ -2,10 +2,12 @@
 
 Glue only: the algorithm is ``ispace_perception.edge_map.process_frame``. Every output
 carries the frame's capture stamp (the image header's). A bad frame (wrong encoding, size
-not matching ``step``, a JPEG that does not decode) is skipped with one throttled warning
-and counted; a frame where the UGV is not found gives an edge map but no pose, counted.
-Counters are attributes (``frames_received``, ``frames_processed``, ``frames_bad``,
-``pose_missing``) and are logged every ``stats_period`` seconds.
+not matching ``step``, a side outside [16, 4096] px or not the workspace's aspect ratio, a
+bad stamp, a JPEG that does not decode) is skipped, counted by the node's
+:class:`~ispace_common.input_guard.InputGuard` (on ``diagnostics``) and logged, throttled;
+a frame where the UGV is not found gives an edge map but no pose, counted. Counters are
+attributes (``frames_received``, ``frames_processed``, ``frames_bad``, ``pose_missing``)
+and are logged every ``stats_period`` seconds.
 """
 
 from __future__ import annotations
@@ -25,10 +27,18 @@ from ispace_common.conversions import (
     stamp_to_sec,
     xyyaw_to_pose,
 )
-from ispace_common.image_codec import decode_bgr
+from ispace_common.image_codec import decode_bgr, peek_size
+from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, Param, declare_params, refusal_of
 from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
+from ispace_common.validation import (
+    UNDECODABLE,
+    InvalidInputError,
+    check_encoding,
+    check_image_size,
+    check_stamp,
+)
 from nav_msgs.msg import OccupancyGrid
 from numpy.typing import NDArray
 from rclpy.node import Node
@@ -92,6 +102,9 @@ def _config_from(values: Mapping[str, Any]) -> EdgeMapConfig:
 # The extra_check of the node: why would-be values make no edge map config, or None.
 _config_refusal = refusal_of(_config_from)
 
+RAW_ENCODINGS = ('bgr8', 'rgb8', 'mono8')  # converted to BGR
+MIN_SIDE, MAX_SIDE = 16, 4096  # [px] the frames taken (the camera's width_px range)
+
 
 class PerceptionNode(Node):
     """LoG edge map (``edge_map``) and UGV pose (``ugv_pose``) from the NC's camera frames."""
@@ -108,6 +121,7 @@ class PerceptionNode(Node):
         self._last_own: RobotDetection | None = None  # the UGV's last detection
         self._last_own_t = 0.0  # its frame's capture stamp [s]
         self.last_process_time = 0.0  # [s] wall time of the last frame's callback
+        self.guard = InputGuard(self)  # refused frames, counted on diagnostics
         # Edge maps: a planner that joins late needs the last one at once (latched).
         self.edge_pub = self.create_publisher(OccupancyGrid, 'edge_map', LATCHED_QOS)
         # Poses: only the newest matters to the controller (sensor data).
@@ -132,52 +146,59 @@ class PerceptionNode(Node):
             f'{self.frames_bad} bad; pose missing in {self.pose_missing}; last callback '
             f'{self.last_process_time * 1e3:.1f} ms')
 
-    def _reject(self, reason: str) -> None:
+    def _refuse(self, topic: str, exc: InvalidInputError) -> None:
         self.frames_bad += 1
-        self.get_logger().warning(f'skipping camera frame: {reason} ({self.frames_bad} bad '
-                                  'so far)', throttle_duration_sec=5.0)
+        self.guard.refuse(topic, exc)
+
+    def _check_frame(self, width: int, height: int, header: Header) -> None:
+        """Refuse a frame size outside the range or off the workspace's aspect, a bad stamp."""
+        check_stamp('camera frame', header.stamp.sec, header.stamp.nanosec)
+        aspect = float(self.values['workspace_width']) / float(self.values['workspace_height'])
+        check_image_size(width, height, low=MIN_SIDE, high=MAX_SIDE, aspect=aspect)
 
     def on_image(self, msg: Image) -> None:
         """A raw frame (bgr8; rgb8 and mono8 are converted)."""
         start = time.perf_counter()
         self.frames_received += 1
         try:
+            check_encoding(msg.encoding, RAW_ENCODINGS)
             pixels = image_to_array(msg)
-        except ValueError as exc:
-            self._reject(str(exc))
+            self._check_frame(int(msg.width), int(msg.height), msg.header)
+        except InvalidInputError as exc:
+            self._refuse('nc/camera/image_raw', exc)
             return
         if msg.encoding == 'rgb8':
             pixels = cv2.cvtColor(pixels, cv2.COLOR_RGB2BGR)
         elif msg.encoding == 'mono8':
             pixels = cv2.cvtColor(pixels, cv2.COLOR_GRAY2BGR)
-        elif msg.encoding != 'bgr8':
-            self._reject(f'image encoding is {msg.encoding!r}, expected bgr8')
-            return
         self.process(pixels, msg.header)
         self.last_process_time = time.perf_counter() - start
 
     def on_compressed(self, msg: CompressedImage) -> None:
-        """A compressed frame (JPEG or PNG bytes, any format OpenCV decodes)."""
+        """A compressed frame (JPEG or PNG; the header's size is checked before decoding)."""
         start = time.perf_counter()
         self.frames_received += 1
+        topic = 'nc/camera/image_raw/compressed'
         try:
-            pixels = decode_bgr(msg.data)
-        except ValueError:
-            self._reject(f'compressed image ({len(msg.data)} bytes, format '
-                         f'{msg.format!r}) does not decode')
+            try:
+                self._check_frame(*peek_size(msg.data), msg.header)
+                pixels = decode_bgr(msg.data)
+            except InvalidInputError:
+                raise
+            except ValueError as exc:
+                raise InvalidInputError(UNDECODABLE, f'compressed image (format '
+                                                     f'{msg.format!r}): {exc}') from None
+            self._check_frame(pixels.shape[1], pixels.shape[0], msg.header)
+        except InvalidInputError as exc:
+            self._refuse(topic, exc)
             return
         self.process(pixels, msg.header)
         self.last_process_time = time.perf_counter() - start
 
     def process(self, bgr: NDArray[np.uint8], header: Header) -> None:
         """Edge map and poses of one BGR frame, published with the frame's stamp."""
-        height, width = bgr.shape[:2]
+        width = bgr.shape[1]
         resolution = float(self.values['workspace_width']) / width
-        if abs(float(self.values['workspace_height']) / height - resolution) > 0.02 * resolution:
-            self.get_logger().warning(
-                f'image {width} x {height} does not have the workspace aspect ratio '
-                f'{self.values["workspace_width"]} x {self.values["workspace_height"]} m; '
-                f'using {resolution:.5f} m/px from the width', throttle_duration_sec=5.0)
         now = stamp_to_sec(header.stamp)
         hold = float(self.values['footprint_hold'])
         last = self._last_own if (self._last_own is not None

@@ -5,23 +5,26 @@ Subscribes ``edge_map`` (nav_msgs/OccupancyGrid, 0 free / 100 edge, bottom row f
 say whether the goal is reachable from the robot). Publishes ``guidance_field``
 (sensor_msgs/Image 32FC2, stored like the grid: bottom row first, channel 0 = map x,
 channel 1 = map y), ``guidance_field/info`` (the edge map's MapMetaData) and
-``goal_reachable`` (std_msgs/Bool).
+``goal_reachable`` (std_msgs/Bool). The info goes out again for every edge map taken, even
+one that changes nothing: its ``map_load_time`` (the map's capture stamp) tells control
+how fresh the field is.
 """
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from ispace_common.conversions import field_to_image, occupancy_grid_to_array
-from ispace_common.geometry import nearest_cell
+from ispace_common.conversions import field_to_image, occupancy_grid_to_array, same_grid
+from ispace_common.geometry import map_to_cell
+from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, Param, declare_params, refusal_of
 from ispace_common.qos import EVENT_QOS, LATCHED_QOS, SENSOR_QOS
+from ispace_common.validation import InvalidInputError, check_frame, check_point, check_stamp
 from nav_msgs.msg import MapMetaData, OccupancyGrid
 from rclpy.node import Node
 from sensor_msgs.msg import Image
@@ -86,87 +89,102 @@ class PlannerNode(Node):
         self.reachable: bool | None = None
         self.solves = 0
         self.skipped_maps = 0
-        self.rejected = 0
+        self.guard = InputGuard(self)  # refused input, counted on diagnostics
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
         """Rebuild the solver's configuration after an accepted parameter change."""
         self.config = solver_config(values)
 
-    def _reject(self, text: str) -> None:
-        self.rejected += 1
-        self.get_logger().warning(text, throttle_duration_sec=5.0)
+    @property
+    def rejected(self) -> int:
+        """Inputs refused so far (every topic and reason)."""
+        return self.guard.total
 
     def _cell(self, x: float, y: float) -> tuple[int, int] | None:
-        """Grid cell (row, col) of map point (x, y), None outside the grid."""
+        """Grid cell (row, col) of map point (x, y), None outside the grid (or not finite)."""
         info = self.map_msg.info
-        r, c = nearest_cell(x, y, info.resolution,
-                            origin=(info.origin.position.x, info.origin.position.y))
+        row, col = map_to_cell(x, y, info.resolution,
+                               origin=(info.origin.position.x, info.origin.position.y))
+        r, c = float(np.rint(row)), float(np.rint(col))  # bounds first: int(inf) raises
         if 0 <= r < info.height and 0 <= c < info.width:
-            return r, c
+            return int(r), int(c)
         return None
 
     def on_map(self, msg: OccupancyGrid) -> None:
         """Take a new edge map (byte-identical ones are skipped) and re-solve."""
-        data = bytes(msg.data)
-        if self.map_msg is not None and data == self.map_bytes and (
-            msg.info.width, msg.info.height) == (self.map_msg.info.width,
-                                                 self.map_msg.info.height):
-            self.skipped_maps += 1
-            return
         try:
+            check_frame('edge_map', msg.header.frame_id)
+            check_stamp('edge_map', msg.header.stamp.sec, msg.header.stamp.nanosec)
+            check_stamp('edge_map map_load_time', msg.info.map_load_time.sec,
+                        msg.info.map_load_time.nanosec)
             cells = occupancy_grid_to_array(msg)
-        except ValueError as exc:
-            self._reject(f'edge map refused: {exc}')
+        except InvalidInputError as exc:
+            self.guard.refuse('edge_map', exc)
             return
-        if not msg.info.resolution > 0 or not math.isfinite(msg.info.resolution):
-            self._reject(f'edge map refused: resolution {msg.info.resolution}')
+        data = bytes(msg.data)
+        if self.map_msg is not None and data == self.map_bytes and same_grid(
+                msg.info, self.map_msg.info):
+            self.skipped_maps += 1
+            if self.field is not None:  # the field is this map's: say so (control's freshness)
+                self.info_pub.publish(msg.info)
             return
         self.map_msg = msg
         self.map_bytes = data
         self.occupied = cells >= self.values['occupied_threshold']
-        self.replan()
+        self.replan('edge_map')
 
     def on_goal(self, msg: PoseStamped) -> None:
         """Take a new goal and re-solve; a goal the map cannot take keeps the last field."""
         x, y = msg.pose.position.x, msg.pose.position.y
-        if msg.header.frame_id not in ('map', ''):
-            self._reject(f'goal refused: frame {msg.header.frame_id!r} is not map')
+        try:
+            check_frame('goal_pose', msg.header.frame_id)
+            check_point('goal_pose position', x, y)
+        except InvalidInputError as exc:
+            self.guard.refuse('goal_pose', exc)
             return
-        if not (math.isfinite(x) and math.isfinite(y)):
-            self._reject('goal refused: position is not finite')
-            return
-        if self.map_msg is not None and not self._goal_ok(x, y):
+        if self.map_msg is not None and not self._goal_ok(x, y, 'goal_pose'):
             return
         self.goal_xy = (x, y)
-        self.replan()
+        self.replan('goal_pose')
 
     def on_pose(self, msg: PoseStamped) -> None:
         """Track the robot's position, for ``goal_reachable``."""
         x, y = msg.pose.position.x, msg.pose.position.y
-        if math.isfinite(x) and math.isfinite(y):
-            self.robot_xy = (x, y)
-            if self.field is not None:
-                self.publish_reachable()
+        try:
+            check_frame('ugv_pose', msg.header.frame_id)
+            check_point('ugv_pose position', x, y)
+        except InvalidInputError as exc:
+            self.guard.refuse('ugv_pose', exc)
+            return
+        self.robot_xy = (x, y)
+        if self.field is not None:
+            self.publish_reachable()
 
-    def _goal_ok(self, x: float, y: float) -> bool:
-        """Whether map point (x, y) is a free interior cell of the map (else logged)."""
+    def _goal_ok(self, x: float, y: float, topic: str) -> bool:
+        """Whether map point (x, y) is a free interior cell of the map (else refused).
+
+        :param topic: the input that brought the goal or the map it is checked on.
+        """
         cell = self._cell(x, y)
         info = self.map_msg.info
         if cell is None or not (0 < cell[0] < info.height - 1 and 0 < cell[1] < info.width - 1):
-            self._reject(f'goal refused: ({x:.3f}, {y:.3f}) m is outside the map interior; '
-                         'keeping the previous field')
+            self.guard.reject(topic, 'goal_off_map', f'goal ({x:.3f}, {y:.3f}) m is outside '
+                              'the map interior; keeping the previous field')
             return False
         if self.occupied[cell]:
-            self._reject(f'goal refused: ({x:.3f}, {y:.3f}) m is on an occupied cell {cell}; '
-                         'keeping the previous field')
+            self.guard.reject(topic, 'goal_occupied', f'goal ({x:.3f}, {y:.3f}) m is on an '
+                              f'occupied cell {cell}; keeping the previous field')
             return False
         return True
 
-    def replan(self) -> None:
-        """Solve toward the goal (warm from the last field) and publish the field."""
+    def replan(self, topic: str = 'goal_pose') -> None:
+        """Solve toward the goal (warm from the last field) and publish the field.
+
+        :param topic: the input that asked for it (a refused goal is counted on it).
+        """
         if self.map_msg is None or self.goal_xy is None:
             return
-        if not self._goal_ok(*self.goal_xy):
+        if not self._goal_ok(*self.goal_xy, topic):
             return
         goal = self._cell(*self.goal_xy)
         warm = self.field if self.field is not None and self.field.goal == goal else None
@@ -192,7 +210,8 @@ class PlannerNode(Node):
         if force or reachable != self.reachable:
             if not reachable:
                 self.get_logger().warning('goal is unreachable: the field is zero around the '
-                                          'robot, which will stay where it is')
+                                          'robot, which will stay where it is',
+                                          throttle_duration_sec=1.0)
             self.reachable = reachable
             self.reach_pub.publish(Bool(data=reachable))
 

@@ -8,9 +8,16 @@ from collections import deque
 
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from ispace_common.conversions import sec_to_stamp, xyyaw_to_pose
+from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
 from ispace_common.params import Param, ParameterError, declare_params
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS
+from ispace_common.validation import (
+    OUT_OF_RANGE,
+    InvalidInputError,
+    check_bounded,
+    check_stamp,
+)
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -21,6 +28,13 @@ from visualization_msgs.msg import MarkerArray
 from ispace_sim.physics import SimConfig, Simulation
 from ispace_sim.world import WorldError, load_world
 from ispace_sim.world_msgs import world_to_markers
+
+# |v| [m/s] and |omega| [rad/s] above this are garbage, not commands: refused. Below it the
+# drive clips the wheel speeds to max_wheel_speed, and eq. (1) stays far from overflow.
+MAX_COMMAND = 1e3
+# [s] A TwistStamped stamped further ahead of sim time than this is refused: the sim is the
+# clock, so it is garbage, and taken it would make every later command look stale.
+MAX_STAMP_LEAD = 1.0
 
 PARAMS = (
     Param('world', 'default', 'World name (default, barrier, cluttered, empty) or YAML path',
@@ -39,6 +53,10 @@ PARAMS = (
           'this [s] of sim time (a playout buffer: a constant loop delay however the link '
           'jitters); one that comes later is applied at once. 0: apply on arrival',
           low=0.0, high=10.0, read_only=True),
+    Param('max_command_age', 0.5, 'With use_stamped_cmd_vel: drop a command that comes this '
+          'much later than its due time (stamp + command_latency; its stamp when '
+          'command_latency is 0) [s of sim time]; 0: never drop. A zero stamp is never late',
+          low=0.0, high=3600.0, read_only=True),
     Param('clock_period', 0.0, 'Sim time between /clock messages [s]; 0: every physics step. '
           'Coarser is cheaper for the nodes that follow the clock', low=0.0, high=1.0,
           read_only=True),
@@ -73,6 +91,8 @@ class SimNode(Node):
         self._last_stamp: dict[str, int] = {}  # [ns] newest TwistStamped applied, per robot
         self.stale_commands = 0  # TwistStamped commands dropped for arriving out of order
         self.late_commands = 0  # buffered commands that came after their due time
+        self.expired_commands = 0  # TwistStamped commands dropped as max_command_age late
+        self._max_age_ns = round(p['max_command_age'] * 1e9)
         self._latency_ns = round(p['command_latency'] * 1e9)
         self._pending: dict[str, deque[tuple[int, float, float]]] = {
             rid: deque() for rid in self.sim.robots}
@@ -80,6 +100,7 @@ class SimNode(Node):
         # /clock: default QoS, as every ROS 2 simulator publishes it.
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10)
         self._markers_pub = self.create_publisher(MarkerArray, 'world_markers', LATCHED_QOS)
+        self.guard = InputGuard(self)  # refused commands, counted on diagnostics
         self._gt_pubs = {}
         self._collision_pubs = {}
         self._count_pubs = {}
@@ -108,7 +129,27 @@ class SimNode(Node):
             # The pacing timer runs on the steady clock: the sim is the source of ROS time.
             self._timer = self.create_timer(period, self._on_timer, clock=steady)
 
+    def _command_ok(self, rid: str, msg: Twist | TwistStamped) -> bool:
+        """Whether a command may reach the physics (else it is counted and logged)."""
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        try:
+            check_bounded('cmd_vel (linear.x, angular.z)', twist.linear.x, twist.angular.z,
+                          bound=MAX_COMMAND)
+            if isinstance(msg, TwistStamped):
+                stamp = msg.header.stamp
+                check_stamp('cmd_vel', stamp.sec, stamp.nanosec)
+                lead = stamp.sec + stamp.nanosec * 1e-9 - self.sim.time
+                if lead > MAX_STAMP_LEAD:
+                    raise InvalidInputError(OUT_OF_RANGE, f'cmd_vel stamp is {lead:.3f} s '
+                                                          'ahead of sim time')
+        except InvalidInputError as exc:
+            self.guard.refuse(f'{rid}/cmd_vel', exc)
+            return False
+        return True
+
     def _on_cmd(self, rid: str, msg: Twist | TwistStamped) -> None:
+        if not self._command_ok(rid, msg):
+            return
         if isinstance(msg, TwistStamped):
             # A network may reorder: a command older than the newest received is stale.
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -119,6 +160,15 @@ class SimNode(Node):
                 return  # a copy of the command already taken (a redundant sender)
             self._last_stamp[rid] = stamp
             twist = msg.twist
+            late_ns = round(self.sim.time * 1e9) - (stamp + self._latency_ns)
+            if stamp > 0 and 0 < self._max_age_ns < late_ns:
+                # Acting on it now would replay the past (diff_drive_controller's
+                # cmd_vel_timeout): the watchdog brakes if nothing fresh follows.
+                self.expired_commands += 1
+                self.get_logger().warning(
+                    f'{rid}: command {late_ns * 1e-9:.3f} s past its due time dropped '
+                    f'({self.expired_commands} so far)', throttle_duration_sec=1.0)
+                return
             if self._latency_ns > 0:
                 due = stamp + self._latency_ns
                 if due > round(self.sim.time * 1e9):

@@ -20,6 +20,8 @@ from numpy.typing import NDArray
 
 WORLDS_DIR = Path(__file__).resolve().parent.parent / 'worlds'
 WORLD_NAMES = ('default', 'barrier', 'cluttered', 'empty')
+# The longest side of a workspace [m]: the camera renders it into a few thousand pixels.
+MAX_SIDE = 1000.0
 
 COLOR_NAMES_RGB: dict[str, tuple[int, int, int]] = {
     'red': (200, 40, 40),
@@ -124,7 +126,7 @@ def load_world(name_or_path: str | Path) -> World:
     path = world_path(name_or_path)
     try:
         data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise WorldError(f'world {path}: cannot read: {exc}') from exc
     try:
         return parse_world(data, default_name=path.stem)
@@ -137,8 +139,8 @@ def parse_world(data: Any, *, default_name: str = 'world') -> World:
     doc = _Fields(data, '')
     name = doc.get('name', str, default_name)
     ws = doc.section('workspace')
-    width = ws.number('width', low=0.1)
-    height = ws.number('height', low=0.1)
+    width = ws.number('width', low=0.1, high=MAX_SIDE)
+    height = ws.number('height', low=0.1, high=MAX_SIDE)
     floor = doc.section('floor', optional=True)
     floor_bgr = floor.color('color', (200, 195, 185))
     texture = floor.number('texture', low=0.0, high=1.0, default=0.04)
@@ -196,7 +198,7 @@ def _parse_obstacle(item: Any, where: str, width: float, height: float) -> Obsta
         centre = verts.mean(axis=0)
         return Obstacle('polygon', color, vertices=verts,
                         center=(float(centre[0]), float(centre[1])))
-    raise WorldError(f'{where}.type: {kind!r} is not one of circle, rectangle, polygon')
+    raise WorldError(f'{where}.type: {_short(kind)} is not one of circle, rectangle, polygon')
 
 
 def rectangle_vertices(center: tuple[float, float], size: tuple[float, float], *,
@@ -214,19 +216,22 @@ def _parse_robot(item: Any, where: str, index: int, width: float, height: float)
     f = _Fields(item, where)
     robot_id = f.get('id', str)
     if not robot_id.isidentifier():
-        raise WorldError(f'{where}.id: {robot_id!r} is not a valid ROS name (letters, digits, _)')
+        raise WorldError(f'{where}.id: {_short(robot_id)} is not a valid ROS name '
+                         '(letters, digits, _)')
     marker_id = f.get('marker_id', int, index)
     if not 0 <= marker_id < MAX_ROBOTS:
         raise WorldError(f'{where}.marker_id: {marker_id} is not in 0..{MAX_ROBOTS - 1}')
     start = f.get('start', list)
     if len(start) != 3:
-        raise WorldError(f'{where}.start: expected [x, y, theta], got {start!r}')
+        raise WorldError(f'{where}.start: expected [x, y, theta], got {_short(start)}')
     sx, sy, st = (_as_number(v, f'{where}.start') for v in start)
     radius = f.number('body_radius', low=0.01, high=1.0, default=0.12)
     if not (radius <= sx <= width - radius and radius <= sy <= height - radius):
         raise WorldError(f'{where}.start: ({sx}, {sy}) puts the body outside the workspace')
     goal = f.get('goal', list, None)
     goal_xy = None if goal is None else _as_point(goal, f'{where}.goal')
+    if goal_xy is not None and not (0.0 <= goal_xy[0] <= width and 0.0 <= goal_xy[1] <= height):
+        raise WorldError(f'{where}.goal: {goal_xy} is outside the {width} x {height} m workspace')
     spec = RobotSpec(
         id=robot_id,
         marker_id=marker_id,
@@ -243,15 +248,21 @@ def _parse_robot(item: Any, where: str, index: int, width: float, height: float)
     return spec
 
 
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters, for messages about a whole file's text."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + '...'
+
+
 def _as_number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise WorldError(f'{where}: expected a finite number, got {value!r}')
+        raise WorldError(f'{where}: expected a finite number, got {_short(value)}')
     return float(value)
 
 
 def _as_point(value: Any, where: str) -> tuple[float, float]:
     if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise WorldError(f'{where}: expected [x, y], got {value!r}')
+        raise WorldError(f'{where}: expected [x, y], got {_short(value)}')
     return _as_number(value[0], where), _as_number(value[1], where)
 
 
@@ -264,7 +275,7 @@ class _Fields:
         if data is None:
             data = {}
         if not isinstance(data, Mapping):
-            raise WorldError(f'{where or "document"}: expected a mapping, got {data!r}')
+            raise WorldError(f'{where or "document"}: expected a mapping, got {_short(data)}')
         self.data, self.where = data, where
         self.used: set[str] = set()
 
@@ -279,9 +290,9 @@ class _Fields:
             return default
         value = self.data[key]
         if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
-            raise WorldError(f'{self._key(key)}: expected an integer, got {value!r}')
+            raise WorldError(f'{self._key(key)}: expected an integer, got {_short(value)}')
         if not isinstance(value, kind):
-            raise WorldError(f'{self._key(key)}: expected {kind.__name__}, got {value!r}')
+            raise WorldError(f'{self._key(key)}: expected {kind.__name__}, got {_short(value)}')
         return value
 
     def section(self, key: str, optional: bool = False) -> _Fields:
@@ -323,12 +334,13 @@ class _Fields:
             if isinstance(value, str):
                 if value not in COLOR_NAMES_RGB:
                     names = ', '.join(sorted(COLOR_NAMES_RGB))
-                    raise WorldError(f'{self._key(key)}: unknown colour {value!r} ({names})')
+                    raise WorldError(f'{self._key(key)}: unknown colour {_short(value)} ({names})')
                 rgb = COLOR_NAMES_RGB[value]
             elif (
                 isinstance(value, list)
                 and len(value) == 3
-                and all(isinstance(c, int) and 0 <= c <= 255 for c in value)
+                and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255
+                        for c in value)
             ):
                 rgb = tuple(value)
             else:

@@ -19,7 +19,14 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from ispace_common.conversions import pose_to_xyyaw, xyyaw_to_pose
-from ispace_common.markers import MARKER_PALETTE_BGR
+from ispace_common.markers import MARKER_PALETTE_BGR, MAX_ROBOTS
+from ispace_common.validation import (
+    MAX_COORDINATE,
+    OUT_OF_RANGE,
+    InvalidInputError,
+    check_bounded,
+    check_finite,
+)
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -33,7 +40,40 @@ def _rgba(bgr: tuple[int, int, int]) -> ColorRGBA:
 
 
 def _bgr(c: ColorRGBA) -> tuple[int, int, int]:
-    return round(c.b * 255), round(c.g * 255), round(c.r * 255)
+    check_finite('marker colour', c.r, c.g, c.b)
+    b, g, r = (round(min(max(v, 0.0), 1.0) * 255) for v in (c.b, c.g, c.r))
+    return b, g, r
+
+
+def _check_world(world: World) -> World:
+    """Refuse a world no sim would send: what the camera draws must be sane numbers.
+
+    :raises InvalidInputError: a workspace side outside [0.1, 1000] m, a shape outside three
+        times the workspace, too many robots, or a bad robot id, marker id or body.
+    """
+    w, h = world.width, world.height
+    check_bounded('workspace size', w, h, bound=1000.0)
+    if not (w >= 0.1 and h >= 0.1):
+        raise InvalidInputError(OUT_OF_RANGE, f'workspace {w} x {h} m is below 0.1 m')
+    check_finite('floor texture', world.floor_texture)
+    for ob in world.obstacles:
+        pts = np.vstack([ob.vertices.reshape(-1, 2), [ob.center]])
+        check_finite('obstacle', *pts.ravel(), ob.radius)
+        if not (np.all(np.abs(pts - (w / 2, h / 2)) <= (1.5 * w, 1.5 * h))
+                and 0.0 <= ob.radius <= max(w, h)):
+            raise InvalidInputError(OUT_OF_RANGE, 'an obstacle lies far outside the workspace')
+    if len(world.robots) > MAX_ROBOTS:
+        raise InvalidInputError(OUT_OF_RANGE, f'{len(world.robots)} robots (> {MAX_ROBOTS})')
+    if len({r.id for r in world.robots}) < len(world.robots):
+        raise InvalidInputError(OUT_OF_RANGE, 'robot ids are not unique')
+    for r in world.robots:
+        if not (r.id.isascii() and r.id.isidentifier() and 0 <= r.marker_id < MAX_ROBOTS):
+            raise InvalidInputError(OUT_OF_RANGE, f'robot {r.id!r} marker {r.marker_id} is not '
+                                                  'a valid robot')
+        check_bounded('robot start', *r.start, r.body_radius, bound=MAX_COORDINATE)
+        if not 0.0 < r.body_radius <= 1.0:
+            raise InvalidInputError(OUT_OF_RANGE, f'robot body radius {r.body_radius} m')
+    return world
 
 
 def world_to_markers(world: World, stamp: Time) -> MarkerArray:
@@ -90,7 +130,8 @@ def world_to_markers(world: World, stamp: Time) -> MarkerArray:
 def markers_to_world(msg: MarkerArray, name: str = 'world') -> World:
     """The World a MarkerArray from ``world_to_markers`` describes (robots: geometry only).
 
-    :raises ValueError: when there is no floor marker.
+    :raises ValueError: when there is no floor marker, a value is not finite or the world
+        is not one a sim would send (``InvalidInputError``, see ``_check_world``).
     """
     floor = next((m for m in msg.markers if m.ns == 'floor'), None)
     if floor is None:
@@ -114,6 +155,6 @@ def markers_to_world(msg: MarkerArray, name: str = 'world') -> World:
         elif m.ns == 'robots':
             robots.append(RobotSpec(id=m.text, marker_id=m.id, start=pose_to_xyyaw(m.pose),
                                     body_radius=m.scale.x / 2))
-    return World(name=name, width=floor.scale.x, height=floor.scale.y,
-                 floor_bgr=_bgr(floor.color), floor_texture=float(floor.text or 0),
-                 obstacles=tuple(obstacles), robots=tuple(robots))
+    return _check_world(World(name=name, width=floor.scale.x, height=floor.scale.y,
+                              floor_bgr=_bgr(floor.color), floor_texture=float(floor.text or 0),
+                              obstacles=tuple(obstacles), robots=tuple(robots)))
