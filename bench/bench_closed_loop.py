@@ -26,7 +26,7 @@ def one_run(args: tuple) -> dict:
     world, delay, jitter, loss, seed, mode, out = args
     config = RunConfig(world=world, uplink_delay=delay / 2, downlink_delay=delay / 2,
                        jitter=jitter, loss=loss, seed=seed, compensation=mode,
-                       time_limit=120.0, out=Path(out))
+                       time_limit=120.0, out=Path(out), overwrite=True)
     s = run(config, log=lambda _: None)
     return {**s, 'world': world, 'delay': delay, 'mode': mode or 'default'}
 

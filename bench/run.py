@@ -1,7 +1,8 @@
 """Run every benchmark under bench/ in turn and print their tables (`make bench`).
 
 Each ``bench_<area>.py`` is a standalone script that prints a Markdown table. They run one
-after another, never in parallel, so that they do not compete for the two cores.
+after another, never in parallel, so that they do not compete for the two cores. The
+10-minute soak (``soak.py``) runs only when asked for: ``python bench/run.py soak``.
 """
 
 from __future__ import annotations
@@ -15,8 +16,8 @@ from pathlib import Path
 def main() -> int:
     """Run the selected benchmarks (all without arguments); 1 if any failed to run."""
     here = Path(__file__).resolve().parent
-    scripts = sorted(here.glob('bench_*.py'))
     only = set(sys.argv[1:])
+    scripts = sorted(here.glob('bench_*.py')) + ([here / 'soak.py'] if 'soak' in only else [])
     failed = []
     for script in scripts:
         if only and script.stem.removeprefix('bench_') not in only:

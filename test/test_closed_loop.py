@@ -1,14 +1,14 @@
 """The whole loop (sim, camera, links, perception, planner, control) as `ispace run` runs it.
 
-In-process runs use the lockstep driver (the same figures on any machine); one run goes
-through the command line with one process per node. Paper Sections VI.A to VI.D.
+In-process runs use the lockstep driver (the same figures on any machine); a run with one
+process per node is in test_faults.py (it arrives through five killed processes). Paper
+Sections VI.A to VI.D.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -84,19 +84,6 @@ def test_same_seed_same_figures_and_realtime_agrees(tmp_path: Path) -> None:
     paced = _run(tmp_path, 'paced', realtime=True, **kw)
     assert paced['reached'] and paced['collisions'] == 0, paced
     assert paced['max_error_cm'] < 5.0, paced
-
-
-def test_one_process_per_node_arrives(tmp_path: Path) -> None:
-    out = tmp_path / 'procs'
-    cmd = [str(Path(sys.executable).parent / 'ispace'), 'run', '--processes', '--json',
-           '--goal', *map(str, SHORT['goal']), '--start', *map(str, SHORT['start']),
-           '--time-limit', '40', '--out', str(out)]
-    env = dict(os.environ, ROS_DOMAIN_ID='71')
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=240, env=env)
-    assert result.stdout.strip(), result.stderr[-2000:]
-    summary = json.loads(result.stdout.strip().splitlines()[-1])
-    assert result.returncode == 0, (summary, result.stderr[-2000:])
-    assert summary['reached'] and summary['mode'] == 'processes'
 
 
 def test_bad_options_exit_2_with_a_message(tmp_path: Path) -> None:

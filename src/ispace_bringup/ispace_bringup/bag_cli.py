@@ -8,17 +8,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from types import FrameType
 
 from ispace_bringup.bag import STORAGES, BagError
 from ispace_bringup.bag_reader import format_info, read_info
 from ispace_bringup.replay import DEFAULT_CLOCK_HZ, parse_remaps
+from ispace_bringup.signals import stop_on_signals
 
 
 def _domain_default() -> int:
@@ -63,24 +62,12 @@ def _ros(domain_id: int) -> Iterator[tuple[object, object]]:
         rclpy.try_shutdown(context=context)
 
 
-@contextmanager
-def _stop_on_signals() -> Iterator[Callable[[], bool]]:
-    """A ``stopped()`` flag that SIGINT and SIGTERM set (the handlers are restored after)."""
-    hit: list[int] = []
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        hit.append(signum)
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield lambda: bool(hit)
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-
-
 def _record(args: argparse.Namespace) -> int:
-    """Record topics into a new bag until SIGINT/SIGTERM or ``--duration``."""
+    """Record topics into a new bag until SIGINT/SIGTERM or ``--duration``.
+
+    On a signal the messages already received are written and the bag is closed (exit 0);
+    a write error (a full disk) ends the recording with exit status 2.
+    """
     from ispace_bringup.record import Recorder
 
     out = Path(args.output)
@@ -90,7 +77,7 @@ def _record(args: argparse.Namespace) -> int:
         return _error(f'--duration must be > 0, got {args.duration}')
     from rclpy.parameter import Parameter
 
-    with _stop_on_signals() as stopped, _ros(args.domain_id) as (context, executor):
+    with stop_on_signals() as stopped, _ros(args.domain_id) as (context, executor):
         try:
             recorder = Recorder(out, topics=args.topics, exclude=args.exclude or (),
                                 storage=args.storage, context=context,
@@ -102,8 +89,10 @@ def _record(args: argparse.Namespace) -> int:
         print(f'recording into {out} ({args.storage}); Ctrl-C to stop', file=sys.stderr)
         deadline = None if args.duration is None else time.monotonic() + args.duration
         try:
-            while not stopped() and (deadline is None or time.monotonic() < deadline):
+            while (not stopped() and recorder.failure is None
+                   and (deadline is None or time.monotonic() < deadline)):
                 executor.spin_once(timeout_sec=0.05)
+            recorder.drain(executor)
             counts = recorder.counts
             recorder.close()
         except BagError as exc:
@@ -134,7 +123,7 @@ def _replay(args: argparse.Namespace) -> int:
         remap = parse_remaps(args.remap or ())
     except BagError as exc:
         return _error(str(exc))
-    with _stop_on_signals() as stopped, _ros(args.domain_id) as (context, executor):
+    with stop_on_signals() as stopped, _ros(args.domain_id) as (context, executor):
         try:
             player = Player(Path(args.bag), rate=args.rate, loop=args.loop, topics=args.topics,
                             exclude=args.exclude or (), start_offset=args.start_offset,

@@ -13,11 +13,14 @@ import sys
 import time
 from pathlib import Path
 
-import cv2
+from ispace_common.image_codec import write_image_file
 from ispace_common.params import ParameterError
 from ispace_sim.world import WORLD_NAMES, WorldError, load_world
 
+from ispace_bringup.bag import BagError
 from ispace_bringup.bag_cli import add_commands
+from ispace_bringup.outputs import OutputExistsError, check_output_folder
+from ispace_bringup.signals import exit_status, received_signal, stop_on_signals
 
 
 def _snapshot(args: argparse.Namespace) -> int:
@@ -33,6 +36,12 @@ def _snapshot(args: argparse.Namespace) -> int:
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import Image
 
+    load_world(args.world)  # a bad world file: exit 2 (main) before the folder is looked at
+    try:
+        out = check_output_folder(args.out, overwrite=args.overwrite)
+    except OutputExistsError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
     _set_discovery(args.visible)
     context = Context()
     rclpy.init(args=[], context=context, domain_id=args.domain_id)
@@ -54,16 +63,15 @@ def _snapshot(args: argparse.Namespace) -> int:
         if not spin_until(executor, lambda: bool(frames), timeout=30.0):
             print('error: no camera frame within 30 s', file=sys.stderr)
             return 1
-        out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         path = out / 'overhead.png'
-        cv2.imwrite(str(path), image_to_array(frames[-1], 'bgr8'))
+        write_image_file(path, image_to_array(frames[-1], 'bgr8'))
         print(f'world {sim.world.name}: {len(sim.world.obstacles)} obstacles, '
               f'{len(sim.world.robots)} robot(s); first frame after '
               f'{time.monotonic() - t0:.2f} s wall, {sim.sim.time:.2f} s sim')
         print(f'wrote {path}')
         return 0
-    except (ParameterError, WorldError) as exc:
+    except (ParameterError, WorldError, OSError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     finally:
@@ -106,6 +114,10 @@ def _run(args: argparse.Namespace) -> int:
         if not (value >= 0.0):
             print(f'error: {name} must be at least 0, got {value}', file=sys.stderr)
             return 2
+    if args.respawn and not args.processes:
+        print('error: --respawn needs --processes (it starts node processes again)',
+              file=sys.stderr)
+        return 2
     if not 0.0 <= args.loss <= 1.0:
         print(f'error: --loss must be in [0, 1], got {args.loss}', file=sys.stderr)
         return 2
@@ -117,11 +129,15 @@ def _run(args: argparse.Namespace) -> int:
         processes=args.processes, time_limit=args.time_limit, seed=args.seed,
         out=Path(args.out), camera_rate=args.camera_rate, goal_tolerance=args.goal_tolerance,
         transport=args.transport, record=Path(args.record) if args.record else None,
-        command_latency=args.command_latency)
+        command_latency=args.command_latency, overwrite=args.overwrite,
+        respawn=args.respawn)
     log = (lambda s: print(s, file=sys.stderr)) if args.json else print
     try:
-        summary = run(config, log=log)
-    except (RunError, ParamsFileError, ParameterError, WorldError) as exc:
+        # SIGINT/SIGTERM end the run between two steps: results and bag are written.
+        with stop_on_signals():
+            summary = run(config, log=log)
+            signum = received_signal()
+    except (RunError, ParamsFileError, ParameterError, WorldError, BagError, OSError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     if args.json:
@@ -133,6 +149,9 @@ def _run(args: argparse.Namespace) -> int:
             print(f'{key:18s} {summary.get(key)}')
         out = summary['out']
         print(f'{"pictures":18s} {out}/overlay.png {out}/error.png {out}/overhead.png')
+    if signum is not None:
+        print(f'interrupted by signal {signum}', file=sys.stderr)
+        return exit_status(signum)
     return 0 if summary['reached'] else 1
 
 
@@ -143,6 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser('snapshot', help='start sim and camera, save one overhead frame')
     demo.add_argument('--world', default='default', help='world name or YAML path')
     demo.add_argument('--out', default='results/snapshot', help='output folder')
+    demo.add_argument('--overwrite', action='store_true',
+                      help='write into an output folder that is not empty')
     demo.add_argument('--domain-id', type=int, default=int(os.environ.get('ROS_DOMAIN_ID', 0)),
                       help='ROS domain id (0-232; default $ROS_DOMAIN_ID or 0)')
     demo.add_argument('--visible', action='store_true',
@@ -163,12 +184,17 @@ def build_parser() -> argparse.ArgumentParser:
     runp.add_argument('--compensation', choices=('none', 'gsm', 'predictor', 'gsm+predictor'),
                       help="delay compensation (default: the controller's)")
     runp.add_argument('--params', help='ROS 2 parameter YAML for any node')
-    runp.add_argument('--realtime', action='store_true', help='pace the sim to the wall clock')
+    runp.add_argument('--realtime', action='store_true',
+                      help='pace the sim to the wall clock (--processes always is)')
     runp.add_argument('--processes', action='store_true',
                       help='every node in its own process, over DDS (paced to the wall clock)')
+    runp.add_argument('--respawn', action='store_true',
+                      help='with --processes: start a node that dies again (not the sim)')
     runp.add_argument('--time-limit', type=float, default=60.0, help='[s] of sim time')
     runp.add_argument('--seed', type=int, default=0, help='seed of noise and link models')
     runp.add_argument('--out', default='results/run', help='results folder')
+    runp.add_argument('--overwrite', action='store_true',
+                      help='write into a results folder that is not empty')
     runp.add_argument('--json', action='store_true',
                       help='print the summary as one JSON object on the last line')
     runp.add_argument('--camera-rate', type=float, default=5.0, help='camera frames per s')

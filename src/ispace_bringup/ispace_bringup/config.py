@@ -8,18 +8,27 @@ node's parameters except those the run itself must set.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from importlib import import_module
 from pathlib import Path
 from typing import Any
 
 import yaml
-from ispace_sim.world import World, WorldError, load_world, world_path
+from ispace_sim.world import World, WorldError, load_world, parse_world, world_path
 
 from ispace_bringup.graph import NodeSetup, expand
-from ispace_bringup.params_file import load_params_file, params_for
+from ispace_bringup.outputs import OutputExistsError, check_output_folder
+from ispace_bringup.params_file import checked_params
 
 # Slack of the playout buffer beyond the links' worst delay [s]: a clock tick and the
 # processing time of a paced run.
 PLAYOUT_MARGIN = 0.05
+# The robot's max_command_age beyond a command's due time [s] (diff_drive_controller's
+# cmd_vel_timeout).
+MAX_COMMAND_AGE = 0.5
+# Control's pose and field timeouts: the uplink's worst age plus this many camera frames
+# (lost frames tolerated in a row, minus one) plus a processing margin [s].
+STALE_FRAMES = 3
+STALE_MARGIN = 0.25
 # Parameters the run itself must set: a parameter file cannot change them.
 _RUN_OWNED = ('world', 'lockstep', 'real_time_factor', 'use_sim_time', 'clock_period',
               'input_topic', 'output_topic', 'message_type', 'use_stamped_cmd_vel',
@@ -67,6 +76,10 @@ class RunConfig:
     # None: the links' worst delay (delays + jitters) + PLAYOUT_MARGIN when there is any
     # delay, else 0 (on arrival).
     command_latency: float | None = None
+    # Write into a non-empty results folder (files of the same names are replaced).
+    overwrite: bool = False
+    # Processes mode: start a node process again when it dies (not the sim: the robot).
+    respawn: bool = False
 
     def playout(self) -> float:
         """The command latency the run uses [s]."""
@@ -75,11 +88,46 @@ class RunConfig:
         worst = self.uplink_delay + self.downlink_delay + 2 * self.jitter
         return worst + PLAYOUT_MARGIN if worst > 0 and self.stamped_commands else 0.0
 
+    def max_command_age(self) -> float:
+        """The robot's ``max_command_age`` [s]: lateness past the due time it tolerates.
+
+        With a playout buffer a command is due at stamp + command latency, so a command
+        that comes later than ``MAX_COMMAND_AGE`` after that is dropped; without one it is
+        due at its stamp, so the loop's worst delay is added.
+        """
+        if self.playout() > 0:
+            return MAX_COMMAND_AGE
+        return MAX_COMMAND_AGE + self.uplink_delay + self.downlink_delay + 2 * self.jitter
+
+    def pose_timeout(self) -> float:
+        """Control's ``pose_timeout`` [s]: the uplink's worst age plus a few frames."""
+        if not self.camera_rate > 0:
+            raise RunError(f'--camera-rate must be above 0, got {self.camera_rate}')
+        return (self.uplink_delay + self.jitter + STALE_FRAMES / self.camera_rate
+                + STALE_MARGIN)
+
+    def field_timeout(self) -> float:
+        """Control's ``field_timeout`` [s]: a pose's timeout plus the planner's margin."""
+        return self.pose_timeout() + STALE_MARGIN
+
 
 def prepare_out(config: RunConfig) -> Path:
-    """The results folder, created."""
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+    """The results folder, created (the rule: :mod:`ispace_bringup.outputs`).
+
+    :raises RunError: before anything is written, when ``out`` may not be written (a file,
+        or a non-empty folder without ``overwrite``) or the ``record`` bag exists.
+    """
+    try:
+        out = check_output_folder(config.out, overwrite=config.overwrite)
+    except OutputExistsError as exc:
+        raise RunError(str(exc)) from exc
+    if config.record is not None and (Path(config.record).exists()
+                                      or Path(config.record).is_symlink()):
+        raise RunError(f'--record {config.record}: exists already: not overwriting it')
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunError(f'--out {out}: cannot create the folder: {exc}') from exc
     return out
 
 
@@ -91,11 +139,9 @@ def prepare_world(config: RunConfig, out: Path) -> tuple[World, Path]:
     """
     try:
         src = world_path(config.world)
+        load_world(src)  # the file as given: a message names it and its first bad field
         doc = yaml.safe_load(src.read_text())
-        robots = (doc.get('robots') or []) if isinstance(doc, dict) else None
-        if not isinstance(robots, list) or not all(isinstance(r, dict) for r in robots):
-            load_world(src)  # says what is wrong with the file
-            raise RunError(f'world {src}: robots must be a list of mappings')
+        robots = doc.get('robots') or []  # a list of mappings (load_world checked)
         if len(robots) != 1:
             raise RunError(f'world {src}: {len(robots)} robots; only one robot is driven yet'
                            if robots else f'world {src}: no robot')
@@ -104,6 +150,10 @@ def prepare_world(config: RunConfig, out: Path) -> tuple[World, Path]:
             robot['start'] = [float(v) for v in config.start]
         if config.goal is not None:
             robot['goal'] = [float(v) for v in config.goal]
+        try:
+            parse_world(doc, default_name=src.stem)
+        except WorldError as exc:
+            raise RunError(f'world {src} with --start/--goal: {exc}') from None
         path = out / 'world.yaml'
         path.write_text(yaml.safe_dump(doc, sort_keys=False))
         world = load_world(path)
@@ -132,9 +182,12 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
         setup = NodeSetup(config, world, world_file, placed.entry, robot)
         params[placed.fqn] = placed.entry.parameters(setup)
     if config.params_file is not None:
-        entries = load_params_file(config.params_file)
+        # Checked against every node's specs first: a typo or bad value names the file.
+        specs = {p.fqn: import_module(p.entry.module).PARAMS
+                 for p in expand([r.id for r in world.robots])}
+        from_file = checked_params(config.params_file, specs)
         for name in params:
-            user = params_for(entries, name)
+            user = from_file[name]
             # The run's own options win over the file where both set a parameter.
             keep = {k: params[name][k] for k in _RUN_OWNED if k in params[name]}
             params[name] = {**params[name], **user, **keep}

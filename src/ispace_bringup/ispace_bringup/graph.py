@@ -34,6 +34,8 @@ Parameters = dict[str, Any]
 CLOCK_PERIOD = 0.01  # [s]
 # Copies of each command sent over a lossy downlink (the robot keeps one per stamp).
 COMMAND_COPIES = 2
+# The relays' diagnostics period in processes mode [s].
+DIAGNOSTICS_PERIOD = 0.5
 # Width of the camera image [px]; its height follows the workspace's aspect ratio.
 CAMERA_WIDTH_PX = 320
 # What the uplink carries, as the suffix of the camera topic it relays.
@@ -180,7 +182,7 @@ def _sim(s: NodeSetup) -> Parameters:
             # Processes talk over DDS, which no lockstep can order: they pace to the wall.
             'real_time_factor': 1.0 if s.sim_time else 0.0, 'lockstep': not s.sim_time,
             'clock_period': CLOCK_PERIOD, 'use_stamped_cmd_vel': c.stamped_commands,
-            'command_latency': c.playout()}
+            'command_latency': c.playout(), 'max_command_age': c.max_command_age()}
 
 
 def _camera(s: NodeSetup) -> Parameters:
@@ -195,7 +197,9 @@ def _link(s: NodeSetup, *, delay: float, seed: int, message_type: str) -> Parame
             'output_topic': s.topic('output'), 'message_type': message_type,
             'delay': float(delay), 'jitter': float(c.jitter),
             'distribution': 'uniform',  # netem's default with a jitter
-            'loss': float(c.loss), 'seed': seed}
+            'loss': float(c.loss), 'seed': seed,
+            # Processes: the run reads the drop counters from the diagnostics when it ends.
+            'diagnostics_period': DIAGNOSTICS_PERIOD if c.processes else 1.0}
 
 
 def _uplink(s: NodeSetup) -> Parameters:
@@ -233,6 +237,8 @@ def _control(s: NodeSetup) -> Parameters:
         params['compensation'] = c.compensation
     params['use_stamped_cmd_vel'] = c.stamped_commands
     params['command_latency'] = c.playout()
+    params['pose_timeout'] = round(c.pose_timeout(), 3)
+    params['field_timeout'] = round(c.field_timeout(), 3)
     if c.stamped_commands and c.loss > 0:
         params['command_copies'] = COMMAND_COPIES
     return params

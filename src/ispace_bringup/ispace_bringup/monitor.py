@@ -5,15 +5,22 @@ collisions from the sim, the NC's pose estimate and edge map from perception, th
 and reachability from the planner, the commands on both sides of the downlink, and the
 site's JPEG stream for the overlay. The monitor also publishes the goal and, on demand,
 the overlay picture.
+
+For the latency figures it notes when each capture stamp reaches it on the robot's
+``cmd_vel`` (sim time), and with ``stamps`` also on the NC's image, pose, edge map, field
+and ``nc/cmd_vel`` (sim and wall time: the stages of a run with one process per node). With
+``diagnostics`` it reads the relays' counters from their ``diagnostics``.
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from ispace_common.conversions import (
     array_to_image,
@@ -23,7 +30,7 @@ from ispace_common.conversions import (
     pose_to_xyyaw,
     stamp_to_sec,
 )
-from ispace_common.image_codec import decode_bgr
+from ispace_common.image_codec import decode_bgr, write_image_file
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from nav_msgs.msg import OccupancyGrid, Odometry
 from numpy.typing import NDArray
@@ -52,16 +59,29 @@ class Monitor:
     :param planner: the in-process planner node, whose field gives the ideal path; None:
         the first edge map is solved again here, the same way.
     :param out: the results folder, for the first camera frame (``overhead.png``).
+    :param stamps: also note the arrivals of each stage's output (see the module).
+    :param diagnostics: read the relays' counters (see :meth:`dropped`).
+    :param transport: what the uplink carries (the NC's image topic).
     """
 
     def __init__(self, node: Node, state: RunState, *, robot: str, stamped: bool,
-                 occupied_threshold: int, planner: Any = None, out: Path | None = None) -> None:
+                 occupied_threshold: int, planner: Any = None, out: Path | None = None,
+                 stamps: bool = False, diagnostics: bool = False,
+                 transport: str = 'compressed') -> None:
         self.node = node
         self.state = state
         self.planner = planner
         self.out = out
         self.occupied_threshold = occupied_threshold
         self._clock = node.get_clock()
+        self._stamps = stamps
+        # event -> capture stamp [ns] -> (sim time, wall time) [s] of its first arrival
+        self.arrivals: dict[str, dict[int, tuple[float, float]]] = {
+            e: {} for e in ('image', 'pose', 'edges', 'field', 'sent', 'delivered')}
+        # relay node name -> its newest counters, and what earlier lives of it dropped
+        self.relays: dict[str, dict[str, float]] = {}
+        self._relay_base: dict[str, float] = {}
+        self.relay_heard: dict[str, float] = {}  # relay name -> wall time of its newest status
 
         def sub(msg_type: Any, name: str, role: str, callback: Any, qos: Any) -> None:
             node.create_subscription(msg_type, topic(name, role, robot=robot), callback, qos)
@@ -79,6 +99,15 @@ class Monitor:
         sub(UInt32, 'sim', 'collision_count', self._on_count, LATCHED_QOS)
         # The monitor watches the site's JPEG stream for the overlay (not the NC's copy).
         sub(CompressedImage, 'camera', 'compressed', self._on_frame, SENSOR_QOS)
+        if stamps:
+            image_type = CompressedImage if transport == 'compressed' else Image
+            node.create_subscription(
+                image_type, topic('uplink', 'output', robot=robot, transport=transport),
+                lambda msg: self._arrived('image', msg.header.stamp), SENSOR_QOS)
+        if diagnostics:  # the relays of this robot publish in its namespace
+            node.create_subscription(DiagnosticArray,
+                                     topic_name('{ns}/diagnostics', robot=robot),
+                                     self._on_diagnostics, 10)
         self.overlay_pub: Publisher = node.create_publisher(
             Image, topic_name(RUN_OUTPUTS['overlay'], robot=robot),
             SENSOR_QOS)
@@ -89,6 +118,38 @@ class Monitor:
 
     def _now(self) -> float:
         return float(self._clock.now().nanoseconds * 1e-9)
+
+    def _arrived(self, event: str, stamp: Time, *, always: bool = False) -> None:
+        """Note the first arrival of capture ``stamp`` at stage ``event``."""
+        if not (self._stamps or always):
+            return
+        key = stamp.sec * 1_000_000_000 + stamp.nanosec
+        seen = self.arrivals[event]
+        if key not in seen:
+            seen[key] = (self._now(), time.monotonic())
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            values = {}
+            for kv in status.values:
+                try:
+                    values[kv.key] = float(kv.value)
+                except ValueError:
+                    continue
+            if 'dropped' not in values or 'in' not in values:
+                continue
+            name = status.name
+            old = self.relays.get(name)
+            if old is not None and values['in'] < old['in']:  # a restarted relay
+                self._relay_base[name] = self._relay_base.get(name, 0.0) + old['dropped']
+            self.relays[name] = values
+            self.relay_heard[name] = time.monotonic()
+
+    def dropped(self, relay: str) -> int | None:
+        """What relay ``relay`` (full node name) dropped over all its lives; None: unheard."""
+        if relay not in self.relays:
+            return None
+        return int(self._relay_base.get(relay, 0.0) + self.relays[relay]['dropped'])
 
     def publish_goal(self) -> None:
         """Send the state's goal to the robot's planner and control."""
@@ -102,17 +163,23 @@ class Monitor:
 
     def _on_pose(self, msg: PoseStamped) -> None:
         self.state.estimate = pose_to_xyyaw(msg.pose)
+        self._arrived('pose', msg.header.stamp)
 
     def _on_command(self, msg: Twist | TwistStamped) -> None:
         self.state.commands += 1
+        if isinstance(msg, TwistStamped):
+            self._arrived('sent', msg.header.stamp)
         if self.state.first_command_t is None:
             self.state.first_command_t = self._now()
 
     def _on_delivered(self, msg: Twist | TwistStamped) -> None:
         twist = msg.twist if isinstance(msg, TwistStamped) else msg
         self.state.delivered = (twist.linear.x, twist.angular.z)
+        if isinstance(msg, TwistStamped):
+            self._arrived('delivered', msg.header.stamp, always=True)
 
     def _on_edges(self, msg: OccupancyGrid) -> None:
+        self._arrived('edges', msg.header.stamp)
         try:
             edges = occupancy_grid_to_array(msg) >= self.occupied_threshold
         except ValueError:
@@ -124,6 +191,7 @@ class Monitor:
             s.origin = (msg.info.origin.position.x, msg.info.origin.position.y)
 
     def _on_field(self, msg: Image) -> None:
+        self._arrived('field', msg.header.stamp)
         try:
             vx, vy = image_to_field(msg)
         except ValueError:
@@ -164,7 +232,7 @@ class Monitor:
             return
         s.last_frame = frame
         if s.frames == 1 and self.out is not None:  # the clean first view of the floor
-            cv2.imwrite(str(self.out / 'overhead.png'), frame)
+            write_image_file(self.out / 'overhead.png', frame)
         if self.overlay_pub.get_subscription_count() > 0:  # drawing takes time: on demand
             trajectory = np.array([[p.x, p.y] for p in s.samples]) if s.samples else None
             img = draw_overlay(frame, s.resolution, edges=s.last_edges, field=s.last_field,

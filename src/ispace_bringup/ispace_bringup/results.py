@@ -14,8 +14,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
+from ispace_common.image_codec import write_image_file
 from numpy.typing import NDArray
 
 from ispace_bringup.config import RunConfig
@@ -27,6 +27,8 @@ from ispace_bringup.run_state import RunState
 Log = Callable[[str], None]
 # (fully qualified node name, last part of the topic name or 'timer') -> durations [s]
 CallbackTimes = Mapping[tuple[str, str], Sequence[float]]
+# event -> capture stamp [ns] -> (sim time, wall time) [s] of its first arrival (the monitor)
+Arrivals = Mapping[str, Mapping[int, tuple[float, float]]]
 
 
 def _quantile_ms(values: Sequence[float], q: float) -> float:
@@ -52,6 +54,65 @@ def latency_figures(times: CallbackTimes, stages: Sequence[Placed]) -> dict[str,
     latency['command_path'] = round(latency['total'] - sum(off_path), 3)
     # The tail: frames whose edge map changed make the planner re-solve.
     return {'latency_ms': latency, 'latency_p90_ms': stage_latency(times, stages, q=0.9)}
+
+
+def _gaps(arrivals: Arrivals, first: str | None, then: str, *, clock: int,
+          minus: float = 0.0) -> list[float]:
+    """Per capture stamp: its arrival at ``then`` minus its arrival at ``first`` [s].
+
+    :param first: None: the capture stamp itself (sim time).
+    :param clock: 0 for sim time, 1 for wall time.
+    :param minus: subtracted from each gap (a link's set delay).
+    """
+    later = arrivals.get(then, {})
+    if first is None:
+        return [t[0] - stamp * 1e-9 - minus for stamp, t in later.items()]
+    earlier = arrivals.get(first, {})
+    return [t[clock] - earlier[stamp][clock] - minus for stamp, t in later.items()
+            if stamp in earlier]
+
+
+def capture_to_command(arrivals: Arrivals) -> dict[str, float | int | None]:
+    """The summary's ``capture_to_command_ms``: frame capture to its command at the robot.
+
+    From each ``cmd_vel`` stamp (its pose's capture time) to its arrival, in sim time, so
+    the links' delays are in it: median, p90, max and how many commands.
+    """
+    ages = _gaps(arrivals, None, 'delivered', clock=0)
+    if not ages:
+        return {'p50': None, 'p90': None, 'max': None, 'n': 0}
+    return {'p50': _quantile_ms(ages, 0.5), 'p90': _quantile_ms(ages, 0.9),
+            'max': round(max(ages) * 1e3, 3), 'n': len(ages)}
+
+
+def stamp_latency(arrivals: Arrivals, *, uplink_delay: float,
+                  downlink_delay: float) -> dict[str, Any]:
+    """``latency_ms`` and ``latency_p90_ms`` of a run with one process per node.
+
+    Each stage's figure is what it adds to a frame's way beyond the link delays set, from
+    the arrivals of one capture stamp at consecutive stages: ``uplink`` (render, relay and
+    transport: capture to the NC's image, less the uplink delay; sim time, to the /clock
+    period), ``perception`` (image to pose), ``planner`` (edge map to field), ``control``
+    (pose to ``nc/cmd_vel``), ``downlink`` (``nc/cmd_vel`` to ``cmd_vel``, less the downlink
+    delay), their sum ``total`` and ``command_path`` (without the planner, which is off the
+    command's way). None: no stamp seen at both ends.
+    """
+    stages = {
+        'uplink': _gaps(arrivals, None, 'image', clock=0, minus=uplink_delay),
+        'perception': _gaps(arrivals, 'image', 'pose', clock=1),
+        'planner': _gaps(arrivals, 'edges', 'field', clock=1),
+        'control': _gaps(arrivals, 'pose', 'sent', clock=1),
+        'downlink': _gaps(arrivals, 'sent', 'delivered', clock=0, minus=downlink_delay),
+    }
+    out: dict[str, Any] = {}
+    for key, q in (('latency_ms', 0.5), ('latency_p90_ms', 0.9)):
+        figures: dict[str, float | None] = {
+            name: _quantile_ms(gaps, q) if gaps else None for name, gaps in stages.items()}
+        total = round(sum(v for v in figures.values() if v is not None), 3)
+        figures['total'] = total
+        figures['command_path'] = round(total - (figures['planner'] or 0.0), 3)
+        out[key] = figures
+    return out
 
 
 def _write_trajectory(path: Path, state: RunState, err: NDArray[np.float64]) -> None:
@@ -118,7 +179,7 @@ def write_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
         img = draw_overlay(state.last_frame, state.resolution, edges=state.last_edges,
                            field=state.last_field, ideal_path=ideal, trajectory=pos,
                            goal=state.goal)
-        cv2.imwrite(str(out / 'overlay.png'), img)
+        write_image_file(out / 'overlay.png', img)
     times = np.array([s.t - t0 for s in samples])
     plot_error(out / 'error.png', times=times[moving], error_cm=err[moving] * 100,
                title=f'{config.world}, delay {config.uplink_delay + config.downlink_delay:.2f}'

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from ispace_bringup.signals import stop_requested
+
 if TYPE_CHECKING:
     from ispace_bringup.config import RunConfig
 
@@ -65,8 +67,11 @@ def finished(state: RunState, config: RunConfig, *, now: float) -> str | None:
     """Why the run ends at sim time ``now`` [s], or None.
 
     'arrived' (the newest sample is within the goal tolerance), 'unreachable' (the planner
-    has said so for ``unreachable_hold``) or 'time_limit', checked in that order.
+    has said so for ``unreachable_hold``) or 'time_limit', checked in that order, or
+    'interrupted' (SIGINT or SIGTERM inside :func:`~ispace_bringup.signals.stop_on_signals`).
     """
+    if stop_requested():
+        return 'interrupted'
     if state.samples:
         s = state.samples[-1]
         if math.hypot(s.x - state.goal[0], s.y - state.goal[1]) <= config.goal_tolerance:

@@ -2,17 +2,24 @@
 
 Both build the nodes of the graph table (:mod:`ispace_bringup.graph`) in table order, watch
 the first robot with a :class:`~ispace_bringup.monitor.Monitor`, publish its goal and end
-with :func:`~ispace_bringup.results.conclude`.
+with :func:`~ispace_bringup.results.conclude`. ``--record`` is a
+:class:`~ispace_bringup.record.Recorder` beside the monitor in both. One process per node
+watches its processes and, with ``respawn``, starts a dead one again (not the sim: it is the
+robot) and sends a restarted planner or control the goal once more.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,12 +35,52 @@ from rclpy.parameter import Parameter
 
 from ispace_bringup.config import RunConfig, RunError
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor
-from ispace_bringup.graph import RUN_OUTPUTS, Placed, expand, place, topic_name
+from ispace_bringup.graph import (
+    DIAGNOSTICS_PERIOD,
+    RUN_OUTPUTS,
+    Placed,
+    expand,
+    place,
+    topic_name,
+)
 from ispace_bringup.monitor import Monitor, monitor_node
-from ispace_bringup.results import Log, conclude, latency_figures
+from ispace_bringup.results import (
+    Log,
+    capture_to_command,
+    conclude,
+    latency_figures,
+    stamp_latency,
+)
 from ispace_bringup.run_state import RunState, finished
+from ispace_bringup.signals import stop_requested
 
 Params = dict[str, dict[str, Any]]
+# Times a node's process is started again at most in one run.
+RESPAWN_LIMIT = 5
+# [s] of wall time the goal is sent again (every GOAL_RESEND) after a goal listener restarted.
+GOAL_RESEND = 0.5
+GOAL_RESEND_FOR = 2.0
+
+
+@dataclass
+class Live:
+    """What an in-process run's ``on_step`` hook gets after every step.
+
+    :param nodes: the driven robot's nodes (and the site's) by stage name (``sim``,
+        ``uplink``, ``control``, ...), to read or to set parameters on while it runs.
+    :param state: what the monitor has seen so far.
+    """
+
+    nodes: dict[str, Any]
+    state: RunState
+
+    @property
+    def sim_time(self) -> float:
+        """The simulation's time [s]."""
+        return float(self.nodes['sim'].sim.time)
+
+
+StepHook = Callable[[Live], None]
 
 
 def _overrides(values: dict[str, Any]) -> list[Parameter]:
@@ -41,7 +88,7 @@ def _overrides(values: dict[str, Any]) -> list[Parameter]:
 
 
 def _watch(config: RunConfig, world: World, params: Params, node: Node, *,
-           planner: Any = None, out: Path) -> Monitor:
+           planner: Any = None, out: Path, processes: bool = False) -> Monitor:
     """The monitor of the world's first robot, on ``node``."""
     robot = world.robots[0]
     assert robot.goal is not None  # prepare_world refuses a robot without a goal
@@ -50,7 +97,8 @@ def _watch(config: RunConfig, world: World, params: Params, node: Node, *,
     state = RunState(goal=robot.goal, start=robot.start[:2], resolution=resolution)
     threshold = place('planner', robot=robot.id).value(params, 'occupied_threshold')
     return Monitor(node, state, robot=robot.id, stamped=config.stamped_commands,
-                   occupied_threshold=threshold, planner=planner, out=out)
+                   occupied_threshold=threshold, planner=planner, out=out,
+                   stamps=processes, diagnostics=processes, transport=config.transport)
 
 
 def _build(placed: Placed, values: dict[str, Any], context: Context) -> Node:
@@ -65,8 +113,11 @@ def _build(placed: Placed, values: dict[str, Any], context: Context) -> Node:
     return node
 
 
-def _recorder(config: RunConfig, context: Context) -> Node | None:
-    """The ``--record`` node, or None."""
+def _recorder(config: RunConfig, context: Context, *, sim_time: bool) -> Any:
+    """The ``--record`` node, or None.
+
+    :param sim_time: the recorder follows /clock itself (else its owner shares a clock).
+    """
     if config.record is None:
         return None
     from ispace_bringup.bag import BagError
@@ -76,23 +127,30 @@ def _recorder(config: RunConfig, context: Context) -> Node | None:
         raise RunError(f'--record {config.record}: exists; refusing to overwrite it')
     try:
         return Recorder(config.record, storage='mcap', context=context,
-                        parameter_overrides=[Parameter('use_sim_time', value=config.realtime)])
+                        parameter_overrides=[Parameter('use_sim_time', value=sim_time)])
     except BagError as exc:
         raise RunError(f'--record: {exc}') from exc
 
 
-def _drive(config: RunConfig, sim: Any, timer: CallbackTimer, state: RunState) -> str:
+def _drive(config: RunConfig, live: Live, timer: CallbackTimer,
+           on_step: StepHook | None) -> str:
     """Step (lockstep) or pace (realtime) the loop until the run ends; why it ended."""
     reason = None
+    sim, state = live.nodes['sim'], live.state
     if config.realtime:
         while reason is None:
             timer.run_one(0.05)
+            if on_step is not None:
+                on_step(live)
             reason = finished(state, config, now=sim.sim.time)
     else:
         steps = sim.clock_every
         while reason is None:
             sim.advance(steps)
             timer.drain()
+            if on_step is not None:
+                on_step(live)
+                timer.drain()
             reason = finished(state, config, now=sim.sim.time)
     return reason
 
@@ -112,12 +170,20 @@ def _figures(config: RunConfig, nodes: dict[str, Any], timer: CallbackTimer, *,
         # keeps the newest frames, so a backlog cannot grow)
         'frames_processed': nodes['perception'].frames_processed,
         'compensation': nodes['control'].get_parameter('compensation').value,
+        # commands the robot dropped as max_command_age late, and the zero commands
+        # control sent for want of a pose
+        'expired_commands': nodes['sim'].expired_commands,
+        'watchdog_stops': nodes['control'].watchdog_stops,
     }
 
 
 def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path,
-                   log: Log) -> dict[str, Any]:
-    """Every node on one OrderedExecutor of this process: lockstep, or paced (realtime)."""
+                   log: Log, on_step: StepHook | None = None) -> dict[str, Any]:
+    """Every node on one OrderedExecutor of this process: lockstep, or paced (realtime).
+
+    :param on_step: called after every step (lockstep) or callback (realtime) with the
+        :class:`Live` run: a test's fault schedule.
+    """
     from ispace_common.params import ParameterError
 
     # One process, one Context: deaf to the network, so runs never hear each other.
@@ -156,10 +222,9 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
             watcher.destroy_node()
             raise RunError(str(exc)) from exc
         by_name = {p.entry.name: built[p.fqn] for p in placed if p.robot in (None, robot)}
-        sim = by_name['sim']
         add(watcher)
         mon = _watch(config, world, params, watcher, planner=by_name['planner'], out=out)
-        recorder = _recorder(config, context)
+        recorder = _recorder(config, context, sim_time=config.realtime)
         if recorder is not None:
             add(recorder)
             if not config.realtime:
@@ -169,9 +234,12 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         mon.publish_goal()
         timer.drain()
         wall0 = time.monotonic()
-        reason = _drive(config, sim, timer, mon.state)
+        reason = _drive(config, Live(by_name, mon.state), timer, on_step)
         stages = [p for p in placed if p.entry.work and p.robot in (None, robot)]
         extra = _figures(config, by_name, timer, stages=stages, wall=time.monotonic() - wall0)
+        extra['capture_to_command_ms'] = capture_to_command(mon.arrivals)
+        if recorder is not None:
+            recorder.drain(executor)
         mon.state.frames = by_name['camera'].frames
         return conclude(config, mon.state, out=out, reason=reason, world=world.name,
                         extra=extra, log=log)
@@ -192,42 +260,139 @@ def _ros_args(name: str, namespace: str, params_file: Path) -> list[str]:
     return args
 
 
-def _start(placed: Placed, params: Params, *, tmp: Path, logs: Path,
-           env: dict[str, str]) -> subprocess.Popen[bytes]:
-    """One node of the graph in a process of its own (its console script)."""
-    stem = placed.fqn.strip('/').replace('/', '.')
-    file = tmp / f'{stem}.yaml'
-    file.write_text(yaml.safe_dump({placed.fqn: {'ros__parameters': params[placed.fqn]}}))
-    exe = Path(sys.executable).parent / placed.entry.script
-    cmd = [str(exe), *_ros_args(placed.entry.name, placed.namespace, file)]
-    with open(logs / f'{stem}.log', 'w') as fh:
-        return subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT)
+class _Fleet:
+    """The node processes of a run: started, watched, and started again when one dies.
+
+    :param respawn: start a dead node again (never the sim, which is the robot), at most
+        ``RESPAWN_LIMIT`` times each.
+    """
+
+    def __init__(self, placed: tuple[Placed, ...], params: Params, *, tmp: Path, logs: Path,
+                 env: dict[str, str], respawn: bool, log: Log) -> None:
+        self.placed = {p.fqn: p for p in placed}
+        self.params, self.tmp, self.logs, self.env = params, tmp, logs, env
+        self.respawn, self.log = respawn, log
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.respawns: Counter[str] = Counter()
+        self.faults: list[dict[str, Any]] = []  # every exit seen while the run went on
+        self.pids_file = logs / 'pids.json'  # node -> pid of its current process
+
+    def start(self, fqn: str) -> None:
+        """Start (or start again) the node ``fqn`` in a process of its own (its script)."""
+        placed = self.placed[fqn]
+        stem = fqn.strip('/').replace('/', '.')
+        file = self.tmp / f'{stem}.yaml'
+        file.write_text(yaml.safe_dump({fqn: {'ros__parameters': self.params[fqn]}}))
+        exe = Path(sys.executable).parent / placed.entry.script
+        cmd = [str(exe), *_ros_args(placed.entry.name, placed.namespace, file)]
+        # A node started again appends to its log: the life that ended stays readable.
+        with open(self.logs / f'{stem}.log', 'a' if fqn in self.procs else 'w') as fh:
+            self.procs[fqn] = subprocess.Popen(cmd, env=self.env, stdout=fh,
+                                               stderr=subprocess.STDOUT)
+        self.pids_file.write_text(json.dumps(self.pids()))
+
+    def start_all(self) -> None:
+        """Start every node, in table order."""
+        for fqn in self.placed:
+            self.start(fqn)
+
+    def check(self, now: float) -> tuple[list[str], bool]:
+        """Look for dead nodes at sim time ``now`` [s]; restart them if ``respawn``.
+
+        :returns: the nodes started again, and whether the sim is alive.
+        """
+        restarted = []
+        for fqn, proc in list(self.procs.items()):
+            code = proc.poll()
+            if code is None or any(f['pid'] == proc.pid for f in self.faults):
+                continue
+            again = (self.respawn and self.placed[fqn].entry.name != 'sim'
+                     and self.respawns[fqn] < RESPAWN_LIMIT)
+            self.faults.append({'node': fqn, 'pid': proc.pid, 'exit_code': code,
+                                'sim_time_s': round(now, 3), 'respawned': again})
+            self.log(f'{fqn} (pid {proc.pid}) exited with status {code} at {now:.2f} s sim'
+                     + ('; starting it again' if again else ''))
+            if again:
+                self.respawns[fqn] += 1
+                self.start(fqn)
+                restarted.append(fqn)
+        sim = next(f for f, p in self.placed.items() if p.entry.name == 'sim')
+        return restarted, self.procs[sim].poll() is None
+
+    def pids(self) -> dict[str, int]:
+        """The pid of each node's current process."""
+        return {fqn: proc.pid for fqn, proc in self.procs.items()}
+
+    def stop(self) -> None:
+        """SIGINT to every node, a bounded wait, SIGKILL for any that lingers."""
+        stop_processes(list(self.procs.values()), sig=signal.SIGINT, timeout=10.0)
 
 
-def _watch_processes(config: RunConfig, mon: Monitor, timer: CallbackTimer, *,
-                     listeners: int) -> tuple[str, float]:
+def _watch_processes(config: RunConfig, mon: Monitor, timer: CallbackTimer, fleet: _Fleet, *,
+                     listeners: int, takers: set[str],
+                     ready: Callable[[], None]) -> tuple[str, float]:
     """Publish the goal once ``listeners`` nodes take it, then watch until the run ends.
 
+    :param takers: the nodes that take the goal: one started again is sent it again.
+    :param ready: called once every node listens, before the goal goes out.
     :returns: why the run ended, and the wall time [s] from the goal to the end.
     """
     deadline = time.monotonic() + 30.0
     # The goal is volatile: publish it once planner and control listen.
-    while mon.goal_pub.get_subscription_count() < listeners and time.monotonic() < deadline:
+    while (mon.goal_pub.get_subscription_count() < listeners and time.monotonic() < deadline
+           and not stop_requested()):
         timer.run_one(0.05)
+    ready()
     mon.publish_goal()
-    wall0 = time.monotonic()
+    wall0 = last_goal = time.monotonic()
     state, reason = mon.state, None
     wall_limit = config.time_limit * 3 + 30
+    # A killed node's reader stays matched until its DDS lease ends: a restarted planner
+    # or control is known by a reader that was not there when it was started again.
+    readers: set[bytes] | None = None  # the goal's readers when a taker was restarted
+    resend: float | None = None  # wall time its new reader was seen
     while reason is None:
         timer.run_one(0.05)
-        # Re-send the goal until the planner answers (a late subscriber misses it).
-        if state.first_field is None and state.reachable is None:
-            mon.publish_goal()
+        now = time.monotonic()
         t = state.samples[-1].t if state.samples else 0.0
+        restarted, sim_alive = fleet.check(t)
+        if set(restarted) & takers:
+            readers, resend = _goal_readers(mon), None
+        if readers is not None:
+            if resend is None and _goal_readers(mon) - readers:
+                resend = now
+            if resend is not None:
+                if now - last_goal >= GOAL_RESEND:
+                    mon.publish_goal()
+                    last_goal = now
+                if now - resend > GOAL_RESEND_FOR:
+                    readers = None
+        # Re-send the goal until the planner answers (a late subscriber misses it).
+        elif (state.first_field is None and state.reachable is None
+              and now - last_goal >= GOAL_RESEND):
+            mon.publish_goal()
+            last_goal = now
         reason = finished(state, config, now=t)
-        if reason is None and time.monotonic() - wall0 > wall_limit:
+        if reason is None and not sim_alive:
+            reason = 'sim_exited'
+        if reason is None and now - wall0 > wall_limit:
             reason = 'time_limit'
     return reason, time.monotonic() - wall0
+
+
+def _goal_readers(mon: Monitor) -> set[bytes]:
+    """The endpoint ids of the goal's subscriptions in the graph."""
+    infos = mon.node.get_subscriptions_info_by_topic(mon.goal_pub.topic_name)
+    return {bytes(i.endpoint_gid) for i in infos}
+
+
+def _last_diagnostics(mon: Monitor, timer: CallbackTimer, relays: list[str]) -> None:
+    """Wait (a bounded time) for a status of every relay sent after the run's end."""
+    end = time.monotonic()
+    deadline = end + 3 * DIAGNOSTICS_PERIOD
+    while time.monotonic() < deadline and not all(
+            mon.relay_heard.get(name, 0.0) > end for name in relays):
+        timer.run_one(0.05)
 
 
 def _domain(config: RunConfig) -> int:
@@ -247,9 +412,9 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     placed = expand([r.id for r in world.robots])
     goal = topic_name(RUN_OUTPUTS['goal_pose'], robot=robot)
-    listeners = sum(goal in p.topics('inputs', robots=[robot], transport=config.transport)
-                    for p in placed)
-    procs: list[subprocess.Popen[bytes]] = []
+    takers = {p.fqn for p in placed
+              if goal in p.topics('inputs', robots=[robot], transport=config.transport)}
+    relays = [place(name, robot=robot).fqn for name in ('uplink', 'downlink')]
     logs = out / 'logs'
     logs.mkdir(exist_ok=True)
     context = Context()
@@ -257,19 +422,47 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
     executor = SingleThreadedExecutor(context=context)
     watcher = monitor_node(robot, context=context)
     executor.add_node(watcher)
+    recorders: list[Any] = []
+    fleet: _Fleet | None = None
+
+    def record() -> None:
+        # Once every node is up: a relay's output QoS follows its input's publisher, so a
+        # topic is subscribed by its final QoS (latched topics are in the bag all the same).
+        recorder = _recorder(config, context, sim_time=True)
+        if recorder is not None:
+            recorders.append(recorder)
+            executor.add_node(recorder)
+
     try:
-        mon = _watch(config, world, params, watcher, out=out)
+        mon = _watch(config, world, params, watcher, out=out, processes=True)
+        if config.record is not None and Path(config.record).exists():
+            raise RunError(f'--record {config.record}: exists; refusing to overwrite it')
+        timer = CallbackTimer(executor)
         with tempfile.TemporaryDirectory() as tmp:
-            for p in placed:
-                procs.append(_start(p, params, tmp=Path(tmp), logs=logs, env=env))
-            reason, wall = _watch_processes(config, mon, CallbackTimer(executor),
-                                            listeners=listeners)
+            fleet = _Fleet(placed, params, tmp=Path(tmp), logs=logs, env=env,
+                           respawn=config.respawn, log=log)
+            fleet.start_all()
+            reason, wall = _watch_processes(config, mon, timer, fleet, listeners=len(takers),
+                                            takers=takers, ready=record)
+            _last_diagnostics(mon, timer, relays)
+        for recorder in recorders:
+            recorder.drain(executor)
+            recorder.close()
     finally:
-        stop_processes(procs, sig=signal.SIGINT, timeout=10.0)
+        if fleet is not None:
+            fleet.stop()
         executor.shutdown()
+        for recorder in recorders:
+            recorder.destroy_node()
     try:
-        extra = {'dropped_uplink': None, 'dropped_downlink': None, 'latency_ms': {},
-                 'wall_time_s': round(wall, 3), 'mode': 'processes', 'domain_id': domain}
+        extra = {'dropped_uplink': mon.dropped(relays[0]),
+                 'dropped_downlink': mon.dropped(relays[1]),
+                 **stamp_latency(mon.arrivals, uplink_delay=config.uplink_delay,
+                                 downlink_delay=config.downlink_delay),
+                 'capture_to_command_ms': capture_to_command(mon.arrivals),
+                 'wall_time_s': round(wall, 3), 'mode': 'processes', 'domain_id': domain,
+                 'respawns': dict(fleet.respawns),
+                 'faults': [{k: v for k, v in f.items() if k != 'pid'} for f in fleet.faults]}
         return conclude(config, mon.state, out=out, reason=reason, world=world.name,
                         extra=extra, log=log, how=', one process per node')
     finally:

@@ -23,6 +23,7 @@ starts, while the graph and the parameters are built for every robot.
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_out, prepare_world
@@ -30,15 +31,43 @@ from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_
 __all__ = ['RunConfig', 'RunError', 'run']
 
 
-def run(config: RunConfig, *, log: Callable[[str], None] = print) -> dict[str, Any]:
+def _fresh(out: Path) -> bool:
+    """Whether ``out`` is absent or an empty folder (a refused run may then clean it)."""
+    return not out.exists() or (out.is_dir() and next(out.iterdir(), None) is None)
+
+
+def _undo(out: Path, *, existed: bool) -> None:
+    """Leave no trace of a refused run in a fresh folder: its world.yaml, its new folder."""
+    (out / 'world.yaml').unlink(missing_ok=True)
+    if not existed:
+        try:
+            out.rmdir()
+        except OSError:
+            pass
+
+
+def run(config: RunConfig, *, log: Callable[[str], None] = print,
+        on_step: Callable[[Any], None] | None = None) -> dict[str, Any]:
     """Run the loop and write the results folder; the summary dict (see README.md).
+
+    :param on_step: in-process runs only: called with the
+        :class:`~ispace_bringup.runners.Live` run after every step (a test's faults).
 
     :raises RunError: a bad option, world or parameter (nothing has run).
     """
     from ispace_bringup.runners import run_in_process, run_processes
 
+    existed, fresh = Path(config.out).exists(), _fresh(Path(config.out))
     out = prepare_out(config)
-    world, world_file = prepare_world(config, out)
-    params = node_parameters(config, world_file)
-    runner = run_processes if config.processes else run_in_process
-    return runner(config, world, params=params, out=out, log=log)
+    try:
+        world, world_file = prepare_world(config, out)
+        params = node_parameters(config, world_file)
+    except Exception:
+        if fresh:
+            _undo(out, existed=existed)
+        raise
+    if config.processes:
+        if on_step is not None:
+            raise ValueError('on_step needs an in-process run')
+        return run_processes(config, world, params=params, out=out, log=log)
+    return run_in_process(config, world, params=params, out=out, log=log, on_step=on_step)

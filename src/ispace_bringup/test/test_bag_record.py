@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, Vector3
 from ispace_bringup.bag import BagError, typestore
 from ispace_bringup.bag_reader import read_info
 from ispace_bringup.bag_writer import BagWriter
@@ -140,6 +140,30 @@ def test_recorder_picks_up_new_topics_and_uses_sim_time(ros, tmp_path: Path) -> 
     recorder.close()
     with AnyReader([tmp_path / 'b'], default_typestore=typestore()) as reader:
         assert [t for _, t, _ in reader.messages()] == [123_000_000_000]
+
+
+def test_a_best_effort_publisher_after_a_reliable_one_is_still_recorded(
+        ros, tmp_path: Path) -> None:
+    """As the uplink relay does: reliable until it sees its source, then best effort."""
+    node = ros.node('publisher')
+    recorder = ros.add(Recorder(tmp_path / 'b', topics=['/relayed'], scan_period=0.1,
+                                context=ros.context))
+    reliable = node.create_publisher(Twist, '/relayed', COMMAND_QOS)
+    assert spin_until(ros.executor, lambda: reliable.get_subscription_count() > 0, 5.0)
+    reliable.publish(Twist())
+    assert spin_until(ros.executor, lambda: recorder.counts.get('/relayed') == 1, 5.0)
+    node.destroy_publisher(reliable)
+    best_effort = node.create_publisher(Twist, '/relayed', SENSOR_QOS)
+    # a reliable subscription would never match it: the recorder subscribes again
+    assert spin_until(ros.executor, lambda: best_effort.get_subscription_count() > 0, 5.0)
+    for i in range(3):
+        best_effort.publish(Twist(linear=Vector3(x=float(i))))
+        spin_for(ros.executor, 0.02)
+    assert spin_until(ros.executor, lambda: recorder.counts.get('/relayed') == 4, 5.0)
+    recorder.close()
+    with AnyReader([tmp_path / 'b'], default_typestore=typestore()) as reader:
+        xs = [reader.deserialize(raw, c.msgtype).linear.x for c, _, raw in reader.messages()]
+    assert xs == [0.0, 0.0, 1.0, 2.0]
 
 
 def test_existing_output_is_refused_and_aborts_leave_nothing(ros, tmp_path: Path) -> None:

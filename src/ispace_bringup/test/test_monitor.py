@@ -87,3 +87,26 @@ def test_edges_reachability_commands_and_frames_reach_the_state(ros: Any) -> Non
     assert state.last_frame is None
     assert state.first_command_t is not None
     assert np.array_equal(state.last_edges, state.first_edges)
+
+
+def test_relay_drops_add_up_over_a_restart(ros: Any) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    context, executor, nodes = ros
+    watcher = monitor_node('ugv0', context=context)
+    nodes.append(watcher)
+    mon = Monitor(watcher, RunState(goal=(1.0, 1.0), start=(0.2, 0.2), resolution=0.0125),
+                  robot='ugv0', stamped=True, occupied_threshold=50, diagnostics=True)
+    pub = watcher.create_publisher(DiagnosticArray, '/ugv0/diagnostics', 10)
+    assert mon.dropped('/ugv0/uplink') is None
+
+    def status(n_in: int, dropped: int) -> DiagnosticArray:
+        values = [KeyValue(key='in', value=str(n_in)), KeyValue(key='dropped', value=str(dropped)),
+                  KeyValue(key='delay_p50', value='')]
+        return DiagnosticArray(status=[DiagnosticStatus(name='/ugv0/uplink', values=values)])
+
+    executor.add_node(watcher)
+    for n_in, dropped, total in ((50, 4, 4), (90, 7, 7), (10, 1, 8)):  # restarted at 10 in
+        pub.publish(status(n_in, dropped))
+        assert spin_until(executor, lambda t=total: mon.dropped('/ugv0/uplink') == t, 5.0), \
+            mon.relays

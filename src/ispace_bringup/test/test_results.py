@@ -68,3 +68,32 @@ def test_latency_adds_the_work_of_each_stage_and_leaves_the_planner_off_the_comm
     assert median == {'camera': 2.0, 'uplink': 1.0, 'perception': 0.0, 'planner': 10.0,
                       'control': 2.0, 'downlink': 0.0, 'total': 15.0, 'command_path': 5.0}
     assert figures['latency_p90_ms']['camera'] == pytest.approx(2.8)
+
+
+def test_stage_figures_and_capture_to_command_from_the_stamps() -> None:
+    from ispace_bringup.results import capture_to_command, stamp_latency
+
+    # three frames captured at 1, 2, 3 s; 0.1 s links, 10 ms perception, 2 ms control
+    arrivals: dict[str, dict[int, tuple[float, float]]] = {
+        e: {} for e in ('image', 'pose', 'edges', 'field', 'sent', 'delivered')}
+    for k in (1, 2, 3):
+        ns, wall = k * 1_000_000_000, 100.0 + k
+        arrivals['image'][ns] = (k + 0.11, wall + 0.11)
+        arrivals['pose'][ns] = arrivals['edges'][ns] = (k + 0.12, wall + 0.12)
+        arrivals['field'][ns] = (k + 0.15, wall + 0.15)
+        arrivals['sent'][ns] = (k + 0.122, wall + 0.122)
+        arrivals['delivered'][ns] = (k + 0.23, wall + 0.23)
+    del arrivals['pose'][3 * 1_000_000_000]  # a pose lost: that stamp has no control figure
+    figures = stamp_latency(arrivals, uplink_delay=0.1, downlink_delay=0.1)['latency_ms']
+    assert figures['uplink'] == pytest.approx(10.0)
+    assert figures['perception'] == pytest.approx(10.0)
+    assert figures['planner'] == pytest.approx(30.0)
+    assert figures['control'] == pytest.approx(2.0)
+    assert figures['downlink'] == pytest.approx(8.0)
+    assert figures['total'] == pytest.approx(60.0)
+    assert figures['command_path'] == pytest.approx(30.0)
+    c2c = capture_to_command(arrivals)
+    assert c2c['n'] == 3 and c2c['p50'] == pytest.approx(230.0)
+    empty = stamp_latency({}, uplink_delay=0.0, downlink_delay=0.0)['latency_ms']
+    assert empty['uplink'] is None and empty['total'] == 0.0
+    assert capture_to_command({})['n'] == 0
