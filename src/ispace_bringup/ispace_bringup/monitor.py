@@ -43,7 +43,7 @@ from std_msgs.msg import Bool, Header, UInt32
 from ispace_bringup.evaluation import ideal_path, solve_edges
 from ispace_bringup.graph import MONITOR_NAME, RUN_OUTPUTS, topic, topic_name
 from ispace_bringup.overlay import draw_overlay
-from ispace_bringup.run_state import RunState, Sample
+from ispace_bringup.run_state import RunState, Sample, StampTimes
 
 
 def monitor_node(robot: str, **node_kwargs: Any) -> Node:
@@ -76,8 +76,8 @@ class Monitor:
         self._clock = node.get_clock()
         self._stamps = stamps
         # event -> capture stamp [ns] -> (sim time, wall time) [s] of its first arrival
-        self.arrivals: dict[str, dict[int, tuple[float, float]]] = {
-            e: {} for e in ('image', 'pose', 'edges', 'field', 'sent', 'delivered')}
+        self.arrivals: dict[str, StampTimes] = {
+            e: StampTimes() for e in ('image', 'pose', 'edges', 'field', 'sent', 'delivered')}
         # relay node name -> its newest counters, and what earlier lives of it dropped
         self.relays: dict[str, dict[str, float]] = {}
         self._relay_base: dict[str, float] = {}
@@ -124,9 +124,7 @@ class Monitor:
         if not (self._stamps or always):
             return
         key = stamp.sec * 1_000_000_000 + stamp.nanosec
-        seen = self.arrivals[event]
-        if key not in seen:
-            seen[key] = (self._now(), time.monotonic())
+        self.arrivals[event].add(key, self._now(), time.monotonic())
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -234,7 +232,7 @@ class Monitor:
         if s.frames == 1 and self.out is not None:  # the clean first view of the floor
             write_image_file(self.out / 'overhead.png', frame)
         if self.overlay_pub.get_subscription_count() > 0:  # drawing takes time: on demand
-            trajectory = np.array([[p.x, p.y] for p in s.samples]) if s.samples else None
+            trajectory = s.samples.table()[:, 1:3] if s.samples else None
             img = draw_overlay(frame, s.resolution, edges=s.last_edges, field=s.last_field,
                                ideal_path=s.ideal, trajectory=trajectory, goal=s.goal)
             self.overlay_pub.publish(array_to_image(img, 'bgr8', header=msg.header))

@@ -136,11 +136,12 @@ def write_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
     ideal = state.ideal if state.ideal is not None else np.zeros((0, 2))
     t0 = state.first_command_t if state.first_command_t is not None else 0.0
     samples = state.samples
-    pos = np.array([[s.x, s.y] for s in samples]) if samples else np.zeros((0, 2))
+    table = samples.table()
+    pos = table[:, 1:3]
     err = distance_to_polyline(pos, ideal) if len(ideal) else np.full(len(pos), np.nan)
     # The error of the run: from the first command to the end (arrival or the limit).
     arrive = arrival_index(pos, state.goal, tolerance=config.goal_tolerance) if len(pos) else None
-    moving = np.array([s.t >= t0 for s in samples], dtype=bool)
+    moving = table[:, 0] >= t0
     if arrive is not None:
         moving[arrive + 1:] = False
     run_err = err[moving] if len(err) else err
@@ -180,7 +181,7 @@ def write_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
                            field=state.last_field, ideal_path=ideal, trajectory=pos,
                            goal=state.goal)
         write_image_file(out / 'overlay.png', img)
-    times = np.array([s.t - t0 for s in samples])
+    times = table[:, 0] - t0
     plot_error(out / 'error.png', times=times[moving], error_cm=err[moving] * 100,
                title=f'{config.world}, delay {config.uplink_delay + config.downlink_delay:.2f}'
                f' s, {summary["reason"]}')

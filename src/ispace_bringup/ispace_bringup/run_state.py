@@ -7,8 +7,10 @@ The monitor fills a :class:`RunState` from the loop's topics; the runners ask
 from __future__ import annotations
 
 import math
+from array import array
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +35,99 @@ class Sample:
     cmd: tuple[float, float]
 
 
+class SampleLog:
+    """The run's samples, nine doubles each in one flat ``array`` (a long run stays small).
+
+    Behaves as a read-only list of :class:`Sample` that can be appended to: ``len``,
+    indexing (negative too), iteration. A sample without an estimate keeps NaN in its
+    place and reads back as ``est=None``.
+    """
+
+    WIDTH = 9  # t, x, y, theta, est x, y, theta, cmd v, omega
+
+    def __init__(self) -> None:
+        self._data = array('d')
+
+    def append(self, s: Sample) -> None:
+        """Add one sample at the end."""
+        est = s.est if s.est is not None else (math.nan, math.nan, math.nan)
+        self._data.extend((s.t, s.x, s.y, s.theta, *est, *s.cmd))
+
+    def __len__(self) -> int:
+        return len(self._data) // self.WIDTH
+
+    @overload
+    def __getitem__(self, i: int) -> Sample: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[Sample]: ...
+
+    def __getitem__(self, i: int | slice) -> Sample | list[Sample]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        n = len(self)
+        k = i + n if i < 0 else i
+        if not 0 <= k < n:
+            raise IndexError('sample index out of range')
+        t, x, y, th, ex, ey, eth, v, w = self._data[k * self.WIDTH:(k + 1) * self.WIDTH]
+        est = None if math.isnan(ex) else (ex, ey, eth)
+        return Sample(t, x, y, th, est, (v, w))
+
+    def __iter__(self) -> Iterator[Sample]:
+        return (self[k] for k in range(len(self)))
+
+    def table(self) -> NDArray[np.float64]:
+        """A copy of every sample as an (n, 9) array, columns in :class:`Sample` order."""
+        return np.array(self._data, dtype=np.float64).reshape(-1, self.WIDTH)
+
+
+class StampTimes(Mapping[int, tuple[float, float]]):
+    """Capture stamp [ns] -> (sim, wall) time [s] of its first arrival at one stage.
+
+    Three flat arrays in arrival order (a long run stays small); a copy of a stamp seen
+    among the last :data:`RECENT` (a command sent twice, a re-delivery) is not added again.
+    Lookups build a full index once, for the figures at the end of the run.
+    """
+
+    RECENT = 256
+
+    def __init__(self) -> None:
+        self._keys = array('q')
+        self._sim = array('d')
+        self._wall = array('d')
+        self._recent: dict[int, None] = {}
+        self._index: dict[int, int] | None = None
+
+    def add(self, key: int, sim: float, wall: float) -> None:
+        """Note ``key``'s arrival, unless it was seen lately."""
+        if key in self._recent:
+            return
+        self._recent[key] = None
+        if len(self._recent) > self.RECENT:
+            del self._recent[next(iter(self._recent))]
+        self._keys.append(key)
+        self._sim.append(sim)
+        self._wall.append(wall)
+        self._index = None
+
+    def _full(self) -> dict[int, int]:
+        if self._index is None:
+            index: dict[int, int] = {}
+            for k, key in enumerate(self._keys):
+                index.setdefault(key, k)  # the first arrival
+            self._index = index
+        return self._index
+
+    def __getitem__(self, key: int) -> tuple[float, float]:
+        k = self._full()[key]
+        return self._sim[k], self._wall[k]
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self._full())
+
+    def __len__(self) -> int:
+        return len(self._full())
+
+
 @dataclass
 class RunState:
     """The evaluation side of a run (never part of the NC).
@@ -45,7 +140,7 @@ class RunState:
     goal: tuple[float, float]
     start: tuple[float, float]
     resolution: float
-    samples: list[Sample] = field(default_factory=list)
+    samples: SampleLog = field(default_factory=SampleLog)
     estimate: tuple[float, float, float] | None = None  # the NC's newest pose estimate
     delivered: tuple[float, float] = (0.0, 0.0)  # the newest command the robot received
     first_command_t: float | None = None  # [s] of sim time
