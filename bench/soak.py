@@ -325,7 +325,7 @@ def _report(args: argparse.Namespace, samples: dict[str, list[tuple[float, float
     checks = {
         'rss_slope_below_max': all(p['slope_mb_per_min'] is not None
                                    and p['slope_mb_per_min'] < args.max_slope
-                                   for p in procs.values() if p['node']),
+                                   for p in procs.values()),
         'no_queue_growth': all(d['last_third_max'] is not None and d['first_third_max'] is not None
                                and d['last_third_max'] <= max(2, 2 * d['first_third_max'])
                                for d in queues.values()) and bool(queues),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from array import array
 from collections import defaultdict
 from typing import Any
 
@@ -46,8 +47,9 @@ class CallbackTimer:
 
     def __init__(self, executor: SingleThreadedExecutor) -> None:
         self.executor = executor
-        # (fully qualified node name, last part of the topic name or 'timer') -> durations [s]
-        self.times: dict[tuple[str, str], list[float]] = defaultdict(list)
+        # (fully qualified node name, last part of the topic name or 'timer') -> durations [s],
+        # flat arrays of doubles: a long run calls hundreds of callbacks a second
+        self.times: dict[tuple[str, str], array[float]] = defaultdict(lambda: array('d'))
 
     def run_one(self, timeout: float) -> bool:
         """Run one ready callback (waiting up to ``timeout`` [s]); whether one ran."""
