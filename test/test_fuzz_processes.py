@@ -4,7 +4,8 @@
 ``ispace-delay`` run as processes (each in a namespace of its own, so that one's output is
 not another's input) on a private ROS domain. Every subscribed topic gets the byte-level
 cases of a valid message; then each process must be alive and answer a valid input with
-its normal output, and control must never have sent a non-finite or over-limit command.
+its normal output, control must never have sent a non-finite or over-limit command, and
+each must count and log what it refuses.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from ispace_common.conversions import (
     array_to_image,
@@ -182,11 +184,40 @@ def test_every_process_survives_garbage_on_its_topics(tmp_path: Path, monkeypatc
             v, w = cmd.linear.x, cmd.angular.z
             assert math.isfinite(v) and math.isfinite(w) and abs(v) <= V_MAX \
                 and abs(w) <= W_MAX, (v, w)
+
+        # Each counts what it refuses on its diagnostics. On a loaded machine a full queue
+        # may have dropped every refusable case above, so one known-bad message per node
+        # is sent until its count shows.
+        rejected: dict[str, int] = {}
+
+        def on_diagnostics(msg: DiagnosticArray) -> None:
+            for status in msg.status:
+                for kv in status.values:
+                    if kv.key == 'rejected':
+                        rejected[status.name] = int(kv.value)
+
+        for ns in ('', '/p', '/q', '/c'):
+            node.create_subscription(DiagnosticArray, f'{ns}/diagnostics', on_diagnostics, 10)
+        bad_image = array_to_image(_frame(), 'bgr8', header=_header(100, 'camera'))
+        bad_image.step = 7  # step * height != len(data)
+        bad_grid = _grid(100)
+        bad_grid.info.resolution = math.nan
+        bad = [('/ugv0/cmd_vel', _twist(math.nan, 0.0)), ('/p/nc/camera/image_raw', bad_image),
+               ('/q/edge_map', bad_grid)]
+        names = ('/sim', '/p/perception', '/q/planner', '/c/control')
+        deadline = time.monotonic() + 20.0
+        while not all(rejected.get(n, 0) > 0 for n in names) and time.monotonic() < deadline:
+            for topic, msg in bad:
+                pubs[topic].publish(msg)
+            pubs['/c/ugv_pose'].publish(make_pose_stamped(
+                math.nan, 1.5, 0.0, Header(frame_id='map', stamp=now().to_msg())))
+            spin_for(executor, 0.2)
+        assert all(rejected.get(n, 0) > 0 for n in names), rejected
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=context)
         stop_processes(list(procs.values()), sig=signal.SIGINT, timeout=10.0)
-    # the garbage reached them: each logged refusals (the relay passes bytes on untouched)
+    # and each logged refusals (the relay passes bytes on untouched)
     for name in ('sim', 'perception', 'planner', 'control'):
         assert ' refused: ' in (tmp_path / f'{name}.log').read_text(), name
