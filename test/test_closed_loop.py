@@ -18,6 +18,8 @@ from ispace_bringup.system import RunConfig, run
 
 # A short route on the default world: around the red block, ~5 s of driving.
 SHORT = {'goal': (2.0, 0.3), 'start': (0.45, 0.45, 0.0)}
+# [s] of sim time for the corridor run (it arrives in 47 s: 15 to 28 s of wall time)
+TIME_LIMIT_CORRIDOR = 75.0
 
 
 def _run(tmp_path: Path, name: str, **kw: object) -> dict:
@@ -29,10 +31,18 @@ def test_default_world_without_delay_arrives_without_collision(tmp_path: Path) -
     s = _run(tmp_path, 'nodelay', world='default', time_limit=60.0)
     assert s['reached'], s
     assert s['collisions'] == 0
+    assert s['min_clearance_cm'] >= 2.0, s  # the planner's configuration space
     assert s['max_error_cm'] < 5.0
     for name in ('trajectory.csv', 'summary.json', 'overlay.png', 'error.png', 'world.yaml'):
         assert (tmp_path / 'nodelay' / name).is_file(), name
     assert json.loads((tmp_path / 'nodelay' / 'summary.json').read_text())['reached']
+
+
+def test_zig_zag_corridor_of_half_metre_gaps_arrives_clear_of_the_walls(tmp_path: Path) -> None:
+    """Three walls, 0.5 m gaps at alternating ends, a 0.24 m UGV: the wall ends are passed."""
+    s = _run(tmp_path, 'corridor', world='corridor', time_limit=TIME_LIMIT_CORRIDOR)
+    assert s['reached'], s
+    assert s['collisions'] == 0 and s['min_clearance_cm'] >= 2.0, s
 
 
 @pytest.mark.parametrize('delay', [0.3, 1.2])

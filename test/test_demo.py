@@ -37,5 +37,5 @@ def test_snapshot_with_a_bad_world_exits_2_with_a_message(tmp_path: Path) -> Non
 def test_worlds_lists_the_packaged_worlds() -> None:
     result = _run('worlds')
     assert result.returncode == 0
-    for name in ('default', 'barrier', 'cluttered', 'empty'):
+    for name in ('default', 'barrier', 'cluttered', 'corridor', 'empty'):
         assert name in result.stdout

@@ -1,4 +1,6 @@
-"""The run metrics of DESIGN.md (no ROS imports): ideal path, distance error, curvature, D_M.
+"""The run metrics of DESIGN.md (no ROS imports): ideal path, errors, curvature, clearance.
+
+D_M too; the clearance is between the UGV's body and the world's true obstacles.
 
 Points are map coordinates [m], arrays of shape (N, 2) with columns (x, y).
 """
@@ -13,20 +15,32 @@ from numpy.typing import ArrayLike, NDArray
 
 if TYPE_CHECKING:
     from ispace_planner.harmonic import HarmonicField
+    from ispace_sim.world import World
 
 Points = NDArray[np.float64]
 
 
 def solve_edges(edges: NDArray[np.bool_], goal: tuple[float, float], *, resolution: float,
-                origin: tuple[float, float] = (0.0, 0.0)) -> HarmonicField:
+                origin: tuple[float, float] = (0.0, 0.0), growth: float = 0.0,
+                start: tuple[float, float] | None = None,
+                footprint: float = 0.0) -> HarmonicField:
     """The harmonic field of an edge map (bottom row first) to ``goal`` [m], goal cell freed.
+
+    Solved on the configuration space as the planner does: edges grown by ``growth`` [m],
+    a disc of ``footprint`` [m] around ``start`` [m] kept free.
 
     :param resolution: metres per cell; ``origin``: the grid's lower-left corner [m].
     """
+    from ispace_planner.configuration_space import configuration_space
     from ispace_planner.harmonic import solve
 
     goal_cell = nearest_cell(goal[0], goal[1], resolution, origin=origin)
-    occupied = edges.copy()
+    robot = None
+    if start is not None:
+        r, c = map_to_cell(start[0], start[1], resolution, origin=origin)
+        robot = (float(r), float(c))
+    occupied = configuration_space(edges, growth=growth / resolution, robot=robot,
+                                   footprint=footprint / resolution)
     occupied[goal_cell] = False
     return solve(occupied, goal_cell)
 
@@ -123,3 +137,48 @@ def arrival_index(positions: ArrayLike, goal: tuple[float, float], *,
     d = np.linalg.norm(np.asarray(positions, dtype=float) - np.asarray(goal), axis=1)
     hits = np.nonzero(d <= tolerance)[0]
     return int(hits[0]) if len(hits) else None
+
+
+def distance_to_polygon(points: ArrayLike, vertices: ArrayLike) -> Points:
+    """Distance [m] from each point to a polygon (its boundary and inside), 0 inside.
+
+    :param vertices: (K, 2) corners in order, either winding; concave polygons too.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    a = np.asarray(vertices, dtype=float).reshape(-1, 2)
+    b = np.roll(a, -1, axis=0)
+    dist = distance_to_polyline(pts, np.vstack([a, a[:1]]))
+    # even-odd rule: a horizontal ray to +x crosses the edges an odd number of times inside
+    x, y = pts[:, 0:1], pts[:, 1:2]
+    straddles = (a[:, 1] > y) != (b[:, 1] > y)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        cross_x = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    inside = (np.count_nonzero(straddles & (x < cross_x), axis=1) % 2) == 1
+    return np.where(inside, 0.0, dist)
+
+
+def obstacle_distance(points: ArrayLike, world: World) -> Points:
+    """Distance [m] from each point to the nearest obstacle of ``world`` or floor edge.
+
+    The true geometry: rectangles and polygons by their corners, circles by centre and
+    radius, and the workspace's walls, whose faces are the floor's edges (negative outside
+    the floor).
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    x, y = pts[:, 0], pts[:, 1]
+    best = np.minimum.reduce([x, world.width - x, y, world.height - y])
+    for ob in world.obstacles:
+        if ob.kind == 'circle':
+            d = np.linalg.norm(pts - np.asarray(ob.center), axis=1) - ob.radius
+            best = np.minimum(best, np.maximum(d, 0.0))
+        else:
+            best = np.minimum(best, distance_to_polygon(pts, ob.vertices))
+    return np.asarray(best, dtype=float)
+
+
+def clearance(points: ArrayLike, world: World, *, radius: float) -> Points:
+    """Clearance [m] of a disc of ``radius`` at each point from ``world``'s obstacles and walls.
+
+    0 or less: the disc touches or overlaps one.
+    """
+    return obstacle_distance(points, world) - radius

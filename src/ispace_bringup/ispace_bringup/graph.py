@@ -223,7 +223,8 @@ def _perception(s: NodeSetup) -> Parameters:
 
 
 def _planner(s: NodeSetup) -> Parameters:
-    return {'use_sim_time': s.sim_time}
+    # the configuration space: edges grown by the robot's own size
+    return {'use_sim_time': s.sim_time, 'body_radius': s.ugv.body_radius}
 
 
 def _control(s: NodeSetup) -> Parameters:

@@ -58,6 +58,8 @@ class Monitor:
     :param occupied_threshold: edge-map cells at or above it are obstacles (the planner's).
     :param planner: the in-process planner node, whose field gives the ideal path; None:
         the first edge map is solved again here, the same way.
+    :param configuration: the planner's configuration space, (growth, footprint) [m]: the
+        edge growth (body radius plus margin) and the own footprint's radius.
     :param out: the results folder, for the first camera frame (``overhead.png``).
     :param stamps: also note the arrivals of each stage's output (see the module).
     :param diagnostics: read the relays' counters (see :meth:`dropped`).
@@ -67,8 +69,10 @@ class Monitor:
     def __init__(self, node: Node, state: RunState, *, robot: str, stamped: bool,
                  occupied_threshold: int, planner: Any = None, out: Path | None = None,
                  stamps: bool = False, diagnostics: bool = False,
-                 transport: str = 'compressed') -> None:
+                 transport: str = 'compressed',
+                 configuration: tuple[float, float] = (0.0, 0.0)) -> None:
         self.node = node
+        self.configuration = configuration
         self.state = state
         self.planner = planner
         self.out = out
@@ -205,7 +209,9 @@ class Monitor:
         s = self.state
         hf = getattr(self.planner, 'field', None)
         if hf is None and s.first_edges is not None:
-            hf = solve_edges(s.first_edges, s.goal, resolution=s.resolution, origin=s.origin)
+            growth, footprint = self.configuration
+            hf = solve_edges(s.first_edges, s.goal, resolution=s.resolution, origin=s.origin,
+                             growth=growth, start=s.start, footprint=footprint)
         if hf is None:
             return np.zeros((0, 2))
         return ideal_path(hf, s.start, resolution=s.resolution, origin=s.origin)

@@ -16,10 +16,16 @@ from typing import Any
 
 import numpy as np
 from ispace_common.image_codec import write_image_file
+from ispace_sim.world import World
 from numpy.typing import NDArray
 
 from ispace_bringup.config import RunConfig
-from ispace_bringup.evaluation import arrival_index, discrete_curvature, distance_to_polyline
+from ispace_bringup.evaluation import (
+    arrival_index,
+    clearance,
+    discrete_curvature,
+    distance_to_polyline,
+)
 from ispace_bringup.graph import Placed
 from ispace_bringup.overlay import draw_overlay, plot_error
 from ispace_bringup.run_state import RunState
@@ -127,11 +133,24 @@ def _write_trajectory(path: Path, state: RunState, err: NDArray[np.float64]) -> 
                         f'{e:.5f}'])
 
 
+def min_clearance_cm(positions: NDArray[np.float64], geometry: World | None) -> float | None:
+    """The summary's ``min_clearance_cm``: the least clearance of the first robot's body.
+
+    Over every ground-truth sample, from the world's true obstacles and walls; None without
+    the world or samples.
+    """
+    if geometry is None or not len(positions) or not geometry.robots:
+        return None
+    gap = clearance(positions, geometry, radius=geometry.robots[0].body_radius)
+    return round(float(gap.min()) * 100, 2)
+
+
 def write_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
-                  extra: Mapping[str, Any]) -> dict[str, Any]:
+                  extra: Mapping[str, Any], geometry: World | None = None) -> dict[str, Any]:
     """trajectory.csv, ideal_path.csv, summary.json, overlay.png, error.png; the summary.
 
     :param extra: the runner's own figures, placed before ``out`` in the summary.
+    :param geometry: the world as run, for ``min_clearance_cm`` (None: null).
     """
     ideal = state.ideal if state.ideal is not None else np.zeros((0, 2))
     t0 = state.first_command_t if state.first_command_t is not None else 0.0
@@ -159,6 +178,7 @@ def write_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
         'mean_error_cm': round(float(finite.mean()) * 100, 3) if len(finite) else None,
         'max_error_cm': round(float(finite.max()) * 100, 3) if len(finite) else None,
         'collisions': state.collisions,
+        'min_clearance_cm': min_clearance_cm(pos, geometry),
         'frames': state.frames,
         'commands': state.commands,
         'moved_m': round(float(np.linalg.norm(pos - start_xy, axis=1).max()), 4)
@@ -189,13 +209,16 @@ def write_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
 
 
 def conclude(config: RunConfig, state: RunState, *, out: Path, reason: str, world: str,
-             extra: Mapping[str, Any], log: Log, how: str = '') -> dict[str, Any]:
+             extra: Mapping[str, Any], log: Log, how: str = '',
+             geometry: World | None = None) -> dict[str, Any]:
     """The end of every run: the results folder, one log line; the summary.
 
     :param extra: the runner's figures, with ``wall_time_s``.
     :param how: said after the wall time in the log line (how the nodes ran).
+    :param geometry: the world as run (see :func:`write_results`).
     """
-    summary = write_results(config, state, out=out, reason=reason, extra=extra)
+    summary = write_results(config, state, out=out, reason=reason, extra=extra,
+                            geometry=geometry)
     log(f'{world}: {reason} after {summary["sim_time_s"]:.1f} s sim '
         f'({extra["wall_time_s"]:.1f} s wall{how}); results in {out}')
     return summary

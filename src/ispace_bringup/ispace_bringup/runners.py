@@ -95,9 +95,13 @@ def _watch(config: RunConfig, world: World, params: Params, node: Node, *,
     camera = place('camera', robot=robot.id)
     resolution = world.width / params[camera.fqn]['width_px']
     state = RunState(goal=robot.goal, start=robot.start[:2], resolution=resolution)
-    threshold = place('planner', robot=robot.id).value(params, 'occupied_threshold')
+    planner_node = place('planner', robot=robot.id)
+    threshold = planner_node.value(params, 'occupied_threshold')
+    body = planner_node.value(params, 'body_radius')
+    growth = body + planner_node.value(params, 'clearance_margin')
     return Monitor(node, state, robot=robot.id, stamped=config.stamped_commands,
                    occupied_threshold=threshold, planner=planner, out=out,
+                   configuration=(growth, body),
                    stamps=processes, diagnostics=processes, transport=config.transport)
 
 
@@ -242,7 +246,7 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
             recorder.drain(executor)
         mon.state.frames = by_name['camera'].frames
         return conclude(config, mon.state, out=out, reason=reason, world=world.name,
-                        extra=extra, log=log)
+                        extra=extra, log=log, geometry=world)
     finally:
         if recorder is not None:
             recorder.close()
@@ -464,7 +468,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
                  'respawns': dict(fleet.respawns),
                  'faults': [{k: v for k, v in f.items() if k != 'pid'} for f in fleet.faults]}
         return conclude(config, mon.state, out=out, reason=reason, world=world.name,
-                        extra=extra, log=log, how=', one process per node')
+                        extra=extra, log=log, how=', one process per node', geometry=world)
     finally:
         watcher.destroy_node()
         rclpy.shutdown(context=context)

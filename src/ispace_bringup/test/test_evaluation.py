@@ -4,13 +4,16 @@ import numpy as np
 import pytest
 from ispace_bringup.evaluation import (
     arrival_index,
+    clearance,
     discrete_curvature,
+    distance_to_polygon,
     distance_to_polyline,
     ideal_path,
     min_pairwise_distance,
     path_length,
     solve_edges,
 )
+from ispace_sim.world import parse_world
 
 
 def test_distance_to_a_polyline_is_the_perpendicular_or_the_end_distance() -> None:
@@ -66,3 +69,37 @@ def test_the_ideal_path_runs_from_start_to_goal_and_follows_the_grid_origin() ->
     field = solve_edges(edges, (3.5, 0.5), resolution=res, origin=origin)
     shifted = ideal_path(field, (1.5, 0.5), resolution=res, origin=origin)
     assert np.allclose(shifted, base + origin)
+
+
+def test_distance_to_a_polygon_outside_on_and_inside() -> None:
+    square = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+    pts = [[0.5, 0.5], [1.5, 0.5], [2.0, 2.0], [0.5, 1.0], [-0.3, 0.2]]
+    expected = [0.0, 0.5, np.sqrt(2.0), 0.0, 0.3]
+    assert distance_to_polygon(pts, square) == pytest.approx(expected)
+    assert distance_to_polygon(pts, square[::-1]) == pytest.approx(expected)  # clockwise
+    # concave: an L whose notch [1, 2] x [1, 2] is outside
+    ell = [[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]]
+    assert distance_to_polygon([[1.6, 1.5], [0.5, 1.5], [1.5, 0.5]], ell) == pytest.approx(
+        [0.5, 0.0, 0.0])
+
+
+def test_clearance_of_a_disc_from_circles_turned_rectangles_polygons_and_the_walls() -> None:
+    world = parse_world({
+        'workspace': {'width': 4.0, 'height': 3.0},
+        'obstacles': [
+            {'type': 'circle', 'center': [1.0, 1.0], 'radius': 0.2, 'color': 'red'},
+            {'type': 'rectangle', 'center': [3.0, 1.5], 'size': [0.2, 1.0],
+             'yaw': float(np.pi / 2), 'color': 'blue'},  # turned: 1.0 wide, 0.2 high
+            {'type': 'polygon', 'points': [[2.0, 2.5], [2.4, 2.5], [2.2, 2.9]],
+             'color': 'green'}],
+        'robots': [{'id': 'ugv0', 'start': [0.5, 0.5, 0.0]}]})
+    pts = np.array([
+        [1.0, 1.5],  # 0.3 above the circle's top
+        [3.0, 1.9],  # 0.3 above the turned rectangle's top face (y = 1.6)
+        [3.7, 1.5],  # 0.2 right of its end (x = 3.5): the walls are 0.3 away
+        [2.2, 2.2],  # 0.3 below the triangle's base
+        [0.1, 2.0],  # 0.1 from the left wall
+        [1.1, 1.0],  # inside the circle: overlapping
+    ])
+    assert clearance(pts, world, radius=0.12) == pytest.approx(
+        [0.18, 0.18, 0.08, 0.18, -0.02, -0.12])

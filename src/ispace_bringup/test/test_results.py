@@ -97,3 +97,24 @@ def test_stage_figures_and_capture_to_command_from_the_stamps() -> None:
     empty = stamp_latency({}, uplink_delay=0.0, downlink_delay=0.0)['latency_ms']
     assert empty['uplink'] is None and empty['total'] == 0.0
     assert capture_to_command({})['n'] == 0
+
+
+def test_the_summary_has_the_least_clearance_of_the_body_from_the_true_geometry(
+        tmp_path: Path) -> None:
+    from ispace_sim.world import load_world
+
+    # the samples run along y = 0.52, through the red block (x in [1.15, 1.45], y from 0.5)
+    world = load_world('default')
+    summary = conclude(RunConfig(), _state(), out=tmp_path, reason='arrived', world='default',
+                       extra={'wall_time_s': 0.0}, log=lambda s: None, geometry=world)
+    assert summary['min_clearance_cm'] == pytest.approx(-12.0)
+    assert list(summary).index('min_clearance_cm') == list(summary).index('collisions') + 1
+    below = RunState(goal=(2.0, 0.35), start=(0.5, 0.35), resolution=0.0125)
+    for k in range(31):  # 0.15 m below the block's bottom face: 3 cm from the body's rim
+        below.samples.append(Sample(0.1 * k, 0.5 + 0.05 * k, 0.35, 0.0, None, (0.5, 0.0)))
+    summary = conclude(RunConfig(), below, out=tmp_path, reason='arrived', world='default',
+                       extra={'wall_time_s': 0.0}, log=lambda s: None, geometry=world)
+    assert summary['min_clearance_cm'] == pytest.approx(3.0)
+    no_world = conclude(RunConfig(), _state(), out=tmp_path, reason='arrived', world='w',
+                        extra={'wall_time_s': 0.0}, log=lambda s: None)
+    assert no_world['min_clearance_cm'] is None

@@ -1,10 +1,11 @@
 """The edge map one UGV plans on, and the whole per-frame pipeline (no ROS imports).
 
 The edge map of a UGV is the image's edge pixels (``edges.detect_edges_bgr``) minus its
-own footprint (a disc of body radius plus a margin around its detected pose), optionally
-inflated by a radius (configuration space). Other robots are not removed: to this UGV they
-are obstacles. Index convention: image arrays are top row first; ``occupancy_cells``
-returns grid rows, bottom row first (``ispace_common.geometry.image_to_grid``).
+own footprint (a disc of body radius plus a margin around its detected pose): the raw
+edges, which the planner grows by the UGV's size (its configuration space). Other robots
+are not removed: to this UGV they are obstacles. Index convention: image arrays are top
+row first; ``occupancy_cells`` returns grid rows, bottom row first
+(``ispace_common.geometry.image_to_grid``).
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 from ispace_common.geometry import image_to_grid
 from numpy.typing import NDArray
@@ -23,10 +23,10 @@ from ispace_perception.localise import MarkerConfig, RobotDetection, detect_robo
 OCCUPIED = 100  # OccupancyGrid value of an edge cell
 FREE = 0
 
-# A UGV's own edges (its rim, and JPEG ringing in the colour channels around it) reach a few
-# centimetres beyond its body radius (README.md gives the measurement).
-DEFAULT_FOOTPRINT_MARGIN = 0.06  # [m]
-DEFAULT_INFLATION_RADIUS = 0.0  # [m] provisional
+# A UGV's own edges (its rim, and JPEG ringing in the colour channels around it) reach up to
+# 10 cm beyond its body radius, by its heading (README.md gives the measurement); grown by the
+# planner, one left over would block the cells next to the UGV.
+DEFAULT_FOOTPRINT_MARGIN = 0.11  # [m]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -34,19 +34,15 @@ class EdgeMapConfig:
     """How a UGV's edge map is made.
 
     :param footprint_margin: cleared beyond the body radius around the own pose [m].
-    :param inflation_radius: edges grown by this radius [m] (0 = raw edges).
     """
 
     edges: EdgeConfig = field(default_factory=EdgeConfig)
     markers: MarkerConfig = field(default_factory=MarkerConfig)
     footprint_margin: float = DEFAULT_FOOTPRINT_MARGIN  # [m]
-    inflation_radius: float = DEFAULT_INFLATION_RADIUS  # [m]
 
     def __post_init__(self) -> None:
         if not self.footprint_margin >= 0:
             raise ValueError(f'footprint_margin must be >= 0, got {self.footprint_margin}')
-        if not self.inflation_radius >= 0:
-            raise ValueError(f'inflation_radius must be >= 0, got {self.inflation_radius}')
 
 
 def clear_disc(mask: NDArray[np.bool_], u: float, v: float, *,
@@ -64,19 +60,9 @@ def clear_disc(mask: NDArray[np.bool_], u: float, v: float, *,
     return out
 
 
-def inflate(mask: NDArray[np.bool_], radius_px: float) -> NDArray[np.bool_]:
-    """``mask`` grown by a disc of ``radius_px`` (pixels within the radius of a True pixel)."""
-    r = math.floor(radius_px)
-    if r < 1:
-        return mask
-    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    grown: NDArray[np.bool_] = cv2.dilate(mask.astype(np.uint8), disc).astype(bool)
-    return grown
-
-
 def robot_edge_map(edges: NDArray[np.bool_], own: RobotDetection | None, *, resolution: float,
                    config: EdgeMapConfig) -> NDArray[np.bool_]:
-    """The edge map of one UGV: ``edges`` minus its footprint, inflated (image rows).
+    """The edge map of one UGV: ``edges`` minus its footprint (image rows).
 
     :param own: the UGV's detection; ``None`` (not seen) leaves every edge in.
     """
@@ -84,7 +70,7 @@ def robot_edge_map(edges: NDArray[np.bool_], own: RobotDetection | None, *, reso
     if own is not None:
         radius = (config.markers.body_radius + config.footprint_margin) / resolution
         out = clear_disc(out, own.u, own.v, radius_px=radius)
-    return inflate(out, config.inflation_radius / resolution)
+    return out
 
 
 def occupancy_cells(edge_image: NDArray[np.bool_]) -> NDArray[np.int8]:

@@ -48,7 +48,6 @@ from std_msgs.msg import Header
 from ispace_common import markers
 from ispace_perception.edge_map import (
     DEFAULT_FOOTPRINT_MARGIN,
-    DEFAULT_INFLATION_RADIUS,
     EdgeMapConfig,
     process_frame,
 )
@@ -68,8 +67,6 @@ PARAMS = (
     Param('body_radius', 0.12, 'UGV body (marker) radius [m].', low=0.01, high=2.0),
     Param('footprint_margin', DEFAULT_FOOTPRINT_MARGIN, 'Cleared beyond the body radius '
           'around the own pose in the edge map [m].', low=0.0, high=1.0),
-    Param('inflation_radius', DEFAULT_INFLATION_RADIUS, 'Edges grown by this radius '
-          '(configuration space) [m]; provisional default.', low=0.0, high=1.0),
     Param('sigma', DEFAULT_SIGMA, 'Gaussian scale of the LoG and gradient kernels [px].',
           low=0.3, high=5.0),
     Param('contrast', DEFAULT_CONTRAST, 'zeta: least Gaussian-gradient magnitude of an '
@@ -95,7 +92,6 @@ def _config_from(values: Mapping[str, Any]) -> EdgeMapConfig:
                          ksize=int(values['kernel_size']), channels=str(values['channels'])),
         markers=MarkerConfig(body_radius=float(values['body_radius'])),
         footprint_margin=float(values['footprint_margin']),
-        inflation_radius=float(values['inflation_radius']),
     )
 
 

@@ -1,4 +1,4 @@
-"""A UGV's edge map: own footprint cleared, other robots kept, grid conventions, inflation."""
+"""A UGV's edge map: own footprint cleared, other robots kept, grid conventions."""
 
 from __future__ import annotations
 
@@ -13,7 +13,6 @@ from ispace_perception.edge_map import (
     OCCUPIED,
     EdgeMapConfig,
     clear_disc,
-    inflate,
     occupancy_cells,
     process_frame,
 )
@@ -92,15 +91,12 @@ def test_grid_conventions_known_obstacle():
     assert np.array_equal(cells[::-1] == OCCUPIED, result.edge_map)
 
 
-def test_clear_disc_and_inflate():
+def test_clear_disc():
     mask = np.zeros((21, 21), bool)
     mask[10, :] = True
     cleared = clear_disc(mask, 10.0, 10.0, radius_px=3.0)
     assert cleared[10, :7].all() and not cleared[10, 7:14].any() and cleared[10, 14:].all()
     assert mask[10, 10]  # a copy
-    grown = inflate(mask, 2.0)
-    assert grown[8:13].all() and not grown[7].any() and not grown[13].any()
-    assert inflate(mask, 0.5) is mask
     assert np.array_equal(occupancy_cells(mask[::-1].copy())[10], np.full(21, OCCUPIED))
 
 

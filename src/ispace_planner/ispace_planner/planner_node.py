@@ -8,6 +8,11 @@ channel 1 = map y), ``guidance_field/info`` (the edge map's MapMetaData) and
 ``goal_reachable`` (std_msgs/Bool). The info goes out again for every edge map taken, even
 one that changes nothing: its ``map_load_time`` (the map's capture stamp) tells control
 how fresh the field is.
+
+The field is solved on the configuration space (``ispace_planner.configuration_space``):
+the edge map's edges and the map's outside grown by ``body_radius + clearance_margin``,
+with a disc of ``body_radius`` around the newest ``ugv_pose`` kept free. A goal on an edge
+or within that growth of one is refused and reported unreachable.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Header
 
+from ispace_planner.configuration_space import configuration_space
 from ispace_planner.harmonic import METHODS, HarmonicField, SolverConfig, solve, warm_up
 
 PARAMS = (
@@ -50,6 +56,10 @@ PARAMS = (
           low=0.0, high=1.0),
     Param('occupied_threshold', 50, 'Edge map cells at or above this value are obstacles.',
           low=1, high=100),
+    Param('body_radius', 0.12, 'UGV body radius [m]: edges are grown by it plus '
+          'clearance_margin, and a disc of it around the UGV stays free.', low=0.0, high=2.0),
+    Param('clearance_margin', 0.01, 'Grown beyond the body radius: the least clearance a '
+          'followed path keeps from an edge [m].', low=0.0, high=1.0),
 )
 
 
@@ -82,7 +92,8 @@ class PlannerNode(Node):
         self.create_subscription(PoseStamped, 'ugv_pose', self.on_pose, SENSOR_QOS)
         self.map_msg: OccupancyGrid | None = None
         self.map_bytes: bytes | None = None
-        self.occupied: np.ndarray | None = None
+        self.edges: np.ndarray | None = None  # the edge map's obstacle cells
+        self.occupied: np.ndarray | None = None  # the configuration space of the last solve
         self.goal_xy: tuple[float, float] | None = None
         self.robot_xy: tuple[float, float] | None = None
         self.field: HarmonicField | None = None
@@ -100,11 +111,17 @@ class PlannerNode(Node):
         """Inputs refused so far (every topic and reason)."""
         return self.guard.total
 
-    def _cell(self, x: float, y: float) -> tuple[int, int] | None:
-        """Grid cell (row, col) of map point (x, y), None outside the grid (or not finite)."""
+    def _grid_point(self, x: float, y: float) -> tuple[float, float]:
+        """Sub-cell grid coordinates (row, col) of map point (x, y) on the current map."""
         info = self.map_msg.info
         row, col = map_to_cell(x, y, info.resolution,
                                origin=(info.origin.position.x, info.origin.position.y))
+        return float(row), float(col)
+
+    def _cell(self, x: float, y: float) -> tuple[int, int] | None:
+        """Grid cell (row, col) of map point (x, y), None outside the grid (or not finite)."""
+        info = self.map_msg.info
+        row, col = self._grid_point(x, y)
         r, c = float(np.rint(row)), float(np.rint(col))  # bounds first: int(inf) raises
         if 0 <= r < info.height and 0 <= c < info.width:
             return int(r), int(c)
@@ -130,8 +147,20 @@ class PlannerNode(Node):
             return
         self.map_msg = msg
         self.map_bytes = data
-        self.occupied = cells >= self.values['occupied_threshold']
+        self.edges = cells >= self.values['occupied_threshold']
+        self.occupied = self._configuration_space()
         self.replan('edge_map')
+
+    def _configuration_space(self) -> np.ndarray:
+        """The edge map grown by the UGV's size, its own footprint freed (module text)."""
+        res = self.map_msg.info.resolution
+        radius = self.values['body_radius']
+        robot = None
+        if self.robot_xy is not None:
+            robot = self._grid_point(*self.robot_xy)
+        return configuration_space(
+            self.edges, growth=(radius + self.values['clearance_margin']) / res, robot=robot,
+            footprint=radius / res)
 
     def on_goal(self, msg: PoseStamped) -> None:
         """Take a new goal and re-solve; a goal the map cannot take keeps the last field."""
@@ -148,7 +177,7 @@ class PlannerNode(Node):
         self.replan('goal_pose')
 
     def on_pose(self, msg: PoseStamped) -> None:
-        """Track the robot's position, for ``goal_reachable``."""
+        """Track the robot's position, for its footprint and ``goal_reachable``."""
         x, y = msg.pose.position.x, msg.pose.position.y
         try:
             check_frame('ugv_pose', msg.header.frame_id)
@@ -157,7 +186,15 @@ class PlannerNode(Node):
             self.guard.refuse('ugv_pose', exc)
             return
         self.robot_xy = (x, y)
-        if self.field is not None:
+        if self.field is None:
+            return
+        cell = self._cell(x, y)
+        if cell is not None and self.occupied[cell]:
+            # the UGV left the footprint the last solve kept free, into the grown edges:
+            # solve again with its footprint where it is now
+            self.occupied = self._configuration_space()
+            self.replan('ugv_pose')
+        else:
             self.publish_reachable()
 
     def _goal_ok(self, x: float, y: float, topic: str) -> bool:
@@ -171,11 +208,25 @@ class PlannerNode(Node):
             self.guard.reject(topic, 'goal_off_map', f'goal ({x:.3f}, {y:.3f}) m is outside '
                               'the map interior; keeping the previous field')
             return False
-        if self.occupied[cell]:
+        if self.edges[cell]:
             self.guard.reject(topic, 'goal_occupied', f'goal ({x:.3f}, {y:.3f}) m is on an '
-                              f'occupied cell {cell}; keeping the previous field')
+                              f'occupied cell {cell}: unreachable; keeping the previous field')
+            self._say_unreachable()
+            return False
+        if self.occupied[cell]:
+            grown = self.values['body_radius'] + self.values['clearance_margin']
+            self.guard.reject(topic, 'goal_in_clearance', f'goal ({x:.3f}, {y:.3f}) m is within '
+                              f'body_radius + clearance_margin ({grown:.3f} m) of an edge: '
+                              'unreachable for this UGV; keeping the previous field')
+            self._say_unreachable()
             return False
         return True
+
+    def _say_unreachable(self) -> None:
+        """Publish ``goal_reachable`` false (once) for a goal the map cannot take."""
+        if self.reachable is not False:
+            self.reachable = False
+            self.reach_pub.publish(Bool(data=False))
 
     def replan(self, topic: str = 'goal_pose') -> None:
         """Solve toward the goal (warm from the last field) and publish the field.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import PoseStamped
 from ispace_common.conversions import (
     array_to_occupancy_grid,
@@ -53,10 +54,26 @@ def edge_map(barrier=False):
     return cells
 
 
-def setup(ros):
-    planner = ros.add(PlannerNode(context=ros.context))
+# The raw edges as the configuration space (a point robot): the tests of the solve and the
+# inputs; the growth has tests of its own below.
+POINT_ROBOT = {'body_radius': 0.0, 'clearance_margin': 0.0}
+
+
+GROWN_12 = {'body_radius': 0.12, 'clearance_margin': 0.03}  # 12 cells of growth
+
+
+def setup(ros, params=POINT_ROBOT):
+    from rclpy.parameter import Parameter
+
+    planner = ros.add(PlannerNode(context=ros.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()]))
     probe = Probe(ros)
     return planner, probe
+
+
+def _xy(row, col):
+    """The map point [m] of a cell's centre."""
+    return (col + 0.5) * RES, (row + 0.5) * RES
 
 
 def test_field_published_with_shape_encoding_stamp(ros):
@@ -116,3 +133,52 @@ def test_parameter_changes_reach_the_solver_and_bad_ones_are_refused(ros):
     probe.send_goal(0.6, 0.3)
     assert spin_until(ros.executor, lambda: planner.solves == 1, 10.0)
     assert planner.field.method == 'sor' and planner.field.iterations == 50
+
+
+def test_the_field_is_solved_on_edges_grown_by_the_body_radius(ros):
+    # body 0.12 m + margin 0.03 m = 12 cells; the UGV 11 cells from the block
+    planner, probe = setup(ros, params=GROWN_12)
+    probe.pose_pub.publish(make_pose_stamped(*_xy(15, 32), 0.0, Header(frame_id='map')))
+    assert spin_until(ros.executor, lambda: planner.robot_xy is not None, 5.0)
+    probe.send_map(edge_map())
+    probe.send_goal(0.6, 0.3)
+    assert spin_until(ros.executor, lambda: probe.fields and probe.reach, 10.0)
+    vx, vy = image_to_field(probe.fields[-1])
+    assert vx[25, 24] == 0 and vy[25, 24] == 0  # raw free, within 12 cells of the block
+    assert vx[5, 40] == 0 and vy[5, 40] == 0  # within 12 cells of the map's edge
+    assert np.hypot(vx[30, 40], vy[30, 40]) > 0.99
+    # the own footprint stays free, and it joins the goal's free space
+    assert not planner.occupied[15, 32] and probe.reach[-1] is True
+    # moved out of the footprint kept free, into the grown edges: solved again around it
+    solves = planner.solves
+    probe.pose_pub.publish(make_pose_stamped(*_xy(26, 28), 0.0, Header(frame_id='map')))
+    assert spin_until(ros.executor, lambda: planner.solves > solves, 5.0)
+    assert not planner.occupied[26, 28] and planner.reachable
+
+
+def test_a_goal_within_the_clearance_of_an_edge_is_refused_as_unreachable(ros):
+    planner, probe = setup(ros, params=GROWN_12)
+    probe.send_map(edge_map())
+    probe.send_goal(*_xy(15, 26))  # a free cell of the edge map, 5 cells from the block
+    assert spin_until(ros.executor, lambda: planner.rejected == 1 and probe.reach, 10.0)
+    assert planner.guard.by_reason()['goal_in_clearance'] == 1
+    assert probe.reach[-1] is False and planner.solves == 0 and not probe.fields
+    probe.send_goal(*_xy(15, 20))  # on an edge
+    assert spin_until(ros.executor, lambda: planner.rejected == 2, 5.0)
+    assert planner.guard.by_reason()['goal_occupied'] == 1 and planner.solves == 0
+    probe.send_goal(0.6, 0.3)  # a good one is solved, and reachable again
+    assert spin_until(ros.executor, lambda: planner.solves == 1 and probe.reach[-1], 10.0)
+
+
+@pytest.mark.parametrize(('body', 'open_'), [(0.05, True), (0.12, False)])
+def test_a_passage_narrower_than_the_robot_closes(ros, body, open_):
+    cells = np.zeros((48, 64), np.int8)
+    cells[:, 32] = 100
+    cells[18:30, 32] = 0  # 12 cells = 0.15 m: open for a 0.05 m body, closed for 0.12 m
+    planner, probe = setup(ros, params={'body_radius': body, 'clearance_margin': 0.01})
+    probe.pose_pub.publish(make_pose_stamped(*_xy(24, 16), 0.0, Header(frame_id='map')))
+    assert spin_until(ros.executor, lambda: planner.robot_xy is not None, 5.0)
+    probe.send_map(cells)
+    probe.send_goal(*_xy(24, 48))
+    assert spin_until(ros.executor, lambda: probe.reach, 10.0)
+    assert probe.reach[-1] is open_

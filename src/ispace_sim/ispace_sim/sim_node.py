@@ -37,7 +37,8 @@ MAX_COMMAND = 1e3
 MAX_STAMP_LEAD = 1.0
 
 PARAMS = (
-    Param('world', 'default', 'World name (default, barrier, cluttered, empty) or YAML path',
+    Param('world', 'default',
+          'World name (default, barrier, cluttered, corridor, empty) or YAML path',
           read_only=True),
     Param('time_step', 0.005, 'Physics step [s]', low=0.0005, high=0.05, read_only=True),
     Param('real_time_factor', 1.0,

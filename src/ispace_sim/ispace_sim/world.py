@@ -19,7 +19,7 @@ from ispace_common.markers import MAX_ROBOTS
 from numpy.typing import NDArray
 
 WORLDS_DIR = Path(__file__).resolve().parent.parent / 'worlds'
-WORLD_NAMES = ('default', 'barrier', 'cluttered', 'empty')
+WORLD_NAMES = ('default', 'barrier', 'cluttered', 'corridor', 'empty')
 # The longest side of a workspace [m]: the camera renders it into a few thousand pixels.
 MAX_SIDE = 1000.0
 

@@ -17,7 +17,8 @@ MINIMAL = {
 @pytest.mark.parametrize('name', WORLD_NAMES)
 def test_packaged_worlds_load(name: str) -> None:
     world = load_world(name)
-    assert world.width == 4.0 and world.height == 3.0
+    # 4 m wide: 0.0125 m per pixel at the camera's 320 px; corridor's floor is 1.5 m deep
+    assert world.width == 4.0 and world.height == (1.5 if name == 'corridor' else 3.0)
     assert world.robots[0].id == 'ugv0'
 
 
