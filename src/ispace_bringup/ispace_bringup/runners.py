@@ -1,47 +1,36 @@
-"""The two ways to run the graph: every node in this process, or one process per node.
+"""Running the graph in this process, and the pieces both runners share.
 
-Both build the nodes of the graph table (:mod:`ispace_bringup.graph`) in table order, watch
-the first robot with a :class:`~ispace_bringup.monitor.Monitor`, publish its goal and end
-with :func:`~ispace_bringup.results.conclude`. ``--record`` is a
-:class:`~ispace_bringup.record.Recorder` beside the monitor in both. One process per node
-watches its processes and, with ``respawn``, starts a dead one again (not the sim: it is the
-robot) and sends a restarted planner or control the goal once more.
+Both runners build the nodes of the graph table (:mod:`ispace_bringup.graph`) in table
+order, watch the first robot with a :class:`~ispace_bringup.monitor.Monitor`
+(:func:`watch_robot`), publish its goal and end with
+:func:`~ispace_bringup.results.conclude`; ``--record`` is a
+:class:`~ispace_bringup.record.Recorder` beside the monitor in both (:func:`make_recorder`).
+This module runs every node on one executor here (:func:`run_in_process`); one process per
+node is :mod:`ispace_bringup.process_runner`.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import signal
-import subprocess
-import sys
-import tempfile
 import time
-from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import rclpy
-import yaml
-from ispace_common.processes import stop_processes
 from ispace_common.rclpy_shim import share_time_source
 from ispace_sim.world import World
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ispace_bringup.config import RunConfig, RunError
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor
 from ispace_bringup.graph import (
-    DIAGNOSTICS_PERIOD,
-    RUN_OUTPUTS,
     Placed,
     expand,
     place,
-    topic_name,
 )
 from ispace_bringup.monitor import Monitor, monitor_node
 from ispace_bringup.results import (
@@ -49,17 +38,10 @@ from ispace_bringup.results import (
     capture_to_command,
     conclude,
     latency_figures,
-    stamp_latency,
 )
 from ispace_bringup.run_state import RunState, finished
-from ispace_bringup.signals import stop_requested
 
 Params = dict[str, dict[str, Any]]
-# Times a node's process is started again at most in one run.
-RESPAWN_LIMIT = 5
-# [s] of wall time the goal is sent again (every GOAL_RESEND) after a goal listener restarted.
-GOAL_RESEND = 0.5
-GOAL_RESEND_FOR = 2.0
 
 
 @dataclass
@@ -87,7 +69,7 @@ def _overrides(values: dict[str, Any]) -> list[Parameter]:
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
-def _watch(config: RunConfig, world: World, params: Params, node: Node, *,
+def watch_robot(config: RunConfig, world: World, params: Params, node: Node, *,
            planner: Any = None, out: Path, processes: bool = False) -> Monitor:
     """The monitor of the world's first robot, on ``node``."""
     robot = world.robots[0]
@@ -117,7 +99,7 @@ def _build(placed: Placed, values: dict[str, Any], context: Context) -> Node:
     return node
 
 
-def _recorder(config: RunConfig, context: Context, *, sim_time: bool) -> Any:
+def make_recorder(config: RunConfig, context: Context, *, sim_time: bool) -> Any:
     """The ``--record`` node, or None.
 
     :param sim_time: the recorder follows /clock itself (else its owner shares a clock).
@@ -127,8 +109,6 @@ def _recorder(config: RunConfig, context: Context, *, sim_time: bool) -> Any:
     from ispace_bringup.bag import BagError
     from ispace_bringup.record import Recorder
 
-    if Path(config.record).exists():
-        raise RunError(f'--record {config.record}: exists; refusing to overwrite it')
     try:
         return Recorder(config.record, storage='mcap', context=context,
                         parameter_overrides=[Parameter('use_sim_time', value=sim_time)])
@@ -227,8 +207,8 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
             raise RunError(str(exc)) from exc
         by_name = {p.entry.name: built[p.fqn] for p in placed if p.robot in (None, robot)}
         add(watcher)
-        mon = _watch(config, world, params, watcher, planner=by_name['planner'], out=out)
-        recorder = _recorder(config, context, sim_time=config.realtime)
+        mon = watch_robot(config, world, params, watcher, planner=by_name['planner'], out=out)
+        recorder = make_recorder(config, context, sim_time=config.realtime)
         if recorder is not None:
             add(recorder)
             if not config.realtime:
@@ -253,222 +233,4 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         executor.shutdown()
         for node in reversed(nodes):
             node.destroy_node()
-        rclpy.shutdown(context=context)
-
-
-def _ros_args(name: str, namespace: str, params_file: Path) -> list[str]:
-    """The ROS arguments that start a node as ``/namespace/name`` with a parameter file."""
-    args = ['--ros-args', '-r', f'__node:={name}', '--params-file', str(params_file)]
-    if namespace:
-        args += ['-r', f'__ns:=/{namespace}']
-    return args
-
-
-class _Fleet:
-    """The node processes of a run: started, watched, and started again when one dies.
-
-    :param respawn: start a dead node again (never the sim, which is the robot), at most
-        ``RESPAWN_LIMIT`` times each.
-    """
-
-    def __init__(self, placed: tuple[Placed, ...], params: Params, *, tmp: Path, logs: Path,
-                 env: dict[str, str], respawn: bool, log: Log) -> None:
-        self.placed = {p.fqn: p for p in placed}
-        self.params, self.tmp, self.logs, self.env = params, tmp, logs, env
-        self.respawn, self.log = respawn, log
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        self.respawns: Counter[str] = Counter()
-        self.faults: list[dict[str, Any]] = []  # every exit seen while the run went on
-        self.pids_file = logs / 'pids.json'  # node -> pid of its current process
-
-    def start(self, fqn: str) -> None:
-        """Start (or start again) the node ``fqn`` in a process of its own (its script)."""
-        placed = self.placed[fqn]
-        stem = fqn.strip('/').replace('/', '.')
-        file = self.tmp / f'{stem}.yaml'
-        file.write_text(yaml.safe_dump({fqn: {'ros__parameters': self.params[fqn]}}))
-        exe = Path(sys.executable).parent / placed.entry.script
-        cmd = [str(exe), *_ros_args(placed.entry.name, placed.namespace, file)]
-        # A node started again appends to its log: the life that ended stays readable.
-        with open(self.logs / f'{stem}.log', 'a' if fqn in self.procs else 'w') as fh:
-            self.procs[fqn] = subprocess.Popen(cmd, env=self.env, stdout=fh,
-                                               stderr=subprocess.STDOUT)
-        self.pids_file.write_text(json.dumps(self.pids()))
-
-    def start_all(self) -> None:
-        """Start every node, in table order."""
-        for fqn in self.placed:
-            self.start(fqn)
-
-    def check(self, now: float) -> tuple[list[str], bool]:
-        """Look for dead nodes at sim time ``now`` [s]; restart them if ``respawn``.
-
-        :returns: the nodes started again, and whether the sim is alive.
-        """
-        restarted = []
-        for fqn, proc in list(self.procs.items()):
-            code = proc.poll()
-            if code is None or any(f['pid'] == proc.pid for f in self.faults):
-                continue
-            again = (self.respawn and self.placed[fqn].entry.name != 'sim'
-                     and self.respawns[fqn] < RESPAWN_LIMIT)
-            self.faults.append({'node': fqn, 'pid': proc.pid, 'exit_code': code,
-                                'sim_time_s': round(now, 3), 'respawned': again})
-            self.log(f'{fqn} (pid {proc.pid}) exited with status {code} at {now:.2f} s sim'
-                     + ('; starting it again' if again else ''))
-            if again:
-                self.respawns[fqn] += 1
-                self.start(fqn)
-                restarted.append(fqn)
-        sim = next(f for f, p in self.placed.items() if p.entry.name == 'sim')
-        return restarted, self.procs[sim].poll() is None
-
-    def pids(self) -> dict[str, int]:
-        """The pid of each node's current process."""
-        return {fqn: proc.pid for fqn, proc in self.procs.items()}
-
-    def stop(self) -> None:
-        """SIGINT to every node, a bounded wait, SIGKILL for any that lingers."""
-        stop_processes(list(self.procs.values()), sig=signal.SIGINT, timeout=10.0)
-
-
-def _watch_processes(config: RunConfig, mon: Monitor, timer: CallbackTimer, fleet: _Fleet, *,
-                     listeners: int, takers: set[str],
-                     ready: Callable[[], None]) -> tuple[str, float]:
-    """Publish the goal once ``listeners`` nodes take it, then watch until the run ends.
-
-    :param takers: the nodes that take the goal: one started again is sent it again.
-    :param ready: called once every node listens, before the goal goes out.
-    :returns: why the run ended, and the wall time [s] from the goal to the end.
-    """
-    deadline = time.monotonic() + 30.0
-    # The goal is volatile: publish it once planner and control listen.
-    while (mon.goal_pub.get_subscription_count() < listeners and time.monotonic() < deadline
-           and not stop_requested()):
-        timer.run_one(0.05)
-    ready()
-    mon.publish_goal()
-    wall0 = last_goal = time.monotonic()
-    state, reason = mon.state, None
-    wall_limit = config.time_limit * 3 + 30
-    # A killed node's reader stays matched until its DDS lease ends: a restarted planner
-    # or control is known by a reader that was not there when it was started again.
-    readers: set[bytes] | None = None  # the goal's readers when a taker was restarted
-    resend: float | None = None  # wall time its new reader was seen
-    while reason is None:
-        timer.run_one(0.05)
-        now = time.monotonic()
-        t = state.samples[-1].t if state.samples else 0.0
-        restarted, sim_alive = fleet.check(t)
-        if set(restarted) & takers:
-            readers, resend = _goal_readers(mon), None
-        if readers is not None:
-            if resend is None and _goal_readers(mon) - readers:
-                resend = now
-            if resend is not None:
-                if now - last_goal >= GOAL_RESEND:
-                    mon.publish_goal()
-                    last_goal = now
-                if now - resend > GOAL_RESEND_FOR:
-                    readers = None
-        # Re-send the goal until the planner answers (a late subscriber misses it).
-        elif (state.first_field is None and state.reachable is None
-              and now - last_goal >= GOAL_RESEND):
-            mon.publish_goal()
-            last_goal = now
-        reason = finished(state, config, now=t)
-        if reason is None and not sim_alive:
-            reason = 'sim_exited'
-        if reason is None and now - wall0 > wall_limit:
-            reason = 'time_limit'
-    return reason, time.monotonic() - wall0
-
-
-def _goal_readers(mon: Monitor) -> set[bytes]:
-    """The endpoint ids of the goal's subscriptions in the graph."""
-    infos = mon.node.get_subscriptions_info_by_topic(mon.goal_pub.topic_name)
-    return {bytes(i.endpoint_gid) for i in infos}
-
-
-def _last_diagnostics(mon: Monitor, timer: CallbackTimer, relays: list[str]) -> None:
-    """Wait (a bounded time) for a status of every relay sent after the run's end."""
-    end = time.monotonic()
-    deadline = end + 3 * DIAGNOSTICS_PERIOD
-    while time.monotonic() < deadline and not all(
-            mon.relay_heard.get(name, 0.0) > end for name in relays):
-        timer.run_one(0.05)
-
-
-def _domain(config: RunConfig) -> int:
-    """The DDS domain of a processes run: the option, $ROS_DOMAIN_ID or one per process."""
-    if config.domain_id is not None:
-        return config.domain_id
-    env_domain = os.environ.get('ROS_DOMAIN_ID', '')
-    return int(env_domain) if env_domain.isdigit() else 100 + os.getpid() % 100
-
-
-def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
-                  log: Log) -> dict[str, Any]:
-    """Every node in its own process, over DDS on a private domain; this one watches."""
-    robot = world.robots[0].id
-    domain = _domain(config)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    placed = expand([r.id for r in world.robots])
-    goal = topic_name(RUN_OUTPUTS['goal_pose'], robot=robot)
-    takers = {p.fqn for p in placed
-              if goal in p.topics('inputs', robots=[robot], transport=config.transport)}
-    relays = [place(name, robot=robot).fqn for name in ('uplink', 'downlink')]
-    logs = out / 'logs'
-    logs.mkdir(exist_ok=True)
-    context = Context()
-    rclpy.init(args=[], context=context, domain_id=domain)
-    executor = SingleThreadedExecutor(context=context)
-    watcher = monitor_node(robot, context=context)
-    executor.add_node(watcher)
-    recorders: list[Any] = []
-    fleet: _Fleet | None = None
-
-    def record() -> None:
-        # Once every node is up: a relay's output QoS follows its input's publisher, so a
-        # topic is subscribed by its final QoS (latched topics are in the bag all the same).
-        recorder = _recorder(config, context, sim_time=True)
-        if recorder is not None:
-            recorders.append(recorder)
-            executor.add_node(recorder)
-
-    try:
-        mon = _watch(config, world, params, watcher, out=out, processes=True)
-        if config.record is not None and Path(config.record).exists():
-            raise RunError(f'--record {config.record}: exists; refusing to overwrite it')
-        timer = CallbackTimer(executor)
-        with tempfile.TemporaryDirectory() as tmp:
-            fleet = _Fleet(placed, params, tmp=Path(tmp), logs=logs, env=env,
-                           respawn=config.respawn, log=log)
-            fleet.start_all()
-            reason, wall = _watch_processes(config, mon, timer, fleet, listeners=len(takers),
-                                            takers=takers, ready=record)
-            _last_diagnostics(mon, timer, relays)
-        for recorder in recorders:
-            recorder.drain(executor)
-            recorder.close()
-    finally:
-        if fleet is not None:
-            fleet.stop()
-        executor.shutdown()
-        for recorder in recorders:
-            recorder.destroy_node()
-    try:
-        extra = {'dropped_uplink': mon.dropped(relays[0]),
-                 'dropped_downlink': mon.dropped(relays[1]),
-                 **stamp_latency(mon.arrivals, uplink_delay=config.uplink_delay,
-                                 downlink_delay=config.downlink_delay),
-                 'capture_to_command_ms': capture_to_command(mon.arrivals),
-                 'wall_time_s': round(wall, 3), 'mode': 'processes', 'domain_id': domain,
-                 'respawns': dict(fleet.respawns),
-                 'faults': [{k: v for k, v in f.items() if k != 'pid'} for f in fleet.faults]}
-        return conclude(config, mon.state, out=out, reason=reason, world=world.name,
-                        extra=extra, log=log, how=', one process per node', geometry=world)
-    finally:
-        watcher.destroy_node()
         rclpy.shutdown(context=context)

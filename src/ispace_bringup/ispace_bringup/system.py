@@ -55,7 +55,8 @@ def run(config: RunConfig, *, log: Callable[[str], None] = print,
 
     :raises RunError: a bad option, world or parameter (nothing has run).
     """
-    from ispace_bringup.runners import run_in_process, run_processes
+    from ispace_bringup.process_runner import run_processes
+    from ispace_bringup.runners import run_in_process
 
     existed, fresh = Path(config.out).exists(), _fresh(Path(config.out))
     out = prepare_out(config)
