@@ -20,45 +20,19 @@ from pathlib import Path
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Twist
 from ispace_bringup.bag_writer import BagWriter
 from ispace_bringup.replay import Player
 from ispace_common.qos import COMMAND_QOS, SENSOR_QOS
-from ispace_common.testing import spin_for, spin_until
+from ispace_common.testing import RosHarness, spin_for, spin_until
 from ispace_delay.delay_node import DelayNode
 from ispace_sim.sim_node import SimNode
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 
 NS = 1_000_000_000
-
-
-class Harness:
-    """A private Context with one executor and the nodes made on it."""
-
-    def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.nodes: list[Node] = []
-
-    def add(self, node: Node) -> Node:
-        """Spin ``node`` here."""
-        self.nodes.append(node)
-        self.executor.add_node(node)
-        return node
-
-    def close(self) -> None:
-        """Destroy the nodes, then the Context."""
-        self.executor.shutdown()
-        for node in reversed(self.nodes):
-            node.destroy_node()
-        rclpy.shutdown(context=self.context)
 
 
 def _image_bytes(i: int) -> bytes:
@@ -70,7 +44,7 @@ def _image_bytes(i: int) -> bytes:
 def relay_lateness(kind: str, threaded: bool, *, delay: float = 0.1, count: int = 60,
                    period: float = 0.02) -> list[float]:
     """Release lateness [s] beyond ``delay`` of ``count`` messages through one relay."""
-    h = Harness()
+    h = RosHarness()
     try:
         msg_type, qos = (Twist, COMMAND_QOS) if kind == 'twist' else (Image, SENSOR_QOS)
         h.add(DelayNode(context=h.context, parameter_overrides=[
@@ -106,7 +80,7 @@ def player_walls(tmp: Path) -> dict[float, float]:
     path = bag.close()
     walls = {}
     for rate in (1.0, 2.0):
-        h = Harness()
+        h = RosHarness()
         try:
             player = h.add(Player(path, rate=rate, context=h.context))
             t = time.monotonic()
@@ -120,7 +94,7 @@ def player_walls(tmp: Path) -> dict[float, float]:
 
 def sim_pacing(seconds: float = 3.0) -> float:
     """Sim time over wall time of a real_time_factor 1 simulator over ``seconds``."""
-    h = Harness()
+    h = RosHarness()
     try:
         sim = h.add(SimNode(context=h.context, parameter_overrides=[
             Parameter('world', value='default'), Parameter('real_time_factor', value=1.0)]))

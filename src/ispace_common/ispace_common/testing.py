@@ -1,4 +1,4 @@
-"""Helpers for in-process tests of rclpy nodes: spin by a deadline, fuzz a callback."""
+"""Helpers for in-process tests of rclpy nodes: a private Context, spin by a deadline, fuzz."""
 
 from __future__ import annotations
 
@@ -6,11 +6,41 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from rclpy.executors import Executor
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 
 from ispace_common.fuzzing import FuzzStats, byte_cases
+
+
+class RosHarness:
+    """A Context, an executor on it, and the nodes made on it; torn down in order."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes: list[Node] = []
+
+    def add(self, node: Node) -> Node:
+        """Spin ``node`` with the harness executor and destroy it at teardown."""
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def node(self, name: str, **kwargs: Any) -> Node:
+        """A plain helper node on the harness context."""
+        return self.add(Node(name, context=self.context, **kwargs))
+
+    def close(self) -> None:
+        """Shut the executor down, destroy the nodes newest first, then the Context."""
+        self.executor.shutdown()
+        for node in reversed(self.nodes):
+            node.destroy_node()
+        rclpy.shutdown(context=self.context)
 
 
 def spin_until(
