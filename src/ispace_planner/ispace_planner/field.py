@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 METHODS = ('mg', 'sor')
+KINDS = ('unchanged', 'corrected', 'full', 'sor')  # HarmonicField.kind
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,9 @@ class HarmonicField:
     :param iterations: CG iterations in all (of the correction, for a corrected field).
     :param warm_started: returned unchanged, corrected, or deep regions reused from ``warm``.
     :param local_updates: log-u relaxation updates after a correction.
+    :param kind: how it was computed: 'unchanged' (the previous field, same map),
+        'corrected' (a correction of the previous field), 'full' (a full solve, deep regions
+        perhaps reused) or 'sor'.
     """
 
     log_u: NDArray[np.float64]
@@ -90,6 +94,7 @@ class HarmonicField:
     local_updates: int = 0
     reused_regions: int = 0
     seconds: float = 0.0
+    kind: str = 'full'
     _cache: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property

@@ -59,4 +59,4 @@ def solve_sor(
     stalled = grid_ops.stall_mask(key, reach, goal=goal)
     return HarmonicField(log_u=log_u, key=key, vx=vx, vy=vy, reachable=reach, goal=goal,
                          method='sor', iterations=config.sor_iterations,
-                         stalls=int(stalled.sum()))
+                         stalls=int(stalled.sum()), kind='sor')

@@ -69,7 +69,8 @@ def correct(
         return None
     if not changed.any():  # the same problem: the same solution
         out = HarmonicField(**{**warm.__dict__, 'warm_started': True, 'local_updates': 0,
-                               'iterations': 0, 'rescales': 0, 'reused_regions': 0})
+                               'iterations': 0, 'rescales': 0, 'reused_regions': 0,
+                               'kind': 'unchanged'})
         out._cache = {'occupied': occupied.copy()}
         return out
     # cells whose occupancy or reachability changed (freeing a wall cell can open a pocket,
@@ -163,7 +164,7 @@ def _relax_and_check(
     out = HarmonicField(
         log_u=log_u, key=log_u.copy(), vx=vx, vy=vy, reachable=reach, goal=goal, method='mg',
         iterations=iterations, residual=max(warm.residual, residual), warm_started=True,
-        local_updates=int(updates),
+        local_updates=int(updates), kind='corrected',
     )
     out._cache = {'occupied': occupied.copy()}
     return out
