@@ -41,13 +41,13 @@ class SolverConfig:
     method: str = 'mg'
     tolerance: float = 1e-13
     laplace_tolerance: float = 1e-6
-    max_rescales: int = 6
+    max_rescales: int = 12
     sor_iterations: int = 500
     sor_omega: float = 1.9
     warm_fraction: float = 0.02
     max_iterations: int = 500
     local_max_updates: int = 50000
-    correction_iterations: int = 12
+    correction_iterations: int = 20
     smoothing_sweeps: int = 2
     coarse_sweeps: int = 8
 

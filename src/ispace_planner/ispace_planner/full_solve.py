@@ -1,14 +1,16 @@
 """The full 'mg' solve: multigrid CG on u, rescaled re-solves of the deep cells, fallback order.
 
 CG preconditioned by a geometric multigrid V-cycle solves for u; a cell is resolved when its
-own relative Laplace residual (and its neighbours') is within a tenth of
-``laplace_tolerance``. Each unresolved region, grown by a band of resolved cells, is solved
-again with its boundary values rescaled (small regions by Gauss-Seidel on log u), up to
-``max_rescales`` times, so every resolved cell satisfies the discrete Laplace equation to the
-relative tolerance ``laplace_tolerance`` (checked at the end; a cell that misses it is
-demoted). Any cell still unresolved after that (deep mazes) is ordered by its breadth-first
-distance to the resolved region, which keeps a strictly increasing neighbour chain to the
-goal; ``HarmonicField.fallback_cells`` counts them.
+value is at least ``DEPTH_CUT`` of the solve's largest Dirichlet value (where CG's absolute
+error is small relative to it) and its own relative Laplace residual (and its neighbours')
+is within a tenth of ``laplace_tolerance``. Each unresolved region, grown by a band of
+resolved cells, is solved again with its boundary values rescaled (small regions by
+Gauss-Seidel on log u), in rounds, up to ``max_rescales`` of them, so every resolved cell
+satisfies the discrete Laplace equation to the relative tolerance ``laplace_tolerance``
+(checked at the end; a cell that misses it is demoted). Any cell still unresolved after that
+(deep mazes) is ordered by its breadth-first distance to the resolved region, which keeps a
+strictly increasing neighbour chain to the goal; ``HarmonicField.fallback_cells`` counts
+them.
 """
 
 from __future__ import annotations
@@ -24,8 +26,11 @@ CROSS = ndimage.generate_binary_structure(2, 1)  # 4-connectivity of the region 
 ACCEPT = 0.1  # a cell is resolved when its relative residual <= ACCEPT * laplace_tolerance
 SMALL_REGION = 400  # cells: unresolved regions up to this size are relaxed on log u
 SMALL_SWEEPS = 400  # most log-domain Gauss-Seidel updates per cell of those regions
-BAND = 2  # resolved cells around an unresolved region that are re-solved with it
+BAND = 1  # resolved cells around an unresolved region that are re-solved with it
 DEMOTION_ROUNDS = 20  # most rounds of demoting stalled or inaccurate cells
+REACH_FACTOR = 3  # a round solves the deep cells within this many times the last one's
+REACH_MIN = 256  # reach (steps from its boundary to its deepest accepted cell), at least this
+DEPTH_CUT = 1e-8  # a solve accepts only cells above this fraction of its largest Dirichlet value
 
 
 def solve_full(
@@ -57,13 +62,15 @@ def solve_full(
     u, iterations, rel = _mg_solve(unknown, fixed, config)
     log_u = np.full(shape, -np.inf)
     log_u[goal] = 0.0
-    # a cell is resolved when its own relative Laplace residual is well inside the
-    # tolerance (the solve's absolute residual shrinks with u, so this reaches far deeper
-    # than a global floor); the rest, grown by a band of resolved cells, is re-solved
-    resolved = _accepted(unknown, rel, ACCEPT * config.laplace_tolerance)
+    # a cell is resolved when it lies above the depth cut (CG's absolute error is small
+    # relative to it) and its relative Laplace residual is well inside the tolerance; the
+    # rest, grown by a band of resolved cells, is re-solved in rescaled rounds
+    resolved = _accepted(unknown, rel, ACCEPT * config.laplace_tolerance, u)
     log_u[resolved] = np.log(u[resolved])
-    rescales, more, reused = _rescale(log_u, unknown & ~resolved, unknown=unknown,
-                                      config=config, reuse=reuse)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        guess = np.where(unknown & (u > 0.0), np.log(u), -np.inf)
+    rescales, more, reused = rescale(log_u, unknown & ~resolved, unknown=unknown,
+                                      config=config, reuse=reuse, guess=guess)
     resolved, key, stalled, residual = _order(log_u, reach, unknown=unknown, goal=goal,
                                               config=config)
     vx, vy = log_field.directions(key, np.exp(key), reachable=reach, goal=goal)
@@ -79,9 +86,12 @@ def solve_full(
 
 
 def _mg_solve(
-    unknown: NDArray[np.bool_], fixed: NDArray[np.float64], config: SolverConfig
+    unknown: NDArray[np.bool_], fixed: NDArray[np.float64], config: SolverConfig,
+    x0: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], int, NDArray[np.float64]]:
-    """U on ``unknown`` cells (Dirichlet values ``fixed`` elsewhere) by multigrid CG from 0.
+    """U on ``unknown`` cells (Dirichlet values ``fixed`` elsewhere) by multigrid CG.
+
+    :param x0: the initial guess (flat or [H, W]; 0 when None).
 
     :returns: (u as float[H, W], 0 off ``unknown``; CG iterations; relative Laplace
         residual |b - A u| / (4 u) per cell, inf where u <= 0).
@@ -89,7 +99,7 @@ def _mg_solve(
     u8 = unknown.view(np.uint8)
     lv = multigrid.build_levels(u8)
     b = cg.rhs(u8, fixed)
-    x = np.zeros(unknown.size)
+    x = np.zeros(unknown.size) if x0 is None else np.array(x0, dtype=float).ravel()
     work, work32 = cg.pcg_scratch(lv)
     it, _ = cg.pcg(lv, b, x=x, rtol=config.tolerance, maxiter=config.max_iterations,
                    nu=config.smoothing_sweeps, coarse_sweeps=config.coarse_sweeps, work=work,
@@ -98,14 +108,15 @@ def _mg_solve(
     return x.reshape(unknown.shape), int(it), rel.reshape(unknown.shape)
 
 
-def _accepted(unknown: NDArray[np.bool_], rel: NDArray[np.float64], accept: float
-              ) -> NDArray[np.bool_]:
+def _accepted(unknown: NDArray[np.bool_], rel: NDArray[np.float64], accept: float,
+              u: NDArray[np.float64]) -> NDArray[np.bool_]:
     """Unknown cells whose relative residual and their unknown 4-neighbours' are <= accept.
 
-    The neighbours count because a red-black sweep zeroes one colour's residual, so one
-    cell alone says little.
+    And whose u, in units of the solve's largest Dirichlet value, is >= ``DEPTH_CUT``: a
+    small residual does not bound the error, the cut does. The neighbours count because a
+    red-black sweep zeroes one colour's residual, so one cell alone says little.
     """
-    ok = unknown & (rel <= accept)
+    ok = unknown & (rel <= accept) & (u >= DEPTH_CUT)
     return ok & grid_ops.erode_cross(ok | ~unknown)  # unknown cells are never on the border
 
 
@@ -123,49 +134,101 @@ def _banded(cells: NDArray[np.bool_], unknown: NDArray[np.bool_]) -> NDArray[np.
     return grown & unknown
 
 
-def _rescale(
+def rescale(
     log_u: NDArray[np.float64], remaining: NDArray[np.bool_], *, unknown: NDArray[np.bool_],
     config: SolverConfig, reuse: tuple[NDArray[np.float64], NDArray[np.bool_]] | None,
+    guess: NDArray[np.float64] | None = None,
 ) -> tuple[int, int, int]:
     """Re-solve the unresolved cells ``remaining`` in rounds, in place (with ``log_u``).
 
     Each round solves the Dirichlet problem on each connected deep region (cropped to its
     box) with boundary values = the resolved neighbours' u divided by the largest of them
-    (an offset of log u); resolved cells next to a re-solved region whose residual the new
-    values broke (a small residual does not bound the relative error down a narrow
-    corridor) join the next round.
+    (an offset of log u) and accepts the cells above ``DEPTH_CUT`` of that largest value;
+    resolved cells next to a re-solved region whose residual the new values broke join the
+    next round (a safety net: the depth cut keeps a round's boundary on accurate cells).
+    A round works on the box of the remaining cells grown by a margin (its stencils reach
+    no further).
 
     :param reuse: the previous field's log u and its changed cells grown by one, or None.
+    :param guess: log u estimates of the unresolved cells (-inf: none), updated in place
+        by each round: a region's CG starts from them.
     :returns: (rounds, CG iterations, regions reused from the previous field).
     """
-    accept = ACCEPT * config.laplace_tolerance
+    if guess is None:
+        guess = np.full(log_u.shape, -np.inf)
     rescales = iterations = reused = 0
-    deep = _banded(remaining, unknown)
     before = int(remaining.sum())
+    reach: int | None = None  # the first round solves every deep cell
     while remaining.any() and rescales < config.max_rescales:
-        labels, _ = ndimage.label(deep, CROSS)
-        small = np.bincount(labels.ravel()) <= SMALL_REGION
-        small[0] = False
-        if small.any() and not _relax_small(log_u, small[labels], remaining, accept):
-            small[:] = False
-        for lab, box in enumerate(ndimage.find_objects(labels), start=1):
-            if not small[lab]:
-                it, was_reused = _resolve_region(log_u, labels, lab, box, remaining=remaining,
-                                                 accept=accept, config=config, reuse=reuse)
-                iterations += it
-                reused += was_reused
+        deep = _banded(remaining, unknown)
+        steps = grid_ops.steps_from(deep, grid_ops.dilate_cross(np.isfinite(log_u) & ~deep))
+        if reach is not None:
+            # this round's region: the deep cells within REACH_FACTOR times the last
+            # round's reach of its boundary; beyond, u lies far below the depth cut (0 here)
+            deep &= steps <= reach
+        box = _margin_box(deep, 3)
+        sub_log, sub_left = np.ascontiguousarray(log_u[box]), remaining[box].copy()
+        sub_guess = np.ascontiguousarray(guess[box])
+        sub_reuse = None if reuse is None else (np.ascontiguousarray(reuse[0][box]),
+                                                 np.ascontiguousarray(reuse[1][box]))
+        it, n_reused, demoted = _round(sub_log, sub_left, deep[box].copy(),
+                                       unknown=np.ascontiguousarray(unknown[box]),
+                                       guess=sub_guess, reuse=sub_reuse, config=config)
+        newly = deep[box] & remaining[box] & ~sub_left  # resolved in this round
+        log_u[box], remaining[box], guess[box] = sub_log, sub_left, sub_guess
+        far = int(steps[box][newly].max()) if newly.any() else 0
+        reach = max(REACH_MIN, REACH_FACTOR * far)
+        iterations += it
+        reused += n_reused
         rescales += 1
-        edge = grid_ops.dilate_cross(deep) & ~deep & unknown & np.isfinite(log_u)
-        bad = log_field.residual_above(log_u, np.exp(log_u), cells=edge,
-                                       tol=0.5 * config.laplace_tolerance)
-        log_u[bad] = -np.inf
-        remaining |= bad
         left = int(remaining.sum())
-        if left >= before and not bad.any():
+        if left >= before and not demoted:
             break
         before = left
-        deep = _banded(remaining, unknown)
     return rescales, iterations, reused
+
+
+def _margin_box(cells: NDArray[np.bool_], margin: int) -> tuple[slice, slice]:
+    """The bounding box of ``cells`` (not empty) grown by ``margin``, cut to the array."""
+    rows, cols = np.flatnonzero(cells.any(axis=1)), np.flatnonzero(cells.any(axis=0))
+    h, w = cells.shape
+    return (slice(max(0, int(rows[0]) - margin), min(h, int(rows[-1]) + margin + 1)),
+            slice(max(0, int(cols[0]) - margin), min(w, int(cols[-1]) + margin + 1)))
+
+
+def _round(
+    log_u: NDArray[np.float64], remaining: NDArray[np.bool_], deep: NDArray[np.bool_], *,
+    unknown: NDArray[np.bool_],
+    guess: NDArray[np.float64], reuse: tuple[NDArray[np.float64], NDArray[np.bool_]] | None,
+    config: SolverConfig,
+) -> tuple[int, int, bool]:
+    """One round of ``rescale`` on (a box of) the grid, in place.
+
+    :returns: (CG iterations, regions reused, whether resolved cells were demoted).
+    """
+    accept = ACCEPT * config.laplace_tolerance
+    iterations = reused = 0
+    labels, _ = ndimage.label(deep, CROSS)
+    small = np.bincount(labels.ravel()) <= SMALL_REGION
+    small[0] = False
+    # a region cut short of the remaining cells is solved with the depth cut, not relaxed
+    small[labels[grid_ops.dilate_cross(remaining & ~deep) & deep]] = False
+    if small.any() and not _relax_small(log_u, small[labels], remaining, accept):
+        small[:] = False
+    for lab, box in enumerate(ndimage.find_objects(labels), start=1):
+        if not small[lab]:
+            it, was_reused = _resolve_region(log_u, labels, lab, box, remaining=remaining,
+                                             accept=accept, config=config, reuse=reuse,
+                                             guess=guess)
+            iterations += it
+            reused += was_reused
+    edge = grid_ops.dilate_cross(deep) & ~deep & unknown & np.isfinite(log_u)
+    with np.errstate(under='ignore'):
+        u = np.exp(log_u)
+    bad = log_field.residual_above(log_u, u, cells=edge, tol=0.5 * config.laplace_tolerance)
+    log_u[bad] = -np.inf
+    remaining |= bad
+    return iterations, reused, bool(bad.any())
 
 
 def _relax_small(log_u: NDArray[np.float64], cells: NDArray[np.bool_],
@@ -193,6 +256,7 @@ def _resolve_region(
     log_u: NDArray[np.float64], labels: NDArray[np.int32], lab: int,
     box: tuple[slice, slice], *, remaining: NDArray[np.bool_], accept: float,
     config: SolverConfig, reuse: tuple[NDArray[np.float64], NDArray[np.bool_]] | None,
+    guess: NDArray[np.float64],
 ) -> tuple[int, bool]:
     """Solve deep region ``lab`` of ``labels`` (found in ``box``) again, in place.
 
@@ -212,13 +276,22 @@ def _resolve_region(
         sub_log[good] = prev[good]
         remaining[box] &= ~good
         return 0, True
-    bvals = np.where(known, np.exp(sub_log - offset), 0.0)
-    # cold start: a warm guess meets the CG stopping rule early, before the cells next to
-    # the new boundary values are accurate
-    u2, it2, rel2 = _mg_solve(sub_deep, bvals, config)
-    good = _accepted(sub_deep, rel2, accept)
+    bvals = np.zeros(sub_log.shape)
+    bvals[known] = np.exp(sub_log[known] - offset)
+    # from the last round's values (accurate down to ~1e-9 of its top, so CG has ~9
+    # decades less to go); its stopping rule is absolute, as is the depth cut
+    sub_guess = guess[box]
+    start = np.where(np.isfinite(sub_log), sub_log, sub_guess)
+    x0 = np.zeros(sub_log.shape)
+    with np.errstate(under='ignore'):
+        x0[sub_deep] = np.exp(np.minimum(start[sub_deep] - offset, 0.0))
+    u2, it2, rel2 = _mg_solve(sub_deep, bvals, config, x0)
+    good = _accepted(sub_deep, rel2, accept, u2)
     sub_log[good] = offset + np.log(u2[good])
     sub_log[sub_deep & ~good] = -np.inf
+    with np.errstate(divide='ignore', invalid='ignore'):
+        sub_guess[sub_deep] = np.where(u2[sub_deep] > 0.0, offset + np.log(u2[sub_deep]),
+                                       -np.inf)
     remaining[box] = (remaining[box] & ~good) | (sub_deep & ~good)
     return it2, False
 

@@ -4,13 +4,14 @@ After a small map change toward the same goal, the previous field is corrected i
 solved again: with U_c the largest old u next to a changed cell, the correction
 d = u_new - u_old solves A d = r, r the old field's residual on the new map at the cells next
 to a change, in units of U_c (so its accuracy is relative to the cells it moves), by
-multigrid CG to ``CORRECTION_RTOL``. By the maximum principle |d| <= U_c, so only cells with
-u_old below 10 U_c / laplace_tolerance are solved for; cells more than 1e9 below U_c keep
-their values (CG cannot resolve them relative to their own size). Then every cell whose
-value or a neighbour's moved is checked against ``laplace_tolerance`` and the ones above
-half of it are relaxed on log u (work list, at most ``local_max_updates`` updates): the
-check, not the CG rule, is the guarantee. Directions are recomputed where log u moved by
-more than ``DIRECTION_EPS``.
+multigrid CG to the solver's ``tolerance``. By the maximum principle |d| <= U_c, so only
+cells with u_old below 10 U_c / laplace_tolerance, and connected through such cells to a
+change, are solved for. CG resolves d relative to U_c, so the cells that end up below
+``CORRECTION_CUT`` U_c (a change's shadow deep in the field) are solved again in rescaled
+rounds as the full solve's deep regions are. Then every cell whose value or a neighbour's
+moved is checked against ``laplace_tolerance`` and the ones above half of it are relaxed on
+log u (work list, at most ``local_max_updates`` updates): the check, not the CG rule, is
+the guarantee. Directions are recomputed where log u moved by more than ``DIRECTION_EPS``.
 """
 
 from __future__ import annotations
@@ -19,13 +20,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ispace_planner.field import HarmonicField, SolverConfig
+from ispace_planner.full_solve import rescale
 from ispace_planner.kernels import cg, correction, grid_ops, log_field, multigrid
 
-CORRECTION_RTOL = 3e-5  # CG rule of a warm correction solve (the relaxation finishes it)
-CORRECTION_DEPTH = np.log(1e9)  # cells this far below U_c keep their old values
+CORRECTION_CUT = 1e-9  # cells below this fraction of U_c are re-solved in rescaled rounds
 DIRECTION_EPS = 1e-10  # a warm re-solve keeps the directions of cells that moved less
-CORRECTION_DTYPE = np.float32  # its CG: the rule 3e-5 is far above float32 rounding
-SHADOW_FRACTION = 0.1  # no correction when more of its domain is 1e3 below U_c
 
 
 def changed_cells(
@@ -61,9 +60,9 @@ def correct(
     :param reach: the goal's component on the new map.
     :param changed: the cells whose occupancy changed since ``warm``.
     :returns: the corrected field, or None when the correction does not apply (another
-        goal, or an old field with fallback cells or stalls), when more than
-        ``SHADOW_FRACTION`` of its domain lies 1e3 below U_c (where the check would fail) or
-        when the tolerance is not reached: the full solve follows.
+        goal, or an old field with fallback cells or stalls), when the rescaled rounds of
+        its deep shadow run out (``max_rescales``) or when the tolerance is not reached:
+        the full solve follows.
     """
     if warm.goal != goal or warm.fallback_cells or warm.stalls or warm.method != 'mg':
         return None
@@ -81,51 +80,74 @@ def correct(
     log_u = np.where(reach & ~changed, warm.log_u, -np.inf)
     log_u[goal] = 0.0
     solved = _solve_correction(log_u, goal, reach=reach, unknown=unknown, changed=changed,
-                               config=config)
+                               config=config, warm=warm)
     if solved is None:
         return None
-    dom, iterations = solved
-    return _relax_and_check(occupied, goal, log_u=log_u, moved=dom | changed, reach=reach,
-                            unknown=unknown, warm=warm, config=config, iterations=iterations)
+    dom, iterations, rounds = solved
+    corrected = _relax_and_check(occupied, goal, log_u=log_u, moved=dom | changed,
+                                 reach=reach, unknown=unknown, warm=warm, config=config,
+                                 iterations=iterations)
+    if corrected is not None:
+        corrected.rescales = rounds
+    return corrected
 
 
 def _solve_correction(
     log_u: NDArray[np.float64], goal: tuple[int, int], *, reach: NDArray[np.bool_],
     unknown: NDArray[np.bool_], changed: NDArray[np.bool_], config: SolverConfig,
-) -> tuple[NDArray[np.bool_], int] | None:
-    """Add the CG correction to ``log_u`` in place.
+    warm: HarmonicField,
+) -> tuple[NDArray[np.bool_], int, int] | None:
+    """Add the CG correction to ``log_u`` in place, then re-solve the cells too deep for it.
 
-    :returns: (the cells solved for, CG iterations), or None when too much of the domain
-        lies in the change's shadow.
+    :returns: (the cells solved for, CG iterations, rescaled rounds), or None when the
+        rescaled re-solves leave cells unresolved.
     """
     near = grid_ops.dilate_cross(changed) & unknown  # their equation changed
     ring = grid_ops.dilate_cross(near) & reach
     top = float(log_u[ring].max()) if ring.any() else -np.inf  # log U_c
-    iterations = 0
     dom = np.zeros_like(unknown)
-    if np.isfinite(top) and near.any():
-        with np.errstate(under='ignore', over='ignore'):
-            scaled = np.exp(np.minimum(log_u - top, 700.0))
-        # solved for: cells whose u could move by more than a tenth of the tolerance
-        dom, r, r0, r1, c0, c1 = correction.correction_domain(
-            log_u, scaled, reach=reach, changed=changed, goal=goal, top=top,
-            span=np.log(10.0 / config.laplace_tolerance), depth=CORRECTION_DEPTH)
-        if np.count_nonzero(dom & (scaled < 1e-3)) > SHADOW_FRACTION * np.count_nonzero(dom):
-            # a change high up the field (near the goal) with much of the grid far below
-            # U_c: the correction cannot resolve those cells and the check would fail
+    if not (np.isfinite(top) and near.any()):
+        return dom, 0, 0
+    with np.errstate(under='ignore', over='ignore'):
+        scaled = np.exp(np.minimum(log_u - top, 700.0))
+    # solved for: cells whose u could move by more than a tenth of the tolerance
+    dom, r, *_ = correction.correction_domain(
+        log_u, scaled, reach=reach, changed=changed, goal=goal, top=top,
+        span=np.log(10.0 / config.laplace_tolerance), depth=np.inf)
+    # only its parts connected to a change: d is within the tolerance on the others'
+    # boundary, so their relative change is too
+    dom = grid_ops.steps_from(dom, near) >= 0
+    if not dom.any():
+        return dom, 0, 0
+    r[~dom] = 0.0
+    rows, cols = np.flatnonzero(dom.any(axis=1)), np.flatnonzero(dom.any(axis=0))
+    box = (slice(int(rows[0]) - 1, int(rows[-1]) + 2),  # dom avoids the border
+           slice(int(cols[0]) - 1, int(cols[-1]) + 2))
+    sub = np.ascontiguousarray(dom[box])  # holds the near cell next to the top value
+    lv = multigrid.build_levels(sub.view(np.uint8))
+    d = np.zeros(sub.size)
+    work, work32 = cg.pcg_scratch(lv)
+    iterations, _ = cg.pcg(
+        lv, np.ascontiguousarray(r[box]).ravel(), x=d, rtol=config.tolerance,
+        maxiter=config.correction_iterations, nu=config.smoothing_sweeps,
+        coarse_sweeps=config.coarse_sweeps, work=work, work32=work32)
+    correction.apply_correction(log_u, d, sub=sub, corner=(box[0].start, box[1].start),
+                                scaled=scaled, top=top)
+    # below CORRECTION_CUT U_c the correction's absolute error is not small relative to u:
+    # those cells are solved again as the full solve's deep regions are (old values
+    # reused where nothing changed in or around a region)
+    deep = dom & ~(log_u >= top + np.log(CORRECTION_CUT))
+    rounds = 0
+    if deep.any():
+        guess = np.where(deep, log_u, -np.inf)  # CG's start in the rescaled rounds
+        log_u[deep] = -np.inf
+        rounds, more, _ = rescale(log_u, deep, unknown=unknown, config=config,
+                                  reuse=(warm.log_u, grid_ops.dilate_cross(changed)),
+                                  guess=guess)
+        iterations += more
+        if deep.any():
             return None
-        box = (slice(r0 - 1, r1 + 1), slice(c0 - 1, c1 + 1))  # dom avoids the border
-        sub = np.ascontiguousarray(dom[box])  # holds the near cell next to the top value
-        lv = multigrid.build_levels(sub.view(np.uint8))
-        d = np.zeros(sub.size)
-        work, work32 = cg.pcg_scratch(lv, CORRECTION_DTYPE)
-        iterations, _ = cg.pcg(
-            lv, np.ascontiguousarray(r[box]).ravel(), x=d, rtol=CORRECTION_RTOL,
-            maxiter=config.correction_iterations, nu=config.smoothing_sweeps,
-            coarse_sweeps=config.coarse_sweeps, work=work, work32=work32)
-        correction.apply_correction(log_u, d, sub=sub, corner=(r0 - 1, c0 - 1), scaled=scaled,
-                                    top=top)
-    return dom, int(iterations)
+    return dom, int(iterations), rounds
 
 
 def _relax_and_check(

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ispace_planner.configuration_space import free_disc
 from ispace_planner.fast_marching import plan
 from ispace_planner.gridmaps import load_map, load_scenarios, maze, random_obstacles
 from ispace_planner.harmonic import SolverConfig, follow, solve
@@ -365,3 +366,71 @@ def test_laplace_residual_kernels_match_the_numpy_oracle(seed):
         above = log_field.residual_above(log_u, np.exp(log_u), cells=cells, tol=tol)
         clear = np.abs(want - tol) > 1e-9 * tol + 1e-14  # away from rounding at the threshold
         np.testing.assert_array_equal(above[cells][clear], (want > tol)[clear])
+
+
+def _rooms(count: int, *, room: int = 14, wall: int = 3, height: int = 30) -> np.ndarray:
+    """Rooms in a row, each wall pierced by one 1-cell gap, alternately high and low."""
+    occ = np.zeros((height, count * (room + wall) + 2), bool)
+    occ[[0, -1], :] = True
+    occ[:, [0, -1]] = True
+    for k in range(count):
+        c = 1 + room + k * (room + wall)
+        occ[:, c:c + wall] = True
+        occ[3 + (k % 2) * (height - 8), c:c + wall] = False
+    return occ
+
+
+def test_deep_rooms_are_all_harmonic_at_the_default_rescales():
+    # eight gapped walls: u falls to ~1e-44; every round accepts only cells well above
+    # its error floor, so each gains ~8 decades and none is undone by the next
+    occ = _rooms(8)
+    hf = solve(occ, (15, 5))
+    assert hf.fallback_cells == 0 and hf.stalls == 0
+    assert hf.log_u[hf.reachable].min() < np.log(1e-40)
+    cells = hf.reachable.copy()
+    cells[hf.goal] = False
+    assert laplace_residual(hf.log_u, cells).max() <= SolverConfig().laplace_tolerance
+    assert reaches(hf, (15, occ.shape[1] - 12))
+
+
+def _cluttered_cspace() -> tuple[np.ndarray, tuple[int, int]]:
+    """The cluttered world's edge map at 320 x 240 grown by 0.13 m (a frame of the loop)."""
+    data = np.load(Path(__file__).parent / 'data' / 'cluttered_cspace.npz')
+    occ = np.unpackbits(data['bits'])[:int(np.prod(data['shape']))].reshape(
+        data['shape']).astype(bool)
+    return occ, (int(data['goal'][0]), int(data['goal'][1]))
+
+
+def test_configuration_space_of_a_camera_map_is_all_harmonic():
+    # u down to 1e-32; the former residual-only acceptance left 400-1000 cells on the
+    # fallback at max_rescales 6
+    occ, goal = _cluttered_cspace()
+    hf = solve(occ, goal)
+    assert hf.fallback_cells == 0 and hf.stalls == 0 and hf.rescales <= 6
+    cells = hf.reachable.copy()
+    cells[goal] = False
+    assert laplace_residual(hf.log_u, cells).max() <= SolverConfig().laplace_tolerance
+    far = np.argwhere(hf.reachable)[np.argmin(hf.log_u[hf.reachable])]
+    assert reaches(hf, (float(far[0]), float(far[1])))
+
+
+@pytest.mark.parametrize('depth', [0.2, 0.8])
+def test_correction_after_a_footprint_move_is_taken_and_meets_the_tolerance(depth):
+    # the UGV's footprint (a freed disc of 9 cells) moves by 2 cells next to the grown
+    # edges, deep in the field (its shadow far below U_c) or high up in it
+    occ, goal = _cluttered_cspace()
+    hf = solve(occ, goal)
+    edge = hf.reachable & grid_ops.dilate_cross(occ)
+    cells = np.argwhere(edge)[np.argsort(hf.log_u[edge])]
+    r, c = cells[int(depth * len(cells))]
+    before = free_disc(occ, (float(r), float(c)), radius=9.0)
+    after = free_disc(occ, (float(r), float(c) + 2.0), radius=9.0)
+    assert 0 < np.count_nonzero(before != after) <= 0.02 * occ.size
+    warm = solve(after, goal, warm=solve(before, goal))
+    assert warm.kind == 'corrected' and warm.fallback_cells == 0 and warm.stalls == 0
+    inner = warm.reachable.copy()
+    inner[goal] = False
+    assert laplace_residual(warm.log_u, inner).max() <= SolverConfig().laplace_tolerance
+    cold = solve(after, goal)
+    np.testing.assert_allclose(warm.log_u[cold.reachable], cold.log_u[cold.reachable],
+                               atol=1e-4)

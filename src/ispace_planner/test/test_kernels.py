@@ -155,6 +155,18 @@ def test_flood_fill_matches_scipy_labels():
     np.testing.assert_array_equal(grid_ops.flood_fill(occ, (25, 35)), labels == labels[25, 35])
 
 
+def test_steps_from_matches_iterated_dilation():
+    mask = ~random_obstacles(40, 55, count=12, seed=8)
+    seeds = np.zeros_like(mask)
+    seeds[20, :3] = seeds[5, 30] = True
+    steps = grid_ops.steps_from(mask, seeds)
+    reached = mask & seeds
+    for k in range(200):  # the cells k steps away: dilated once more, within the mask
+        np.testing.assert_array_equal((steps >= 0) & (steps <= k), reached)
+        reached = ndimage.binary_dilation(reached, CROSS) & mask
+    assert np.all(steps[~mask] == -1)
+
+
 def test_relax_log_local_keeps_u_in_step_and_meets_its_tolerance():
     """The work-list relaxation on log u meets its tolerance and keeps u = exp(log u).
 

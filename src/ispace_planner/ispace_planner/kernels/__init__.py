@@ -4,8 +4,8 @@
 - ``multigrid``: the levels of a mask in red-black layout, smoothing, transfers, V-cycle.
 - ``cg``: conjugate gradients on u preconditioned by the V-cycle, the right-hand side and
   the per-cell residual check.
-- ``grid_ops``: breadth-first searches (flood fill, fallback ordering, climbing chains), the
-  stall mask, erosion and dilation by the 4-neighbour cross.
+- ``grid_ops``: breadth-first searches (flood fill, steps from a set, fallback ordering,
+  climbing chains), the stall mask, erosion and dilation by the 4-neighbour cross.
 - ``log_field``: the field kept as log u: Laplace residuals, directions, work-list relaxation.
 - ``correction``: the problem and the update of a warm correction of a previous field.
 

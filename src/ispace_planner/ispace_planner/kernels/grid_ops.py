@@ -38,6 +38,34 @@ def flood_fill(occupied: NDArray[np.bool_], seed: tuple[int, int]
 
 
 @jit
+def steps_from(mask: NDArray[np.bool_], seeds: NDArray[np.bool_]
+               ) -> NDArray[np.int32]:  # pragma: no cover - compiled
+    """Breadth-first steps within ``mask`` from its cells in ``seeds`` (0 there; -1: none)."""
+    h, w = mask.shape
+    dist = np.full((h, w), -1, np.int32)
+    queue = np.empty(h * w, np.int32)
+    tail = 0
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j] and seeds[i, j]:
+                dist[i, j] = 0
+                queue[tail] = i * w + j
+                tail += 1
+    head = 0
+    while head < tail:
+        a = queue[head]
+        head += 1
+        i, j = a // w, a % w
+        for di, dj in OFFSETS:
+            ni, nj = i + di, j + dj
+            if 0 <= ni < h and 0 <= nj < w and mask[ni, nj] and dist[ni, nj] < 0:
+                dist[ni, nj] = dist[i, j] + 1
+                queue[tail] = ni * w + nj
+                tail += 1
+    return dist
+
+
+@jit
 def fallback_keys(key: NDArray[np.float64], resolved: NDArray[np.bool_], *,
                   reachable: NDArray[np.bool_]
                   ) -> tuple[NDArray[np.float64], int]:  # pragma: no cover - compiled
