@@ -20,6 +20,10 @@ from ispace_bringup.system import RunConfig, run
 SHORT = {'goal': (2.0, 0.3), 'start': (0.45, 0.45, 0.0)}
 # [s] of sim time for the corridor run (it arrives in 47 s: 15 to 28 s of wall time)
 TIME_LIMIT_CORRIDOR = 75.0
+# [ms] bound on the median capture-to-command wall time of a lockstep frame: 8 to 14 ms on
+# the shared machine, 68 ms with two busy loops beside it and other work (load 5.4 on the 2
+# cores); a frame that waited for the previous one (200 ms at 5 Hz) would exceed it.
+FRAME_LATENCY_BOUND_MS = 150.0
 
 
 def _run(tmp_path: Path, name: str, **kw: object) -> dict:
@@ -36,6 +40,15 @@ def test_default_world_without_delay_arrives_without_collision(tmp_path: Path) -
     for name in ('trajectory.csv', 'summary.json', 'overlay.png', 'error.png', 'world.yaml'):
         assert (tmp_path / 'nodelay' / name).is_file(), name
     assert json.loads((tmp_path / 'nodelay' / 'summary.json').read_text())['reached']
+    # every frame processed and commanded; each one's own capture-to-command time
+    assert s['frames_keep_up'] == 1.0 and s['frame_latency_ms']['n'] >= s['frames'] - 2, s
+    assert 0 < s['latency_ms']['total'] < FRAME_LATENCY_BOUND_MS, s['frame_latency_ms']
+    assert s['latency_ms']['total'] <= s['latency_p90_ms']['total']
+    # the planner's figures: most maps re-solved from the last field or skipped
+    solved = sum(s['planner_solves'].values())
+    assert solved >= 1 and 0.0 <= s['planner_incremental_share'] <= 1.0, s['planner_solves']
+    assert solved + s['planner_skipped_maps'] >= s['frames_processed'] - 2, s
+    assert 0 < s['planner_ms']['p50'] <= s['planner_ms']['p90'], s['planner_ms']
 
 
 def test_zig_zag_corridor_of_half_metre_gaps_arrives_clear_of_the_walls(tmp_path: Path) -> None:
@@ -47,11 +60,16 @@ def test_zig_zag_corridor_of_half_metre_gaps_arrives_clear_of_the_walls(tmp_path
 
 @pytest.mark.parametrize('delay', [0.3, 1.2])
 def test_delayed_lossy_links_still_arrive(tmp_path: Path, delay: float) -> None:
+    """With the camera's noise on and a jittered start, as bench_closed_loop measures."""
     s = _run(tmp_path, f'delay{delay}', world='default', uplink_delay=delay / 2,
              downlink_delay=delay / 2, jitter=0.2 if delay > 1 else 0.0,
-             loss=0.1 if delay > 1 else 0.0, time_limit=90.0, seed=3)
+             loss=0.1 if delay > 1 else 0.0, time_limit=60.0, seed=3, camera_noise=4.0,
+             start_jitter=0.02)
     assert s['reached'], s
     assert s['collisions'] == 0
+    # generous: the bench's worst run is 4.4 cm; a field re-solve that restarts the
+    # look-ahead or a predictor that drops reordered commands gives 6 to 13 cm
+    assert s['max_error_cm'] < 7.0, s
     if delay > 1:
         assert s['dropped_uplink'] > 0 and s['dropped_downlink'] > 0
 

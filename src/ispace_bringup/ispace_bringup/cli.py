@@ -110,7 +110,9 @@ def _run(args: argparse.Namespace) -> int:
     for name, value in (('--delay', args.delay), ('--uplink-delay', up),
                         ('--downlink-delay', down), ('--jitter', args.jitter),
                         ('--time-limit', args.time_limit),
-                        ('--command-latency', args.command_latency or 0.0)):
+                        ('--command-latency', args.command_latency or 0.0),
+                        ('--camera-noise', args.camera_noise),
+                        ('--start-jitter', args.start_jitter)):
         if not (value >= 0.0):
             print(f'error: {name} must be at least 0, got {value}', file=sys.stderr)
             return 2
@@ -130,7 +132,7 @@ def _run(args: argparse.Namespace) -> int:
         out=Path(args.out), camera_rate=args.camera_rate, goal_tolerance=args.goal_tolerance,
         transport=args.transport, record=Path(args.record) if args.record else None,
         command_latency=args.command_latency, overwrite=args.overwrite,
-        respawn=args.respawn)
+        respawn=args.respawn, camera_noise=args.camera_noise, start_jitter=args.start_jitter)
     log = (lambda s: print(s, file=sys.stderr)) if args.json else print
     try:
         # SIGINT/SIGTERM end the run between two steps: results and bag are written.
@@ -206,6 +208,12 @@ def build_parser() -> argparse.ArgumentParser:
     runp.add_argument('--command-latency', type=float,
                       help='the robot acts on each command at its frame capture time + S '
                            "(playout buffer; default: the links' worst delay + 0.05 s)")
+    runp.add_argument('--camera-noise', type=float, default=0.0, metavar='STD',
+                      help='camera sensor noise, Gaussian std [grey levels] (seeded by '
+                           '--seed; the Case 5 noise: 4; default 0)')
+    runp.add_argument('--start-jitter', type=float, default=0.0, metavar='M',
+                      help='move the start by up to M [m], uniform in a disc drawn from '
+                           '--seed (default 0)')
     runp.set_defaults(func=_run)
     worlds = sub.add_parser('worlds', help='list the packaged worlds')
     worlds.set_defaults(func=_worlds)

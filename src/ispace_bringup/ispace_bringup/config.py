@@ -7,11 +7,13 @@ node's parameters except those the run itself must set.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import import_module
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from ispace_sim.world import World, WorldError, load_world, parse_world, world_path
 
@@ -29,6 +31,8 @@ MAX_COMMAND_AGE = 0.5
 # (lost frames tolerated in a row, minus one) plus a processing margin [s].
 STALE_FRAMES = 3
 STALE_MARGIN = 0.25
+# Keeps the start jitter's random stream apart from any other use of the run's seed.
+_JITTER_STREAM = 0x5741
 # Parameters the run itself must set: a parameter file cannot change them.
 _RUN_OWNED = ('world', 'lockstep', 'real_time_factor', 'use_sim_time', 'clock_period',
               'input_topic', 'output_topic', 'message_type', 'use_stamped_cmd_vel',
@@ -80,6 +84,10 @@ class RunConfig:
     overwrite: bool = False
     # Processes mode: start a node process again when it dies (not the sim: the robot).
     respawn: bool = False
+    # The camera's sensor noise, Gaussian std [grey levels] (its seed is ``seed``); 0: none.
+    camera_noise: float = 0.0
+    # The start position is moved by up to this [m], uniformly in a disc, drawn from ``seed``.
+    start_jitter: float = 0.0
 
     def playout(self) -> float:
         """The command latency the run uses [s]."""
@@ -109,6 +117,18 @@ class RunConfig:
     def field_timeout(self) -> float:
         """Control's ``field_timeout`` [s]: a pose's timeout plus the planner's margin."""
         return self.pose_timeout() + STALE_MARGIN
+
+
+def start_offset(seed: int, radius: float) -> tuple[float, float]:
+    """The start jitter of a seed: a point uniform in the disc of ``radius`` [m].
+
+    Its own generator (not the links' or the camera's), so the same seed moves the start
+    the same way whatever else the run changes.
+    """
+    rng = np.random.default_rng([seed, _JITTER_STREAM])
+    r = radius * math.sqrt(rng.random())
+    angle = 2.0 * math.pi * rng.random()
+    return r * math.cos(angle), r * math.sin(angle)
 
 
 def prepare_out(config: RunConfig) -> Path:
@@ -148,6 +168,12 @@ def prepare_world(config: RunConfig, out: Path) -> tuple[World, Path]:
         robot = robots[0]
         if config.start is not None:
             robot['start'] = [float(v) for v in config.start]
+        if config.start_jitter > 0:
+            x, y, *rest = (float(v) for v in robot['start'])
+            if config.seed < 0:
+                raise RunError(f'--seed must be at least 0, got {config.seed}')
+            dx, dy = start_offset(config.seed, config.start_jitter)
+            robot['start'] = [x + dx, y + dy, *rest]
         if config.goal is not None:
             robot['goal'] = [float(v) for v in config.goal]
         try:
@@ -191,4 +217,12 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
             # The run's own options win over the file where both set a parameter.
             keep = {k: params[name][k] for k in _RUN_OWNED if k in params[name]}
             params[name] = {**params[name], **user, **keep}
+        # control's predictor models the robot's watchdog: a file that changes the sim's
+        # follows through to control, unless it sets control's own
+        nodes = expand([r.id for r in world.robots])
+        sim = next(n.fqn for n in nodes if n.entry.name == 'sim')
+        if 'cmd_timeout' in from_file[sim]:
+            for n in nodes:
+                if n.entry.name == 'control' and 'cmd_timeout' not in from_file[n.fqn]:
+                    params[n.fqn]['cmd_timeout'] = from_file[sim]['cmd_timeout']
     return params

@@ -7,6 +7,7 @@ from array import array
 from collections import defaultdict
 from typing import Any
 
+from rclpy.event_handler import EventHandler
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 
@@ -17,11 +18,23 @@ class OrderedExecutor(SingleThreadedExecutor):
     rclpy keeps an executor's nodes in a set, whose order follows the nodes' addresses and
     so changes from process to process: which of two ready callbacks runs first (the
     planner's or the controller's, say) would then differ between two runs of one seed.
+
+    :param quiet_events: do not wait on the QoS event handlers of publishers and
+        subscriptions (they only log an incompatible QoS or type): every wait visits each
+        such waitable in Python, and a run's 30 of them took half of each wait. For one
+        process whose QoS are all its own.
     """
 
-    def __init__(self, **kwargs: Any) -> None:
+    def __init__(self, *, quiet_events: bool = False, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self._ordered: list[Node] = []
+        self._quiet_events = quiet_events
+
+    def can_execute(self, entity: Any) -> bool:
+        """Whether ``entity`` is waited on and run now (never a QoS event when quiet)."""
+        if self._quiet_events and isinstance(entity, EventHandler):
+            return False
+        return bool(super().can_execute(entity))
 
     def add_node(self, node: Node) -> bool:
         """Add ``node`` after the nodes added before it."""
@@ -50,6 +63,7 @@ class CallbackTimer:
         # (fully qualified node name, last part of the topic name or 'timer') -> durations [s],
         # flat arrays of doubles: a long run calls hundreds of callbacks a second
         self.times: dict[tuple[str, str], array[float]] = defaultdict(lambda: array('d'))
+        self.last_end = time.monotonic()  # when the newest callback returned
 
     def run_one(self, timeout: float) -> bool:
         """Run one ready callback (waiting up to ``timeout`` [s]); whether one ran."""
@@ -62,6 +76,7 @@ class CallbackTimer:
         topic = getattr(entity, 'topic_name', None) or 'timer'
         key = (node.get_fully_qualified_name(), topic.rsplit('/', 1)[-1])
         self.times[key].append(time.perf_counter() - t0)
+        self.last_end = time.monotonic()
         if handler.exception() is not None:
             raise handler.exception()
         return True

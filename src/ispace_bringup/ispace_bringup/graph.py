@@ -32,8 +32,9 @@ Parameters = dict[str, Any]
 # /clock every 10 ms of sim time: timers and link releases are exact to 10 ms, and the
 # executor has half the clock callbacks to run as with one every 5 ms physics step.
 CLOCK_PERIOD = 0.01  # [s]
-# Copies of each command sent over a lossy downlink (the robot keeps one per stamp).
-COMMAND_COPIES = 2
+# Copies of each command sent over a lossy downlink (the robot keeps one per stamp): at 10 %
+# loss one command in a thousand is lost, which the predictor takes as having acted.
+COMMAND_COPIES = 3
 # The relays' diagnostics period in processes mode [s].
 DIAGNOSTICS_PERIOD = 0.5
 # Width of the camera image [px]; its height follows the workspace's aspect ratio.
@@ -187,7 +188,8 @@ def _sim(s: NodeSetup) -> Parameters:
 
 def _camera(s: NodeSetup) -> Parameters:
     return {'use_sim_time': s.sim_time, 'rate': float(s.config.camera_rate),
-            'seed': s.config.seed, 'width_px': CAMERA_WIDTH_PX,
+            'seed': s.config.seed, 'noise_std': float(s.config.camera_noise),
+            'width_px': CAMERA_WIDTH_PX,
             'height_px': round(CAMERA_WIDTH_PX * s.world.height / s.world.width)}
 
 
@@ -233,6 +235,9 @@ def _control(s: NodeSetup) -> Parameters:
         'use_sim_time': s.sim_time, 'goal_tolerance': c.goal_tolerance / 2,
         'downlink_delay': float(c.downlink_delay), 'wheel_radius': robot.wheel_radius,
         'track_width': robot.track_width, 'max_wheel_speed': robot.max_wheel_speed,
+        'max_wheel_accel': robot.max_wheel_accel,
+        # the robot's watchdog, for the predictor (the sim's own value)
+        'cmd_timeout': float(entry('sim').default('cmd_timeout')),
         'max_linear_speed': robot.max_wheel_speed * robot.wheel_radius}
     if c.compensation is not None:
         params['compensation'] = c.compensation
@@ -272,16 +277,6 @@ GRAPH: tuple[Entry, ...] = (
           inputs={'image': '{ns}/nc/camera/image_raw{image}'},
           outputs={'edge_map': '{ns}/edge_map', 'ugv_pose': '{ns}/ugv_pose'},
           work=('compressed', 'image_raw')),
-    Entry('planner', 'ispace_planner.planner_node:PlannerNode', 'ispace-planner', 'ugv',
-          _planner,
-          inputs={'edge_map': '{ns}/edge_map', 'goal_pose': '{ns}/goal_pose',
-                  'ugv_pose': '{ns}/ugv_pose'},
-          outputs={'guidance_field': '{ns}/guidance_field',
-                   'guidance_field/info': '{ns}/guidance_field/info',
-                   'goal_reachable': '{ns}/goal_reachable'},
-          # control runs on the newest field it has, so in a deployment (one process per
-          # node) the planner's solve is not on the command's own path
-          work=('edge_map',), command_path=False),
     Entry('control', 'ispace_control.control_node:ControlNode', 'ispace-control', 'ugv',
           _control,
           inputs={'ugv_pose': '{ns}/ugv_pose', 'guidance_field': '{ns}/guidance_field',
@@ -289,6 +284,17 @@ GRAPH: tuple[Entry, ...] = (
                   'goal_pose': '{ns}/goal_pose'},
           outputs={'cmd_vel': '{ns}/nc/cmd_vel'},
           work=('ugv_pose',)),
+    Entry('planner', 'ispace_planner.planner_node:PlannerNode', 'ispace-planner', 'ugv',
+          _planner,
+          inputs={'edge_map': '{ns}/edge_map', 'goal_pose': '{ns}/goal_pose',
+                  'ugv_pose': '{ns}/ugv_pose'},
+          outputs={'guidance_field': '{ns}/guidance_field',
+                   'guidance_field/info': '{ns}/guidance_field/info',
+                   'goal_reachable': '{ns}/goal_reachable'},
+          # after control: control runs on the newest field it has (a frame's field reaches
+          # it a turn later in either order), so the solve is off the command's path here
+          # as in a deployment with one process per node; lockstep runs are the same
+          work=('edge_map',), command_path=False),
     Entry('downlink', 'ispace_delay.delay_node:DelayNode', 'ispace-delay', 'ugv', _downlink,
           inputs={'input': '{ns}/nc/cmd_vel'}, outputs={'output': '{ns}/cmd_vel'},
           work=('cmd_vel', 'timer'), in_process=_RELAY_IN_PROCESS, takes_name=True),

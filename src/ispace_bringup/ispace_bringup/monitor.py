@@ -6,10 +6,18 @@ and reachability from the planner, the commands on both sides of the downlink, a
 site's JPEG stream for the overlay. The monitor also publishes the goal and, on demand,
 the overlay picture.
 
-For the latency figures it notes when each capture stamp reaches it on the robot's
-``cmd_vel`` (sim time), and with ``stamps`` also on the NC's image, pose, edge map, field
-and ``nc/cmd_vel`` (sim and wall time: the stages of a run with one process per node). With
-``diagnostics`` it reads the relays' counters from their ``diagnostics``.
+For the latency figures it notes (sim and wall time) when each capture stamp reaches it on
+the site's camera stream, the NC's image (with ``nc_image``), ``nc/cmd_vel`` and the robot's
+``cmd_vel``, and the wall time of every /clock tick it hears (a frame is captured at its
+tick): each frame's capture-to-command time (:func:`~ispace_bringup.results.frame_latency`).
+With ``stamps``
+it also notes the pose, edge map and field (the stages of a run with one process per node).
+With ``diagnostics`` it reads the relays' counters and the perception and planner figures
+from their ``diagnostics``.
+
+Converting the camera frames and fields for the overlay waits until one is drawn or the
+run ends (:meth:`Monitor.settle`): in one process the monitor's callbacks lie on the
+frames' way.
 """
 
 from __future__ import annotations
@@ -34,6 +42,8 @@ from ispace_common.image_codec import decode_bgr, write_image_file
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from nav_msgs.msg import OccupancyGrid, Odometry
 from numpy.typing import NDArray
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -46,10 +56,15 @@ from ispace_bringup.overlay import draw_overlay
 from ispace_bringup.run_state import RunState, Sample, StampTimes
 
 
-def monitor_node(robot: str, **node_kwargs: Any) -> Node:
-    """The monitor's node, on sim time, in the robot's namespace."""
-    return Node(MONITOR_NAME, namespace=robot, **node_kwargs,
-                parameter_overrides=[Parameter('use_sim_time', value=True)])
+def monitor_node(robot: str, *, quiet: bool = False, **node_kwargs: Any) -> Node:
+    """The monitor's node, on sim time, in the robot's namespace.
+
+    :param quiet: without the type description service (an in-process run's nodes).
+    """
+    overrides = [Parameter('use_sim_time', value=True)]
+    if quiet:
+        overrides.append(Parameter('start_type_description_service', value=False))
+    return Node(MONITOR_NAME, namespace=robot, **node_kwargs, parameter_overrides=overrides)
 
 
 class Monitor:
@@ -64,12 +79,14 @@ class Monitor:
     :param stamps: also note the arrivals of each stage's output (see the module).
     :param diagnostics: read the relays' counters (see :meth:`dropped`).
     :param transport: what the uplink carries (the NC's image topic).
+    :param nc_image: note the NC image's arrivals without ``stamps`` (a delaying uplink's
+        release, for :func:`~ispace_bringup.results.frame_latency`).
     """
 
     def __init__(self, node: Node, state: RunState, *, robot: str, stamped: bool,
                  occupied_threshold: int, planner: Any = None, out: Path | None = None,
                  stamps: bool = False, diagnostics: bool = False,
-                 transport: str = 'compressed',
+                 transport: str = 'compressed', nc_image: bool = False,
                  configuration: tuple[float, float] = (0.0, 0.0)) -> None:
         self.node = node
         self.configuration = configuration
@@ -81,11 +98,26 @@ class Monitor:
         self._stamps = stamps
         # event -> capture stamp [ns] -> (sim time, wall time) [s] of its first arrival
         self.arrivals: dict[str, StampTimes] = {
-            e: StampTimes() for e in ('image', 'pose', 'edges', 'field', 'sent', 'delivered')}
+            e: StampTimes() for e in ('frame', 'image', 'pose', 'edges', 'field', 'sent',
+                                      'delivered')}
+        # sim time [ns] of each /clock tick -> wall time [s] it was heard, and in lockstep
+        # the wall time [s] spent stepping the simulation up to it (see stepped)
+        self.ticks: dict[int, float] = {}
+        self.stepping: dict[int, float] = {}
+        self._stepped = 0.0
+        self._jump = self._clock.create_jump_callback(
+            JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None,
+                          on_clock_change=False), post_callback=self._on_tick)
         # relay node name -> its newest counters, and what earlier lives of it dropped
         self.relays: dict[str, dict[str, float]] = {}
         self._relay_base: dict[str, float] = {}
         self.relay_heard: dict[str, float] = {}  # relay name -> wall time of its newest status
+        # node name -> the values of its newest diagnostics status (perception, planner)
+        self.statuses: dict[str, dict[str, str]] = {}
+        self.status_heard: dict[str, float] = {}  # node name -> wall time of its newest
+        # the newest camera frame and field, converted when needed (settle)
+        self._last_jpeg: Any = None
+        self._last_field_msg: Image | None = None
 
         def sub(msg_type: Any, name: str, role: str, callback: Any, qos: Any) -> None:
             node.create_subscription(msg_type, topic(name, role, robot=robot), callback, qos)
@@ -103,11 +135,11 @@ class Monitor:
         sub(UInt32, 'sim', 'collision_count', self._on_count, LATCHED_QOS)
         # The monitor watches the site's JPEG stream for the overlay (not the NC's copy).
         sub(CompressedImage, 'camera', 'compressed', self._on_frame, SENSOR_QOS)
-        if stamps:
+        if stamps or nc_image:
             image_type = CompressedImage if transport == 'compressed' else Image
             node.create_subscription(
                 image_type, topic('uplink', 'output', robot=robot, transport=transport),
-                lambda msg: self._arrived('image', msg.header.stamp), SENSOR_QOS)
+                lambda msg: self._arrived('image', msg.header.stamp, always=True), SENSOR_QOS)
         if diagnostics:  # the relays of this robot publish in its namespace
             node.create_subscription(DiagnosticArray,
                                      topic_name('{ns}/diagnostics', robot=robot),
@@ -123,6 +155,18 @@ class Monitor:
     def _now(self) -> float:
         return float(self._clock.now().nanoseconds * 1e-9)
 
+    def _on_tick(self, jump: Any) -> None:
+        self.ticks[self._clock.now().nanoseconds] = time.monotonic()
+
+    def stepped(self, seconds: float) -> None:
+        """Note ``seconds`` of wall time spent stepping the simulation to the newest tick.
+
+        Lockstep's own time: the step, and the executor's last look for ready callbacks
+        before it.
+        """
+        self._stepped += seconds
+        self.stepping[self._clock.now().nanoseconds] = self._stepped
+
     def _arrived(self, event: str, stamp: Time, *, always: bool = False) -> None:
         """Note the first arrival of capture ``stamp`` at stage ``event``."""
         if not (self._stamps or always):
@@ -132,6 +176,8 @@ class Monitor:
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
+            self.statuses[status.name] = {kv.key: kv.value for kv in status.values}
+            self.status_heard[status.name] = time.monotonic()
             values = {}
             for kv in status.values:
                 try:
@@ -170,7 +216,7 @@ class Monitor:
     def _on_command(self, msg: Twist | TwistStamped) -> None:
         self.state.commands += 1
         if isinstance(msg, TwistStamped):
-            self._arrived('sent', msg.header.stamp)
+            self._arrived('sent', msg.header.stamp, always=True)
         if self.state.first_command_t is None:
             self.state.first_command_t = self._now()
 
@@ -194,15 +240,33 @@ class Monitor:
 
     def _on_field(self, msg: Image) -> None:
         self._arrived('field', msg.header.stamp)
+        s = self.state
+        if s.first_field is not None:
+            self._last_field_msg = msg
+            return
         try:
             vx, vy = image_to_field(msg)
         except ValueError:
             return
+        s.last_field = s.first_field = (vx.copy(), vy.copy())
+        s.ideal = self._ideal_path()
+
+    def settle(self) -> None:
+        """Convert the newest camera frame and field into the state (for the overlay)."""
         s = self.state
-        s.last_field = (vx.copy(), vy.copy())
-        if s.first_field is None:
-            s.first_field = s.last_field
-            s.ideal = self._ideal_path()
+        if self._last_field_msg is not None:
+            try:
+                vx, vy = image_to_field(self._last_field_msg)
+                s.last_field = (vx.copy(), vy.copy())
+            except ValueError:
+                pass
+            self._last_field_msg = None
+        if self._last_jpeg is not None:
+            try:
+                s.last_frame = decode_bgr(self._last_jpeg)
+            except ValueError:
+                pass
+            self._last_jpeg = None
 
     def _ideal_path(self) -> NDArray[np.float64]:
         """The ideal path [m]: ``follow`` on the first frame's field from the UGV's start."""
@@ -228,16 +292,22 @@ class Monitor:
         self.state.collisions = int(msg.data)
 
     def _on_frame(self, msg: CompressedImage) -> None:
+        self._arrived('frame', msg.header.stamp, always=True)
         s = self.state
         s.frames += 1
+        overlay = self.overlay_pub.get_subscription_count() > 0  # drawing takes time
+        if not (s.frames == 1 or overlay):
+            self._last_jpeg = msg.data  # decoded when needed (settle)
+            return
         try:
             frame = decode_bgr(msg.data)
         except ValueError:
             return
-        s.last_frame = frame
+        s.last_frame, self._last_jpeg = frame, None
         if s.frames == 1 and self.out is not None:  # the clean first view of the floor
             write_image_file(self.out / 'overhead.png', frame)
-        if self.overlay_pub.get_subscription_count() > 0:  # drawing takes time: on demand
+        if overlay:
+            self.settle()
             trajectory = s.samples.table()[:, 1:3] if s.samples else None
             img = draw_overlay(frame, s.resolution, edges=s.last_edges, field=s.last_field,
                                ideal_path=s.ideal, trajectory=trajectory, goal=s.goal)

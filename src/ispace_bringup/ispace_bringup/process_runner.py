@@ -22,6 +22,7 @@ from typing import Any
 
 import rclpy
 import yaml
+from ispace_common.input_guard import DIAGNOSTICS_PERIOD as GUARD_PERIOD
 from ispace_common.processes import stop_processes
 from ispace_sim.world import World
 from rclpy.context import Context
@@ -31,9 +32,17 @@ from ispace_bringup.config import RunConfig
 from ispace_bringup.executors import CallbackTimer
 from ispace_bringup.graph import DIAGNOSTICS_PERIOD, RUN_OUTPUTS, Placed, expand, place, topic_name
 from ispace_bringup.monitor import Monitor, monitor_node
-from ispace_bringup.results import Log, capture_to_command, conclude, stamp_latency
+from ispace_bringup.results import (
+    Log,
+    capture_to_command,
+    conclude,
+    frame_latency_figures,
+    planner_figures,
+    stamp_keep_up,
+    stamp_latency,
+)
 from ispace_bringup.run_state import finished
-from ispace_bringup.runners import Params, make_recorder, watch_robot
+from ispace_bringup.runners import Params, frame_times, make_recorder, watch_robot
 from ispace_bringup.signals import stop_requested
 
 # Times a node's process is started again at most in one run.
@@ -177,12 +186,18 @@ def _goal_readers(mon: Monitor) -> set[bytes]:
     return {bytes(i.endpoint_gid) for i in infos}
 
 
-def _last_diagnostics(mon: Monitor, timer: CallbackTimer, relays: list[str]) -> None:
-    """Wait (a bounded time) for a status of every relay sent after the run's end."""
+def _last_diagnostics(mon: Monitor, timer: CallbackTimer, relays: list[str],
+                      nodes: list[str]) -> None:
+    """Wait (a bounded time) for a status of every relay and node sent after the run's end.
+
+    :param nodes: the other nodes whose figures the summary takes (perception, planner),
+        reporting every ``input_guard.DIAGNOSTICS_PERIOD``.
+    """
     end = time.monotonic()
-    deadline = end + 3 * DIAGNOSTICS_PERIOD
-    while time.monotonic() < deadline and not all(
-            mon.relay_heard.get(name, 0.0) > end for name in relays):
+    deadline = end + 3 * max(DIAGNOSTICS_PERIOD, GUARD_PERIOD)
+    while time.monotonic() < deadline and not (
+            all(mon.relay_heard.get(name, 0.0) > end for name in relays)
+            and all(mon.status_heard.get(name, 0.0) > end for name in nodes)):
         timer.run_one(0.05)
 
 
@@ -206,6 +221,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
     takers = {p.fqn for p in placed
               if goal in p.topics('inputs', robots=[robot], transport=config.transport)}
     relays = [place(name, robot=robot).fqn for name in ('uplink', 'downlink')]
+    perception, planner = (place(name, robot=robot).fqn for name in ('perception', 'planner'))
     logs = out / 'logs'
     logs.mkdir(exist_ok=True)
     context = Context()
@@ -233,7 +249,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
             fleet.start_all()
             reason, wall = _watch_processes(config, mon, timer, fleet, listeners=len(takers),
                                             takers=takers, ready=record)
-            _last_diagnostics(mon, timer, relays)
+            _last_diagnostics(mon, timer, relays, [perception, planner])
         for recorder in recorders:
             recorder.drain(executor)
             recorder.close()
@@ -244,11 +260,21 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
         for recorder in recorders:
             recorder.destroy_node()
     try:
+        frames = frame_times(config, mon)
+        seen = mon.statuses.get(perception, {}).get('frames_processed')
+        processed = int(seen) if seen is not None else None
+        mon.settle()
         extra = {'dropped_uplink': mon.dropped(relays[0]),
                  'dropped_downlink': mon.dropped(relays[1]),
                  **stamp_latency(mon.arrivals, uplink_delay=config.uplink_delay,
-                                 downlink_delay=config.downlink_delay),
+                                 downlink_delay=config.downlink_delay, frames=frames),
+                 'frame_latency_ms': frame_latency_figures(frames),
                  'capture_to_command_ms': capture_to_command(mon.arrivals),
+                 # of the perception and planner processes' last lives (a respawned one
+                 # counts from its restart)
+                 'frames_processed': processed,
+                 'frames_keep_up': stamp_keep_up(mon.arrivals['edges'], config.camera_rate),
+                 **planner_figures(mon.statuses.get(planner)),
                  'wall_time_s': round(wall, 3), 'mode': 'processes', 'domain_id': domain,
                  'respawns': dict(fleet.respawns),
                  'faults': [{k: v for k, v in f.items() if k != 'pid'} for f in fleet.faults]}

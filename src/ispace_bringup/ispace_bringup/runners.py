@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import rclpy
 from ispace_common.rclpy_shim import share_time_source
 from ispace_sim.world import World
@@ -37,7 +38,11 @@ from ispace_bringup.results import (
     Log,
     capture_to_command,
     conclude,
+    frame_latency,
+    frame_latency_figures,
+    keep_up,
     latency_figures,
+    planner_figures,
 )
 from ispace_bringup.run_state import RunState, finished
 
@@ -84,18 +89,24 @@ def watch_robot(config: RunConfig, world: World, params: Params, node: Node, *,
     return Monitor(node, state, robot=robot.id, stamped=config.stamped_commands,
                    occupied_threshold=threshold, planner=planner, out=out,
                    configuration=(growth, body),
-                   stamps=processes, diagnostics=processes, transport=config.transport)
+                   stamps=processes, diagnostics=processes, transport=config.transport,
+                   nc_image=config.uplink_delay > 0 or config.jitter > 0)
+
+
+# The services no one can call in one process (its Context does not discover others):
+# each is one more entity that every wait of the executor visits, 7 per node.
+QUIET = {'start_type_description_service': False}
 
 
 def _build(placed: Placed, values: dict[str, Any], context: Context) -> Node:
-    """One node of the graph, in this process."""
+    """One node of the graph, in this process, without parameter and type services."""
     e = placed.entry
     args = (e.name,) if e.takes_name else ()
-    kwargs: dict[str, Any] = {'context': context}
+    kwargs: dict[str, Any] = {'context': context, 'start_parameter_services': False}
     if placed.namespace:
         kwargs['namespace'] = placed.namespace
-    node: Node = e.load()(*args, **kwargs,
-                          parameter_overrides=_overrides({**values, **e.in_process}))
+    node: Node = e.load()(*args, **kwargs, parameter_overrides=_overrides(
+        {**values, **e.in_process, **QUIET}))
     return node
 
 
@@ -117,8 +128,12 @@ def make_recorder(config: RunConfig, context: Context, *, sim_time: bool) -> Any
 
 
 def _drive(config: RunConfig, live: Live, timer: CallbackTimer,
-           on_step: StepHook | None) -> str:
-    """Step (lockstep) or pace (realtime) the loop until the run ends; why it ended."""
+           on_step: StepHook | None, mon: Monitor) -> str:
+    """Step (lockstep) or pace (realtime) the loop until the run ends; why it ended.
+
+    In lockstep the monitor is told the wall time each step of the simulation took, with
+    the executor's last look for ready callbacks before it (both are lockstep's own).
+    """
     reason = None
     sim, state = live.nodes['sim'], live.state
     if config.realtime:
@@ -131,7 +146,9 @@ def _drive(config: RunConfig, live: Live, timer: CallbackTimer,
         steps = sim.clock_every
         while reason is None:
             sim.advance(steps)
+            took = time.monotonic() - timer.last_end
             timer.drain()
+            mon.stepped(took)
             if on_step is not None:
                 on_step(live)
                 timer.drain()
@@ -139,20 +156,34 @@ def _drive(config: RunConfig, live: Live, timer: CallbackTimer,
     return reason
 
 
-def _figures(config: RunConfig, nodes: dict[str, Any], timer: CallbackTimer, *,
+def frame_times(config: RunConfig, mon: Monitor) -> list[float]:
+    """Each commanded frame's capture-to-command time [s] (``results.frame_latency``)."""
+    lockstep = not (config.realtime or config.processes)
+    return frame_latency(mon.arrivals, mon.ticks,
+                         uplink_holds=config.uplink_delay > 0 or config.jitter > 0,
+                         downlink_holds=config.downlink_delay > 0 or config.jitter > 0,
+                         stepping=mon.stepping if lockstep else None)
+
+
+def _figures(config: RunConfig, nodes: dict[str, Any], timer: CallbackTimer, mon: Monitor, *,
              stages: list[Placed], wall: float) -> dict[str, Any]:
     """The in-process runner's figures of the summary, from the driven robot's nodes."""
     u, d = nodes['uplink'].stats(), nodes['downlink'].stats()
+    frames = frame_times(config, mon)
+    processed = nodes['perception'].frames_processed
     return {
         'dropped_uplink': int(u['dropped']),
         'dropped_downlink': int(d['dropped']),
-        **latency_figures(timer.times, stages),
+        **latency_figures(timer.times, stages, frames),
+        'frame_latency_ms': frame_latency_figures(frames),
         'wall_time_s': round(wall, 3),
         'mode': 'realtime' if config.realtime else 'lockstep',
         # frames the NC's perception processed (fewer than `frames` when the uplink
-        # lost some, or when a paced run fell behind the camera: the sensor-data queue
-        # keeps the newest frames, so a backlog cannot grow)
-        'frames_processed': nodes['perception'].frames_processed,
+        # lost some, or when a paced run fell behind the camera: only the newest frame
+        # waits for perception, so a backlog cannot grow)
+        'frames_processed': processed,
+        'frames_keep_up': keep_up(nodes['camera'].frames, processed),
+        **planner_figures(nodes['planner'].solve_stats()),
         'compensation': nodes['control'].get_parameter('compensation').value,
         # commands the robot dropped as max_command_age late, and the zero commands
         # control sent for want of a pose
@@ -169,12 +200,16 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         :class:`Live` run: a test's fault schedule.
     """
     from ispace_common.params import ParameterError
+    from ispace_perception.perception_node import OPENCV_THREADS
 
     # One process, one Context: deaf to the network, so runs never hear each other.
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+    # OpenCV as in the perception process (every node's images are small), restored after.
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(OPENCV_THREADS)
     context = Context()
     rclpy.init(args=[], context=context)
-    executor = OrderedExecutor(context=context)
+    executor = OrderedExecutor(context=context, quiet_events=True)
     nodes: list[Node] = []
     recorder = None
     robot = world.robots[0].id
@@ -189,7 +224,8 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         for p in placed:  # import every class first: no import between two constructions
             p.entry.load()
         # The monitor's node exists first (it joins the executor after the loop's nodes).
-        watcher = monitor_node(robot, context=context)
+        watcher = monitor_node(robot, context=context, start_parameter_services=False,
+                               quiet=True)
         built: dict[str, Node] = {}
         try:
             for p in placed:
@@ -218,13 +254,15 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         mon.publish_goal()
         timer.drain()
         wall0 = time.monotonic()
-        reason = _drive(config, Live(by_name, mon.state), timer, on_step)
+        reason = _drive(config, Live(by_name, mon.state), timer, on_step, mon)
         stages = [p for p in placed if p.entry.work and p.robot in (None, robot)]
-        extra = _figures(config, by_name, timer, stages=stages, wall=time.monotonic() - wall0)
+        extra = _figures(config, by_name, timer, mon, stages=stages,
+                         wall=time.monotonic() - wall0)
         extra['capture_to_command_ms'] = capture_to_command(mon.arrivals)
         if recorder is not None:
             recorder.drain(executor)
         mon.state.frames = by_name['camera'].frames
+        mon.settle()
         return conclude(config, mon.state, out=out, reason=reason, world=world.name,
                         extra=extra, log=log, geometry=world)
     finally:
@@ -234,3 +272,4 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.shutdown(context=context)
+        cv2.setNumThreads(threads)

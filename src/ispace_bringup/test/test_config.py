@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_world
@@ -51,6 +52,27 @@ def test_the_command_line_exits_2_on_a_world_of_two_robots(tmp_path: Path) -> No
     assert 'only one robot is driven yet' in result.stderr
 
 
+def test_the_start_jitter_follows_the_seed_within_its_radius(tmp_path: Path) -> None:
+    def start(seed: int, name: str, jitter: float = 0.02) -> tuple[float, float, float]:
+        config = RunConfig(start=(1.0, 1.0, 0.5), start_jitter=jitter, seed=seed,
+                           camera_noise=4.0)
+        (tmp_path / name).mkdir()
+        world, _ = prepare_world(config, tmp_path / name)
+        return world.robots[0].start
+
+    starts = [start(seed, f's{seed}') for seed in range(8)]
+    assert start(3, 'again') == starts[3]  # the same seed: the same start
+    assert len(set(starts)) == 8  # different seeds: different starts
+    offsets = [np.hypot(x - 1.0, y - 1.0) for x, y, _ in starts]
+    assert max(offsets) <= 0.02 and max(offsets) > 0.005
+    assert all(theta == 0.5 for _, _, theta in starts)  # the heading is kept
+    assert start(3, 'none', jitter=0.0) == (1.0, 1.0, 0.5)
+    config = RunConfig(seed=5, camera_noise=4.0)
+    _, world_file = prepare_world(config, tmp_path)
+    camera = node_parameters(config, world_file)['/camera']
+    assert (camera['noise_std'], camera['seed']) == (4.0, 5)
+
+
 def test_a_goal_outside_the_workspace_is_refused(tmp_path: Path) -> None:
     with pytest.raises(RunError, match='outside'):
         prepare_world(RunConfig(goal=(9.0, 1.0)), tmp_path)
@@ -69,6 +91,18 @@ def test_a_parameter_file_changes_any_parameter_but_those_the_run_sets(tmp_path:
     assert params['/ugv0/uplink']['queue_limit'] == 7
     assert params['/ugv0/uplink']['input_topic'] == '/camera/image_raw/compressed'
     assert all(p['use_sim_time'] is False for name, p in params.items() if name != '/sim')
+
+
+def test_controls_watchdog_model_follows_the_sims_from_a_parameter_file(tmp_path: Path) -> None:
+    file = tmp_path / 'p.yaml'
+    file.write_text('/sim:\n  ros__parameters:\n    cmd_timeout: 0.8\n')
+    _, world_file = prepare_world(RunConfig(), tmp_path)
+    assert node_parameters(RunConfig(params_file=file), world_file)['/ugv0/control'][
+        'cmd_timeout'] == 0.8
+    file.write_text(file.read_text() + '/ugv0/control:\n  ros__parameters:\n'
+                    '    cmd_timeout: 0.6\n')
+    assert node_parameters(RunConfig(params_file=file), world_file)['/ugv0/control'][
+        'cmd_timeout'] == 0.6  # control's own setting wins
 
 
 def test_playout_covers_the_worst_delay_of_the_links() -> None:

@@ -44,9 +44,9 @@ def _two_robot_world(tmp_path: Path) -> Path:
 def test_one_robot_gives_the_loop_in_executor_order() -> None:
     placed = expand(['ugv0'])
     assert [p.fqn for p in placed] == [
-        '/sim', '/camera', '/ugv0/uplink', '/ugv0/perception', '/ugv0/planner',
-        '/ugv0/control', '/ugv0/downlink']
-    assert STAGES == ('camera', 'uplink', 'perception', 'planner', 'control', 'downlink')
+        '/sim', '/camera', '/ugv0/uplink', '/ugv0/perception', '/ugv0/control',
+        '/ugv0/planner', '/ugv0/downlink']
+    assert STAGES == ('camera', 'uplink', 'perception', 'control', 'planner', 'downlink')
     assert [p.fqn for p in expand(['a', 'b'])][2::5] == ['/a/uplink', '/b/uplink']
 
 

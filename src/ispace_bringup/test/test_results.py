@@ -63,11 +63,59 @@ def test_latency_adds_the_work_of_each_stage_and_leaves_the_planner_off_the_comm
              ('/ugv0/planner', 'edge_map'): [0.010],
              ('/ugv0/control', 'ugv_pose'): [0.002],
              ('/ugv1/control', 'ugv_pose'): [9.0]}  # another robot's node: not counted
-    figures = latency_figures(times, stages)
+    figures = latency_figures(times, stages, [0.004, 0.02, 0.006])
     median = figures['latency_ms']
     assert median == {'camera': 2.0, 'uplink': 1.0, 'perception': 0.0, 'planner': 10.0,
-                      'control': 2.0, 'downlink': 0.0, 'total': 15.0, 'command_path': 5.0}
+                      'control': 2.0, 'downlink': 0.0, 'total': 6.0, 'command_path': 5.0,
+                      'stages': 15.0}
     assert figures['latency_p90_ms']['camera'] == pytest.approx(2.8)
+    assert figures['latency_p90_ms']['total'] == pytest.approx(17.2)
+    assert latency_figures(times, stages, [])['latency_ms']['total'] is None
+
+
+def test_each_frame_counts_from_its_capture_tick_to_its_command_less_the_links_holds(
+) -> None:
+    from ispace_bringup.results import frame_latency, frame_latency_figures
+
+    # frames captured at 1, 2, 3 s (their ticks heard at wall 101, 102, 103 s); 0.1 s links
+    ticks, arrivals = {}, {e: {} for e in ('frame', 'image', 'sent', 'delivered')}
+    for k in (1, 2, 3):
+        ns, wall = k * 1_000_000_000, 100.0 + k
+        ticks[ns] = wall
+        ticks[ns + 100_000_000] = wall + 0.3  # the uplink's release tick, heard 0.3 s later
+        arrivals['frame'][ns] = (k, wall + 0.002)  # rendered, at the uplink's input
+        arrivals['image'][ns] = (k + 0.1, wall + 0.301)
+        arrivals['sent'][ns] = (k + 0.1, wall + 0.300 + 0.004 * k)  # 4 to 12 ms at the NC
+        arrivals['delivered'][ns] = (k + 0.2, wall + 0.6)
+    del arrivals['image'][2_000_000_000]  # a frame not seen at the NC: not counted
+    held = frame_latency(arrivals, ticks, uplink_holds=True, downlink_holds=True)
+    assert held == pytest.approx([0.006, 0.014])
+    whole = frame_latency(arrivals, ticks, uplink_holds=False, downlink_holds=False)
+    assert whole == pytest.approx([0.6, 0.6, 0.6])
+    figures = frame_latency_figures(held)
+    assert figures['n'] == 2 and figures['p50'] == pytest.approx(10.0)
+    assert figures['halves'] == pytest.approx([6.0, 14.0])
+    assert frame_latency_figures([])['p50'] is None
+
+
+def test_the_planner_keys_from_its_solve_figures() -> None:
+    from ispace_bringup.results import keep_up, planner_figures
+
+    stats = {'maps_skipped': 4, 'solves': 11, 'maps_unchanged': 2, 'maps_corrected': 7,
+             'maps_full': 1, 'maps_sor': 0, 'solve_ms_p50': '3.500', 'solve_ms_p90': '9.250'}
+    figures = planner_figures(stats)
+    assert figures['planner_incremental_share'] == 0.9
+    assert figures['planner_skipped_maps'] == 4 and figures['planner_solves']['full'] == 1
+    assert figures['planner_ms'] == {'p50': 3.5, 'p90': 9.25}
+    none = planner_figures(None)
+    assert none['planner_incremental_share'] is None and none['planner_ms']['p50'] is None
+    assert keep_up(200, 199) == 0.995 and keep_up(0, 0) is None and keep_up(5, None) is None
+    from ispace_bringup.results import stamp_keep_up
+
+    # 30 Hz: stamps on 10 ms ticks 30 or 40 ms apart; 2 of 31 frames not processed
+    stamps = [round(k * 1e9 / 30, -7) for k in range(31) if k not in (7, 20)]
+    assert stamp_keep_up([int(t) for t in stamps], 30.0) == round(29 / 31, 4)
+    assert stamp_keep_up([5], 30.0) is None
 
 
 def test_stage_figures_and_capture_to_command_from_the_stamps() -> None:
@@ -84,18 +132,19 @@ def test_stage_figures_and_capture_to_command_from_the_stamps() -> None:
         arrivals['sent'][ns] = (k + 0.122, wall + 0.122)
         arrivals['delivered'][ns] = (k + 0.23, wall + 0.23)
     del arrivals['pose'][3 * 1_000_000_000]  # a pose lost: that stamp has no control figure
-    figures = stamp_latency(arrivals, uplink_delay=0.1, downlink_delay=0.1)['latency_ms']
+    figures = stamp_latency(arrivals, uplink_delay=0.1, downlink_delay=0.1,
+                            frames=[0.03])['latency_ms']
     assert figures['uplink'] == pytest.approx(10.0)
     assert figures['perception'] == pytest.approx(10.0)
     assert figures['planner'] == pytest.approx(30.0)
     assert figures['control'] == pytest.approx(2.0)
     assert figures['downlink'] == pytest.approx(8.0)
-    assert figures['total'] == pytest.approx(60.0)
+    assert figures['stages'] == pytest.approx(60.0) and figures['total'] == pytest.approx(30.0)
     assert figures['command_path'] == pytest.approx(30.0)
     c2c = capture_to_command(arrivals)
     assert c2c['n'] == 3 and c2c['p50'] == pytest.approx(230.0)
-    empty = stamp_latency({}, uplink_delay=0.0, downlink_delay=0.0)['latency_ms']
-    assert empty['uplink'] is None and empty['total'] == 0.0
+    empty = stamp_latency({}, uplink_delay=0.0, downlink_delay=0.0, frames=[])['latency_ms']
+    assert empty['uplink'] is None and empty['stages'] == 0.0 and empty['total'] is None
     assert capture_to_command({})['n'] == 0
 
 

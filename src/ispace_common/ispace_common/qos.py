@@ -20,6 +20,14 @@ from rclpy.qos import (
 # Images and poses: a late frame is worthless, so best effort and keep only the newest few.
 SENSOR_QOS: QoSProfile = qos_profile_sensor_data
 
+# The NC's camera input: the newest frame only, never stale ones queued behind a slow callback.
+NEWEST_FRAME_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 # Edge maps, guidance fields, world markers: a late joiner needs the last one at once.
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

@@ -46,6 +46,11 @@ PARAMS = (
     Param('dmax', 0.3, 'maximum look-ahead distance d_max [m] (eq. 11a)', low=0.02, high=5.0),
     Param('beta', 0.5, 'look-ahead shrink rate with abs(A) [m] (eq. 11a)', low=0.0, high=100.0),
     Param('alpha', 0.3, 'tracker speed gain alpha [m/s] (eq. 11b)', low=0.01, high=2.0),
+    Param(
+        'min_lookahead', 0.0,
+        'floor of the look-ahead d0 [m] (a few pose errors: a one-cell reference can lock '
+        "the tracker into a turn in place); 0: one cell, the paper's", low=0.0, high=1.0,
+    ),
     Param('max_linear_speed', 0.45, 'limit on |v| [m/s]', low=0.01, high=5.0),
     Param('max_angular_speed', 3.0, 'limit on |omega| [rad/s]', low=0.05, high=20.0),
     Param('wheel_radius', 0.03, 'wheel radius r [m] (eq. 1)', low=0.001, high=1.0),
@@ -53,6 +58,17 @@ PARAMS = (
     Param(
         'max_wheel_speed', 15.0, 'wheel speed limit [rad/s] through eq. (1); 0 disables it',
         low=0.0, high=1000.0,
+    ),
+    Param(
+        'max_wheel_accel', 0.0,
+        "the robot's wheel acceleration limit [rad/s^2], which the predictor models; 0: a "
+        'command acts at once', low=0.0, high=1e5,
+    ),
+    Param(
+        'cmd_timeout', 0.0,
+        "the robot's watchdog [s]: it brakes this long after its last command when no other "
+        'comes (lost frames or commands); the predictor models it; 0: none', low=0.0,
+        high=3600.0,
     ),
     Param('goal_tolerance', 0.05, 'stop within this distance of the goal [m]', low=0.0, high=2.0),
     Param(
@@ -156,7 +172,7 @@ class ControlNode(Node):
 
     def _make_controller(self, v: Mapping[str, Any]) -> Controller:
         tracker = TrackerConfig(
-            dmax=v['dmax'], beta=v['beta'], alpha=v['alpha'],
+            dmax=v['dmax'], beta=v['beta'], alpha=v['alpha'], min_lookahead=v['min_lookahead'],
             max_linear_speed=v['max_linear_speed'], max_angular_speed=v['max_angular_speed'],
             wheel_radius=v['wheel_radius'], track_width=v['track_width'],
             max_wheel_speed=v['max_wheel_speed'], goal_tolerance=v['goal_tolerance'],
@@ -168,7 +184,9 @@ class ControlNode(Node):
             )
         cfg = ControllerConfig(tracker=tracker, compensation=v['compensation'],
                                downlink_delay=v['downlink_delay'],
-                               command_latency=v['command_latency'])
+                               command_latency=v['command_latency'],
+                               max_wheel_accel=v['max_wheel_accel'],
+                               cmd_timeout=v['cmd_timeout'])
         return Controller(cfg, self._gain_tables.get(v['compensation']))
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
@@ -250,9 +268,14 @@ class ControlNode(Node):
             self.field = None
             return
         origin = self.info.origin.position
+        old = self.field
         self.field = GuidanceField(self._vx, self._vy, float(self.info.resolution),
                                    origin=(float(origin.x), float(origin.y)))
-        self.controller.prev_abs_a = None
+        # A re-solve on the same grid (edge flicker, the robot's own motion: most frames
+        # with a noisy camera) keeps the look-ahead; a field on another grid starts afresh.
+        if old is None or (old.vx.shape, old.resolution, old.origin) != (
+                self.field.vx.shape, self.field.resolution, self.field.origin):
+            self.controller.prev_abs_a = None
 
     def _on_goal(self, msg: PoseStamped) -> None:
         """The goal of the goal_tolerance stop; one off the field's map is refused."""

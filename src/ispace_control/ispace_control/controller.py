@@ -10,7 +10,10 @@ to send now, applying the delay compensation selected by ``compensation``:
   commands already sent (``ispace_control.predictor``);
 - ``gsm+predictor``: both, with the table tuned for the predictor in the loop.
 
-Every command returned (including holds) is recorded as sent at ``now`` for the predictor.
+Every command returned (including holds) is recorded for the predictor: as sent at
+``now``, or with a playout buffer (``command_latency``) by the time it takes effect. With a
+playout buffer, a frame older than one already answered gets the command already in effect
+at its slot, so the newer commands' predictions stay exact.
 """
 
 from __future__ import annotations
@@ -18,7 +21,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ispace_control.gsm import GainTable
-from ispace_control.predictor import CommandHistory, predict_pose, predict_with_history
+from ispace_control.predictor import (
+    CommandHistory,
+    Drive,
+    predict_pose,
+    predict_with_history,
+)
 from ispace_control.qcfpt import (
     GuidanceField,
     TrackerConfig,
@@ -40,12 +48,28 @@ class ControllerConfig:
         time + this [s] (a playout buffer that makes the loop delay constant); the
         predictor then knows exactly when every command acts, and ``downlink_delay`` is
         not used.
+    :param max_wheel_accel: the robot's wheel acceleration limit [rad/s^2], which the
+        predictor models (a command's speed is reached over a ramp); 0: at once.
+    :param cmd_timeout: the robot's watchdog [s] (it brakes this long after the last
+        command when no other comes: lost frames or commands), which the predictor models;
+        0: none.
     """
 
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     compensation: str = 'predictor'
     downlink_delay: float = 0.0
     command_latency: float = 0.0
+    max_wheel_accel: float = 0.0
+    cmd_timeout: float = 0.0
+
+    def drive(self) -> Drive | None:
+        """The drive the predictor models; None: commands act at once and hold."""
+        if self.max_wheel_accel <= 0.0 and self.cmd_timeout <= 0.0:
+            return None
+        t = self.tracker
+        return Drive(wheel_radius=t.wheel_radius, track_width=t.track_width,
+                     max_wheel_accel=self.max_wheel_accel, max_wheel_speed=t.max_wheel_speed,
+                     cmd_timeout=self.cmd_timeout)
 
     def __post_init__(self) -> None:
         if self.compensation not in COMPENSATIONS:
@@ -82,6 +106,7 @@ class Controller:
         self.gain_table = gain_table
         self.history = CommandHistory()
         self.prev_abs_a: float | None = None
+        self._drive = cfg.drive()
 
     def reset(self) -> None:
         """Forget the look-ahead state and the command history (new goal or field)."""
@@ -93,10 +118,9 @@ class Controller:
         if self.cfg.command_latency <= 0.0:
             self.history.add(now, v=v, omega=omega)
             return
-        t_effect = capture_time + self.cfg.command_latency
-        # A command for an older frame than the last one is dropped by the robot as stale.
-        if not len(self.history) or t_effect >= self.history.last_time():
-            self.history.add(t_effect, v=v, omega=omega)
+        # The robot's playout buffer applies each command at its own time, in stamp order,
+        # however the links reorder them.
+        self.history.insert(capture_time + self.cfg.command_latency, v=v, omega=omega)
 
     def hold(self, now: float, capture_time: float | None = None) -> None:
         """Record that a zero command was sent at ``now`` [s] (a rejected input)."""
@@ -120,15 +144,25 @@ class Controller:
                 # The history holds effect times: predict to this command's own.
                 use = predict_pose(pose, t_from=capture_time,
                                    t_to=capture_time + cfg.command_latency,
-                                   effects=self.history.effects(0.0))
+                                   effects=self.history.effects(0.0), drive=self._drive)
         else:
             delay = max(0.0, now - capture_time) + cfg.downlink_delay
             if cfg.compensation in ('predictor', 'gsm+predictor'):
                 use = predict_with_history(
                     pose, capture_time=capture_time, now=now, history=self.history,
-                    downlink_delay=cfg.downlink_delay,
+                    downlink_delay=cfg.downlink_delay, drive=self._drive,
                 )
         out = track(use, guidance, cfg=cfg.tracker, goal=goal, prev_abs_a=self.prev_abs_a)
+        t_effect = capture_time + cfg.command_latency
+        if cfg.command_latency > 0.0 and len(self.history) and (
+                self.history.last_time() > t_effect):
+            # A frame older than one already answered (a reordering uplink): the newer
+            # commands were predicted with the command then in effect holding through this
+            # frame's slot, so it is sent again (it also keeps the robot's watchdog fed).
+            v, omega = self.history.active(t_effect)
+            self._record(now, capture_time, v, omega)
+            return ControlStep(v=v, omega=omega, gain=1.0, delay=cfg.command_latency,
+                               pose_used=use, tracker=out)
         gain = 1.0
         if out.status == 'track':
             self.prev_abs_a = abs(out.a)

@@ -57,6 +57,10 @@ class TrackerConfig:
     :param max_wheel_speed: wheel speed limit [rad/s]; 0 disables the wheel limit.
     :param goal_tolerance: stop when the robot is this close to the goal [m].
     :param min_lookahead_steps: lower bound on delta_L [cells] (the paper's minimum is 1).
+    :param min_lookahead: lower bound on d0 [m] (0: none). With a look-ahead of one cell a
+        pose error of a few millimetres turns the reference's bearing round, so eq. (11a)
+        can lock into a turn in place (a large |A| keeps d0 short); a floor of a few pose
+        errors keeps the bearing true.
     """
 
     dmax: float = 0.3
@@ -69,6 +73,7 @@ class TrackerConfig:
     max_wheel_speed: float = 15.0
     goal_tolerance: float = 0.05
     min_lookahead_steps: int = 1
+    min_lookahead: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -259,10 +264,11 @@ def track(
         return TrackerOutput('goal', 0.0, 0.0, x, y)
     row, col = field.to_cell(x, y)
     if prev_abs_a is None:
-        d0 = cfg.min_lookahead_steps * field.resolution
-        steps = cfg.min_lookahead_steps
+        d0 = max(cfg.min_lookahead_steps * field.resolution, cfg.min_lookahead)
+        steps = max(cfg.min_lookahead_steps, math.floor(cfg.min_lookahead / field.resolution))
     else:
-        d0 = lookahead_distance(prev_abs_a, dmax=cfg.dmax, beta=cfg.beta)
+        d0 = max(lookahead_distance(prev_abs_a, dmax=cfg.dmax, beta=cfg.beta),
+                 cfg.min_lookahead)
         steps = lookahead_steps(d0, field.resolution, minimum=cfg.min_lookahead_steps,
                                 maximum=2 * (field.vx.shape[0] + field.vx.shape[1]))
     r_ref, c_ref, taken = reference_point(field, row, col, steps=steps)

@@ -81,6 +81,15 @@ def test_uniform_field_gives_forward_command(ros) -> None:
     # the second pose uses the look-ahead of the first (|A| = 0): d0 = dmax
     cmd, _ = rig.send_pose(0.3, 0.3, 0.0)
     assert cmd.linear.x == pytest.approx(0.3, rel=1e-6)
+    # a re-solved field on the same grid (every frame of a noisy camera) keeps the
+    # look-ahead: d0 stays dmax instead of falling back to one cell
+    old = rig.ctl.field
+    rig.field_pub.publish(field_to_image(*uniform(), header=Header(frame_id='map')))
+    assert spin_until(ros.executor, lambda: rig.ctl.field is not old, 5.0)
+    n = len(rig.looks)
+    rig.send_pose(0.3, 0.3, 0.0)
+    assert spin_until(ros.executor, lambda: len(rig.looks) > n, 3.0)
+    assert rig.looks[-1].data == pytest.approx(0.3)
     assert spin_until(ros.executor, lambda: len(rig.refs) > 0 and len(rig.looks) > 0, 3.0)
     assert rig.refs[-1].point.x > 0.3 and rig.refs[-1].point.y == pytest.approx(0.3, abs=1e-3)
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from ispace_control.predictor import (
     CommandHistory,
+    Drive,
     integrate_unicycle,
     predict_pose,
     predict_with_history,
@@ -78,6 +79,40 @@ def test_scheduled_commands_predict_to_their_own_effect_time() -> None:
     second = ctl.step((0.2, 0.375, 0.0), 0.2, now=0.6, guidance=field, goal=None)
     # The first command acts from 1.0 s, the second from 1.2 s: 0.2 s of the first.
     assert second.pose_used[0] == pytest.approx(0.2 + first.v * 0.2)
-    # A pose older than the last one gives a command the robot drops: not recorded.
-    ctl.step((0.2, 0.375, 0.0), 0.1, now=0.7, guidance=field, goal=None)
-    assert ctl.history.last_time() == pytest.approx(1.2)
+    # A pose older than the last one (a reordering uplink), its effect time between the
+    # two: the second command was predicted with the first holding through 1.1 s, so the
+    # first is sent again for it (the robot's playout buffer applies it at its own time).
+    third = ctl.step((0.5, 0.375, 0.5), 0.1, now=0.7, guidance=field, goal=None)
+    assert (third.v, third.omega) == (first.v, first.omega)
+    assert [e[0] for e in ctl.history.effects(0.0)] == pytest.approx([1.0, 1.1, 1.2])
+
+
+def test_wheel_acceleration_ramps_the_speed_up() -> None:
+    """A drive with bounded wheel acceleration reaches a command over a ramp."""
+    drive = Drive(wheel_radius=0.03, track_width=0.2, max_wheel_accel=40.0,
+                  max_wheel_speed=15.0)
+    # 0.3 m/s from rest: 10 rad/s at 40 rad/s^2 takes 0.25 s, so 1 s covers 0.3 - 0.0375 m.
+    x, y, yaw = predict_pose((0.0, 0.0, 0.0), t_from=0.0, t_to=1.0,
+                             effects=[(0.0, 0.3, 0.0)], drive=drive)
+    assert x == pytest.approx(0.3 - 0.5 * 0.3 * 0.25, abs=1e-3) and y == yaw == 0.0
+    # A command that took effect long before t_from: the wheels have settled, exact arcs.
+    eff = [(-5.0, 0.2, 0.4)]
+    got = predict_pose((1.0, 2.0, 0.3), t_from=0.0, t_to=1.5, effects=eff, drive=drive)
+    want = predict_pose((1.0, 2.0, 0.3), t_from=0.0, t_to=1.5, effects=eff)
+    assert got == pytest.approx(want, abs=1e-6)
+    # A reversal at 0.5 s ramps over 0.5 s (through 0 m of travel), then 0.5 s backwards:
+    # back at the start, where commands acting at once would be 0.15 m behind it.
+    eff = [(-5.0, 0.3, 0.0), (0.5, -0.3, 0.0)]
+    got = predict_pose((0.0, 0.0, 0.0), t_from=0.0, t_to=1.5, effects=eff, drive=drive)
+    assert got[0] == pytest.approx(0.0, abs=3e-3)
+    assert predict_pose((0.0, 0.0, 0.0), t_from=0.0, t_to=1.5, effects=eff)[0] == (
+        pytest.approx(-0.15))
+
+
+def test_history_inserts_by_effect_time() -> None:
+    h = CommandHistory()
+    h.insert(1.0, v=0.1, omega=0.0)
+    h.insert(1.4, v=0.3, omega=0.0)
+    h.insert(1.2, v=0.2, omega=0.0)
+    h.insert(1.2, v=0.25, omega=0.0)  # the same time: replaced
+    assert h.effects(0.0) == [(1.0, 0.1, 0.0), (1.2, 0.25, 0.0), (1.4, 0.3, 0.0)]

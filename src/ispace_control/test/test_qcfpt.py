@@ -168,3 +168,7 @@ def test_lookahead_uses_previous_abs_a() -> None:
     assert straight.delta_l == 24
     curved = track((0.5, 0.375, 0.0), f, cfg=cfg, prev_abs_a=20.0)
     assert curved.delta_l == lookahead_steps(0.3 / 11.0, RES)
+    # a floor on d0: a large |A| and the start keep a look-ahead of min_lookahead
+    floor = TrackerConfig(dmax=0.3, beta=0.5, min_lookahead=0.05)
+    assert track((0.5, 0.375, 0.0), f, cfg=floor, prev_abs_a=1e4).delta_l == 4
+    assert track((0.5, 0.375, 0.0), f, cfg=floor, prev_abs_a=None).delta_l == 4

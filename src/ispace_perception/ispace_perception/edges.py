@@ -29,6 +29,7 @@ half a pixel of the true crossing.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, cast
@@ -36,6 +37,8 @@ from typing import Any, cast
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from ispace_perception.kernels import strong_zero_crossings
 
 DEFAULT_SIGMA = 1.0  # [px] Gaussian scale; with ksize 7 this is the paper's kernel
 DEFAULT_CONTRAST = 8.0  # [grey levels / px] zeta (see README.md, "Detector parameters")
@@ -164,20 +167,48 @@ def detect_edges(gray: NDArray[Any], *, sigma: float = DEFAULT_SIGMA,
     image = np.asarray(gray)
     if image.ndim not in (2, 3) or image.size == 0:
         raise ValueError(f'detect_edges needs an (H, W) or (H, W, C) image, got {image.shape}')
-    planes = [image] if image.ndim == 2 else cv2.split(np.ascontiguousarray(image))
-    edges: NDArray[np.bool_] | None = None
-    for plane in planes:  # at most 4 channels; each is filtered whole
-        found = _edges_of_plane(_as_float(plane), float(sigma), float(contrast), int(ksize))
-        edges = found if edges is None else edges | found
-    assert edges is not None
-    return edges
+    if image.ndim == 2:
+        image = image[:, :, None]
+    if image.dtype != np.uint8:  # OpenCV filters uint8 to float32 directly
+        image = _as_float(image)
+    g, d1, d2 = gaussian_kernels(float(sigma), int(ksize))
+    out = np.empty(image.shape[:2], np.bool_)
+    # OpenCV filters up to 4 interleaved channels in one call: what a pixel gives is the same
+    # as for the channel alone.
+    for k in range(0, image.shape[2], 4):
+        planes = np.ascontiguousarray(image[:, :, k:k + 4])
+        log, gx, gy = _scratch(planes.shape)
+        _filter(planes, d2, g, log)  # as laplacian_of_gaussian: lxx + lyy
+        np.add(log, _filter(planes, g, d2, gx), out=log)
+        _filter(planes, d1, g, gx)  # as gradient_magnitude
+        _filter(planes, g, d1, gy)
+        found = strong_zero_crossings(log, gx, gy, float(contrast), np.empty_like(out))
+        out = found if k == 0 else out | found
+    return out
 
 
-def _edges_of_plane(plane: NDArray[np.float32], sigma: float, contrast: float,
-                    ksize: int) -> NDArray[np.bool_]:
-    return zero_crossings(laplacian_of_gaussian(plane, sigma=sigma, ksize=ksize)) & (
-        gradient_magnitude(plane, sigma=sigma, ksize=ksize) >= contrast
-    )
+def _filter(image: NDArray[Any], kx: NDArray[np.float32], ky: NDArray[np.float32],
+            dst: NDArray[np.float32]) -> NDArray[np.float32]:
+    """``image`` (H, W, C) filtered by ``kx`` along rows and ``ky`` along columns into ``dst``."""
+    src, into = (image[:, :, 0], dst[:, :, 0]) if image.shape[2] == 1 else (image, dst)
+    cv2.sepFilter2D(src, cv2.CV_32F, kx, ky, dst=into, borderType=cv2.BORDER_REPLICATE)
+    return dst
+
+
+_SCRATCH = threading.local()
+
+
+def _scratch(shape: tuple[int, ...]) -> tuple[NDArray[np.float32], ...]:
+    """Three float32 (H, W, C) work images of this thread, reused from frame to frame.
+
+    Fresh images of a frame's size are allocated and mapped anew each time, a page fault per
+    4 KB touched: that cost as much as the filters themselves.
+    """
+    held: tuple[NDArray[np.float32], ...] | None = getattr(_SCRATCH, 'images', None)
+    if held is None or held[0].shape != shape:
+        held = tuple(np.empty(shape, np.float32) for _ in range(3))
+        _SCRATCH.images = held
+    return held
 
 
 def detect_edges_bgr(bgr: NDArray[Any], config: EdgeConfig = EdgeConfig()) -> NDArray[np.bool_]:

@@ -112,6 +112,34 @@ def _hue_deg(bgr: NDArray[np.floating[Any]]) -> float:
     return 60.0 * h
 
 
+def percentile(values: NDArray[np.float32], q: float) -> float:
+    """``np.percentile(values, q)`` of a 1-D float32 array, to the bit, without its overhead.
+
+    Linear interpolation between the two order statistics around ``(n - 1) q / 100``,
+    computed as numpy computes it (float32 values, a Python float weight).
+    """
+    n = values.size
+    virtual = (n - 1) * (q / 100)
+    if virtual >= n - 1:
+        return float(values.max())
+    i = math.floor(virtual)
+    gamma = virtual - i
+    part = np.partition(values, (i, i + 1))
+    a, b = part[i], part[i + 1]
+    diff = b - a
+    return float(b - diff * (1 - gamma) if gamma >= 0.5 else a + diff * gamma)
+
+
+def median(values: NDArray[np.float32]) -> float:
+    """``np.median(values)`` of a 1-D float32 array without NaN, to the bit."""
+    n = values.size
+    half = n // 2
+    if n % 2:
+        return float(np.partition(values, half)[half])
+    part = np.partition(values, (half - 1, half))
+    return float((part[half - 1] + part[half]) / np.float32(2))
+
+
 ID_WEIGHT = 0.2  # weight of the id -> centre direction in the heading
 
 PALETTE_HUES_DEG: tuple[float, ...] = tuple(
@@ -159,14 +187,13 @@ def detect_robots(bgr: NDArray[np.uint8], resolution: float, *,
     centres: list[tuple[float, float]] = []
     for image, level in ((low, floor), (value, floor_v)):
         dark = image.astype(np.float32) < config.dark_ratio * level.astype(np.float32)
-        count, _labels, stats, _ = cv2.connectedComponentsWithStats(
-            dark.astype(np.uint8), connectivity=8)
-        for i in range(1, count):
-            x0, y0, w, h, area = (int(s) for s in stats[i])
-            if not (1.4 * r_px <= w <= 2.6 * r_px and 1.4 * r_px <= h <= 2.6 * r_px):
-                continue
-            if area < 0.4 * math.pi * r_px**2:
-                continue
+        # BBDT labels as the default (Spaghetti) does, in less than half its time here.
+        _count, _labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
+            dark.view(np.uint8), 8, cv2.CV_32S, cv2.CCL_BBDT)
+        sides, area = stats[1:, 2:4], stats[1:, 4]
+        fits = (((1.4 * r_px <= sides) & (sides <= 2.6 * r_px)).all(axis=1)
+                & (area >= 0.4 * math.pi * r_px**2))
+        for x0, y0, w, h, _area in stats[1:][fits].tolist():
             c = (x0 + 0.5 * (w - 1), y0 + 0.5 * (h - 1))
             if all(math.hypot(c[0] - u, c[1] - v) > 0.5 * r_px for u, v in centres):
                 centres.append(c)
@@ -234,8 +261,8 @@ class _Frame:
         vb = min(self.bgr.shape[0], int(v0) + half + 2)
         lo = self.low[va:vb, ua:ub].astype(np.float32)
         val = self.value[va:vb, ua:ub].astype(np.float32)
-        uu, vv = np.meshgrid(np.arange(ua, ub, dtype=np.float32),
-                             np.arange(va, vb, dtype=np.float32))
+        uu = np.arange(ua, ub, dtype=np.float32)[None, :]  # broadcast against vv
+        vv = np.arange(va, vb, dtype=np.float32)[:, None]
         return _Patch(ua=ua, va=va, ub=ub, vb=vb, lo=lo, val=val, sat=val - lo, uu=uu, vv=vv)
 
     def _body(self, p: _Patch, u0: float, v0: float
@@ -249,15 +276,15 @@ class _Frame:
         inner = dist2 <= (0.85 * r_px) ** 2
         if inner.sum() < 10:
             return None
-        body_lo = float(np.percentile(p.lo[inner], 20))
-        floor_lo = float(np.median(fl[inner]))
+        body_lo = percentile(p.lo[inner], 20)
+        floor_lo = median(fl[inner])
         if floor_lo - body_lo < cfg.min_disc_contrast:
             return None
         # The body's darkness in the max channel: a coloured obstacle next to the body is
         # bright there, so it neither pulls the centroid nor darkens the ring.
         fv = self.floor_v[p.va:p.vb, p.ua:p.ub].astype(np.float32)
-        body_v = float(np.percentile(p.val[inner], 20))
-        floor_v = float(np.median(fv[inner]))
+        body_v = percentile(p.val[inner], 20)
+        floor_v = median(fv[inner])
         if floor_v - body_v < cfg.min_disc_contrast:
             return None
         darkness = np.clip((floor_v - p.val) / (floor_v - body_v), 0.0, 1.0)
@@ -282,7 +309,7 @@ class _Frame:
         if inner.sum() < 10:
             return None
         white_peak = float(p.lo[inner].max())
-        body_sat = float(np.percentile(p.sat[inner], 30))
+        body_sat = percentile(p.sat[inner], 30)
         sat_peak = float(p.sat[inner].max())
         if white_peak - body_lo < cfg.min_disc_contrast:
             return None
@@ -331,5 +358,5 @@ class _Patch:
     lo: NDArray[np.float32]  # min over channels
     val: NDArray[np.float32]  # max over channels
     sat: NDArray[np.float32]  # max - min: saturation
-    uu: NDArray[np.float32]  # pixel columns
-    vv: NDArray[np.float32]  # pixel rows
+    uu: NDArray[np.float32]  # pixel columns, (1, w)
+    vv: NDArray[np.float32]  # pixel rows, (h, 1)

@@ -6,8 +6,10 @@ not matching ``step``, a side outside [16, 4096] px or not the workspace's aspec
 bad stamp, a JPEG that does not decode) is skipped, counted by the node's
 :class:`~ispace_common.input_guard.InputGuard` (on ``diagnostics``) and logged, throttled;
 a frame where the UGV is not found gives an edge map but no pose, counted. Counters are
-attributes (``frames_received``, ``frames_processed``, ``frames_bad``, ``pose_missing``)
-and are logged every ``stats_period`` seconds.
+attributes (``frames_received``, ``frames_processed``, ``frames_bad``, ``pose_missing``),
+go out on ``diagnostics`` with the refusals and are logged every ``stats_period`` seconds.
+Only the newest frame waits for the callback (``NEWEST_FRAME_QOS``): one that arrives
+while a frame is processed replaces the one waiting.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from ispace_common.image_codec import decode_bgr, peek_size
 from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, Param, declare_params, refusal_of
-from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
+from ispace_common.qos import LATCHED_QOS, NEWEST_FRAME_QOS, SENSOR_QOS
 from ispace_common.validation import (
     UNDECODABLE,
     InvalidInputError,
@@ -52,6 +54,7 @@ from ispace_perception.edge_map import (
     process_frame,
 )
 from ispace_perception.edges import CHANNEL_MODES, DEFAULT_CONTRAST, DEFAULT_SIGMA, EdgeConfig
+from ispace_perception.kernels import warm_up
 from ispace_perception.localise import MarkerConfig, RobotDetection
 
 PARAMS = (
@@ -117,24 +120,33 @@ class PerceptionNode(Node):
         self._last_own: RobotDetection | None = None  # the UGV's last detection
         self._last_own_t = 0.0  # its frame's capture stamp [s]
         self.last_process_time = 0.0  # [s] wall time of the last frame's callback
-        self.guard = InputGuard(self)  # refused frames, counted on diagnostics
+        warm_up()  # compile (or load) the numba kernels now, not on the first frame
+        # refused frames and the frame counters, on diagnostics
+        self.guard = InputGuard(self, extra=self.counters)
         # Edge maps: a planner that joins late needs the last one at once (latched).
         self.edge_pub = self.create_publisher(OccupancyGrid, 'edge_map', LATCHED_QOS)
         # Poses: only the newest matters to the controller (sensor data).
         self.pose_pub = self.create_publisher(PoseStamped, 'ugv_pose', SENSOR_QOS)
         self.robots_pub = (self.create_publisher(PoseArray, '~/robots', SENSOR_QOS)
                            if self.values['publish_robots'] else None)
-        # Camera frames: a late frame is worthless (sensor data, best effort).
+        # Camera frames: a late frame is worthless (best effort, and only the newest waits).
         if self.values['transport'] == 'compressed':
             self.create_subscription(CompressedImage, 'nc/camera/image_raw/compressed',
-                                     self.on_compressed, SENSOR_QOS)
+                                     self.on_compressed, NEWEST_FRAME_QOS)
         else:
-            self.create_subscription(Image, 'nc/camera/image_raw', self.on_image, SENSOR_QOS)
+            self.create_subscription(Image, 'nc/camera/image_raw', self.on_image,
+                                     NEWEST_FRAME_QOS)
         if self.values['stats_period'] > 0:
             self.create_timer(float(self.values['stats_period']), self._log_stats)
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
         self.config = _config_from(values)
+
+    def counters(self) -> dict[str, object]:
+        """The frame counters, for the node's ``diagnostics``."""
+        return {'frames_received': self.frames_received,
+                'frames_processed': self.frames_processed, 'frames_bad': self.frames_bad,
+                'pose_missing': self.pose_missing}
 
     def _log_stats(self) -> None:
         self.get_logger().info(
@@ -222,6 +234,12 @@ class PerceptionNode(Node):
         self.frames_processed += 1
 
 
+# OpenCV threads of the perception process: a 320 x 240 frame's filters gain little from a
+# second thread, and on cores the other nodes share the hand-offs wait for a busy core.
+OPENCV_THREADS = 1
+
+
 def main(args: list[str] | None = None) -> None:
     """Console entry point ``ispace-perception``."""
+    cv2.setNumThreads(OPENCV_THREADS)
     sys.exit(run_node(lambda: PerceptionNode(), args))

@@ -20,6 +20,7 @@ from ispace_perception.edges import (
     gaussian_kernels,
     gradient_magnitude,
     laplacian_of_gaussian,
+    zero_crossings,
 )
 from ispace_sim.world import WORLD_NAMES, load_world
 
@@ -109,6 +110,20 @@ def test_uint8_float_and_grey_inputs_agree():
     assert a.shape == gray.shape and a.dtype == bool
     assert np.array_equal(a, b)
     assert np.array_equal(detect_edges_bgr(img, EdgeConfig(channels='gray')), a)
+
+
+@pytest.mark.parametrize('channels', [1, 3, 5])
+def test_the_compiled_pass_gives_the_reference_edges_bit_for_bit(channels):
+    """detect_edges equals zero_crossings(LoG) & gradient >= zeta, any channel (the reference)."""
+    _, _, _, img = _frame('cluttered', 'gradient')
+    image = np.concatenate([img, img[:, :, :2] // 2], axis=2)[:, :, :channels]
+    for contrast in (0.0, 8.0, 20.0):
+        expected = np.zeros(img.shape[:2], bool)
+        for k in range(channels):
+            plane = image[:, :, k].astype(np.float32)
+            expected |= zero_crossings(laplacian_of_gaussian(plane)) & (
+                gradient_magnitude(plane) >= contrast)
+        assert np.array_equal(detect_edges(image, contrast=contrast), expected), contrast
 
 
 def test_bad_config_and_shape_raise():

@@ -13,11 +13,17 @@ The field is solved on the configuration space (``ispace_planner.configuration_s
 the edge map's edges and the map's outside grown by ``body_radius + clearance_margin``,
 with a disc of ``body_radius`` around the newest ``ugv_pose`` kept free. A goal on an edge
 or within that growth of one is refused and reported unreachable.
+
+The node counts how each new edge map was solved (``HarmonicField.kind``), the maps it
+skipped and every solve's time; they go out with the refusals on ``diagnostics``
+(:meth:`PlannerNode.solve_stats`), where a run with one process per node reads them.
 """
 
 from __future__ import annotations
 
 import sys
+from array import array
+from collections import Counter
 from collections.abc import Mapping
 from typing import Any
 
@@ -36,6 +42,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Header
 
 from ispace_planner.configuration_space import configuration_space
+from ispace_planner.field import KINDS
 from ispace_planner.harmonic import METHODS, HarmonicField, SolverConfig, solve, warm_up
 
 PARAMS = (
@@ -46,8 +53,8 @@ PARAMS = (
     Param('laplace_tolerance', 1e-6,
           'Relative discrete-Laplacian residual guaranteed on resolved free cells.',
           low=1e-12, high=1e-2),
-    Param('max_rescales', 6, 'Most rescaled re-solves of the region where 1 - phi is tiny.',
-          low=0, high=64),
+    Param('max_rescales', 12, 'Most rescaled re-solves of the region where 1 - phi is tiny.',
+          low=0, high=256),
     Param('sor_iterations', 500, 'Sweeps of the sor method (fixed count, as in the paper).',
           low=1, high=100000),
     Param('sor_omega', 1.9, 'Over-relaxation factor of the sor method.', low=0.05, high=1.99),
@@ -100,11 +107,28 @@ class PlannerNode(Node):
         self.reachable: bool | None = None
         self.solves = 0
         self.skipped_maps = 0
-        self.guard = InputGuard(self)  # refused input, counted on diagnostics
+        # how each solve of a new edge map went (HarmonicField.kind), and every solve's time
+        self.map_solves: Counter[str] = Counter({kind: 0 for kind in KINDS})
+        self.solve_seconds = array('d')
+        self.guard = InputGuard(self, extra=self.solve_stats)  # refused input, solve figures
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
         """Rebuild the solver's configuration after an accepted parameter change."""
         self.config = solver_config(values)
+
+    def solve_stats(self) -> dict[str, object]:
+        """The solve figures of the node's ``diagnostics``: what a run's summary reports.
+
+        ``maps_skipped`` (byte-identical edge maps, not solved), ``maps_<kind>`` (new edge
+        maps solved, by ``HarmonicField.kind``), ``solves``, ``solve_ms_p50`` and
+        ``solve_ms_p90`` (every solve's time; empty before the first).
+        """
+        stats: dict[str, object] = {'maps_skipped': self.skipped_maps, 'solves': self.solves}
+        stats.update({f'maps_{kind}': n for kind, n in self.map_solves.items()})
+        times = np.frombuffer(self.solve_seconds, dtype=np.float64) * 1e3
+        for name, q in (('solve_ms_p50', 0.5), ('solve_ms_p90', 0.9)):
+            stats[name] = f'{np.quantile(times, q):.3f}' if len(times) else ''
+        return stats
 
     @property
     def rejected(self) -> int:
@@ -242,6 +266,9 @@ class PlannerNode(Node):
         hf = solve(self.occupied, goal, warm=warm, config=self.config)
         self.field = hf
         self.solves += 1
+        self.solve_seconds.append(hf.seconds)
+        if topic == 'edge_map':
+            self.map_solves[hf.kind] += 1
         header = Header(stamp=self.map_msg.header.stamp, frame_id='map')
         self.field_pub.publish(field_to_image(hf.vx.astype(np.float32),
                                               hf.vy.astype(np.float32), header=header))

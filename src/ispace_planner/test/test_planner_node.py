@@ -182,3 +182,23 @@ def test_a_passage_narrower_than_the_robot_closes(ros, body, open_):
     probe.send_goal(*_xy(24, 48))
     assert spin_until(ros.executor, lambda: probe.reach, 10.0)
     assert probe.reach[-1] is open_
+
+
+def test_solves_are_counted_by_kind_and_timed_on_diagnostics(ros):
+    planner, probe = setup(ros)
+    probe.send_goal(0.6, 0.3)  # first, so that the first solve is an edge map's
+    assert spin_until(ros.executor, lambda: planner.goal_xy is not None, 5.0)
+    probe.send_map(edge_map(), t=1.0)
+    assert spin_until(ros.executor, lambda: planner.solves == 1, 10.0)
+    probe.send_map(edge_map(), t=1.2)  # byte-identical: skipped, not solved
+    assert spin_until(ros.executor, lambda: planner.skipped_maps == 1, 5.0)
+    changed = edge_map()
+    changed[40, 5] = 100  # one cell far from the goal: the last field corrected
+    probe.send_map(changed, t=1.4)
+    assert spin_until(ros.executor, lambda: planner.solves == 2, 10.0)
+    assert planner.map_solves['full'] == 1 and planner.map_solves['corrected'] == 1
+    values = {kv.key: kv.value for kv in planner.guard.key_values()}
+    assert (values['maps_full'], values['maps_corrected'], values['maps_skipped']) == (
+        '1', '1', '1')
+    assert values['solves'] == '2' and 0 < float(values['solve_ms_p50']) <= float(
+        values['solve_ms_p90'])

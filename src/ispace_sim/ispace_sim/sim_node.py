@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import bisect
 import sys
 import time
-from collections import deque
 
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from ispace_common.conversions import sec_to_stamp, xyyaw_to_pose
@@ -95,8 +95,9 @@ class SimNode(Node):
         self.expired_commands = 0  # TwistStamped commands dropped as max_command_age late
         self._max_age_ns = round(p['max_command_age'] * 1e9)
         self._latency_ns = round(p['command_latency'] * 1e9)
-        self._pending: dict[str, deque[tuple[int, float, float]]] = {
-            rid: deque() for rid in self.sim.robots}
+        # Playout buffer per robot: (due [ns], v, omega), in due order.
+        self._pending: dict[str, list[tuple[int, float, float]]] = {
+            rid: [] for rid in self.sim.robots}
 
         # /clock: default QoS, as every ROS 2 simulator publishes it.
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10)
@@ -151,6 +152,9 @@ class SimNode(Node):
     def _on_cmd(self, rid: str, msg: Twist | TwistStamped) -> None:
         if not self._command_ok(rid, msg):
             return
+        if isinstance(msg, TwistStamped) and self._latency_ns > 0:
+            self._buffer(rid, msg)
+            return
         if isinstance(msg, TwistStamped):
             # A network may reorder: a command older than the newest received is stale.
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -161,24 +165,50 @@ class SimNode(Node):
                 return  # a copy of the command already taken (a redundant sender)
             self._last_stamp[rid] = stamp
             twist = msg.twist
-            late_ns = round(self.sim.time * 1e9) - (stamp + self._latency_ns)
-            if stamp > 0 and 0 < self._max_age_ns < late_ns:
-                # Acting on it now would replay the past (diff_drive_controller's
-                # cmd_vel_timeout): the watchdog brakes if nothing fresh follows.
-                self.expired_commands += 1
-                self.get_logger().warning(
-                    f'{rid}: command {late_ns * 1e-9:.3f} s past its due time dropped '
-                    f'({self.expired_commands} so far)', throttle_duration_sec=1.0)
+            if self._expired(rid, stamp):
                 return
-            if self._latency_ns > 0:
-                due = stamp + self._latency_ns
-                if due > round(self.sim.time * 1e9):
-                    self._pending[rid].append((due, twist.linear.x, twist.angular.z))
-                    return
-                self.late_commands += 1
         else:
             twist = msg
         self._apply(rid, twist.linear.x, twist.angular.z)
+
+    def _expired(self, rid: str, stamp: int) -> bool:
+        """Whether a command [ns stamp] comes max_command_age past its due time (dropped)."""
+        late_ns = round(self.sim.time * 1e9) - (stamp + self._latency_ns)
+        if stamp > 0 and 0 < self._max_age_ns < late_ns:
+            # Acting on it now would replay the past (diff_drive_controller's
+            # cmd_vel_timeout): the watchdog brakes if nothing fresh follows.
+            self.expired_commands += 1
+            self.get_logger().warning(
+                f'{rid}: command {late_ns * 1e-9:.3f} s past its due time dropped '
+                f'({self.expired_commands} so far)', throttle_duration_sec=1.0)
+            return True
+        return False
+
+    def _buffer(self, rid: str, msg: TwistStamped) -> None:
+        """The playout buffer: a command waits for stamp + command_latency, in stamp order.
+
+        A network may reorder: a command that comes after a newer one but before its own
+        due time takes its place in the queue; one older than the command acting now is
+        stale, and a copy of one already taken is ignored.
+        """
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        queue = self._pending[rid]
+        last = self._last_stamp.get(rid, -1)  # the newest applied
+        if stamp == last or any(stamp == q[0] - self._latency_ns for q in queue):
+            return  # a copy of a command already taken (a redundant sender)
+        if stamp < last:
+            self.stale_commands += 1
+            return
+        if self._expired(rid, stamp):
+            return
+        due = stamp + self._latency_ns
+        v, omega = msg.twist.linear.x, msg.twist.angular.z
+        if due > round(self.sim.time * 1e9):
+            bisect.insort(queue, (due, v, omega))
+            return
+        self.late_commands += 1  # older than everything queued: nothing newer is skipped
+        self._last_stamp[rid] = stamp
+        self._apply(rid, v, omega)
 
     def _apply(self, rid: str, v: float, omega: float) -> None:
         try:
@@ -187,11 +217,12 @@ class SimNode(Node):
             self.get_logger().warning(f'{exc}: command ignored', throttle_duration_sec=5.0)
 
     def _apply_due(self) -> None:
-        """Apply the buffered commands whose time has come (stamps arrive in order)."""
+        """Apply the buffered commands whose time has come (the queues are in due order)."""
         now = round(self.sim.time * 1e9)
         for rid, queue in self._pending.items():
             while queue and queue[0][0] <= now:
-                _, v, omega = queue.popleft()
+                due, v, omega = queue.pop(0)
+                self._last_stamp[rid] = due - self._latency_ns
                 self._apply(rid, v, omega)
 
     def _on_timer(self) -> None:

@@ -103,11 +103,14 @@ def test_real_time_factor_one_paces_to_the_wall_clock(ros) -> None:
         Clock, '/clock', lambda m: clocks.append(stamp_to_sec(m.clock)), 10)
     start_wall, start_sim = time.monotonic(), sim.sim.time
     spin_until(ros.executor, lambda: time.monotonic() - start_wall >= 3.0, timeout=4.0)
-    wall = time.monotonic() - start_wall
     elapsed = sim.sim.time - start_sim
-    # Never ahead of the wall clock; behind it only as far as a loaded machine holds it back
-    # (the sim catches up at most 0.1 s of sim time per tick).
-    assert 0.85 * wall <= elapsed <= wall + 0.01, (elapsed, wall)
+    ahead = (sim.sim.time - sim._sim0) - (time.monotonic() - sim._wall0)
+    wall = time.monotonic() - start_wall
+    # Never ahead of the wall clock since the sim's own start (exact: a step is taken only
+    # when its time has come); behind it only as far as a loaded machine holds it back (the
+    # sim catches up at most 0.1 s of sim time per tick).
+    assert ahead <= 1e-9, ahead
+    assert elapsed >= 0.85 * wall, (elapsed, wall)
     # /clock follows the physics: the copy of the step the run stopped at arrives (it may
     # still be in flight when the spin above ends, so wait for it; a /clock every 5 ms)
     t_stop = sim.sim.time
@@ -144,7 +147,7 @@ def test_bad_parameter_is_refused(ros) -> None:
         SimNode(context=ros.context, parameter_overrides=[Parameter('time_step', value=5.0)])
 
 
-def test_stamped_commands_wait_in_the_playout_buffer_and_stale_ones_are_dropped(ros) -> None:
+def test_stamped_commands_wait_in_the_playout_buffer_in_stamp_order(ros) -> None:
     from geometry_msgs.msg import TwistStamped
     from ispace_common.conversions import sec_to_stamp
 
@@ -167,11 +170,14 @@ def test_stamped_commands_wait_in_the_playout_buffer_and_stale_ones_are_dropped(
     send(0.3, 0.1)  # due at 0.8 s
     send(0.3, 0.1)  # a redundant copy: kept once, not counted stale
     assert len(sim._pending['ugv0']) == 1 and sim.stale_commands == 0
-    send(0.2, 0.2)  # older than the one before: stale, dropped
-    assert sim.stale_commands == 1
-    sim.advance(60)  # 0.85 s
+    send(0.2, 0.2)  # after a newer one but before its due time (0.7 s): takes its place
+    assert [q[1] for q in sim._pending['ugv0']] == [0.2, 0.1] and sim.stale_commands == 0
+    sim.advance(40)  # 0.75 s
+    assert sim.sim.robots['ugv0'].command == (0.2, 0.0)
+    sim.advance(20)  # 0.85 s
     assert sim.sim.robots['ugv0'].command == (0.1, 0.0)
-    send(0.1, 0.4)  # stale as well
+    send(0.1, 0.4)  # older than the command acting: stale, dropped
+    assert sim.stale_commands == 1
     send(0.31, 0.25)  # due at 0.81 s, already past: applied at once, counted late
     assert sim.late_commands == 1 and sim.sim.robots['ugv0'].command == (0.25, 0.0)
 

@@ -1,4 +1,5 @@
-# Twelve obstacles with gaps of 0.40 to 0.55 m for a UGV of 0.24 m diameter.
+# Twelve obstacles for a UGV of 0.24 m diameter: the gaps between them measure 0.28 to
+# 0.45 m (the narrowest, 0.28 m, leaves it 2 cm a side); five stand 0.15 to 0.25 m off the walls.
 name: cluttered
 workspace: {width: 4.0, height: 3.0}
 floor: {color: [196, 190, 178], texture: 0.04}
