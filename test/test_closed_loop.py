@@ -18,8 +18,8 @@ from ispace_bringup.system import RunConfig, run
 
 # A short route on the default world: around the red block, ~5 s of driving.
 SHORT = {'goal': (2.0, 0.3), 'start': (0.45, 0.45, 0.0)}
-# [s] of sim time for the corridor run (it arrives in 47 s: 15 to 28 s of wall time)
-TIME_LIMIT_CORRIDOR = 75.0
+# [s] of sim time for a whole packaged world (they arrive in 36 s at most: 5 s of wall time)
+TIME_LIMIT_WORLD = 75.0
 # [ms] bound on the median capture-to-command wall time of a lockstep frame: 8 to 14 ms on
 # the shared machine, 68 ms with two busy loops beside it and other work (load 5.4 on the 2
 # cores); a frame that waited for the previous one (200 ms at 5 Hz) would exceed it.
@@ -51,9 +51,14 @@ def test_default_world_without_delay_arrives_without_collision(tmp_path: Path) -
     assert 0 < s['planner_ms']['p50'] <= s['planner_ms']['p90'], s['planner_ms']
 
 
-def test_zig_zag_corridor_of_half_metre_gaps_arrives_clear_of_the_walls(tmp_path: Path) -> None:
-    """Three walls, 0.5 m gaps at alternating ends, a 0.24 m UGV: the wall ends are passed."""
-    s = _run(tmp_path, 'corridor', world='corridor', time_limit=TIME_LIMIT_CORRIDOR)
+@pytest.mark.parametrize('world', ['corridor', 'cluttered', 'empty'])
+def test_every_packaged_world_arrives_clear_of_the_obstacles(tmp_path: Path, world: str) -> None:
+    """The configuration space keeps 2 cm: past `corridor`'s wall ends (gaps at alternating
+    ends) and through `cluttered`'s narrow gaps.
+
+    `default` is the run above and `barrier` the unreachable one below.
+    """
+    s = _run(tmp_path, world, world=world, time_limit=TIME_LIMIT_WORLD)
     assert s['reached'], s
     assert s['collisions'] == 0 and s['min_clearance_cm'] >= 2.0, s
 
@@ -86,6 +91,7 @@ def test_unreachable_goal_holds_still_and_says_so(tmp_path: Path) -> None:
     assert not s['reached']
     assert s['unreachable'], s
     assert s['moved_m'] < 0.02
+    assert s['collisions'] == 0 and s['min_clearance_cm'] >= 2.0, s
 
 
 def test_start_facing_away_reverses_and_arrives(tmp_path: Path) -> None:
