@@ -53,10 +53,10 @@ def test_default_world_without_delay_arrives_without_collision(tmp_path: Path) -
 
 @pytest.mark.parametrize('world', ['corridor', 'cluttered', 'empty'])
 def test_every_packaged_world_arrives_clear_of_the_obstacles(tmp_path: Path, world: str) -> None:
-    """The configuration space keeps 2 cm: past `corridor`'s wall ends (gaps at alternating
-    ends) and through `cluttered`'s narrow gaps.
+    """The configuration space keeps 2 cm past wall ends and through narrow gaps.
 
-    `default` is the run above and `barrier` the unreachable one below.
+    `corridor`'s walls have their gaps at alternating ends; `default` is the run above and
+    `barrier` the unreachable one below.
     """
     s = _run(tmp_path, world, world=world, time_limit=TIME_LIMIT_WORLD)
     assert s['reached'], s

@@ -56,32 +56,61 @@ class OrderedExecutor(SingleThreadedExecutor):
 
 
 class CallbackTimer:
-    """Runs ready callbacks of an executor one at a time, timing each by its node."""
+    """Runs ready callbacks of an executor one at a time, timing each by its node.
 
-    def __init__(self, executor: SingleThreadedExecutor) -> None:
+    :param background: an executor whose callbacks run only when ``executor`` has none
+        ready (the planner's solve, off the command's path: a frame's command is not held
+        up by it in one process either); None: ``executor`` alone.
+    """
+
+    def __init__(self, executor: SingleThreadedExecutor, *,
+                 background: SingleThreadedExecutor | None = None) -> None:
         self.executor = executor
+        self.background = background
+        self.background_seconds = 0.0  # wall time in background callbacks (reset by its user)
         # (fully qualified node name, last part of the topic name or 'timer') -> durations [s],
         # flat arrays of doubles: a long run calls hundreds of callbacks a second
         self.times: dict[tuple[str, str], array[float]] = defaultdict(lambda: array('d'))
         self.last_end = time.monotonic()  # when the newest callback returned
 
     def run_one(self, timeout: float) -> bool:
-        """Run one ready callback (waiting up to ``timeout`` [s]); whether one ran."""
+        """Run one ready callback (waiting up to ``timeout`` [s]); whether one ran.
+
+        The foreground executor's first; the background's when it has none ready.
+        """
+        if self.background is None:
+            return self._run(self.executor, timeout)
+        # a look for ready callbacks ends when its batch is run: the second one is fresh, so
+        # a message the batch published is taken before the background's turn
+        return (self._run(self.executor, 0.0) or self._run(self.executor, 0.0)
+                or self._run(self.background, 0.0) or self._run(self.executor, timeout))
+
+    def _run(self, executor: SingleThreadedExecutor, timeout: float) -> bool:
+        """Run one ready callback of ``executor``; whether one ran."""
         try:
-            handler, entity, node = self.executor.wait_for_ready_callbacks(timeout_sec=timeout)
+            handler, entity, node = executor.wait_for_ready_callbacks(timeout_sec=timeout)
         except TimeoutException:
             return False
         t0 = time.perf_counter()
         handler()
         topic = getattr(entity, 'topic_name', None) or 'timer'
         key = (node.get_fully_qualified_name(), topic.rsplit('/', 1)[-1])
-        self.times[key].append(time.perf_counter() - t0)
+        took = time.perf_counter() - t0
+        self.times[key].append(took)
+        if executor is self.background:
+            self.background_seconds += took
         self.last_end = time.monotonic()
         if handler.exception() is not None:
             raise handler.exception()
         return True
 
     def drain(self) -> None:
-        """Run callbacks until none is ready."""
-        while self.run_one(0.0):
+        """Run the callbacks ready now: the foreground's, then the background's.
+
+        One look for ready callbacks each, so a message published by one of them is taken
+        at the next drain (lockstep: one hop per tick).
+        """
+        while self._run(self.executor, 0.0):
+            pass
+        while self.background is not None and self._run(self.background, 0.0):
             pass

@@ -291,9 +291,8 @@ GRAPH: tuple[Entry, ...] = (
           outputs={'guidance_field': '{ns}/guidance_field',
                    'guidance_field/info': '{ns}/guidance_field/info',
                    'goal_reachable': '{ns}/goal_reachable'},
-          # after control: control runs on the newest field it has (a frame's field reaches
-          # it a turn later in either order), so the solve is off the command's path here
-          # as in a deployment with one process per node; lockstep runs are the same
+          # control runs on the newest field it has, so the solve is off the command's path:
+          # in one process the planner takes its turn when no other callback is ready
           work=('edge_map',), command_path=False),
     Entry('downlink', 'ispace_delay.delay_node:DelayNode', 'ispace-delay', 'ugv', _downlink,
           inputs={'input': '{ns}/nc/cmd_vel'}, outputs={'output': '{ns}/cmd_vel'},

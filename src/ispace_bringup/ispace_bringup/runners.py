@@ -132,7 +132,8 @@ def _drive(config: RunConfig, live: Live, timer: CallbackTimer,
     """Step (lockstep) or pace (realtime) the loop until the run ends; why it ended.
 
     In lockstep the monitor is told the wall time each step of the simulation took, with
-    the executor's last look for ready callbacks before it (both are lockstep's own).
+    the executor's last look for ready callbacks before it (both are lockstep's own) and
+    the background callbacks of the drain before (they would run beside the loop).
     """
     reason = None
     sim, state = live.nodes['sim'], live.state
@@ -146,7 +147,10 @@ def _drive(config: RunConfig, live: Live, timer: CallbackTimer,
         steps = sim.clock_every
         while reason is None:
             sim.advance(steps)
-            took = time.monotonic() - timer.last_end
+            # the background's callbacks of the last drain (the planner, beside the loop in
+            # a deployment) are left out with the step
+            took = time.monotonic() - timer.last_end + timer.background_seconds
+            timer.background_seconds = 0.0
             timer.drain()
             mon.stepped(took)
             if on_step is not None:
@@ -210,13 +214,16 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
     context = Context()
     rclpy.init(args=[], context=context)
     executor = OrderedExecutor(context=context, quiet_events=True)
+    # the stages off the command's path (the planner) take their turn when nothing else is
+    # ready, as their own processes would beside the others
+    background = OrderedExecutor(context=context, quiet_events=True)
     nodes: list[Node] = []
     recorder = None
     robot = world.robots[0].id
 
-    def add(node: Node) -> Any:
+    def add(node: Node, *, on_path: bool = True) -> Any:
         nodes.append(node)
-        executor.add_node(node)
+        (executor if on_path else background).add_node(node)
         return node
 
     try:
@@ -229,7 +236,7 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         built: dict[str, Node] = {}
         try:
             for p in placed:
-                node = add(_build(p, params[p.fqn], context))
+                node = add(_build(p, params[p.fqn], context), on_path=p.entry.command_path)
                 built[p.fqn] = node
                 if not config.realtime and p.entry.name != 'sim':
                     # One /clock subscription for the whole process instead of one per node:
@@ -249,7 +256,7 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
             add(recorder)
             if not config.realtime:
                 share_time_source(watcher, recorder.get_clock())
-        timer = CallbackTimer(executor)
+        timer = CallbackTimer(executor, background=background)
         timer.drain()
         mon.publish_goal()
         timer.drain()
@@ -269,6 +276,7 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         if recorder is not None:
             recorder.close()
         executor.shutdown()
+        background.shutdown()
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.shutdown(context=context)

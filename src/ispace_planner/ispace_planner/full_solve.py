@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from ispace_planner.field import HarmonicField, SolverConfig
-from ispace_planner.kernels import cg, grid_ops, log_field, multigrid
+from ispace_planner.kernels import cg, grid_ops, log_field, multigrid, rounds
 
 CROSS = ndimage.generate_binary_structure(2, 1)  # 4-connectivity of the region labels
 ACCEPT = 0.1  # a cell is resolved when its relative residual <= ACCEPT * laplace_tolerance
@@ -59,7 +59,11 @@ def solve_full(
         reuse = (warm.log_u, grid_ops.dilate_cross(changed))
     # no warm start of CG: from the previous solution it meets its stopping rule before
     # the cells far down narrow passages are accurate (their small residual misleads)
-    u, iterations, rel = _mg_solve(unknown, fixed, config)
+    # on the box of the goal's component (its CG costs the box's cells, not the free ones)
+    box = _margin_box(reach, 1)
+    u, rel = np.zeros(shape), np.zeros(shape)
+    u[box], iterations, rel[box] = _mg_solve(np.ascontiguousarray(unknown[box]),
+                                             np.ascontiguousarray(fixed[box]), config)
     log_u = np.full(shape, -np.inf)
     log_u[goal] = 0.0
     # a cell is resolved when it lies above the depth cut (CG's absolute error is small
@@ -161,8 +165,10 @@ def rescale(
     reach: int | None = None  # the first round solves every deep cell
     while remaining.any() and rescales < config.max_rescales:
         deep = _banded(remaining, unknown)
-        steps = grid_ops.steps_from(deep, grid_ops.dilate_cross(np.isfinite(log_u) & ~deep))
+        seeds = grid_ops.dilate_cross(np.isfinite(log_u) & ~deep)
+        steps = None  # breadth-first steps from the boundary: searched when needed
         if reach is not None:
+            steps = grid_ops.steps_from(deep, seeds)
             # this round's region: the deep cells within REACH_FACTOR times the last
             # round's reach of its boundary; beyond, u lies far below the depth cut (0 here)
             deep &= steps <= reach
@@ -176,8 +182,6 @@ def rescale(
                                        guess=sub_guess, reuse=sub_reuse, config=config)
         newly = deep[box] & remaining[box] & ~sub_left  # resolved in this round
         log_u[box], remaining[box], guess[box] = sub_log, sub_left, sub_guess
-        far = int(steps[box][newly].max()) if newly.any() else 0
-        reach = max(REACH_MIN, REACH_FACTOR * far)
         iterations += it
         reused += n_reused
         rescales += 1
@@ -185,6 +189,11 @@ def rescale(
         if left >= before and not demoted:
             break
         before = left
+        if left and rescales < config.max_rescales:  # another round follows: its reach
+            if steps is None:  # the first round's deep cells were not cut
+                steps = grid_ops.steps_from(deep, seeds)
+            far = int(steps[box][newly].max()) if newly.any() else 0
+            reach = max(REACH_MIN, REACH_FACTOR * far)
     return rescales, iterations, reused
 
 
@@ -222,13 +231,9 @@ def _round(
                                              guess=guess)
             iterations += it
             reused += was_reused
-    edge = grid_ops.dilate_cross(deep) & ~deep & unknown & np.isfinite(log_u)
-    with np.errstate(under='ignore'):
-        u = np.exp(log_u)
-    bad = log_field.residual_above(log_u, u, cells=edge, tol=0.5 * config.laplace_tolerance)
-    log_u[bad] = -np.inf
-    remaining |= bad
-    return iterations, reused, bool(bad.any())
+    demoted = rounds.break_edge(log_u, remaining, deep=deep, unknown=unknown,
+                                tol=0.5 * config.laplace_tolerance)
+    return iterations, reused, demoted > 0
 
 
 def _relax_small(log_u: NDArray[np.float64], cells: NDArray[np.bool_],
@@ -263,36 +268,27 @@ def _resolve_region(
     :returns: (CG iterations, whether the previous field's values were reused instead).
     """
     box = _grown(box, log_u.shape)
+    corner = (box[0].start, box[1].start)
     sub_deep = labels[box] == lab
-    sub_log = log_u[box]
-    known = np.isfinite(sub_log) & grid_ops.dilate_cross(sub_deep) & ~sub_deep
-    offset = float(sub_log[known].max())
-    if reuse is not None and _reusable(sub_deep, known, sub_log, reuse[0][box],
+    bvals, x0, known, offset = rounds.region_problem(log_u, guess, region=sub_deep,
+                                                     corner=corner)
+    if offset == -np.inf:  # no boundary value: nothing to scale by (cannot happen)
+        remaining[box] |= sub_deep
+        return 0, False
+    if reuse is not None and _reusable(sub_deep, known, log_u[box], reuse[0][box],
                                        reuse[1][box], config):
         # same boundary values, no change inside: the previous field's values solve this
         # Dirichlet problem already
         prev = reuse[0][box]
         good = sub_deep & np.isfinite(prev)
-        sub_log[good] = prev[good]
+        log_u[box][good] = prev[good]
         remaining[box] &= ~good
         return 0, True
-    bvals = np.zeros(sub_log.shape)
-    bvals[known] = np.exp(sub_log[known] - offset)
-    # from the last round's values (accurate down to ~1e-9 of its top, so CG has ~9
-    # decades less to go); its stopping rule is absolute, as is the depth cut
-    sub_guess = guess[box]
-    start = np.where(np.isfinite(sub_log), sub_log, sub_guess)
-    x0 = np.zeros(sub_log.shape)
-    with np.errstate(under='ignore'):
-        x0[sub_deep] = np.exp(np.minimum(start[sub_deep] - offset, 0.0))
+    # CG starts from the last round's values (accurate down to ~1e-9 of its top, so it has
+    # ~9 decades less to go); its stopping rule is absolute, as is the depth cut
     u2, it2, rel2 = _mg_solve(sub_deep, bvals, config, x0)
-    good = _accepted(sub_deep, rel2, accept, u2)
-    sub_log[good] = offset + np.log(u2[good])
-    sub_log[sub_deep & ~good] = -np.inf
-    with np.errstate(divide='ignore', invalid='ignore'):
-        sub_guess[sub_deep] = np.where(u2[sub_deep] > 0.0, offset + np.log(u2[sub_deep]),
-                                       -np.inf)
-    remaining[box] = (remaining[box] & ~good) | (sub_deep & ~good)
+    rounds.accept_region(log_u, guess, remaining, region=sub_deep, corner=corner, u=u2,
+                         rel=rel2, offset=offset, accept=accept, depth_cut=DEPTH_CUT)
     return it2, False
 
 

@@ -28,7 +28,7 @@ from ispace_planner.full_solve import solve_full
 from ispace_planner.kernels import grid_ops
 from ispace_planner.kernels.stencil import OFFSETS
 from ispace_planner.sor import solve_sor
-from ispace_planner.warm import changed_cells, correct
+from ispace_planner.warm import changed_cells, correct, recall, remember
 
 __all__ = ['METHODS', 'HarmonicField', 'SolverConfig', 'follow', 'path_length', 'solve',
            'warm_up']
@@ -98,13 +98,20 @@ def solve(
 
 def _solve_mg(occupied: NDArray[np.bool_], goal: tuple[int, int], reach: NDArray[np.bool_],
               cfg: SolverConfig, warm: HarmonicField | None) -> HarmonicField:
-    """The correction of ``warm`` when it applies and meets the tolerance, else the full solve."""
+    """An earlier field on this map, else the correction of ``warm``, else the full solve.
+
+    The correction when it applies and meets the tolerance.
+    """
     changed = changed_cells(warm, occupied, config=cfg)  # None: no usable previous field
-    if warm is not None and changed is not None:
-        corrected = correct(occupied, goal, reach=reach, config=cfg, warm=warm, changed=changed)
-        if corrected is not None:
-            return corrected
-    return solve_full(occupied, goal, reach=reach, config=cfg, warm=warm, changed=changed)
+    out = None
+    if warm is not None and (changed is None or changed.any()):
+        out = recall(warm, occupied, goal, config=cfg)
+    if out is None and warm is not None and changed is not None:
+        out = correct(occupied, goal, reach=reach, config=cfg, warm=warm, changed=changed)
+    if out is None:
+        out = solve_full(occupied, goal, reach=reach, config=cfg, warm=warm, changed=changed)
+    remember(out, warm, config=cfg)
+    return out
 
 
 def follow(
@@ -171,14 +178,17 @@ def path_length(path: NDArray[np.float64]) -> float:
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel the solver calls, as it calls them.
 
-    It runs a full solve with rescaled re-solves and small-region relaxation (a maze), an
-    unchanged re-solve, a correction re-solve (a change far from the goal) and one that
-    falls back to the full solve (a change next to the goal), so every kernel is compiled
-    for the argument types the solver passes. Without it the first small change on a fresh
-    install would stop for seconds of compilation.
+    It runs a full solve with rescaled re-solves and small-region relaxation (a maze), one
+    with a deep region too large to relax (a corridor), an unchanged re-solve, a correction
+    re-solve (a change far from the goal) and one that falls back to the full solve (a
+    change next to the goal), so every kernel is compiled for the argument types the solver
+    passes. Without it the first small change on a fresh install would stop for seconds of
+    compilation.
     """
     maze = np.array([[c == '#' for c in row] for row in WARM_UP_MAZE])
     solve(maze, (1, 1))
+    # a corridor whose deep part is too large to relax: re-solved by CG in a rescaled round
+    solve(np.pad(np.zeros((3, 300), bool), 1, constant_values=True), (2, 1))
     open_map = np.zeros((24, 32), bool)
     goal = (12, 26)
     field = solve(open_map, goal)

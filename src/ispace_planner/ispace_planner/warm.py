@@ -25,6 +25,42 @@ from ispace_planner.kernels import cg, correction, grid_ops, log_field, multigri
 
 CORRECTION_CUT = 1e-9  # cells below this fraction of U_c are re-solved in rescaled rounds
 DIRECTION_EPS = 1e-10  # a warm re-solve keeps the directions of cells that moved less
+RECENT_FIELDS = 3  # earlier fields a field remembers, besides itself (a flicker back to one)
+
+
+def recall(warm: HarmonicField, occupied: NDArray[np.bool_], goal: tuple[int, int], *,
+           config: SolverConfig) -> HarmonicField | None:
+    """An earlier field that ``warm`` remembers on exactly this map, goal and config, or None.
+
+    JPEG flicker toggles edge cells back and forth, so a map often equals the one two frames
+    back: its field is returned again (kind 'unchanged'), not corrected.
+    """
+    for old_occ, old_cfg, old in warm._cache.get('recent', ()):
+        if (old.goal == goal and old_cfg == config and old_occ.shape == occupied.shape
+                and np.array_equal(old_occ, occupied)):
+            out = HarmonicField(**{**old.__dict__, 'warm_started': True, 'local_updates': 0,
+                                   'iterations': 0, 'rescales': 0, 'reused_regions': 0,
+                                   'kind': 'unchanged'})
+            out._cache = {'occupied': old_occ}
+            return out
+    return None
+
+
+def remember(field: HarmonicField, warm: HarmonicField | None, *, config: SolverConfig) -> None:
+    """Let ``field`` remember ``warm`` and the fields it remembered, RECENT_FIELDS at most.
+
+    The entries share their arrays with those fields (no copies) and remember nothing
+    themselves, so at most RECENT_FIELDS + 1 fields are kept alive through the newest one.
+    """
+    field._cache['config'] = config
+    if warm is None or warm.method != 'mg' or warm._cache.get('occupied') is None:
+        return
+    occupied: NDArray[np.bool_] = field._cache['occupied']
+    entries = [(warm._cache['occupied'], warm._cache.get('config'),
+                HarmonicField(**{**warm.__dict__, '_cache': {}}))]
+    entries += list(warm._cache.get('recent', ()))
+    field._cache['recent'] = tuple(
+        e for e in entries if not np.array_equal(e[0], occupied))[:RECENT_FIELDS]
 
 
 def changed_cells(
@@ -115,8 +151,10 @@ def _solve_correction(
         log_u, scaled, reach=reach, changed=changed, goal=goal, top=top,
         span=np.log(10.0 / config.laplace_tolerance), depth=np.inf)
     # only its parts connected to a change: d is within the tolerance on the others'
-    # boundary, so their relative change is too
-    dom = grid_ops.steps_from(dom, near) >= 0
+    # boundary, so their relative change is too (when dom is every unknown cell, the parts
+    # cut off from the changes by the goal get d = 0 from CG exactly: no search needed)
+    if np.count_nonzero(dom) < np.count_nonzero(unknown):
+        dom = grid_ops.steps_from(dom, near) >= 0
     if not dom.any():
         return dom, 0, 0
     r[~dom] = 0.0

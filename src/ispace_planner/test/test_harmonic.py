@@ -15,6 +15,7 @@ from ispace_planner.fast_marching import plan
 from ispace_planner.gridmaps import load_map, load_scenarios, maze, random_obstacles
 from ispace_planner.harmonic import SolverConfig, follow, solve
 from ispace_planner.kernels import grid_ops, log_field
+from ispace_planner.warm import RECENT_FIELDS
 from scipy import ndimage
 
 MOVINGAI = Path(__file__).resolve().parents[3] / '..' / 'shared' / 'benchmarks' / 'movingai'
@@ -217,6 +218,35 @@ def test_warm_re_solve_of_an_unchanged_map_returns_the_same_field():
     assert again.warm_started and again.iterations == 0
     np.testing.assert_array_equal(again.log_u, hf.log_u)
     np.testing.assert_array_equal(again.vx, hf.vx)
+
+
+def test_a_flicker_back_to_an_earlier_map_returns_that_maps_field():
+    occ = random_obstacles(40, 50, count=6, seed=9)
+    goal = (20, 25)
+    occ[goal] = False
+    first = solve(occ, goal)
+    maps = [occ]
+    for k in range(RECENT_FIELDS + 1):  # free cells far from the goal become edges, one a map
+        nxt = maps[-1].copy()
+        nxt[tuple(np.argwhere(first.reachable & (np.arange(50) < 10))[k * 7 + 3])] = True
+        maps.append(nxt)
+    fields = [first]
+    for m in maps[1:]:
+        fields.append(solve(m, goal, warm=fields[-1]))
+        assert fields[-1].kind != 'unchanged'
+    back = solve(maps[-3].copy(), goal, warm=fields[-1])  # two maps back: remembered
+    assert back.kind == 'unchanged' and back.iterations == 0
+    for name in ('log_u', 'key', 'vx', 'vy', 'reachable'):
+        np.testing.assert_array_equal(getattr(back, name), getattr(fields[-3], name))
+    after = solve(maps[-1], goal, warm=back)  # and the newest again, through the flicker
+    assert after.kind == 'unchanged'
+    np.testing.assert_array_equal(after.log_u, fields[-1].log_u)
+    # bounded: the first map is more than RECENT_FIELDS fields back, so it is solved again
+    assert len(fields[-1]._cache['recent']) == RECENT_FIELDS
+    assert solve(maps[0], goal, warm=fields[-1]).kind != 'unchanged'
+    # another config does not take a remembered field
+    other = SolverConfig(laplace_tolerance=1e-7)
+    assert solve(maps[-3], goal, warm=fields[-1], config=other).kind != 'unchanged'
 
 
 def _small_changes(occ: np.ndarray, hf, rng: np.random.Generator) -> list[np.ndarray]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from ispace_planner.gridmaps import random_obstacles
-from ispace_planner.kernels import cg, grid_ops, log_field, multigrid
+from ispace_planner.kernels import cg, grid_ops, log_field, multigrid, rounds
 from scipy import ndimage
 
 CROSS = ndimage.generate_binary_structure(2, 1)
@@ -188,3 +188,68 @@ def test_relax_log_local_keeps_u_in_step_and_meets_its_tolerance():
     assert log_field.max_laplace_residual(log_u, np.exp(log_u), cells=cells) <= 1e-9 * 1.01
     finite = np.isfinite(log_u) & (log_u > -700)
     np.testing.assert_allclose(u[finite], np.exp(log_u[finite]), rtol=1e-12)
+
+
+def test_round_kernels_match_the_numpy_oracle():
+    """A rescaled round's region problem and acceptance equal their numpy definitions.
+
+    (To the last bit but for exp and log, whose compiled and numpy versions may differ by
+    an ulp.)
+    """
+    rng = np.random.default_rng(3)
+    unknown = _unknown(30, 40, seed=5)
+    log_u = np.where(unknown, rng.uniform(-60.0, -1.0, unknown.shape), -np.inf)
+    region = np.zeros_like(unknown)
+    region[8:20, 10:30] = True
+    region &= unknown
+    log_u[region & (rng.random(unknown.shape) < 0.5)] = -np.inf  # some region cells unknown
+    guess = np.where(region, rng.uniform(-80.0, -40.0, unknown.shape), -np.inf)
+    box = (slice(6, 23), slice(8, 33))  # holds the region with a margin
+    sub = np.ascontiguousarray(region[box])
+    bvals, x0, known, offset = rounds.region_problem(log_u, guess, region=sub, corner=(6, 8))
+    lb = log_u[box]
+    want_known = np.isfinite(lb) & grid_ops.dilate_cross(sub) & ~sub
+    np.testing.assert_array_equal(known, want_known)
+    assert offset == lb[want_known].max()
+    np.testing.assert_allclose(bvals[known], np.exp(lb[known] - offset), rtol=1e-15)
+    start = np.where(np.isfinite(lb), lb, guess[box])
+    np.testing.assert_allclose(x0[sub], np.exp(np.minimum(start[sub] - offset, 0.0)),
+                               rtol=1e-15)
+    assert not bvals[~known].any() and not x0[~sub].any()
+    # acceptance: u above the cut with its own and its region neighbours' residual small
+    u = np.where(sub, 10.0 ** rng.uniform(-10.0, 0.0, sub.shape), 0.0)
+    rel = np.where(sub, 10.0 ** rng.uniform(-9.0, -6.0, sub.shape), 0.0)
+    remaining = region.copy()
+    got_log, got_guess = log_u.copy(), guess.copy()
+    n = rounds.accept_region(got_log, got_guess, remaining, region=sub, corner=(6, 8), u=u,
+                             rel=rel, offset=offset, accept=1e-7, depth_cut=1e-8)
+    ok = sub & (rel <= 1e-7) & (u >= 1e-8)
+    good = ok & grid_ops.erode_cross(ok | ~sub)
+    assert n == good.sum() > 0
+    np.testing.assert_allclose(got_log[box][good], offset + np.log(u[good]), rtol=1e-15)
+    assert np.all(got_log[box][sub & ~good] == -np.inf)
+    np.testing.assert_array_equal(remaining[box], sub & ~good)
+    np.testing.assert_allclose(got_guess[box][sub], offset + np.log(u[sub]), rtol=1e-15)
+    outside = np.ones_like(unknown)
+    outside[box] = ~sub
+    np.testing.assert_array_equal(got_log[outside], log_u[outside])
+
+
+def test_break_edge_resets_the_cells_that_residual_above_finds():
+    """The cells next to a region whose residual exceeds the tolerance, and only those."""
+    rng = np.random.default_rng(4)
+    unknown = _unknown(30, 40, seed=6)
+    cols = np.arange(40)[None, :]
+    log_u = np.where(unknown, -0.1 * cols + rng.normal(0.0, 0.02, unknown.shape), -np.inf)
+    deep = np.zeros_like(unknown)
+    deep[8:20, 10:30] = True
+    deep &= unknown
+    edge = grid_ops.dilate_cross(deep) & ~deep & unknown
+    want = log_field.residual_above(log_u, np.exp(log_u), cells=edge, tol=0.02)
+    assert 0 < want.sum() < edge.sum()
+    got, remaining = log_u.copy(), np.zeros_like(unknown)
+    n = rounds.break_edge(got, remaining, deep=deep, unknown=unknown, tol=0.02)
+    assert n == want.sum()
+    np.testing.assert_array_equal(remaining, want)
+    assert np.all(got[want] == -np.inf)
+    np.testing.assert_array_equal(got[~want], log_u[~want])

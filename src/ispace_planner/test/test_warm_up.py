@@ -13,7 +13,8 @@ from ispace_planner.gridmaps import maze, random_obstacles
 
 harmonic.warm_up()
 source = ''.join(p.read_text() for p in pathlib.Path(harmonic.__file__).parent.glob('*.py'))
-calls = set(re.findall(r'\\b(multigrid|cg|grid_ops|log_field|correction)\\.(\\w+)\\(', source))
+kinds = 'multigrid|cg|grid_ops|log_field|correction|rounds'
+calls = set(re.findall(r'\\b(' + kinds + r')\\.(\\w+)\\(', source))
 dispatchers = {}
 for module, name in calls:
     kernel = getattr(importlib.import_module('ispace_planner.kernels.' + module), name)

@@ -72,6 +72,20 @@ def _dot(a: NDArray[np.floating[Any]], b: NDArray[np.floating[Any]]
     return s
 
 
+@numba.njit(cache=True, nogil=True, fastmath={'reassoc'})
+def _step(x: NDArray[np.floating[Any]], r: NDArray[np.floating[Any]],
+          p: NDArray[np.floating[Any]], q: NDArray[np.floating[Any]], alpha: float
+          ) -> float:  # pragma: no cover - compiled
+    """X += alpha p, r -= alpha q and the new r . r, in one pass (reassociated as ``_dot``)."""
+    s = 0.0
+    for k in range(r.size):
+        x[k] += alpha * p[k]
+        rk = r[k] - alpha * q[k]
+        r[k] = rk
+        s += rk * rk
+    return s
+
+
 def pcg_work_size(lv: Levels) -> tuple[int, int]:
     """Lengths of the CG and the float32 V-cycle scratch arrays that ``pcg`` needs."""
     return int(6 * lv.off[1]), int(3 * lv.off[lv.levels])
@@ -149,11 +163,7 @@ def pcg(lv: Levels, b: NDArray[np.float64], *, x: NDArray[np.float64], rtol: flo
             pq = _dot(p, q)
             if pq <= 0.0:
                 break
-            alpha = rz / pq
-            for a in range(n):
-                xp[a] += alpha * p[a]
-                r[a] -= alpha * q[a]
-            rr = _dot(r, r)
+            rr = _step(xp, r, p, q, rz / pq)
             if rr <= tol2 or it == maxiter:
                 break
             vcycle(lv, r, z, xs, bs, t, nu, coarse_sweeps)
