@@ -72,7 +72,7 @@ def test_delayed_lossy_links_still_arrive(tmp_path: Path, delay: float) -> None:
              start_jitter=0.02)
     assert s['reached'], s
     assert s['collisions'] == 0
-    # generous: the bench's worst run is 4.4 cm; a field re-solve that restarts the
+    # generous: the bench's worst run is 5.1 cm; a field re-solve that restarts the
     # look-ahead or a predictor that drops reordered commands gives 6 to 13 cm
     assert s['max_error_cm'] < 7.0, s
     if delay > 1:
