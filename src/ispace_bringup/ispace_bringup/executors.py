@@ -7,9 +7,11 @@ from array import array
 from collections import defaultdict
 from typing import Any
 
+from rclpy.duration import Duration
 from rclpy.event_handler import EventHandler
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
 
 
 class OrderedExecutor(SingleThreadedExecutor):
@@ -53,6 +55,27 @@ class OrderedExecutor(SingleThreadedExecutor):
         """The executor's nodes in the order they were added."""
         present = set(super().get_nodes())
         return [n for n in self._ordered if n in present]
+
+
+def deliver_latched(nodes: list[Node], timeout: float) -> list[str]:
+    """Wait until every reliable publisher of ``nodes`` is acknowledged by all its readers.
+
+    A reader that joins after a latched (transient local) sample was published gets it from
+    a DDS thread, not inside ``publish``: a wait right after may or may not see it (the
+    camera's world, the first collision count), so on a busy machine a lockstep run would
+    start a few steps later than on an idle one. Called once every node exists, before the
+    first step; what is published from then on reaches readers already matched, at once.
+
+    :param timeout: [s] for each publisher.
+    :returns: the topics still unacknowledged after ``timeout`` (empty: all delivered).
+    """
+    late = []
+    for node in nodes:
+        for pub in node.publishers:
+            if (pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                    and not pub.wait_for_all_acked(Duration(seconds=timeout))):
+                late.append(pub.topic_name)
+    return late
 
 
 class CallbackTimer:

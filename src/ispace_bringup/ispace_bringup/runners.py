@@ -27,7 +27,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ispace_bringup.config import RunConfig, RunError
-from ispace_bringup.executors import CallbackTimer, OrderedExecutor
+from ispace_bringup.executors import CallbackTimer, OrderedExecutor, deliver_latched
 from ispace_bringup.graph import (
     Placed,
     expand,
@@ -96,6 +96,8 @@ def watch_robot(config: RunConfig, world: World, params: Params, node: Node, *,
 # The services no one can call in one process (its Context does not discover others):
 # each is one more entity that every wait of the executor visits, 7 per node.
 QUIET = {'start_type_description_service': False}
+# [s] for the readers of a latched sample to acknowledge it before the run starts
+LATCHED_TIMEOUT = 10.0
 
 
 def _build(placed: Placed, values: dict[str, Any], context: Context) -> Node:
@@ -256,6 +258,11 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
             add(recorder)
             if not config.realtime:
                 share_time_source(watcher, recorder.get_clock())
+        # the latched samples published while the nodes were built (the world's markers)
+        # are in their readers' queues before the first step, on a busy machine too
+        late = deliver_latched(nodes, LATCHED_TIMEOUT)
+        if late:
+            raise RunError(f'latched samples not delivered in {LATCHED_TIMEOUT} s on {late}')
         timer = CallbackTimer(executor, background=background)
         timer.drain()
         mon.publish_goal()

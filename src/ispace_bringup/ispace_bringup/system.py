@@ -6,7 +6,8 @@ results folder. Three ways to drive it:
 
 - lockstep (the default): every node in this process on one executor; the simulation is
   stepped once, then every callback that became ready is run before the next step. Rclpy
-  delivers a message between nodes of one Context inside ``publish``, so the order of
+  delivers a message between nodes of one Context inside ``publish`` (latched samples that
+  readers joined late are awaited before the first step), so the order of
   callbacks and the sim time of every message are the same on a slow or a busy machine:
   processing time does not leak into sim time (it counts as zero sim time), and the same
   seed gives the same figures.
