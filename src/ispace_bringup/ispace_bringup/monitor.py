@@ -53,7 +53,7 @@ from std_msgs.msg import Bool, Header, UInt32
 from ispace_bringup.evaluation import ideal_path, solve_edges
 from ispace_bringup.graph import MONITOR_NAME, RUN_OUTPUTS, topic, topic_name
 from ispace_bringup.overlay import draw_overlay
-from ispace_bringup.run_state import RunState, Sample, StampTimes
+from ispace_bringup.run_state import RunState, Sample, StampTimes, TickTimes
 
 
 def monitor_node(robot: str, *, quiet: bool = False, **node_kwargs: Any) -> Node:
@@ -102,8 +102,8 @@ class Monitor:
                                       'delivered')}
         # sim time [ns] of each /clock tick -> wall time [s] it was heard, and in lockstep
         # the wall time [s] spent stepping the simulation up to it (see stepped)
-        self.ticks: dict[int, float] = {}
-        self.stepping: dict[int, float] = {}
+        self.ticks = TickTimes()
+        self.stepping = TickTimes()
         self._stepped = 0.0
         self._jump = self._clock.create_jump_callback(
             JumpThreshold(min_forward=Duration(nanoseconds=1), min_backward=None,

@@ -128,6 +128,38 @@ class StampTimes(Mapping[int, tuple[float, float]]):
         return len(self._full())
 
 
+class TickTimes(Mapping[int, float]):
+    """Sim time [ns] of a /clock tick -> a wall time [s] noted at it (the newest note wins).
+
+    Two flat arrays (a tick every 10 ms for a long run stays small); lookups build a full
+    index once, for the figures at the end of the run.
+    """
+
+    def __init__(self) -> None:
+        self._keys = array('q')
+        self._values = array('d')
+        self._index: dict[int, int] | None = None
+
+    def __setitem__(self, key: int, value: float) -> None:
+        self._keys.append(key)
+        self._values.append(value)
+        self._index = None
+
+    def _full(self) -> dict[int, int]:
+        if self._index is None:
+            self._index = {key: k for k, key in enumerate(self._keys)}  # the newest note
+        return self._index
+
+    def __getitem__(self, key: int) -> float:
+        return self._values[self._full()[key]]
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self._full())
+
+    def __len__(self) -> int:
+        return len(self._full())
+
+
 @dataclass
 class RunState:
     """The evaluation side of a run (never part of the NC).

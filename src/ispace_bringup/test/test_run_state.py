@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import pytest
 from ispace_bringup.config import RunConfig
-from ispace_bringup.run_state import RunState, Sample, SampleLog, StampTimes, finished
+from ispace_bringup.run_state import (
+    RunState,
+    Sample,
+    SampleLog,
+    StampTimes,
+    TickTimes,
+    finished,
+)
 
 CONFIG = RunConfig(goal_tolerance=0.10, unreachable_hold=3.0, time_limit=60.0)
 
@@ -68,3 +75,14 @@ def test_stamp_times_keep_the_first_arrival_of_each_stamp() -> None:
     assert 5 in times and 6 not in times
     assert len(times) == 2 + StampTimes.RECENT + 10
     assert dict(times.items())[7] == (1.1, 10.1)
+
+
+def test_tick_times_are_a_mapping_whose_newest_note_wins() -> None:
+    ticks = TickTimes()
+    for k in range(1000):
+        ticks[k * 10_000_000] = k * 0.001
+    ticks[20_000_000] = 5.0  # noted again at the same tick (a clock reset): the newest wins
+    assert len(ticks) == 1000 and ticks[20_000_000] == 5.0 and ticks[990_000_000] == 0.099
+    assert 10_000_000 in ticks and 15_000_000 not in ticks
+    with pytest.raises(KeyError):
+        ticks[15_000_000]
