@@ -37,7 +37,7 @@ from std_msgs.msg import Float64, Header
 
 from ispace_control.controller import COMPENSATIONS, Controller, ControllerConfig
 from ispace_control.gsm import GainTable, load_gain_table
-from ispace_control.qcfpt import GuidanceField, TrackerConfig
+from ispace_control.qcfpt import GuidanceField, TrackerConfig, outgoing_command
 
 # Period of the pose watchdog [s of ROS time].
 WATCHDOG_PERIOD = 0.1
@@ -361,24 +361,16 @@ class ControlNode(Node):
         return p.x, p.y, quaternion_to_yaw(qx, qy, qz, qw)
 
     def _safe_command(self, v: float, omega: float) -> tuple[float, float]:
-        """The last check before a command leaves: finite and within the speed limits.
+        """The last check before a command leaves (``qcfpt.outgoing_command``).
 
         The controller clips its commands already; this one triggering is a bug, and is
         counted and logged as a refusal on ``nc/cmd_vel``.
         """
-        v_max = float(self._values['max_linear_speed'])
-        w_max = float(self._values['max_angular_speed'])
-        if not (math.isfinite(v) and math.isfinite(omega)):
-            self.guard.reject('nc/cmd_vel', 'non_finite_command',
-                              f'command ({v}, {omega}) is not finite: sending zero')
-            return 0.0, 0.0
-        if abs(v) > v_max or abs(omega) > w_max:
-            self.guard.reject('nc/cmd_vel', 'over_limit_command',
-                              f'command ({v:.4g}, {omega:.4g}) exceeds the limits: scaled down')
-            scale = min(v_max / abs(v) if abs(v) > v_max else 1.0,
-                        w_max / abs(omega) if abs(omega) > w_max else 1.0)
-            v = math.copysign(min(abs(v) * scale, v_max), v)
-            omega = math.copysign(min(abs(omega) * scale, w_max), omega)
+        v, omega, refusal = outgoing_command(
+            v, omega, max_linear_speed=float(self._values['max_linear_speed']),
+            max_angular_speed=float(self._values['max_angular_speed']))
+        if refusal is not None:
+            self.guard.reject('nc/cmd_vel', *refusal)
         return v, omega
 
     def _publish(self, pose: PoseStamped, v: float, omega: float) -> None:

@@ -219,6 +219,37 @@ def quadratic_curve_command(ex: float, ey: float, *, alpha: float) -> tuple[floa
     return k_n, 2.0 * a * k_n
 
 
+def speed_scale(v: float, omega: float, *, max_linear_speed: float,
+                max_angular_speed: float) -> float:
+    """The factor in (0, 1] that brings |v| and |omega| within their limits together."""
+    scale = 1.0
+    if abs(v) > max_linear_speed:
+        scale = min(scale, max_linear_speed / abs(v))
+    if abs(omega) > max_angular_speed:
+        scale = min(scale, max_angular_speed / abs(omega))
+    return scale
+
+
+def outgoing_command(v: float, omega: float, *, max_linear_speed: float,
+                     max_angular_speed: float) -> tuple[float, float, tuple[str, str] | None]:
+    """The last check of a command: finite and within the speed limits.
+
+    :returns: (v, omega) to send, zero when not finite and scaled down together when over a
+        limit, and (reason, message) of the refusal, or None when it passed unchanged.
+    """
+    if not (math.isfinite(v) and math.isfinite(omega)):
+        return 0.0, 0.0, ('non_finite_command',
+                          f'command ({v}, {omega}) is not finite: sending zero')
+    scale = speed_scale(v, omega, max_linear_speed=max_linear_speed,
+                        max_angular_speed=max_angular_speed)
+    if scale >= 1.0:
+        return v, omega, None
+    refusal = ('over_limit_command',
+               f'command ({v:.4g}, {omega:.4g}) exceeds the limits: scaled down')
+    return (math.copysign(min(abs(v) * scale, max_linear_speed), v),
+            math.copysign(min(abs(omega) * scale, max_angular_speed), omega), refusal)
+
+
 def clip_to_limits(v: float, omega: float, *, cfg: TrackerConfig) -> tuple[float, float]:
     """Scale (v, omega) by one factor in (0, 1] so every limit holds, keeping omega / v.
 
@@ -228,11 +259,8 @@ def clip_to_limits(v: float, omega: float, *, cfg: TrackerConfig) -> tuple[float
     """
     if not (math.isfinite(v) and math.isfinite(omega)):
         return 0.0, 0.0
-    scale = 1.0
-    if abs(v) > cfg.max_linear_speed:
-        scale = min(scale, cfg.max_linear_speed / abs(v))
-    if abs(omega) > cfg.max_angular_speed:
-        scale = min(scale, cfg.max_angular_speed / abs(omega))
+    scale = speed_scale(v, omega, max_linear_speed=cfg.max_linear_speed,
+                        max_angular_speed=cfg.max_angular_speed)
     if cfg.max_wheel_speed > 0.0:
         wr, wl = wheel_speeds(v, omega, wheel_radius=cfg.wheel_radius,
                               track_width=cfg.track_width)

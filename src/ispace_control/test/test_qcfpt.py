@@ -15,6 +15,7 @@ from ispace_control.qcfpt import (
     curve_coefficient,
     lookahead_distance,
     lookahead_steps,
+    outgoing_command,
     quadratic_curve_command,
     reference_point,
     robot_frame_error,
@@ -172,3 +173,12 @@ def test_lookahead_uses_previous_abs_a() -> None:
     floor = TrackerConfig(dmax=0.3, beta=0.5, min_lookahead=0.05)
     assert track((0.5, 0.375, 0.0), f, cfg=floor, prev_abs_a=1e4).delta_l == 4
     assert track((0.5, 0.375, 0.0), f, cfg=floor, prev_abs_a=None).delta_l == 4
+
+
+def test_outgoing_command_passes_zeroes_or_scales_with_its_reason() -> None:
+    limits = {'max_linear_speed': 0.5, 'max_angular_speed': 2.0}
+    assert outgoing_command(0.2, -1.0, **limits) == (0.2, -1.0, None)
+    v, omega, refusal = outgoing_command(1.0, -2.0, **limits)  # v twice over: halved
+    assert (v, omega) == pytest.approx((0.5, -1.0)) and refusal[0] == 'over_limit_command'
+    assert outgoing_command(math.nan, 0.0, **limits)[:2] == (0.0, 0.0)
+    assert outgoing_command(0.0, math.inf, **limits)[2][0] == 'non_finite_command'
