@@ -19,6 +19,7 @@ from ispace_sim.world import WORLD_NAMES, WorldError, load_world
 
 from ispace_bringup.bag import BagError
 from ispace_bringup.bag_cli import add_commands
+from ispace_bringup.nc import NC_NAMES
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
 from ispace_bringup.signals import exit_status, received_signal, stop_on_signals
 
@@ -132,7 +133,8 @@ def _run(args: argparse.Namespace) -> int:
         out=Path(args.out), camera_rate=args.camera_rate, goal_tolerance=args.goal_tolerance,
         transport=args.transport, record=Path(args.record) if args.record else None,
         command_latency=args.command_latency, overwrite=args.overwrite,
-        respawn=args.respawn, camera_noise=args.camera_noise, start_jitter=args.start_jitter)
+        respawn=args.respawn, camera_noise=args.camera_noise, start_jitter=args.start_jitter,
+        nc=args.nc)
     log = (lambda s: print(s, file=sys.stderr)) if args.json else print
     try:
         # SIGINT/SIGTERM end the run between two steps: results and bag are written.
@@ -183,6 +185,10 @@ def build_parser() -> argparse.ArgumentParser:
     runp.add_argument('--downlink-delay', type=float, help='NC -> robot delay [s]')
     runp.add_argument('--jitter', type=float, default=0.0, help='delay jitter on each link [s]')
     runp.add_argument('--loss', type=float, default=0.0, help='loss probability on each link')
+    runp.add_argument('--nc', choices=NC_NAMES, default='ispace',
+                      help="the network controller: this project's (ispace), the paper's "
+                           '(paper) or its Sec. V baseline (baseline); a preset of node '
+                           'parameters that --params may change')
     runp.add_argument('--compensation', choices=('none', 'gsm', 'predictor', 'gsm+predictor'),
                       help="delay compensation (default: the controller's)")
     runp.add_argument('--params', help='ROS 2 parameter YAML for any node')

@@ -18,6 +18,7 @@ import yaml
 from ispace_sim.world import World, WorldError, load_world, parse_world, world_path
 
 from ispace_bringup.graph import NodeSetup, expand
+from ispace_bringup.nc import nc_profile
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
 from ispace_bringup.params_file import checked_params
 
@@ -74,8 +75,8 @@ class RunConfig:
     domain_id: int | None = None  # processes mode; None: from the process id
     unreachable_hold: float = 3.0  # [s] of sim time watched after 'unreachable'
     # Commands as TwistStamped (stamp = the pose's capture time): the robot drops one that
-    # a jittery downlink delivers after a newer one.
-    stamped_commands: bool = True
+    # a jittery downlink delivers after a newer one. None: as the NC has them.
+    stamped_commands: bool | None = None
     # The robot's playout buffer [s]: each command acts at its pose's capture time + this.
     # None: the links' worst delay (delays + jitters) + PLAYOUT_MARGIN when there is any
     # delay, else 0 (on arrival).
@@ -88,13 +89,28 @@ class RunConfig:
     camera_noise: float = 0.0
     # The start position is moved by up to this [m], uniformly in a disc, drawn from ``seed``.
     start_jitter: float = 0.0
+    # The network controller (:mod:`ispace_bringup.nc`): 'ispace', 'paper' or 'baseline'.
+    nc: str = 'ispace'
+
+    def __post_init__(self) -> None:
+        try:
+            nc_profile(self.nc)
+        except ValueError as exc:
+            raise RunError(str(exc)) from None
+
+    @property
+    def commands_stamped(self) -> bool:
+        """Whether commands go as TwistStamped (``stamped_commands``, else the NC's choice)."""
+        if self.stamped_commands is not None:
+            return self.stamped_commands
+        return nc_profile(self.nc).stamped_commands
 
     def playout(self) -> float:
         """The command latency the run uses [s]."""
         if self.command_latency is not None:
             return self.command_latency
         worst = self.uplink_delay + self.downlink_delay + 2 * self.jitter
-        return worst + PLAYOUT_MARGIN if worst > 0 and self.stamped_commands else 0.0
+        return worst + PLAYOUT_MARGIN if worst > 0 and self.commands_stamped else 0.0
 
     def max_command_age(self) -> float:
         """The robot's ``max_command_age`` [s]: lateness past the due time it tolerates.
@@ -207,6 +223,12 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
         robot = world.robot(placed.robot) if placed.robot is not None else None
         setup = NodeSetup(config, world, world_file, placed.entry, robot)
         params[placed.fqn] = placed.entry.parameters(setup)
+        if placed.robot is not None:
+            # the NC's preset; an option given on the command line wins over it
+            preset = dict(nc_profile(config.nc).params.get(placed.entry.name, {}))
+            if config.compensation is not None:
+                preset.pop('compensation', None)
+            params[placed.fqn].update(preset)
     if config.params_file is not None:
         # Checked against every node's specs first: a typo or bad value names the file.
         specs = {p.fqn: import_module(p.entry.module).PARAMS

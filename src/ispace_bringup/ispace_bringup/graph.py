@@ -182,7 +182,7 @@ def _sim(s: NodeSetup) -> Parameters:
     return {'world': str(s.world_file),
             # Processes talk over DDS, which no lockstep can order: they pace to the wall.
             'real_time_factor': 1.0 if s.sim_time else 0.0, 'lockstep': not s.sim_time,
-            'clock_period': CLOCK_PERIOD, 'use_stamped_cmd_vel': c.stamped_commands,
+            'clock_period': CLOCK_PERIOD, 'use_stamped_cmd_vel': c.commands_stamped,
             'command_latency': c.playout(), 'max_command_age': c.max_command_age()}
 
 
@@ -213,7 +213,7 @@ def _uplink(s: NodeSetup) -> Parameters:
 
 def _downlink(s: NodeSetup) -> Parameters:
     c = s.config
-    cmd_type = ('geometry_msgs/msg/TwistStamped' if c.stamped_commands
+    cmd_type = ('geometry_msgs/msg/TwistStamped' if c.commands_stamped
                 else 'geometry_msgs/msg/Twist')
     return _link(s, delay=c.downlink_delay, seed=2 * c.seed + 2, message_type=cmd_type)
 
@@ -241,11 +241,11 @@ def _control(s: NodeSetup) -> Parameters:
         'max_linear_speed': robot.max_wheel_speed * robot.wheel_radius}
     if c.compensation is not None:
         params['compensation'] = c.compensation
-    params['use_stamped_cmd_vel'] = c.stamped_commands
+    params['use_stamped_cmd_vel'] = c.commands_stamped
     params['command_latency'] = c.playout()
     params['pose_timeout'] = round(c.pose_timeout(), 3)
     params['field_timeout'] = round(c.field_timeout(), 3)
-    if c.stamped_commands and c.loss > 0:
+    if c.commands_stamped and c.loss > 0:
         params['command_copies'] = COMMAND_COPIES
     return params
 

@@ -86,7 +86,7 @@ def watch_robot(config: RunConfig, world: World, params: Params, node: Node, *,
     threshold = planner_node.value(params, 'occupied_threshold')
     body = planner_node.value(params, 'body_radius')
     growth = body + planner_node.value(params, 'clearance_margin')
-    return Monitor(node, state, robot=robot.id, stamped=config.stamped_commands,
+    return Monitor(node, state, robot=robot.id, stamped=config.commands_stamped,
                    occupied_threshold=threshold, planner=planner, out=out,
                    configuration=(growth, body),
                    stamps=processes, diagnostics=processes, transport=config.transport,

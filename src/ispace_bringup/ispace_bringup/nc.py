@@ -1,0 +1,72 @@
+"""The three network controllers a run can use (``ispace run --nc``), as node parameters.
+
+An NC is a preset: the parameters it gives the NC nodes (perception, planner, control) and
+whether its commands are stamped (TwistStamped with the robot's playout buffer and copies
+on a lossy downlink) or plain Twists applied on arrival. A parameter file (``--params``)
+may change each of these parameters afterwards, node by node, so any mix of the parts can
+be run (template matching with the harmonic field, say).
+
+- ``ispace``: this project's NC: the LoG on every colour channel, the harmonic field on the
+  configuration space, the tracker with the previous step's |A|, the predictor, the
+  playout buffer and command copies.
+- ``paper``: the NC as the paper writes it (Secs. III, IV): the LoG on the grey image, the
+  exact harmonic field of eq. (7), eq. (11a) with the floor of |A| and A from a one-cell
+  probe in the same step, the paper's tracker parameters, GSM its only delay
+  compensation, plain Twists applied on arrival.
+- ``baseline``: the paper's Sec. V comparison: template matching for the obstacles and the
+  UGV, obstacles as discs of r_safe, a fast marching path re-planned when the map
+  changes, path tracking along it; otherwise as ``paper``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class NcProfile:
+    """One NC: its parameters by node name (``perception``, ``planner``, ``control``).
+
+    :param stamped_commands: TwistStamped commands (the playout buffer, copies on a lossy
+        downlink); False: plain Twists the robot applies on arrival.
+    """
+
+    name: str
+    text: str
+    stamped_commands: bool
+    params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+
+# The paper's tracker (Sec. IV): beta = 1 (its text), d_max and alpha of the iSpace robots'
+# second parameter set (0.2 m, 0.3 m/s); GSM is its delay compensation.
+_PAPER_CONTROL: Mapping[str, Any] = {
+    'compensation': 'gsm',
+}
+
+NC_PROFILES: Mapping[str, NcProfile] = {
+    'ispace': NcProfile(
+        'ispace', "this project's NC: colour LoG, configuration-space field, predictor, "
+        'playout buffer', stamped_commands=True),
+    'paper': NcProfile(
+        'paper', "the paper's NC: grey LoG, exact eq. (7), eq. (11a) as printed, GSM, "
+        'plain Twists', stamped_commands=False,
+        params={'perception': {'channels': 'gray'}, 'control': dict(_PAPER_CONTROL)}),
+    'baseline': NcProfile(
+        'baseline', "the paper's Sec. V baseline: template matching, fast marching, path "
+        'tracking, GSM, plain Twists', stamped_commands=False,
+        params={'control': dict(_PAPER_CONTROL)}),
+}
+NC_NAMES = tuple(NC_PROFILES)
+
+
+def nc_profile(name: str) -> NcProfile:
+    """The profile of an NC name.
+
+    :raises ValueError: an unknown name (the message lists the known ones).
+    """
+    try:
+        return NC_PROFILES[name]
+    except KeyError:
+        raise ValueError(f'--nc {name!r}: not one of {", ".join(NC_NAMES)}') from None
