@@ -1,4 +1,4 @@
-"""The ``ispace`` command-line tool: run, snapshot, worlds, record, replay, bag info.
+"""The ``ispace`` command-line tool: run, snapshot, worlds, record, replay, bag, experiment.
 
 Exit status: 0 on success, 1 when the run did not reach its aim, 2 on a usage or
 configuration error (with a message on standard error).
@@ -19,6 +19,7 @@ from ispace_sim.world import WORLD_NAMES, WorldError, load_world
 
 from ispace_bringup.bag import BagError
 from ispace_bringup.bag_cli import add_commands
+from ispace_bringup.experiment_cli import add_experiment_command
 from ispace_bringup.nc import NC_NAMES
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
 from ispace_bringup.signals import exit_status, received_signal, stop_on_signals
@@ -224,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     worlds = sub.add_parser('worlds', help='list the packaged worlds')
     worlds.set_defaults(func=_worlds)
     add_commands(sub)
+    add_experiment_command(sub)
     return parser
 
 

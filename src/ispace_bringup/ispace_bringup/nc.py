@@ -40,8 +40,11 @@ class NcProfile:
 
 
 # The paper's tracker (Sec. IV): beta = 1 (its text), d_max and alpha of the iSpace robots'
-# second parameter set (0.2 m, 0.3 m/s); GSM is its delay compensation.
+# second parameter set (0.2 m, 0.3 m/s: d_max / G_D = 16 cells, the first set's 0.775 m is
+# 62, far beyond the delta_L of 1 to 6 of its Figs. 11 to 13); eq. (11a) as printed with A
+# from the one-cell probe, no floor on d0; GSM is its delay compensation.
 _PAPER_CONTROL: Mapping[str, Any] = {
+    'dmax': 0.2, 'beta': 1.0, 'alpha': 0.3, 'min_lookahead': 0.0, 'lookahead_rule': 'probe',
     'compensation': 'gsm',
 }
 
@@ -52,7 +55,8 @@ NC_PROFILES: Mapping[str, NcProfile] = {
     'paper': NcProfile(
         'paper', "the paper's NC: grey LoG, exact eq. (7), eq. (11a) as printed, GSM, "
         'plain Twists', stamped_commands=False,
-        params={'perception': {'channels': 'gray'}, 'control': dict(_PAPER_CONTROL)}),
+        params={'perception': {'channels': 'gray'}, 'planner': {'method': 'mg'},
+                'control': dict(_PAPER_CONTROL)}),
     'baseline': NcProfile(
         'baseline', "the paper's Sec. V baseline: template matching, fast marching, path "
         'tracking, GSM, plain Twists', stamped_commands=False,

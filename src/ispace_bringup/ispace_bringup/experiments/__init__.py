@@ -1,0 +1,29 @@
+"""The paper's comparisons, regenerated: ``ispace experiment NAME`` (see :mod:`.base`).
+
+Each experiment is a module of this package with an ``EXPERIMENT``; :data:`NAMES` lists
+them in the report's order (the paper's order of sections).
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+
+from ispace_bringup.experiments.base import Experiment
+
+# module name -> experiment name, in the paper's order
+_MODULES = {
+    'unreachable': 'unreachable',
+}
+NAMES = tuple(_MODULES.values())
+
+
+def experiment(name: str) -> Experiment:
+    """The experiment of a name.
+
+    :raises ValueError: an unknown name (the message lists the known ones).
+    """
+    for module, exp_name in _MODULES.items():
+        if exp_name == name:
+            found: Experiment = import_module(f'{__name__}.{module}').EXPERIMENT
+            return found
+    raise ValueError(f'no experiment {name!r}: one of {", ".join(NAMES)}')
