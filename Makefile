@@ -6,7 +6,7 @@ PACKAGES := $(sort $(wildcard src/ispace_*))
 SETUPS := $(foreach p,$(PACKAGES),$(p)/setup.py)
 STAMP := $(VENV)/.installed
 
-.PHONY: all install test test-under-load lint typecheck demo bench soak clean
+.PHONY: all install test test-under-load lint typecheck demo bench soak experiments clean
 
 all: test
 
@@ -44,6 +44,10 @@ test-under-load: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
+
+# The paper's comparisons, every experiment at 3 seeds (results/experiments/REPORT.md).
+experiments: $(STAMP)
+	$(BIN)/ispace experiment all --out results/experiments
 
 # 10 minutes of the whole loop in processes at 640 x 480, 30 Hz (not part of `make bench`).
 soak: $(STAMP)

@@ -10,7 +10,7 @@ process.
 
     python bench/bench_closed_loop.py                 # targets table
     python bench/bench_closed_loop.py --worlds cluttered --seeds 2 --delays 0 1.2
-    python bench/bench_closed_loop.py --modes none gsm predictor gsm+predictor \
+    python bench/bench_closed_loop.py --modes none gsm predictor \
         --worlds default --seeds 2 --delays 0 0.3 0.6 1.2
 """
 

@@ -17,6 +17,7 @@ from ispace_common.image_codec import write_image_file
 from ispace_common.params import ParameterError
 from ispace_sim.world import WORLD_NAMES, WorldError, load_world
 
+from ispace_bringup import gsm_tune
 from ispace_bringup.bag import BagError
 from ispace_bringup.bag_cli import add_commands
 from ispace_bringup.experiment_cli import add_experiment_command
@@ -190,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the network controller: this project's (ispace), the paper's "
                            '(paper) or its Sec. V baseline (baseline); a preset of node '
                            'parameters that --params may change')
-    runp.add_argument('--compensation', choices=('none', 'gsm', 'predictor', 'gsm+predictor'),
+    runp.add_argument('--compensation', choices=('none', 'gsm', 'predictor'),
                       help="delay compensation (default: the controller's)")
     runp.add_argument('--params', help='ROS 2 parameter YAML for any node')
     runp.add_argument('--realtime', action='store_true',
@@ -225,6 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     worlds = sub.add_parser('worlds', help='list the packaged worlds')
     worlds.set_defaults(func=_worlds)
     add_commands(sub)
+    tune = sub.add_parser('gsm-tune', help="tune the GSM gain table on the paper NC's loop")
+    gsm_tune.add_arguments(tune)
+    tune.set_defaults(func=gsm_tune.run)
     add_experiment_command(sub)
     return parser
 

@@ -281,7 +281,7 @@ GRAPH: tuple[Entry, ...] = (
           _control,
           inputs={'ugv_pose': '{ns}/ugv_pose', 'guidance_field': '{ns}/guidance_field',
                   'guidance_field/info': '{ns}/guidance_field/info',
-                  'goal_pose': '{ns}/goal_pose'},
+                  'goal_pose': '{ns}/goal_pose', 'plan': '{ns}/plan'},
           outputs={'cmd_vel': '{ns}/nc/cmd_vel'},
           work=('ugv_pose',)),
     Entry('planner', 'ispace_planner.planner_node:PlannerNode', 'ispace-planner', 'ugv',
@@ -290,7 +290,7 @@ GRAPH: tuple[Entry, ...] = (
                   'ugv_pose': '{ns}/ugv_pose'},
           outputs={'guidance_field': '{ns}/guidance_field',
                    'guidance_field/info': '{ns}/guidance_field/info',
-                   'goal_reachable': '{ns}/goal_reachable'},
+                   'goal_reachable': '{ns}/goal_reachable', 'plan': '{ns}/plan'},
           # control runs on the newest field it has, so the solve is off the command's path:
           # in one process the planner takes its turn when no other callback is ready
           work=('edge_map',), command_path=False),

@@ -35,12 +35,14 @@ from ispace_common.conversions import (
     image_to_field,
     make_pose_stamped,
     occupancy_grid_to_array,
+    path_to_points,
     pose_to_xyyaw,
     stamp_to_sec,
 )
 from ispace_common.image_codec import decode_bgr, write_image_file
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from nav_msgs.msg import OccupancyGrid, Odometry
+from nav_msgs.msg import Path as PathMsg
 from numpy.typing import NDArray
 from rclpy.clock import JumpThreshold
 from rclpy.duration import Duration
@@ -132,6 +134,7 @@ class Monitor:
         sub(OccupancyGrid, 'perception', 'edge_map', self._on_edges, LATCHED_QOS)
         sub(Image, 'planner', 'guidance_field', self._on_field, LATCHED_QOS)
         sub(Bool, 'planner', 'goal_reachable', self._on_reachable, LATCHED_QOS)
+        sub(PathMsg, 'planner', 'plan', self._on_plan, LATCHED_QOS)
         sub(UInt32, 'sim', 'collision_count', self._on_count, LATCHED_QOS)
         # The monitor watches the site's JPEG stream for the overlay (not the NC's copy).
         sub(CompressedImage, 'camera', 'compressed', self._on_frame, SENSOR_QOS)
@@ -250,6 +253,14 @@ class Monitor:
             return
         s.last_field = s.first_field = (vx.copy(), vy.copy())
         s.ideal = self._ideal_path()
+
+    def _on_plan(self, msg: PathMsg) -> None:
+        """The baseline's first plan is its ideal path (the NC's own plan, from the start)."""
+        self._arrived('field', msg.header.stamp)  # the planner's output, as a field is
+        s = self.state
+        if s.plan_points is None and s.first_field is None:
+            s.ideal = path_to_points(msg)
+            s.plan_points = len(s.ideal)
 
     def settle(self) -> None:
         """Convert the newest camera frame and field into the state (for the overlay)."""

@@ -9,10 +9,11 @@ be run (template matching with the harmonic field, say).
 - ``ispace``: this project's NC: the LoG on every colour channel, the harmonic field on the
   configuration space, the tracker with the previous step's |A|, the predictor, the
   playout buffer and command copies.
-- ``paper``: the NC as the paper writes it (Secs. III, IV): the LoG on the grey image, the
-  exact harmonic field of eq. (7), eq. (11a) with the floor of |A| and A from a one-cell
-  probe in the same step, the paper's tracker parameters, GSM its only delay
-  compensation, plain Twists applied on arrival.
+- ``paper``: the NC as the paper writes it (Secs. III, IV): the paper's LoG (on each colour
+  channel, not on the grey image alone: see the preset), the exact harmonic field of
+  eq. (7), eq. (11a) with the floor of |A| and A from a one-cell probe in the same step,
+  the paper's tracker parameters, GSM its only delay compensation, plain Twists applied
+  on arrival.
 - ``baseline``: the paper's Sec. V comparison: template matching for the obstacles and the
   UGV, obstacles as discs of r_safe, a fast marching path re-planned when the map
   changes, path tracking along it; otherwise as ``paper``.
@@ -39,13 +40,16 @@ class NcProfile:
     params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
 
-# The paper's tracker (Sec. IV): beta = 1 (its text), d_max and alpha of the iSpace robots'
-# second parameter set (0.2 m, 0.3 m/s: d_max / G_D = 16 cells, the first set's 0.775 m is
-# 62, far beyond the delta_L of 1 to 6 of its Figs. 11 to 13); eq. (11a) as printed with A
-# from the one-cell probe, no floor on d0; GSM is its delay compensation.
+# The paper's tracker (Sec. IV): eq. (11a) as printed with A from the one-cell probe and
+# beta = 1 (its text), no floor on d0, GSM its delay compensation; d_max and alpha of the
+# iSpace robots' first parameter set (0.775 m, 0.36 m/s). A one-cell probe's |A| is about
+# 80 / m per radian of heading error, so floor(|A|) >= 1 from 0.7 degrees on and d0 falls to
+# dmax / (1 + 80 theta): the first set's d_max keeps 4 cells or more up to 10 degrees, the
+# second set's 0.2 m only up to 2.5 (with it the robot weaves in place at 0.3 s of delay and
+# does not arrive within 60 s; README of ispace_control).
 _PAPER_CONTROL: Mapping[str, Any] = {
-    'dmax': 0.2, 'beta': 1.0, 'alpha': 0.3, 'min_lookahead': 0.0, 'lookahead_rule': 'probe',
-    'compensation': 'gsm',
+    'dmax': 0.775, 'beta': 1.0, 'alpha': 0.36, 'min_lookahead': 0.0,
+    'lookahead_rule': 'probe', 'compensation': 'gsm',
 }
 
 NC_PROFILES: Mapping[str, NcProfile] = {
@@ -53,14 +57,22 @@ NC_PROFILES: Mapping[str, NcProfile] = {
         'ispace', "this project's NC: colour LoG, configuration-space field, predictor, "
         'playout buffer', stamped_commands=True),
     'paper': NcProfile(
-        'paper', "the paper's NC: grey LoG, exact eq. (7), eq. (11a) as printed, GSM, "
+        'paper', "the paper's NC: LoG, exact eq. (7), eq. (11a) as printed, GSM, "
         'plain Twists', stamped_commands=False,
-        params={'perception': {'channels': 'gray'}, 'planner': {'method': 'mg'},
+        # The paper's detector runs on the grey image; on each colour channel here (the same
+        # LoG, an edge where any channel has one): cluttered's yellow disc has the floor's
+        # luminance, so the grey LoG draws no edge on it and every run touches it.
+        # channels: gray in a parameter file gives the literal detector.
+        params={'perception': {'channels': 'max'}, 'planner': {'method': 'mg'},
                 'control': dict(_PAPER_CONTROL)}),
     'baseline': NcProfile(
         'baseline', "the paper's Sec. V baseline: template matching, fast marching, path "
         'tracking, GSM, plain Twists', stamped_commands=False,
-        params={'control': dict(_PAPER_CONTROL)}),
+        params={'perception': {'detector': 'templates'}, 'planner': {'method': 'fm'},
+                # d_max of the iSpace robots' second set: the curve to a reference d0 along
+                # a bending path cuts its corners by about d0^2 / (8 R), more than r_safe
+                # leaves at 0.775 m (collisions on default)
+                'control': {**_PAPER_CONTROL, 'mode': 'path_tracking', 'dmax': 0.2}}),
 }
 NC_NAMES = tuple(NC_PROFILES)
 

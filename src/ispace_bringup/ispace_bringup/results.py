@@ -330,6 +330,7 @@ def write_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
         'start': ([round(float(v), 4) for v in geometry.robots[0].start]
                   if geometry is not None and geometry.robots else None),
         'sim_time_s': round(samples[-1].t, 3) if samples else 0.0,
+        **({'plan_points': state.plan_points} if state.plan_points is not None else {}),
         **extra,
         'out': str(out),
     }

@@ -188,6 +188,7 @@ class RunState:
     last_field: Field | None = None
     last_frame: NDArray[np.uint8] | None = None
     ideal: NDArray[np.float64] | None = None  # [m], the ideal path, once the first field is in
+    plan_points: int | None = None  # N_p of the first plan (a path-tracking NC's ideal path)
 
 
 def finished(state: RunState, config: RunConfig, *, now: float) -> str | None:

@@ -14,7 +14,7 @@ import array
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseStamped
-from nav_msgs.msg import MapMetaData, OccupancyGrid
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
 from numpy.typing import NDArray
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
@@ -128,6 +128,27 @@ def same_grid(a: MapMetaData, b: MapMetaData) -> bool:
         and abs(a.origin.position.x - b.origin.position.x) < 1e-9
         and abs(a.origin.position.y - b.origin.position.y) < 1e-9
     )
+
+
+def points_to_path(xy: NDArray, header: Header) -> Path:
+    """A nav_msgs/Path of map points (N, 2) [m]: each pose heads to the next point.
+
+    Every pose carries ``header``; the last keeps the heading before it.
+    """
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    step = np.diff(pts, axis=0)
+    yaw = np.arctan2(step[:, 1], step[:, 0]) if len(step) else np.zeros(0)
+    yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
+    msg = Path(header=header)
+    msg.poses = [PoseStamped(header=header, pose=xyyaw_to_pose(float(x), float(y), float(t)))
+                 for (x, y), t in zip(pts, yaw, strict=True)]
+    return msg
+
+
+def path_to_points(msg: Path) -> NDArray[np.float64]:
+    """The (N, 2) map points [m] of a nav_msgs/Path's poses (not checked)."""
+    return np.array([(p.pose.position.x, p.pose.position.y) for p in msg.poses],
+                    dtype=np.float64).reshape(-1, 2)
 
 
 def field_to_image(vx: NDArray, vy: NDArray, *, header: Header | None = None) -> Image:

@@ -19,7 +19,7 @@ from ispace_common.conversions import image_to_field, sec_to_stamp, stamp_to_sec
 from ispace_common.geometry import quaternion_to_yaw
 from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
-from ispace_common.params import NodeParams, Param, ParameterError, declare_params
+from ispace_common.params import NodeParams, ParameterError, declare_params
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from ispace_common.validation import (
     InvalidInputError,
@@ -35,80 +35,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64, Header
 
-from ispace_control.controller import COMPENSATIONS, Controller, ControllerConfig
+from ispace_control.control_params import PARAMS
+from ispace_control.controller import Controller, ControllerConfig
 from ispace_control.gsm import GainTable, load_gain_table
+from ispace_control.plan_input import PlanInput
 from ispace_control.qcfpt import GuidanceField, TrackerConfig, outgoing_command
 
 # Period of the pose watchdog [s of ROS time].
 WATCHDOG_PERIOD = 0.1
 
-PARAMS = (
-    Param('dmax', 0.3, 'maximum look-ahead distance d_max [m] (eq. 11a)', low=0.02, high=5.0),
-    Param('beta', 0.5, 'look-ahead shrink rate with abs(A) [m] (eq. 11a)', low=0.0, high=100.0),
-    Param('alpha', 0.3, 'tracker speed gain alpha [m/s] (eq. 11b)', low=0.01, high=2.0),
-    Param(
-        'min_lookahead', 0.0,
-        'floor of the look-ahead d0 [m] (a few pose errors: a one-cell reference can lock '
-        "the tracker into a turn in place); 0: one cell, the paper's", low=0.0, high=1.0,
-    ),
-    Param('max_linear_speed', 0.45, 'limit on |v| [m/s]', low=0.01, high=5.0),
-    Param('max_angular_speed', 3.0, 'limit on |omega| [rad/s]', low=0.05, high=20.0),
-    Param('wheel_radius', 0.03, 'wheel radius r [m] (eq. 1)', low=0.001, high=1.0),
-    Param('track_width', 0.2, 'track width W [m] (eq. 1)', low=0.01, high=5.0),
-    Param(
-        'max_wheel_speed', 15.0, 'wheel speed limit [rad/s] through eq. (1); 0 disables it',
-        low=0.0, high=1000.0,
-    ),
-    Param(
-        'max_wheel_accel', 0.0,
-        "the robot's wheel acceleration limit [rad/s^2], which the predictor models; 0: a "
-        'command acts at once', low=0.0, high=1e5,
-    ),
-    Param(
-        'cmd_timeout', 0.0,
-        "the robot's watchdog [s]: it brakes this long after its last command when no other "
-        'comes (lost frames or commands); the predictor models it; 0: none', low=0.0,
-        high=3600.0,
-    ),
-    Param('goal_tolerance', 0.05, 'stop within this distance of the goal [m]', low=0.0, high=2.0),
-    Param(
-        'pose_timeout', 1.5,
-        'a pose older than this [s] (now - capture stamp) gives a stop, and so does a newest '
-        'pose this old when no other comes (the watchdog sends zero commands)',
-        low=0.01, high=60.0,
-    ),
-    Param(
-        'field_timeout', 1.5,
-        'a guidance field whose source edge map was captured longer ago than this [s] '
-        '(guidance_field/info map_load_time) gives a stop; 0: track the last field however '
-        'old. A zero map_load_time is never stale',
-        low=0.0, high=3600.0,
-    ),
-    Param(
-        'compensation', 'predictor', 'delay compensation (predictor measures best: README)',
-        choices=COMPENSATIONS,
-    ),
-    Param(
-        'downlink_delay', 0.0, 'expected delay from sending a command to its effect [s]',
-        low=0.0, high=10.0,
-    ),
-    Param(
-        'use_stamped_cmd_vel', False,
-        'publish TwistStamped (stamp = pose capture stamp) instead of Twist', read_only=True,
-    ),
-    Param('gsm_table', '', 'GSM gain table YAML (empty: the packaged table)', read_only=True),
-    Param(
-        'command_copies', 1,
-        'send each TwistStamped this many times (a lossy downlink then loses a command only '
-        'when it loses every copy; the robot keeps one per stamp)', low=1, high=10,
-    ),
-    Param(
-        'command_latency', 0.0,
-        'the robot applies each command at its pose capture stamp + this [s] (a playout '
-        'buffer; needs use_stamped_cmd_vel); 0: on arrival, downlink_delay after sending',
-        low=0.0, high=10.0, read_only=True,
-    ),
-)
 
 
 class ControlNode(Node):
@@ -151,22 +86,24 @@ class ControlNode(Node):
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, EVENT_QOS)
         # Commands are sent per pose: with no pose the watchdog sends the stops.
         self.create_timer(WATCHDOG_PERIOD, self._on_watchdog)
+        # path tracking (the baseline NC): the planner's plan instead of the field (the plan
+        # is subscribed in either mode, as the graph table says)
+        plan = PlanInput(self)
+        self.plan = plan if self._values['mode'] == 'path_tracking' else None
 
     # -- parameters -------------------------------------------------------------------
     def _load_tables(self, v: Mapping[str, Any]) -> dict[str, GainTable]:
-        tables: dict[str, GainTable] = {}
-        for mode in ('gsm', 'gsm+predictor'):
-            try:
-                tables[mode] = load_gain_table(v['gsm_table'], mode)
-            except (OSError, ValueError, yaml.YAMLError) as exc:
-                if v['compensation'] == mode:
-                    raise ParameterError(f"parameter 'gsm_table': {exc}") from exc
-                self.get_logger().warning(f'no {mode} gain table: {exc}')
-        return tables
+        try:
+            return {'gsm': load_gain_table(v['gsm_table'], 'gsm')}
+        except (OSError, ValueError, yaml.YAMLError) as exc:
+            if v['compensation'] == 'gsm':
+                raise ParameterError(f"parameter 'gsm_table': {exc}") from exc
+            self.get_logger().warning(f'no gsm gain table: {exc}')
+            return {}
 
     def _check_combination(self, merged: Mapping[str, Any]) -> str | None:
         mode = merged['compensation']
-        if mode in ('gsm', 'gsm+predictor') and mode not in self._gain_tables:
+        if mode == 'gsm' and mode not in self._gain_tables:
             return f"parameter 'compensation': {mode!r} needs a gain table, none was loaded"
         return None
 
@@ -176,6 +113,8 @@ class ControlNode(Node):
             max_linear_speed=v['max_linear_speed'], max_angular_speed=v['max_angular_speed'],
             wheel_radius=v['wheel_radius'], track_width=v['track_width'],
             max_wheel_speed=v['max_wheel_speed'], goal_tolerance=v['goal_tolerance'],
+            lookahead_rule=v['lookahead_rule'],
+            fixed_lookahead_steps=v['fixed_lookahead_steps'],
         )
         if v['command_latency'] > 0.0 and not v['use_stamped_cmd_vel']:
             raise ParameterError(
@@ -316,19 +255,22 @@ class ControlNode(Node):
             self._reject('stale_pose', f'ugv_pose is {now - capture:.2f} s old (> {timeout} s)')
         elif capture - now > timeout:
             self._reject('future_pose', f'ugv_pose stamp is {capture - now:.2f} s in the future')
-        elif self.field_shape is None or self.info is None:
+        elif self.plan is not None and (why := self.plan.refusal(now, field_timeout)):
+            self._reject(*why)
+        elif self.plan is None and (self.field_shape is None or self.info is None):
             self._reject('no_field', 'no guidance_field and info yet')
-        elif self.field is None:
+        elif self.plan is None and self.field is None:
             self._reject(
                 'grid_mismatch',
                 f'guidance_field is {self.field_shape[1]} x {self.field_shape[0]}, its info '
                 f'says {self.info.width} x {self.info.height}',
             )
-        elif 0.0 < field_timeout < self._field_age(now):
+        elif self.plan is None and 0.0 < field_timeout < self._field_age(now):
             self._reject('stale_field', f'guidance_field is {self._field_age(now):.2f} s old '
                          f'(> {field_timeout} s): no planner?')
         else:
-            step = self.controller.step((x, y, yaw), capture, now=now, guidance=self.field,
+            guidance = self.field if self.plan is None else self.plan.path
+            step = self.controller.step((x, y, yaw), capture, now=now, guidance=guidance,
                                         goal=self.goal)
             self._publish(msg, step.v, step.omega)
             out = step.tracker

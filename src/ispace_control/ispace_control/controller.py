@@ -7,8 +7,10 @@ to send now, applying the delay compensation selected by ``compensation``:
 - ``gsm``: the tracker's (v, omega) times beta(delay, |A|) from the gain table, with
   delay = (now - capture) + downlink_delay (Tipsuwan and Chow 2004);
 - ``predictor``: the tracker on the pose predicted for now + downlink_delay from the
-  commands already sent (``ispace_control.predictor``);
-- ``gsm+predictor``: both, with the table tuned for the predictor in the loop.
+  commands already sent (``ispace_control.predictor``).
+
+(The two together were measured in the whole loop: any gain below 1 on top of the predictor
+made the time, the mean and the max error worse, so there is no such mode.)
 
 Every command returned (including holds) is recorded for the predictor: as sent at
 ``now``, or with a playout buffer (``command_latency``) by the time it takes effect. With a
@@ -21,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ispace_control.gsm import GainTable
+from ispace_control.path_tracking import TrackPath, track_path
 from ispace_control.predictor import (
     CommandHistory,
     Drive,
@@ -35,7 +38,7 @@ from ispace_control.qcfpt import (
     track,
 )
 
-COMPENSATIONS = ('none', 'gsm', 'predictor', 'gsm+predictor')
+COMPENSATIONS = ('none', 'gsm', 'predictor')
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -100,7 +103,7 @@ class Controller:
     """The stateful tracker: previous |A| for the look-ahead, sent commands for prediction."""
 
     def __init__(self, cfg: ControllerConfig, gain_table: GainTable | None = None) -> None:
-        if cfg.compensation in ('gsm', 'gsm+predictor') and gain_table is None:
+        if cfg.compensation == 'gsm' and gain_table is None:
             raise ValueError(f'compensation {cfg.compensation!r} needs a gain table')
         self.cfg = cfg
         self.gain_table = gain_table
@@ -132,7 +135,7 @@ class Controller:
         capture_time: float,
         *,
         now: float,
-        guidance: GuidanceField,
+        guidance: GuidanceField | TrackPath,
         goal: tuple[float, float] | None,
     ) -> ControlStep:
         """The command to send at ``now`` [s] for ``pose`` captured at ``capture_time`` [s]."""
@@ -140,19 +143,23 @@ class Controller:
         use = pose
         if cfg.command_latency > 0.0:
             delay = cfg.command_latency
-            if cfg.compensation in ('predictor', 'gsm+predictor'):
+            if cfg.compensation == 'predictor':
                 # The history holds effect times: predict to this command's own.
                 use = predict_pose(pose, t_from=capture_time,
                                    t_to=capture_time + cfg.command_latency,
                                    effects=self.history.effects(0.0), drive=self._drive)
         else:
             delay = max(0.0, now - capture_time) + cfg.downlink_delay
-            if cfg.compensation in ('predictor', 'gsm+predictor'):
+            if cfg.compensation == 'predictor':
                 use = predict_with_history(
                     pose, capture_time=capture_time, now=now, history=self.history,
                     downlink_delay=cfg.downlink_delay, drive=self._drive,
                 )
-        out = track(use, guidance, cfg=cfg.tracker, goal=goal, prev_abs_a=self.prev_abs_a)
+        if isinstance(guidance, TrackPath):  # path tracking on a stored path (the baseline)
+            out = track_path(use, guidance, cfg=cfg.tracker, goal=goal,
+                             prev_abs_a=self.prev_abs_a)
+        else:
+            out = track(use, guidance, cfg=cfg.tracker, goal=goal, prev_abs_a=self.prev_abs_a)
         t_effect = capture_time + cfg.command_latency
         if cfg.command_latency > 0.0 and len(self.history) and (
                 self.history.last_time() > t_effect):
@@ -166,7 +173,7 @@ class Controller:
         gain = 1.0
         if out.status == 'track':
             self.prev_abs_a = abs(out.a)
-            if self.gain_table is not None and cfg.compensation in ('gsm', 'gsm+predictor'):
+            if self.gain_table is not None and cfg.compensation == 'gsm':
                 gain = self.gain_table(delay, abs(out.a))
         else:
             self.prev_abs_a = None

@@ -1,10 +1,11 @@
 """The gain-scheduling table beta(delay, |A|) of the GSM mode (no ROS).
 
 The table is a YAML file: ``delays`` [s] (total loop delay: pose age + expected downlink),
-``abs_a`` [1/m], and per mode (``gsm``, ``gsm+predictor``) a ``gain`` matrix with one row
-per delay and one column per |A|. ``ispace_control.gsm_tune`` computes it; the packaged
-default is ``ispace_control/data/gsm_table.yaml``. Reads are bilinear in (delay, |A|) and
-clamped to the table's edges, so the gain is always within the table's values, in (0, 1].
+``abs_a`` [1/m], and under ``modes: gsm:`` a ``gain`` matrix with one row per delay and one
+column per |A|. ``ispace gsm-tune`` (``ispace_bringup.gsm_tune``) computes it on the whole
+loop of the paper's NC; the packaged default is ``ispace_control/data/gsm_table.yaml``.
+Reads are bilinear in (delay, |A|) and clamped to the table's edges, so the gain is always
+within the table's values, in (0, 1].
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ class GainTable:
 
 
 def load_gain_table(path: str | Path | None, mode: str) -> GainTable:
-    """The ``mode`` table (``'gsm'`` or ``'gsm+predictor'``) of a YAML file.
+    """The ``mode`` table (``'gsm'``) of a YAML file.
 
     :param path: the file; None or '' reads the packaged default.
     :raises ValueError: a missing mode or a malformed table.

@@ -1,7 +1,7 @@
 """A closed-loop kinematic simulation of the controller (numpy, no ROS).
 
-Used by the tests, by ``ispace_control.gsm_tune`` (the GSM table) and for the figures in
-README.md. It is not the project's closed-loop simulator (ispace_sim): the robot is an
+Used by the tests (the controller and its compensation in a loop that costs milliseconds).
+It is not the project's closed-loop simulator (ispace_sim): the robot is an
 ideal unicycle, the camera a noisy pose sampler, the network two fixed delays with
 optional uniform jitter.
 

@@ -15,8 +15,16 @@ so ``v`` has the sign of ex (a reference behind the robot makes it back up, Fig.
 drives: the paper's reversal manoeuvre). As ex -> 0 the limit is v -> 0 and
 |omega| -> 2 alpha, a turn in place, which ``quadratic_curve_command`` returns explicitly.
 
-The look-ahead uses the PREVIOUS step's |A| (the caller keeps it; the first step uses
-delta_L = 1 as the paper does, when no |A| is known yet). See README.md for why.
+Two look-ahead rules (``TrackerConfig.lookahead_rule``):
+
+- ``'previous'``: d0 from the PREVIOUS step's |A| (the caller keeps it; the first step uses
+  delta_L = 1 as the paper does, when no |A| is known yet), d0 = dmax / (1 + beta |A|).
+  See README.md for why.
+- ``'probe'``: the paper's, in one step: the reference one cell ahead (delta_L = 1) gives A,
+  d0 = dmax / (1 + beta floor(|A|)) (eq. 11a as printed, the floor of |A|), delta_L =
+  floor(d0 / G_D), and eq. (11b) runs on the reference delta_L cells ahead.
+
+``fixed_lookahead_steps`` > 0 replaces both by a constant delta_L (the paper's Figs. 11-13).
 
 Field arrays ``vx``, ``vy`` are (H, W), bottom row first like the grid they were solved on,
 indexed [row, col] as ``ispace_common.geometry.map_to_cell`` gives them; ``vx`` is the unit
@@ -41,6 +49,8 @@ Pose = tuple[float, float, float]  # x [m], y [m], yaw [rad]
 MIN_FIELD_NORM = 0.05
 # |ex| below this [m] is treated as ex = 0: the turn-in-place limit of eq. (11b).
 EX_EPSILON = 1e-6
+# How d0 is found: from the previous step's |A|, or from the paper's one-cell probe.
+LOOKAHEAD_RULES = ('previous', 'probe')
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,6 +71,11 @@ class TrackerConfig:
         pose error of a few millimetres turns the reference's bearing round, so eq. (11a)
         can lock into a turn in place (a large |A| keeps d0 short); a floor of a few pose
         errors keeps the bearing true.
+    :param lookahead_rule: one of LOOKAHEAD_RULES: ``'previous'`` (d0 from the previous
+        step's |A|, unfloored) or ``'probe'`` (the paper's: A from the reference one cell
+        ahead in the same step, the floor of |A| in eq. 11a).
+    :param fixed_lookahead_steps: delta_L [cells] held constant whatever A is (the paper's
+        fixed look-ahead experiment); 0: the dynamic look-ahead of ``lookahead_rule``.
     """
 
     dmax: float = 0.3
@@ -74,6 +89,15 @@ class TrackerConfig:
     goal_tolerance: float = 0.05
     min_lookahead_steps: int = 1
     min_lookahead: float = 0.0
+    lookahead_rule: str = 'previous'
+    fixed_lookahead_steps: int = 0
+
+    def __post_init__(self) -> None:
+        if self.lookahead_rule not in LOOKAHEAD_RULES:
+            raise ValueError(f'lookahead_rule {self.lookahead_rule!r} not in {LOOKAHEAD_RULES}')
+        if self.fixed_lookahead_steps < 0:
+            raise ValueError(f'fixed_lookahead_steps must be >= 0, got '
+                             f'{self.fixed_lookahead_steps}')
 
 
 @dataclass(frozen=True)
@@ -190,6 +214,38 @@ def lookahead_distance(abs_a: float, *, dmax: float, beta: float) -> float:
     return dmax / (1.0 + beta * abs_a)
 
 
+def floored_lookahead_distance(abs_a: float, *, dmax: float, beta: float) -> float:
+    """d0 = dmax / (1 + beta floor(|A|)) [m]: eq. (11a) as printed, the floor of |A|.
+
+    So d0 = dmax for |A| < 1 [1/m] and drops in steps at each whole |A|. |A| = inf (a probe
+    beside the robot: ex = 0) or NaN gives 0, the shortest look-ahead; beta = 0 is dmax.
+    """
+    if beta == 0.0:
+        return dmax
+    if not abs_a < math.inf:  # also catches NaN
+        return 0.0
+    return dmax / (1.0 + beta * math.floor(abs_a))
+
+
+def probe_curve_coefficient(
+    pose: Pose, field: GuidanceField, row: float, col: float
+) -> float | None:
+    """A [1/m] of the reference one cell ahead of the robot (eq. 10 once, then eq. 11a).
+
+    :param row: the robot's sub-cell row on ``field`` (``field.to_cell`` of the pose).
+    :param col: the robot's sub-cell column.
+    :returns: A, or None where the field gives no guidance at the robot (or the reference
+        is not a finite point).
+    """
+    r1, c1, taken = reference_point(field, row, col, steps=1)
+    if taken == 0:
+        return None
+    ex, ey = robot_frame_error(pose, field.to_map(r1, c1))
+    if not (math.isfinite(ex) and math.isfinite(ey)):
+        return None
+    return curve_coefficient(ex, ey)
+
+
 def lookahead_steps(
     d0: float, resolution: float, *, minimum: int = 1, maximum: int | None = None
 ) -> int:
@@ -281,8 +337,9 @@ def track(
     """One tracker step at ``pose`` (x [m], y [m], yaw [rad]).
 
     :param goal: the goal (x, y) [m] for the goal_tolerance stop (None: no goal stop).
-    :param prev_abs_a: the previous step's |A| [1/m] for d0; None uses delta_L =
-        ``cfg.min_lookahead_steps`` (the paper's start, delta_L = 1).
+    :param prev_abs_a: the previous step's |A| [1/m] for d0 under the ``'previous'`` rule;
+        None uses delta_L = ``cfg.min_lookahead_steps`` (the paper's start, delta_L = 1).
+        The ``'probe'`` rule and a fixed delta_L do not use it.
 
     The walk is at most twice the grid's height plus width (a longer one can only circle in
     a malformed field); a reference that is not a finite point is no guidance.
@@ -291,14 +348,26 @@ def track(
     if goal is not None and math.hypot(goal[0] - x, goal[1] - y) <= cfg.goal_tolerance:
         return TrackerOutput('goal', 0.0, 0.0, x, y)
     row, col = field.to_cell(x, y)
-    if prev_abs_a is None:
+    longest = 2 * (field.vx.shape[0] + field.vx.shape[1])
+    if cfg.fixed_lookahead_steps > 0:
+        steps = min(cfg.fixed_lookahead_steps, longest)
+        d0 = steps * field.resolution
+    elif cfg.lookahead_rule == 'probe':
+        a1 = probe_curve_coefficient(pose, field, row, col)
+        if a1 is None:
+            return TrackerOutput('no_field', 0.0, 0.0, x, y, d0=field.resolution, delta_l=1)
+        d0 = max(floored_lookahead_distance(abs(a1), dmax=cfg.dmax, beta=cfg.beta),
+                 cfg.min_lookahead)
+        steps = lookahead_steps(d0, field.resolution, minimum=cfg.min_lookahead_steps,
+                                maximum=longest)
+    elif prev_abs_a is None:
         d0 = max(cfg.min_lookahead_steps * field.resolution, cfg.min_lookahead)
         steps = max(cfg.min_lookahead_steps, math.floor(cfg.min_lookahead / field.resolution))
     else:
         d0 = max(lookahead_distance(prev_abs_a, dmax=cfg.dmax, beta=cfg.beta),
                  cfg.min_lookahead)
         steps = lookahead_steps(d0, field.resolution, minimum=cfg.min_lookahead_steps,
-                                maximum=2 * (field.vx.shape[0] + field.vx.shape[1]))
+                                maximum=longest)
     r_ref, c_ref, taken = reference_point(field, row, col, steps=steps)
     if taken == 0:
         return TrackerOutput('no_field', 0.0, 0.0, x, y, d0=d0, delta_l=steps)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 from ispace_control.controller import Controller, ControllerConfig
 from ispace_control.kinematic_sim import (
     LoopConfig,
@@ -68,12 +67,11 @@ def test_predictor_beats_none_at_one_second_delay() -> None:
         assert pred.total_time <= plain.total_time
 
 
-@pytest.mark.parametrize('mode', ['gsm', 'gsm+predictor'])
-def test_gsm_modes_arrive_at_one_second(mode: str) -> None:
+def test_gsm_arrives_at_one_second() -> None:
     from ispace_control.gsm import load_gain_table
 
-    cfg = ControllerConfig(compensation=mode, downlink_delay=0.5)
+    cfg = ControllerConfig(compensation='gsm', downlink_delay=0.5)
     loop = LoopConfig(uplink_delay=0.5, downlink_delay=0.5, time_limit=90.0, seed=3, **NOISE)
     sc = default_scenario()
-    r = simulate(Controller(cfg, load_gain_table(None, mode)), sc, loop=loop)
+    r = simulate(Controller(cfg, load_gain_table(None, 'gsm')), sc, loop=loop)
     assert r.arrived and not collided(sc, r.trajectory)

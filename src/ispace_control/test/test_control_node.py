@@ -191,3 +191,21 @@ def test_command_copies_send_each_stamped_command_several_times(ros) -> None:
     assert {(g.header.stamp.sec, g.header.stamp.nanosec) for g in got} == {
         (header.stamp.sec, header.stamp.nanosec)}
     assert node.commands_sent == 1
+
+
+def test_probe_rule_and_fixed_steps_set_the_lookahead(ros) -> None:
+    from rclpy.parameter import Parameter
+
+    # the paper's probe needs no previous |A|: the first pose already looks d_max ahead
+    rig = Rig(ros, lookahead_rule='probe', dmax=0.2, beta=1.0)
+    rig.send_field(*uniform())
+    n = len(rig.looks)
+    rig.send_pose(0.3, 0.3, 0.0)
+    assert spin_until(ros.executor, lambda: len(rig.looks) > n, 3.0)
+    assert rig.looks[-1].data == pytest.approx(0.2)
+    assert rig.ctl.set_parameters([Parameter('fixed_lookahead_steps', value=3)])[0].successful
+    n = len(rig.looks)
+    rig.send_pose(0.3, 0.3, 0.0)
+    assert spin_until(ros.executor, lambda: len(rig.looks) > n, 3.0)
+    assert rig.looks[-1].data == pytest.approx(3 * RES)
+    assert not rig.ctl.set_parameters([Parameter('lookahead_rule', value='floor')])[0].successful

@@ -28,11 +28,14 @@ def test_bad_table_is_refused() -> None:
                   gain=np.array([[1.0], [0.5]]))
 
 
-@pytest.mark.parametrize('mode', ['gsm', 'gsm+predictor'])
-def test_packaged_table_loads(mode: str) -> None:
-    t = load_gain_table(None, mode)
+def test_packaged_table_loads() -> None:
+    t = load_gain_table(None, 'gsm')
     assert np.all((t.gain > 0.0) & (t.gain <= 1.0))
     assert t.delays[0] == 0.0 and t.delays[-1] >= 1.2
+    # tuned on the paper NC's loop (ispace gsm-tune): no slow-down without delay, a gain
+    # that falls with the delay, and a row that falls with |A|
+    assert t(0.0, 0.0) == 1.0 and t(1.2, 0.0) < t(0.3, 0.0) < 1.0
+    assert any(row[-1] < row[0] for row in t.gain)
 
 
 def test_missing_mode_is_an_error(tmp_path) -> None:

@@ -1,6 +1,9 @@
 """The ``perception`` node: camera frame in, the UGV's edge map and pose out.
 
-Glue only: the algorithm is ``ispace_perception.edge_map.process_frame``. Every output
+Glue only: the algorithm is ``ispace_perception.edge_map.process_frame`` (``detector:
+edges``) or ``ispace_perception.obstacle_discs.template_frame`` (``detector: templates``, the
+baseline: discs of ``safety_radius`` around template-matched obstacle centres, in the same
+grid, and the pose by marker templates). Every output
 carries the frame's capture stamp (the image header's). A bad frame (wrong encoding, size
 not matching ``step``, a side outside [16, 4096] px or not the workspace's aspect ratio, a
 bad stamp, a JPEG that does not decode) is skipped, counted by the node's
@@ -56,6 +59,12 @@ from ispace_perception.edge_map import (
 from ispace_perception.edges import CHANNEL_MODES, DEFAULT_CONTRAST, DEFAULT_SIGMA, EdgeConfig
 from ispace_perception.kernels import warm_up
 from ispace_perception.localise import MarkerConfig, RobotDetection
+from ispace_perception.obstacle_discs import DEFAULT_BODY_MARGIN, DiscMapConfig, template_frame
+from ispace_perception.templates import TemplateConfig
+
+# The obstacle and pose detectors: the paper's LoG edges and marker centroids, or its Sec. V
+# baseline's template matching (obstacles as discs of safety_radius).
+DETECTORS = ('edges', 'templates')
 
 PARAMS = (
     Param('workspace_width', 4.0, 'Workspace width seen by the image [m]; resolution = '
@@ -84,6 +93,14 @@ PARAMS = (
     Param('footprint_hold', 1.0, 'When the UGV is not found, its footprint is cleared at '
           'its last seen pose for this long [s of ROS time]; 0 = never.',
           low=0.0, high=60.0),
+    Param('detector', 'edges', 'Obstacles and pose: edges (LoG edge map, marker centroids) or '
+          'templates (the baseline: 20 x 20 disc templates, obstacles as discs of '
+          'safety_radius, the pose by marker templates).', choices=DETECTORS, read_only=True),
+    Param('safety_radius', TemplateConfig.safety_radius, 'templates: r_safe, the disc drawn '
+          'as obstacle around each matched obstacle centre [m] (the planner adds the body).',
+          low=0.0125, high=1.0),
+    Param('template_footprint_margin', DEFAULT_BODY_MARGIN, 'templates: beyond the body '
+          'radius, the own body that is never an obstacle [m].', low=0.0, high=1.0),
     Param('stats_period', 10.0, 'Period of the counters log line [s]; 0 = never.',
           low=0.0, high=3600.0, read_only=True),
 )
@@ -98,8 +115,19 @@ def _config_from(values: Mapping[str, Any]) -> EdgeMapConfig:
     )
 
 
-# The extra_check of the node: why would-be values make no edge map config, or None.
-_config_refusal = refusal_of(_config_from)
+def _disc_config_from(values: Mapping[str, Any]) -> DiscMapConfig:
+    return DiscMapConfig(
+        templates=TemplateConfig(safety_radius=float(values['safety_radius']),
+                                 body_radius=float(values['body_radius'])),
+        footprint_margin=float(values['template_footprint_margin']))
+
+
+def _configs_from(values: Mapping[str, Any]) -> tuple[EdgeMapConfig, DiscMapConfig]:
+    return _config_from(values), _disc_config_from(values)
+
+
+# The extra_check of the node: why would-be values make no detector config, or None.
+_config_refusal = refusal_of(_configs_from)
 
 RAW_ENCODINGS = ('bgr8', 'rgb8', 'mono8')  # converted to BGR
 MIN_SIDE, MAX_SIDE = 16, 4096  # [px] the frames taken (the camera's width_px range)
@@ -112,7 +140,7 @@ class PerceptionNode(Node):
         super().__init__('perception', **kwargs)
         self.values = declare_params(self, PARAMS, on_change=self._on_params,
                                      extra_check=_config_refusal)
-        self.config = _config_from(self.values)
+        self.config, self.disc_config = _configs_from(self.values)
         self.frames_received = 0
         self.frames_processed = 0
         self.frames_bad = 0
@@ -140,7 +168,7 @@ class PerceptionNode(Node):
             self.create_timer(float(self.values['stats_period']), self._log_stats)
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
-        self.config = _config_from(values)
+        self.config, self.disc_config = _configs_from(values)
 
     def counters(self) -> dict[str, object]:
         """The frame counters, for the node's ``diagnostics``."""
@@ -211,8 +239,13 @@ class PerceptionNode(Node):
         hold = float(self.values['footprint_hold'])
         last = self._last_own if (self._last_own is not None
                                   and 0.0 <= now - self._last_own_t <= hold) else None
-        result = process_frame(bgr, resolution, marker_id=int(self.values['marker_id']),
-                               config=self.config, last_seen=last)
+        marker_id = int(self.values['marker_id'])
+        if self.values['detector'] == 'templates':
+            result = template_frame(bgr, resolution, marker_id=marker_id,
+                                    config=self.disc_config, last_seen=last)
+        else:
+            result = process_frame(bgr, resolution, marker_id=marker_id, config=self.config,
+                                   last_seen=last)
         if result.own is not None:
             self._last_own, self._last_own_t = result.own, now
         out_header = Header(frame_id='map', stamp=header.stamp)

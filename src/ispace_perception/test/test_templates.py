@@ -52,3 +52,49 @@ def test_obstacles_reported_as_centres_with_safety_radius():
         tuple(p) for ob in world.obstacles for p in ob.vertices]
     for o in found:
         assert min(math.hypot(o.x - a[0], o.y - a[1]) for a in anchors) < 0.45
+
+
+def test_disc_image_marks_the_pixels_within_r_safe() -> None:
+    from ispace_perception.obstacle_discs import disc_image
+
+    discs = disc_image((40, 60), np.array([10.0, 50.0]), np.array([20.0, 5.0]), radius_px=4.0)
+    vv, uu = np.mgrid[0:40, 0:60]
+    want = ((uu - 10) ** 2 + (vv - 20) ** 2 <= 16) | ((uu - 50) ** 2 + (vv - 5) ** 2 <= 16)
+    assert np.array_equal(discs, want)
+    assert not disc_image((8, 8), np.zeros(0), np.zeros(0), radius_px=3.0).any()
+
+
+def test_template_discs_cover_the_obstacles_and_not_the_ugv() -> None:
+    from ispace_camera.render import obstacle_mask, robot_mask
+    from ispace_perception.obstacle_discs import template_frame
+
+    world = load_world('cluttered')
+    cfg = RenderConfig(noise_std=4)
+    pose = {'ugv0': (0.35, 0.35, 0.0)}
+    img = jpeg_roundtrip(render_overhead(world, pose, config=cfg), 65)
+    result = template_frame(img, 0.0125, marker_id=0)
+    truth = obstacle_mask(world, cfg)
+    # r_safe (0.0875 m) covers the obstacles (README: 99.96 % on the packaged worlds) ...
+    assert (result.edge_map & truth).sum() / truth.sum() > 0.995
+    # ... the own body is no obstacle, and the grid is the edge map's (bottom row first)
+    assert not (result.edge_map & robot_mask(world, pose, config=cfg)).any()
+    assert np.array_equal(result.cells[::-1] == 100, result.edge_map)
+    assert result.own is not None and math.hypot(result.own.x - 0.35, result.own.y - 0.35) < 0.02
+
+
+def test_locate_ugv_respects_the_marker_id() -> None:
+    from ispace_sim.world import parse_world
+
+    world = parse_world({
+        'name': 'two', 'workspace': {'width': 4.0, 'height': 3.0},
+        'obstacles': [{'type': 'circle', 'center': [2.0, 1.5], 'radius': 0.3, 'color': 'red'}],
+        'robots': [{'id': 'a', 'marker_id': 0, 'start': [1.0, 1.0, 0.5]},
+                   {'id': 'b', 'marker_id': 1, 'start': [3.0, 2.2, -2.0]}]})
+    img = jpeg_roundtrip(render_overhead(world, {'a': (1.0, 1.0, 0.5), 'b': (3.0, 2.2, -2.0)},
+                                         config=RenderConfig(noise_std=3)), 65)
+    for marker, (x, y, theta) in ((0, (1.0, 1.0, 0.5)), (1, (3.0, 2.2, -2.0))):
+        found = locate_ugv(img, 0.0125, marker_id=marker)
+        assert found is not None
+        assert math.hypot(found[0] - x, found[1] - y) < 0.02
+        assert abs(math.remainder(found[2] - theta, 2 * math.pi)) < math.radians(8)
+    assert locate_ugv(img, 0.0125, marker_id=2) is None

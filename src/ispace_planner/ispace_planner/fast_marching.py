@@ -83,3 +83,27 @@ def plan(
 ) -> NDArray[np.float64]:
     """Fast marching path (row, col points) from ``start`` to ``goal``."""
     return descend(travel_time(occupied, goal, safety_radius=safety_radius), start)
+
+
+def plan_on(
+    space: NDArray[np.bool_], goal: tuple[int, int], start: tuple[float, float] | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Travel time on a configuration space and the path from ``start`` (row, col) descended.
+
+    :param space: the cells the UGV's centre may not take (already grown: no safety radius).
+    :param goal: the goal cell (row, col), free in ``space``.
+    :param start: the UGV's sub-cell position, or None (no path).
+    :returns: the travel time [cells] (inf where the goal is not reached) and the path's
+        (row, col) points, empty when there is no start or it does not reach the goal.
+    """
+    t = travel_time(space, goal)
+    if start is None:
+        return t, np.zeros((0, 2))
+    cell = (int(np.rint(start[0])), int(np.rint(start[1])))
+    h, w = t.shape
+    if not (0 <= cell[0] < h and 0 <= cell[1] < w) or not np.isfinite(t[cell]):
+        return t, np.zeros((0, 2))
+    path = descend(t, start)
+    if (int(np.rint(path[-1][0])), int(np.rint(path[-1][1]))) != tuple(goal):
+        return t, np.zeros((0, 2))  # stuck short of the goal: no path
+    return t, np.vstack([path, np.asarray(goal, dtype=float)])

@@ -178,15 +178,16 @@ def path_length(path: NDArray[np.float64]) -> float:
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel the solver calls, as it calls them.
 
-    It runs a full solve with rescaled re-solves and small-region relaxation (a maze), one
-    with a deep region too large to relax (a corridor), an unchanged re-solve, a correction
-    re-solve (a change far from the goal) and one that falls back to the full solve (a
-    change next to the goal), so every kernel is compiled for the argument types the solver
-    passes. Without it the first small change on a fresh install would stop for seconds of
-    compilation.
+    It runs a full solve with rescaled re-solves and small-region relaxation (a maze), a
+    sweep of the paper's SOR on it, one with a deep region too large to relax (a corridor),
+    an unchanged re-solve, a correction re-solve (a change far from the goal) and one that
+    falls back to the full solve (a change next to the goal), so every kernel is compiled for
+    the argument types the solver passes. Without it the first small change on a fresh install
+    would stop for seconds of compilation.
     """
     maze = np.array([[c == '#' for c in row] for row in WARM_UP_MAZE])
     solve(maze, (1, 1))
+    solve(maze, (1, 1), method='sor', config=SolverConfig(sor_iterations=1))  # the paper's
     # a corridor whose deep part is too large to relax: re-solved by CG in a rescaled round
     solve(np.pad(np.zeros((3, 300), bool), 1, constant_values=True), (2, 1))
     open_map = np.zeros((24, 32), bool)

@@ -14,6 +14,14 @@ the edge map's edges and the map's outside grown by ``body_radius + clearance_ma
 with a disc of ``body_radius`` around the newest ``ugv_pose`` kept free. A goal on an edge
 or within that growth of one is refused and reported unreachable.
 
+With ``method: fm`` (the baseline NC, paper Sec. V.C) the node solves no field: on each new
+edge map (its occupied cells) or goal it computes the fast marching travel time from the goal
+on the same configuration space and publishes the path descended from the robot's newest
+pose on ``plan`` (nav_msgs/Path, frame ``map``, latched, stamped with the map's capture; a
+byte-identical map sends the last plan again with its stamp), ``goal_reachable`` as for the
+field. Control in path-tracking mode needs no field, and a field of -grad(T) would not be the
+paper's baseline.
+
 The node counts how each new edge map was solved (``HarmonicField.kind``), the maps it
 skipped and every solve's time; they go out with the refusals on ``diagnostics``
 (:meth:`PlannerNode.solve_stats`), where a run with one process per node reads them.
@@ -22,6 +30,7 @@ skipped and every solve's time; they go out with the refusals on ``diagnostics``
 from __future__ import annotations
 
 import sys
+import time
 from array import array
 from collections import Counter
 from collections.abc import Mapping
@@ -29,25 +38,35 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from ispace_common.conversions import field_to_image, occupancy_grid_to_array, same_grid
-from ispace_common.geometry import map_to_cell
+from ispace_common.conversions import (
+    field_to_image,
+    occupancy_grid_to_array,
+    points_to_path,
+    same_grid,
+)
+from ispace_common.geometry import cell_to_map, map_to_cell
 from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, Param, declare_params, refusal_of
 from ispace_common.qos import EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from ispace_common.validation import InvalidInputError, check_frame, check_point, check_stamp
-from nav_msgs.msg import MapMetaData, OccupancyGrid
+from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Header
 
 from ispace_planner.configuration_space import configuration_space
+from ispace_planner.fast_marching import plan_on
 from ispace_planner.field import KINDS
 from ispace_planner.harmonic import METHODS, HarmonicField, SolverConfig, solve, warm_up
 
+# The baseline planner (paper Sec. V.C): a fast marching path on ``plan``, no field.
+FM = 'fm'
+
 PARAMS = (
-    Param('method', 'mg', "Field solver: multigrid CG on 1 - phi, or the paper's SOR.",
-          choices=METHODS),
+    Param('method', 'mg', "Field solver: multigrid CG on 1 - phi, or the paper's SOR; fm: "
+          'the baseline, a fast marching path (nav_msgs/Path on plan) and no field.',
+          choices=(*METHODS, FM)),
     Param('tolerance', 1e-13, 'CG stopping rule: relative residual of the linear system.',
           low=1e-16, high=1e-4),
     Param('laplace_tolerance', 1e-6,
@@ -73,7 +92,8 @@ PARAMS = (
 def solver_config(values: Mapping[str, Any]) -> SolverConfig:
     """The solver's configuration from the node's parameter values."""
     return SolverConfig(
-        method=values['method'], tolerance=values['tolerance'],
+        method='mg' if values['method'] == FM else values['method'],
+        tolerance=values['tolerance'],
         laplace_tolerance=values['laplace_tolerance'], max_rescales=values['max_rescales'],
         sor_iterations=values['sor_iterations'], sor_omega=values['sor_omega'],
         warm_fraction=values['warm_fraction'],
@@ -93,6 +113,12 @@ class PlannerNode(Node):
         self.field_pub = self.create_publisher(Image, 'guidance_field', LATCHED_QOS)
         self.info_pub = self.create_publisher(MapMetaData, 'guidance_field/info', LATCHED_QOS)
         self.reach_pub = self.create_publisher(Bool, 'goal_reachable', LATCHED_QOS)
+        # fm's path (the publisher exists in every method, as the graph table says), latched
+        # like the field: a controller that joins late needs the last one at once
+        self.plan_pub = self.create_publisher(Path, 'plan', LATCHED_QOS)
+        self.plan_msg: Path | None = None  # the last plan published
+        self.travel: np.ndarray | None = None  # fm: the last travel time [cells]
+        self.plans = 0
         # edge maps are latched by perception; goals are events
         self.create_subscription(OccupancyGrid, 'edge_map', self.on_map, LATCHED_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, EVENT_QOS)
@@ -111,6 +137,11 @@ class PlannerNode(Node):
         self.map_solves: Counter[str] = Counter({kind: 0 for kind in KINDS})
         self.solve_seconds = array('d')
         self.guard = InputGuard(self, extra=self.solve_stats)  # refused input, solve figures
+
+    @property
+    def fm(self) -> bool:
+        """Whether the method is fm (a path on ``plan``, no field)."""
+        return bool(self.values['method'] == FM)
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
         """Rebuild the solver's configuration after an accepted parameter change."""
@@ -168,6 +199,9 @@ class PlannerNode(Node):
             self.skipped_maps += 1
             if self.field is not None:  # the field is this map's: say so (control's freshness)
                 self.info_pub.publish(msg.info)
+            if self.plan_msg is not None:  # likewise the plan, stamped with this map's capture
+                self.plan_msg.header.stamp = msg.header.stamp
+                self.plan_pub.publish(self.plan_msg)
             return
         self.map_msg = msg
         self.map_bytes = data
@@ -210,7 +244,10 @@ class PlannerNode(Node):
             self.guard.refuse('ugv_pose', exc)
             return
         self.robot_xy = (x, y)
-        if self.field is None:
+        if self.fm and self.travel is not None and self.plan_msg is None:
+            self.replan('ugv_pose')  # planned before any pose: the path starts here
+            return
+        if self.field is None and self.travel is None:
             return
         cell = self._cell(x, y)
         if cell is not None and self.occupied[cell]:
@@ -262,6 +299,9 @@ class PlannerNode(Node):
         if not self._goal_ok(*self.goal_xy, topic):
             return
         goal = self._cell(*self.goal_xy)
+        if self.fm:
+            self._plan_fm(goal, topic)
+            return
         warm = self.field if self.field is not None and self.field.goal == goal else None
         hf = solve(self.occupied, goal, warm=warm, config=self.config)
         self.field = hf
@@ -278,13 +318,38 @@ class PlannerNode(Node):
             f'{hf.stalls} stalls, {hf.fallback_cells} fallback cells)')
         self.publish_reachable(force=True)
 
+    def _plan_fm(self, goal: tuple[int, int], topic: str) -> None:
+        """The fast marching path from the robot to ``goal``, published on ``plan``."""
+        start = self._grid_point(*self.robot_xy) if self.robot_xy is not None else None
+        t0 = time.perf_counter()
+        self.travel, path_rc = plan_on(self.occupied, goal, start)
+        self.solves += 1
+        self.solve_seconds.append(time.perf_counter() - t0)
+        if topic == 'edge_map':
+            self.map_solves[FM] += 1
+        if len(path_rc):
+            info = self.map_msg.info
+            xs, ys = cell_to_map(path_rc[:, 0], path_rc[:, 1], info.resolution,
+                                 origin=(info.origin.position.x, info.origin.position.y))
+            header = Header(stamp=self.map_msg.header.stamp, frame_id='map')
+            self.plan_msg = points_to_path(np.column_stack([xs, ys]), header)
+            self.plan_pub.publish(self.plan_msg)
+            self.plans += 1
+        self.publish_reachable(force=True)
+
     def publish_reachable(self, force: bool = False) -> None:
         """Publish whether the robot's cell reaches the goal, when it changed or ``force``."""
-        hf = self.field
-        reachable = hf.reachable_goal
+        if (self.travel if self.fm else self.field) is None:
+            return  # nothing planned by the method in use yet (it was changed)
+        if self.fm:
+            reach = np.isfinite(self.travel)
+            reachable = True
+        else:
+            reach = self.field.reachable
+            reachable = self.field.reachable_goal
         if self.robot_xy is not None:
             cell = self._cell(*self.robot_xy)
-            reachable = cell is not None and bool(hf.reachable[cell])
+            reachable = cell is not None and bool(reach[cell])
         if force or reachable != self.reachable:
             if not reachable:
                 self.get_logger().warning('goal is unreachable: the field is zero around the '

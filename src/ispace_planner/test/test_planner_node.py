@@ -202,3 +202,35 @@ def test_solves_are_counted_by_kind_and_timed_on_diagnostics(ros):
         '1', '1', '1')
     assert values['solves'] == '2' and 0 < float(values['solve_ms_p50']) <= float(
         values['solve_ms_p90'])
+
+
+def test_fm_method_publishes_a_path_around_the_obstacle_and_replans(ros):
+    from ispace_common.conversions import path_to_points
+    from nav_msgs.msg import Path
+
+    planner, probe = setup(ros, {**POINT_ROBOT, 'method': 'fm'})
+    plans: list[Path] = []
+    probe.node.create_subscription(Path, 'plan', plans.append, LATCHED_QOS)
+    wall = np.zeros((48, 64), np.int8)
+    wall[0:40, 30:33] = 100  # a wall from the bottom; the way round is above it
+    probe.pose_pub.publish(make_pose_stamped(*_xy(10, 10), 0.0, Header(frame_id='map')))
+    assert spin_until(ros.executor, lambda: planner.robot_xy is not None, 5.0)
+    probe.send_map(wall, t=3.0)
+    probe.send_goal(*_xy(10, 55))
+    assert spin_until(ros.executor, lambda: plans and probe.reach, 10.0)
+    assert probe.reach[-1] is True and not probe.fields  # fm: a path, no field
+    msg = plans[-1]
+    assert msg.header.frame_id == 'map' and msg.header.stamp.sec == 3
+    pts = path_to_points(msg)
+    rows, cols = pts[:, 1] / RES - 0.5, pts[:, 0] / RES - 0.5
+    assert np.allclose(pts[0], _xy(10, 10)) and np.allclose(pts[-1], _xy(10, 55))
+    assert rows.max() >= 40  # round the top of the wall ...
+    cells = wall[np.rint(rows).astype(int), np.rint(cols).astype(int)]
+    assert not cells.any()  # ... never through it
+    # the map changes (the wall opens at the bottom): a new, shorter plan through the gap
+    wall[0:8, 30:33] = 0
+    probe.send_map(wall, t=4.0)
+    assert spin_until(ros.executor, lambda: len(plans) >= 2, 10.0)
+    new = path_to_points(plans[-1])
+    assert plans[-1].header.stamp.sec == 4 and (new[:, 1] / RES - 0.5).max() < 12
+    assert len(new) < len(pts)

@@ -13,7 +13,7 @@ from ispace_planner.gridmaps import maze, random_obstacles
 
 harmonic.warm_up()
 source = ''.join(p.read_text() for p in pathlib.Path(harmonic.__file__).parent.glob('*.py'))
-kinds = 'multigrid|cg|grid_ops|log_field|correction|rounds'
+kinds = 'multigrid|cg|grid_ops|log_field|correction|rounds|relaxation'
 calls = set(re.findall(r'\\b(' + kinds + r')\\.(\\w+)\\(', source))
 dispatchers = {}
 for module, name in calls:

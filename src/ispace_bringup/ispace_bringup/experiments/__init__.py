@@ -12,7 +12,16 @@ from ispace_bringup.experiments.base import Experiment
 
 # module name -> experiment name, in the paper's order
 _MODULES = {
+    'lookahead': 'lookahead',
+    'case1': 'case1',
+    'case2': 'case2',
+    'curvature': 'curvature',
+    'fm_vs_hpf': 'fm-vs-hpf',
+    'reversal': 'reversal',
     'unreachable': 'unreachable',
+    'lighting': 'lighting',
+    'cost': 'cost',
+    'sor': 'sor',
 }
 NAMES = tuple(_MODULES.values())
 
