@@ -34,6 +34,7 @@ from ispace_bringup.experiments.common import (
     select,
     sweep,
 )
+from ispace_bringup.nc import nc_profile
 
 WORLD = 'cluttered'  # the most turns around obstacles (Case 2's world is `default`)
 DELAYS = (0.0, 0.3, 0.6, 0.9, 1.2)  # [s]
@@ -91,6 +92,25 @@ def _time_claim(runs: list[Run], delays: tuple[float, ...]) -> Claim:
                  'HPF grows less', 'Fig. 23', len(wins) == len(checked) if comparable else None)
 
 
+def _growth_note(runs: list[Run], delays: tuple[float, ...]) -> str:
+    """Where the gap between the NCs comes from: each NC's max error without and with delay.
+
+    A gap that is there at the first delay already is the tracker's, not the delay's.
+    """
+    if len(delays) < 2:
+        return ''
+    lo, hi = delays[0], delays[-1]
+    err = {(nc, d): mean_of(select(runs, nc=nc, delay_s=d), 'max_error_cm')
+           for nc in (HPF, FM) for d in (lo, hi)}
+    dmax = {nc: nc_profile(nc).params['control']['dmax'] for nc in (HPF, FM)}
+    return (f' Max error from {lo:g} s to {hi:g} s of delay: HPF {fmt(err[HPF, lo])} -> '
+            f'{fmt(err[HPF, hi])} cm, FM {fmt(err[FM, lo])} -> {fmt(err[FM, hi])} cm: where '
+            "the two differ as much without delay, the gap is the trackers' (the paper's "
+            f'tracker looks up to d_max = {dmax[HPF]:g} m ahead along the field and cuts its '
+            f"bends; the baseline's {dmax[FM]:g} m along its stored path), not the delay's; "
+            'GSM keeps both flat against the delay and pays in total time (Fig. 23).')
+
+
 def _plots(ctx: Context, runs: list[Run], world: str) -> list[str]:
     """Fig. 22 (max and mean error against the delay) and Fig. 23 (total time)."""
     fig, axes = figure_axes(1, 2, width=4.6, height=3.4)
@@ -125,6 +145,7 @@ def run(ctx: Context) -> Result:
     if len(delays) > 1:
         claims.append(_time_claim(runs, delays))
     met = sum(bool(c.agrees) for c in claims)
+    why = _growth_note(runs, delays)
     summary = (f'{met} of {len(claims)} claims met on `{world}`: HPF goal seeking against FM '
                f'path tracking on max error, mean error (every delay >= {FROM_DELAY:g} s)'
                + (' and total time growth' if len(claims) > 2 else ''))
@@ -136,7 +157,7 @@ def run(ctx: Context) -> Result:
                         f"limit {TIME_LIMIT:g} s + {TIME_PER_DELAY:g} s per s of delay. Both "
                         "NCs use the paper's tracker and GSM "
                         "with plain Twists. The error is to each NC's own ideal path (HPF: "
-                        "the path down the first frame's field; FM: its first plan).")
+                        "the path down the first frame's field; FM: its first plan)." + why)
 
 
 EXPERIMENT = Experiment('fm-vs-hpf', 'Figs. 22, 23', 'max and mean error and total time '
