@@ -149,6 +149,20 @@ class Context:
         self.runs_done += len(summaries)
         return summaries
 
+    def params_file(self, name: str, params: Mapping[str, Mapping[str, Any]]) -> Path:
+        """A ROS 2 parameter file ``out/params/<name>.yaml`` for the runs' ``params_file``.
+
+        :param params: node name pattern (``/camera``, ``/**/control``) -> its parameters.
+        """
+        import yaml
+
+        folder = self.out / 'params'
+        folder.mkdir(exist_ok=True)
+        path = folder / f'{name}.yaml'
+        path.write_text(yaml.safe_dump({node: {'ros__parameters': dict(values)}
+                                        for node, values in params.items()}))
+        return path
+
     def write_csv(self, filename: str, rows: Sequence[Mapping[str, Any]]) -> str:
         """Write ``rows`` (dicts with the same keys) to ``out/filename``; the file name."""
         path = self.out / filename

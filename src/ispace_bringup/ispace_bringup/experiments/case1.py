@@ -22,6 +22,7 @@ from ispace_bringup.experiments.base import (
 from ispace_bringup.experiments.common import (
     NC_LABELS,
     Run,
+    arrivals,
     condition_table,
     fmt,
     mean_of,
@@ -48,7 +49,7 @@ def _claim(nc: str, runs: list[Run], worlds: list[str]) -> Claim:
     """The Case 1 claim for one NC over every world (mean over seeds of each figure)."""
     means = {w: mean_of(select(runs, world=w), 'mean_error_cm') for w in worlds}
     maxes = {w: mean_of(select(runs, world=w), 'max_error_cm') for w in worlds}
-    arrived = sum(bool(r.summary['reached']) for r in runs)
+    arrived = arrivals(runs)
     collisions = sum(int(r.summary.get('collisions') or 0) for r in runs)
     worst = max(worlds, key=lambda w: maxes[w] if np.isfinite(maxes[w]) else np.inf)
     agrees = (arrived == len(runs) and collisions == 0

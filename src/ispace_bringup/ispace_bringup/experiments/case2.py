@@ -28,6 +28,7 @@ from ispace_bringup.experiments.common import (
     TIME_LIMIT,
     TIME_PER_DELAY,
     Run,
+    arrivals,
     condition_table,
     fmt,
     groups,
@@ -60,7 +61,7 @@ def _at(runs: list[Run], delay: float, metric: str) -> float:
 def _arrived(runs: list[Run], delay: float) -> tuple[int, int]:
     """(runs that arrived, runs) at a delay."""
     mine = select(runs, delay_s=delay)
-    return sum(bool(r.summary['reached']) for r in mine), len(mine)
+    return arrivals(mine), len(mine)
 
 
 def _claims(nc: str, runs: list[Run], delays: tuple[float, ...]) -> list[Claim]:

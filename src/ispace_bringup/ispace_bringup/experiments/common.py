@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -109,6 +109,11 @@ def values(runs: Sequence[Run], metric: str) -> list[float]:
     return [r.value(metric) for r in runs]
 
 
+def arrivals(runs: Iterable[Run]) -> int:
+    """How many of the runs arrived."""
+    return sum(bool(r.summary['reached']) for r in runs)
+
+
 def mean_of(runs: Sequence[Run], metric: str) -> float:
     """The mean of ``metric`` over the runs that have it; NaN when none has."""
     v = [x for x in values(runs, metric) if math.isfinite(x)]
@@ -143,7 +148,7 @@ def condition_table(runs: Sequence[Run], keys: Sequence[str]) -> list[dict[str, 
     """One report row per condition: arrivals, mean and spread of error and time."""
     rows = []
     for cond, rs in groups(runs, keys):
-        rows.append({**cond, 'arrived': f'{sum(bool(r.summary["reached"]) for r in rs)}'
+        rows.append({**cond, 'arrived': f'{arrivals(rs)}'
                      f'/{len(rs)}',
                      'mean error [cm]': mean_spread(values(rs, 'mean_error_cm')),
                      'max error [cm]': mean_spread(values(rs, 'max_error_cm')),

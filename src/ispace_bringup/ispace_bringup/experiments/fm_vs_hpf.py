@@ -26,6 +26,7 @@ from ispace_bringup.experiments.common import (
     TIME_LIMIT,
     TIME_PER_DELAY,
     Run,
+    arrivals,
     condition_table,
     fmt,
     mean_of,
@@ -45,7 +46,7 @@ LABELS = {HPF: 'HPF, goal seeking (--nc paper)', FM: 'FM, path tracking (--nc ba
 
 
 def _arrived(runs: list[Run], nc: str, delay: float) -> int:
-    return sum(bool(r.summary['reached']) for r in select(runs, nc=nc, delay_s=delay))
+    return arrivals(select(runs, nc=nc, delay_s=delay))
 
 
 def _lower_claim(runs: list[Run], delays: tuple[float, ...], metric: str,

@@ -14,12 +14,10 @@ plans paths in all cases despite lost and extra edges.
 from __future__ import annotations
 
 from itertools import product
-from pathlib import Path
 from typing import Any
 
 import cv2
 import numpy as np
-import yaml
 from ispace_camera.render import (
     RenderConfig,
     apply_camera_effects,
@@ -46,7 +44,7 @@ from ispace_bringup.experiments.base import (
     figure_axes,
     mean_spread,
 )
-from ispace_bringup.experiments.common import Run, condition_table, run_rows
+from ispace_bringup.experiments.common import Run, arrivals, condition_table, run_rows
 
 GAINS = (0.5, 0.75, 1.0, 1.25, 1.5)
 GAMMAS = (0.6, 0.8, 1.0, 1.2, 1.4, 1.6)
@@ -129,15 +127,6 @@ def _offline(ctx: Context) -> list[dict[str, Any]]:
     return out
 
 
-def _params_file(ctx: Context, gain: float, gamma: float) -> Path:
-    folder = ctx.out / 'params'
-    folder.mkdir(exist_ok=True)
-    path = folder / f'lighting_g{gain:g}_y{gamma:g}.yaml'
-    path.write_text(yaml.safe_dump({'/camera': {'ros__parameters': {'gain': gain,
-                                                                    'gamma': gamma}}}))
-    return path
-
-
 def _closed_loop(ctx: Context) -> list[Run]:
     """The paper's NC at the lighting corners and nominal, once per seed."""
     grid = [CORNERS[1]] if ctx.quick else [*CORNERS, NOMINAL]
@@ -145,7 +134,9 @@ def _closed_loop(ctx: Context) -> list[Run]:
     configs = [ctx.config(f'g{c["gain"]:g}_y{c["gamma"]:g}_s{seed}', seed=seed,
                           world='default', nc='paper', time_limit=TIME_LIMIT,
                           goal=QUICK_GOAL if ctx.quick else None,
-                          params_file=_params_file(ctx, c['gain'], c['gamma']))
+                          params_file=ctx.params_file(
+                              f'lighting_g{c["gain"]:g}_y{c["gamma"]:g}',
+                              {'/camera': {'gain': c['gain'], 'gamma': c['gamma']}}))
                for c, seed in keys]
     return [Run(c, seed, config, s) for (c, seed), config, s
             in zip(keys, configs, ctx.runs(configs), strict=True)]
@@ -205,7 +196,7 @@ def _claims(rows: list[dict[str, Any]], runs: list[Run]) -> list[Claim]:
     nominal = [r for r in rows if (r['gain'], r['gamma']) == NOMINAL]
     lost = min(r['recall'] for r in rows) < min(r['recall'] for r in nominal) - 0.01
     extra = max(r['false_share'] for r in rows) > max(r['false_share'] for r in nominal) + 0.01
-    arrived = sum(bool(r.summary['reached']) for r in runs)
+    arrived = arrivals(runs)
     hits = sum(int(r.summary.get('collisions') or 0) for r in runs)
     where = ', '.join(f'{r["world"]} {CHANNELS[r["nc"]]} {r["gain"]:g}/{r["gamma"]:g}'
                       for r in crossing[:4]) + (' ...' if len(crossing) > 4 else '')
@@ -254,7 +245,7 @@ def run(ctx: Context) -> Result:
     planned = sum(r['plan_reaches_goal'] for r in rows)
     crossing = sum(r['plan_clearance_cm'] <= 0 for r in rows)
     hits = sum(int(r.summary.get('collisions') or 0) for r in runs)
-    arrived = sum(bool(r.summary['reached']) for r in runs)
+    arrived = arrivals(runs)
     summary = (f'the HPF plans a path to the goal in {planned}/{len(rows)} lighting conditions'
                + (', edges being lost and false ones appearing' if claims[2].agrees else '')
                + (f'; in {crossing} the path crosses an obstacle whose edges were lost'

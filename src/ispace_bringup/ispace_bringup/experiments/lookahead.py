@@ -13,11 +13,9 @@ look-ahead improves both over the fixed ones (Fig. 14).
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from ispace_bringup.experiments.base import Claim, Context, Experiment, Result, Table, figure_axes
 from ispace_bringup.experiments.common import (
@@ -45,16 +43,6 @@ TIME_LIMIT = 150.0  # [s] of sim time: delta_L = 1 at the high delay needs ~75 s
 TREND = 0.6
 
 
-def _params_file(ctx: Context, steps: int) -> Path:
-    """A parameter file that holds the tracker's delta_L at ``steps`` cells (0: dynamic)."""
-    folder = ctx.out / 'params'
-    folder.mkdir(exist_ok=True)
-    path = folder / f'lookahead_{steps}.yaml'
-    doc = {'/**/control': {'ros__parameters': {'fixed_lookahead_steps': steps}}}
-    path.write_text(yaml.safe_dump(doc))
-    return path
-
-
 def _runs(ctx: Context, delays: tuple[float, ...], steps: tuple[int, ...],
           goal: tuple[float, float]) -> list[Run]:
     """Every (delay, delta_L) once per seed, in one batch."""
@@ -64,7 +52,9 @@ def _runs(ctx: Context, delays: tuple[float, ...], steps: tuple[int, ...],
     configs = [ctx.config(f'd{c["delay_s"]:g}_L{c["delta_l"]}_s{seed}', seed=seed,
                           world=WORLD, goal=goal, nc='paper', time_limit=TIME_LIMIT,
                           uplink_delay=c['delay_s'] / 2, downlink_delay=c['delay_s'] / 2,
-                          params_file=_params_file(ctx, int(c['delta_l'])))
+                          params_file=ctx.params_file(
+                              f'lookahead_{int(c["delta_l"])}',
+                              {'/**/control': {'fixed_lookahead_steps': int(c['delta_l'])}}))
                for c, seed in keys]
     summaries = ctx.runs(configs)
     return [Run(c, seed, config, s)

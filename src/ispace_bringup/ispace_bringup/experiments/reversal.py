@@ -31,6 +31,7 @@ from ispace_bringup.experiments.base import (
 from ispace_bringup.experiments.common import (
     NC_LABELS,
     Run,
+    arrivals,
     draw_world,
     planner_field,
     run_rows,
@@ -157,7 +158,7 @@ def _configs(ctx: Context, worlds: tuple[str, ...], ncs: tuple[str, ...],
 
 def _claim(nc: str, off: float, mine: list[tuple[Run, dict[str, Any]]]) -> Claim:
     """Whether every run of an NC from this start backed up, arrived and touched nothing."""
-    arrived = sum(bool(r.summary['reached']) for r, _ in mine)
+    arrived = arrivals(r for r, _ in mine)
     hits = sum(int(r.summary.get('collisions') or 0) for r, _ in mine)
     backed = sum(e['reversed_m'] >= REVERSE_MIN for _, e in mine)
     least = min(e['reversed_m'] for _, e in mine)
@@ -194,7 +195,7 @@ def run(ctx: Context) -> Result:
                 here = [(r, e) for r, e in mine if r.condition['world'] == world]
                 table.append({
                     'nc': nc, 'start off opposite [deg]': off, 'world': world,
-                    'arrived': f'{sum(bool(r.summary["reached"]) for r, _ in here)}/{len(here)}',
+                    'arrived': f'{arrivals(r for r, _ in here)}/{len(here)}',
                     'reversed [cm]': mean_spread(100 * e['reversed_m'] for _, e in here),
                     'faces the field after [s]': mean_spread(
                         e['turned_s'] for _, e in here if e['turned_s'] is not None),
