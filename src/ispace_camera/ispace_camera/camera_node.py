@@ -1,4 +1,8 @@
-"""ROS glue of the overhead camera: renders the sim's world state, or reads a real camera."""
+"""ROS glue of the overhead camera: renders the sim's world state, or reads a real camera.
+
+The sim's world is one view of the workspace or, with ``calibration``, a camera array's
+views tiled into one image (``ispace_camera.camera_array``).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from ispace_common.camera_array import CalibrationError, CameraArray, load_calibration
 from ispace_common.conversions import array_to_image, pose_to_xyyaw, stamp_to_sec
 from ispace_common.image_codec import encode_jpeg
 from ispace_common.input_guard import InputGuard
@@ -31,6 +36,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
+from ispace_camera.camera_array import render_array
 from ispace_camera.render import RenderConfig, render_overhead
 from ispace_camera.sources import open_source
 
@@ -56,6 +62,9 @@ PARAMS = (
     Param('source', '', 'Empty: render the simulated world. Else a V4L2 device index, a video '
           'file, an image folder or a stream URL read with cv2.VideoCapture', read_only=True),
     Param('loop', True, 'Restart a video file or image folder at its end', read_only=True),
+    Param('calibration', '', "Empty: one camera. Else a camera array's calibration file "
+          '(README.md, "Camera array"): every view rendered and published tiled, row-major; '
+          'width_px and height_px are then unused', read_only=True),
 )
 
 
@@ -81,6 +90,15 @@ class CameraNode(Node):
         self.guard = InputGuard(self)  # refused input, counted on diagnostics
         self._rng = np.random.default_rng(p['seed'])
         self._source = None
+        self.array: CameraArray | None = None
+        if p['calibration']:
+            if p['source']:
+                raise ParameterError("parameter 'calibration': renders a simulated array; "
+                                     "with 'source' the frames come as they are")
+            try:
+                self.array = load_calibration(p['calibration'])
+            except CalibrationError as exc:
+                raise ParameterError(f"parameter 'calibration': {exc}") from exc
         if p['source']:
             try:
                 self._source = open_source(p['source'], loop=p['loop'])
@@ -160,6 +178,9 @@ class CameraNode(Node):
                                    interpolation=cv2.INTER_AREA)
         elif self.world is None:
             return
+        elif self.array is not None:  # every view from the same poses: one instant
+            frame = render_array(self.world, self.poses_at(now.nanoseconds * 1e-9), self.array,
+                                 config=self.render_config, rng=self._rng)
         else:
             frame = render_overhead(self.world, self.poses_at(now.nanoseconds * 1e-9),
                                     config=self.render_config, rng=self._rng)

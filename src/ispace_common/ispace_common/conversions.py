@@ -10,6 +10,8 @@ Every reader raises ``ValueError`` with one clear sentence on a malformed messag
 from __future__ import annotations
 
 import array
+import math
+from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -17,9 +19,11 @@ from geometry_msgs.msg import Pose, PoseStamped
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
 from numpy.typing import NDArray
 from sensor_msgs.msg import Image
-from std_msgs.msg import Header
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
 
 from ispace_common.geometry import quaternion_to_yaw, yaw_to_quaternion
+from ispace_common.markers import MARKER_PALETTE_BGR
 from ispace_common.validation import (
     BAD_ENCODING,
     InvalidInputError,
@@ -197,3 +201,48 @@ def sec_to_stamp(t: float) -> Time:
     """Seconds as a builtin_interfaces/Time (rounded to the nanosecond)."""
     ns = round(t * 1e9)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+ROBOTS_NS = 'robots'  # Marker namespace of robot discs (the sim's world_markers use it too)
+ROBOT_HEIGHT = 0.1  # [m] height of a robot's cylinder (display only)
+
+
+def robots_to_markers(robots: Sequence[tuple[int, float, float, float]], *, radius: float,
+                      header: Header) -> MarkerArray:
+    """Robots (marker id, x [m], y [m], yaw [rad]) as cylinders a viewer draws.
+
+    The first marker is a DELETEALL, so a viewer forgets robots no longer listed; each robot
+    is a CYLINDER in namespace ``robots`` with id = its marker id, scale.x = scale.y = its
+    diameter (``2 radius``) and its marker colour.
+    """
+    out = MarkerArray()
+    out.markers.append(Marker(header=header, ns=ROBOTS_NS, action=Marker.DELETEALL))
+    for marker_id, x, y, yaw in robots:
+        m = Marker(header=header, ns=ROBOTS_NS, id=int(marker_id), type=Marker.CYLINDER,
+                   action=Marker.ADD, pose=xyyaw_to_pose(x, y, yaw))
+        m.pose.position.z = ROBOT_HEIGHT / 2
+        m.scale.x = m.scale.y = 2.0 * float(radius)
+        m.scale.z = ROBOT_HEIGHT
+        b, g, r = MARKER_PALETTE_BGR[int(marker_id) % len(MARKER_PALETTE_BGR)]
+        m.color = ColorRGBA(r=r / 255.0, g=g / 255.0, b=b / 255.0, a=1.0)
+        out.markers.append(m)
+    return out
+
+
+def markers_to_robots(msg: MarkerArray) -> list[tuple[int, float, float, float, float]]:
+    """(marker id, x [m], y [m], yaw [rad], radius [m]) of each robot cylinder in ``msg``.
+
+    Markers of other namespaces and DELETE/DELETEALL markers are skipped; a robot with a
+    non-finite pose or a radius that is not positive raises ``ValueError``.
+    """
+    out: list[tuple[int, float, float, float, float]] = []
+    for m in msg.markers:
+        if m.ns != ROBOTS_NS or m.action != Marker.ADD:
+            continue
+        x, y, yaw = pose_to_xyyaw(m.pose)
+        radius = m.scale.x / 2.0
+        if not all(math.isfinite(v) for v in (x, y, yaw, radius)) or radius <= 0:
+            raise ValueError(f'robot marker {m.id}: pose ({x}, {y}, {yaw}) or radius {radius} '
+                             'is not a finite pose with a positive radius')
+        out.append((int(m.id), x, y, yaw, radius))
+    return out

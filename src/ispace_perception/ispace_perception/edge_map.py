@@ -5,7 +5,8 @@ own footprint (a disc of body radius plus a margin around its detected pose): th
 edges, which the planner grows by the UGV's size (its configuration space). Other robots
 are not removed: to this UGV they are obstacles. Index convention: image arrays are top
 row first; ``occupancy_cells`` returns grid rows, bottom row first
-(``ispace_common.geometry.image_to_grid``).
+(``ispace_common.geometry.image_to_grid``). With a sensing radius, the other robots
+beyond it are cleared like the own footprint (nearest-neighbour awareness, paper Fig. 29).
 """
 
 from __future__ import annotations
@@ -33,16 +34,23 @@ DEFAULT_FOOTPRINT_MARGIN = 0.11  # [m]
 class EdgeMapConfig:
     """How a UGV's edge map is made.
 
-    :param footprint_margin: cleared beyond the body radius around the own pose [m].
+    :param footprint_margin: cleared beyond the body radius around the own pose [m], and
+        around the other robots left out by ``sensing_radius``.
+    :param sensing_radius: the other robots whose centre is farther than this from the own
+        pose are cleared from the edge map and left out of ``FrameResult.others`` [m];
+        0 keeps every robot.
     """
 
     edges: EdgeConfig = field(default_factory=EdgeConfig)
     markers: MarkerConfig = field(default_factory=MarkerConfig)
     footprint_margin: float = DEFAULT_FOOTPRINT_MARGIN  # [m]
+    sensing_radius: float = 0.0  # [m], 0 = every robot
 
     def __post_init__(self) -> None:
         if not self.footprint_margin >= 0:
             raise ValueError(f'footprint_margin must be >= 0, got {self.footprint_margin}')
+        if not self.sensing_radius >= 0:
+            raise ValueError(f'sensing_radius must be >= 0, got {self.sensing_radius}')
 
 
 def clear_disc(mask: NDArray[np.bool_], u: float, v: float, *,
@@ -73,6 +81,21 @@ def robot_edge_map(edges: NDArray[np.bool_], own: RobotDetection | None, *, reso
     return out
 
 
+def sensed(robots: list[RobotDetection], centre: RobotDetection | None, *,
+           marker_id: int, sensing_radius: float) -> tuple[list[RobotDetection],
+                                                           list[RobotDetection]]:
+    """The other robots within ``sensing_radius`` [m] of ``centre``, and those beyond it.
+
+    ``sensing_radius`` 0, or no ``centre`` (the UGV never seen), senses every other robot.
+    """
+    others = [r for r in robots if r.marker_id != marker_id]
+    if sensing_radius <= 0 or centre is None:
+        return others, []
+    near = [r for r in others
+            if math.hypot(r.x - centre.x, r.y - centre.y) <= sensing_radius]
+    return near, [r for r in others if r not in near]
+
+
 def occupancy_cells(edge_image: NDArray[np.bool_]) -> NDArray[np.int8]:
     """OccupancyGrid data (0 free, 100 edge) of an image-row edge map, bottom row first."""
     cells = np.where(image_to_grid(edge_image), np.int8(OCCUPIED), np.int8(FREE))
@@ -87,12 +110,14 @@ class FrameResult:
     :param cells: the same as OccupancyGrid data, grid rows (bottom first), 0 / 100.
     :param robots: every robot seen, sorted by marker id.
     :param own: this UGV's detection, or ``None`` when it is not seen.
+    :param others: the other robots sensed (within ``sensing_radius``), by marker id.
     """
 
     edge_map: NDArray[np.bool_]
     cells: NDArray[np.int8]
     robots: list[RobotDetection]
     own: RobotDetection | None
+    others: list[RobotDetection] = field(default_factory=list)
 
 
 def process_frame(bgr: NDArray[np.uint8], resolution: float, *, marker_id: int,
@@ -107,8 +132,25 @@ def process_frame(bgr: NDArray[np.uint8], resolution: float, *, marker_id: int,
     """
     edges = detect_edges_bgr(bgr, config.edges)
     robots = detect_robots(bgr, resolution, config=config.markers)
+    return frame_result(edges, robots, resolution=resolution, marker_id=marker_id,
+                        config=config, last_seen=last_seen)
+
+
+def frame_result(edges: NDArray[np.bool_], robots: list[RobotDetection], *, resolution: float,
+                 marker_id: int, config: EdgeMapConfig,
+                 last_seen: RobotDetection | None = None) -> FrameResult:
+    """The FrameResult of UGV ``marker_id`` from a frame's edges and robots.
+
+    :param robots: their ``u``, ``v`` are pixels of ``edges`` (image rows), each
+        ``resolution`` metres; ``last_seen`` as in :func:`process_frame`.
+    """
     own = next((r for r in robots if r.marker_id == marker_id), None)
-    edge_map = robot_edge_map(edges, own if own is not None else last_seen,
-                              resolution=resolution, config=config)
+    centre = own if own is not None else last_seen
+    edge_map = robot_edge_map(edges, centre, resolution=resolution, config=config)
+    others, far = sensed(robots, centre, marker_id=marker_id,
+                         sensing_radius=config.sensing_radius)
+    radius = (config.markers.body_radius + config.footprint_margin) / resolution
+    for r in far:  # beyond the sensing radius: not an obstacle to this UGV
+        edge_map = clear_disc(edge_map, r.u, r.v, radius_px=radius)
     return FrameResult(edge_map=edge_map, cells=occupancy_cells(edge_map), robots=robots,
-                       own=own)
+                       own=own, others=others)

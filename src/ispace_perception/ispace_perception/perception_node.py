@@ -12,7 +12,11 @@ a frame where the UGV is not found gives an edge map but no pose, counted. Count
 attributes (``frames_received``, ``frames_processed``, ``frames_bad``, ``pose_missing``),
 go out on ``diagnostics`` with the refusals and are logged every ``stats_period`` seconds.
 Only the newest frame waits for the callback (``NEWEST_FRAME_QOS``): one that arrives
-while a frame is processed replaces the one waiting.
+while a frame is processed replaces the one waiting. The other robots sensed (all, or those
+within ``sensing_radius``; the farther ones are cleared from the edge map) go out on
+``other_robots`` (visualization_msgs/MarkerArray, id = marker id) just before each edge map.
+With ``calibration`` the frame is a camera array's tiled views, fused onto the workspace
+grid by ``ispace_perception.mosaic.array_frame`` (frames of another size are refused).
 """
 
 from __future__ import annotations
@@ -25,19 +29,22 @@ from typing import Any
 import cv2
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
+from ispace_common.camera_array import CalibrationError, CameraArray, load_calibration
 from ispace_common.conversions import (
     array_to_occupancy_grid,
     image_to_array,
     make_pose_stamped,
+    robots_to_markers,
     stamp_to_sec,
     xyyaw_to_pose,
 )
 from ispace_common.image_codec import decode_bgr, peek_size
 from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
-from ispace_common.params import NodeParams, Param, declare_params, refusal_of
+from ispace_common.params import NodeParams, Param, ParameterError, declare_params, refusal_of
 from ispace_common.qos import LATCHED_QOS, NEWEST_FRAME_QOS, SENSOR_QOS
 from ispace_common.validation import (
+    BAD_SIZE,
     UNDECODABLE,
     InvalidInputError,
     check_encoding,
@@ -49,6 +56,7 @@ from numpy.typing import NDArray
 from rclpy.node import Node
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
 
 from ispace_common import markers
 from ispace_perception.edge_map import (
@@ -59,6 +67,7 @@ from ispace_perception.edge_map import (
 from ispace_perception.edges import CHANNEL_MODES, DEFAULT_CONTRAST, DEFAULT_SIGMA, EdgeConfig
 from ispace_perception.kernels import warm_up
 from ispace_perception.localise import MarkerConfig, RobotDetection
+from ispace_perception.mosaic import MERGES, WorkspaceGrid, array_frame
 from ispace_perception.obstacle_discs import DEFAULT_BODY_MARGIN, DiscMapConfig, template_frame
 from ispace_perception.templates import TemplateConfig
 
@@ -90,6 +99,9 @@ PARAMS = (
           choices=CHANNEL_MODES),
     Param('publish_robots', True, 'Also publish every robot seen on ~/robots '
           '(geometry_msgs/PoseArray, sorted by marker id).', read_only=True),
+    Param('sensing_radius', 0.0, 'Nearest-neighbour awareness: the other robots farther '
+          'than this from the own pose are cleared from the edge map and left out of '
+          'other_robots [m]; 0 = every robot.', low=0.0, high=1000.0),
     Param('footprint_hold', 1.0, 'When the UGV is not found, its footprint is cleared at '
           'its last seen pose for this long [s of ROS time]; 0 = never.',
           low=0.0, high=60.0),
@@ -103,6 +115,15 @@ PARAMS = (
           'radius, the own body that is never an obstacle [m].', low=0.0, high=1.0),
     Param('stats_period', 10.0, 'Period of the counters log line [s]; 0 = never.',
           low=0.0, high=3600.0, read_only=True),
+    Param('calibration', '', "Empty: one camera seeing the workspace. Else a camera array's "
+          'calibration file: the frame is its tiled views, fused into one workspace grid '
+          '(README.md, "Camera array"); detector edges only.', read_only=True),
+    Param('grid_resolution', 0.0, 'With a calibration: cell size of the fused edge map [m]; '
+          '0 = workspace_width / tiled image width. Without: must be 0 (a pixel is a cell).',
+          low=0.0, high=10.0, read_only=True),
+    Param('merge', 'mean', 'Camera array: a marker seen in several views is their mean '
+          'weighted by how far inside each view it is (mean), or the farthest inside '
+          '(farthest).', choices=MERGES),
 )
 
 
@@ -112,6 +133,7 @@ def _config_from(values: Mapping[str, Any]) -> EdgeMapConfig:
                          ksize=int(values['kernel_size']), channels=str(values['channels'])),
         markers=MarkerConfig(body_radius=float(values['body_radius'])),
         footprint_margin=float(values['footprint_margin']),
+        sensing_radius=float(values['sensing_radius']),
     )
 
 
@@ -141,6 +163,7 @@ class PerceptionNode(Node):
         self.values = declare_params(self, PARAMS, on_change=self._on_params,
                                      extra_check=_config_refusal)
         self.config, self.disc_config = _configs_from(self.values)
+        self.array, self.grid = self._array_grid()
         self.frames_received = 0
         self.frames_processed = 0
         self.frames_bad = 0
@@ -155,6 +178,9 @@ class PerceptionNode(Node):
         self.edge_pub = self.create_publisher(OccupancyGrid, 'edge_map', LATCHED_QOS)
         # Poses: only the newest matters to the controller (sensor data).
         self.pose_pub = self.create_publisher(PoseStamped, 'ugv_pose', SENSOR_QOS)
+        # The other robots sensed, with their marker ids (the planner's traffic rules, and
+        # viewers); latched like the edge map they go with, sent just before it.
+        self.others_pub = self.create_publisher(MarkerArray, 'other_robots', LATCHED_QOS)
         self.robots_pub = (self.create_publisher(PoseArray, '~/robots', SENSOR_QOS)
                            if self.values['publish_robots'] else None)
         # Camera frames: a late frame is worthless (best effort, and only the newest waits).
@@ -166,6 +192,24 @@ class PerceptionNode(Node):
                                      NEWEST_FRAME_QOS)
         if self.values['stats_period'] > 0:
             self.create_timer(float(self.values['stats_period']), self._log_stats)
+
+    def _array_grid(self) -> tuple[CameraArray | None, WorkspaceGrid | None]:
+        """The camera array of ``calibration`` and the workspace grid it is fused on."""
+        v = self.values
+        if not v['calibration']:
+            if v['grid_resolution']:
+                raise ParameterError("parameter 'grid_resolution': needs a calibration (one "
+                                     'camera: the image pixel is the cell)')
+            return None, None
+        if v['detector'] != 'edges':
+            raise ParameterError("parameter 'calibration': needs detector 'edges'")
+        try:
+            array = load_calibration(v['calibration'])
+        except CalibrationError as exc:
+            raise ParameterError(f"parameter 'calibration': {exc}") from exc
+        res = float(v['grid_resolution']) or float(v['workspace_width']) / array.tiled_size[0]
+        return array, WorkspaceGrid(width=float(v['workspace_width']),
+                                    height=float(v['workspace_height']), resolution=res)
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
         self.config, self.disc_config = _configs_from(values)
@@ -189,6 +233,12 @@ class PerceptionNode(Node):
     def _check_frame(self, width: int, height: int, header: Header) -> None:
         """Refuse a frame size outside the range or off the workspace's aspect, a bad stamp."""
         check_stamp('camera frame', header.stamp.sec, header.stamp.nanosec)
+        if self.array is not None:
+            if (width, height) != self.array.tiled_size:
+                w, h = self.array.tiled_size
+                raise InvalidInputError(BAD_SIZE, f'image {width} x {height} is not the '
+                                                  f"camera array's tiled {w} x {h}")
+            return
         aspect = float(self.values['workspace_width']) / float(self.values['workspace_height'])
         check_image_size(width, height, low=MIN_SIDE, high=MAX_SIDE, aspect=aspect)
 
@@ -235,12 +285,18 @@ class PerceptionNode(Node):
         """Edge map and poses of one BGR frame, published with the frame's stamp."""
         width = bgr.shape[1]
         resolution = float(self.values['workspace_width']) / width
+        if self.grid is not None:
+            resolution = self.grid.resolution
         now = stamp_to_sec(header.stamp)
         hold = float(self.values['footprint_hold'])
         last = self._last_own if (self._last_own is not None
                                   and 0.0 <= now - self._last_own_t <= hold) else None
         marker_id = int(self.values['marker_id'])
-        if self.values['detector'] == 'templates':
+        if self.array is not None and self.grid is not None:
+            result = array_frame(bgr, self.array, self.grid, marker_id=marker_id,
+                                 config=self.config, last_seen=last,
+                                 merge=str(self.values['merge']))
+        elif self.values['detector'] == 'templates':
             result = template_frame(bgr, resolution, marker_id=marker_id,
                                     config=self.disc_config, last_seen=last)
         else:
@@ -249,6 +305,9 @@ class PerceptionNode(Node):
         if result.own is not None:
             self._last_own, self._last_own_t = result.own, now
         out_header = Header(frame_id='map', stamp=header.stamp)
+        self.others_pub.publish(robots_to_markers(
+            [(r.marker_id, r.x, r.y, r.theta) for r in result.others],
+            radius=float(self.values['body_radius']), header=out_header))
         self.edge_pub.publish(
             array_to_occupancy_grid(result.cells, resolution, header=out_header,
                                     stamp=header.stamp))

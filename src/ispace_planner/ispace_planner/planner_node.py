@@ -22,6 +22,11 @@ byte-identical map sends the last plan again with its stamp), ``goal_reachable``
 field. Control in path-tracking mode needs no field, and a field of -grad(T) would not be the
 paper's baseline.
 
+With other robots (``other_robots``: poses and marker ids) the configuration space and the
+target come from the traffic rules (``right_of_way``, glue in ``traffic_input``): swept
+discs, pass on the right, a yield waypoint while a robot stands on the goal, a wait (zero
+field, ``goal_reachable`` true) or a back-off while the robots block every way.
+
 The node counts how each new edge map was solved (``HarmonicField.kind``), the maps it
 skipped and every solve's time; they go out with the refusals on ``diagnostics``
 (:meth:`PlannerNode.solve_stats`), where a run with one process per node reads them.
@@ -43,6 +48,7 @@ from ispace_common.conversions import (
     occupancy_grid_to_array,
     points_to_path,
     same_grid,
+    stamp_to_sec,
 )
 from ispace_common.geometry import cell_to_map, map_to_cell
 from ispace_common.input_guard import InputGuard
@@ -59,6 +65,8 @@ from ispace_planner.configuration_space import configuration_space
 from ispace_planner.fast_marching import plan_on
 from ispace_planner.field import KINDS
 from ispace_planner.harmonic import METHODS, HarmonicField, SolverConfig, solve, warm_up
+from ispace_planner.right_of_way import OtherRobot, without_others
+from ispace_planner.traffic_input import TRAFFIC_PARAMS, OthersInput, traffic_config
 
 # The baseline planner (paper Sec. V.C): a fast marching path on ``plan``, no field.
 FM = 'fm'
@@ -86,6 +94,7 @@ PARAMS = (
           'clearance_margin, and a disc of it around the UGV stays free.', low=0.0, high=2.0),
     Param('clearance_margin', 0.01, 'Grown beyond the body radius: the least clearance a '
           'followed path keeps from an edge [m].', low=0.0, high=1.0),
+    *TRAFFIC_PARAMS,
 )
 
 
@@ -119,13 +128,18 @@ class PlannerNode(Node):
         self.plan_msg: Path | None = None  # the last plan published
         self.travel: np.ndarray | None = None  # fm: the last travel time [cells]
         self.plans = 0
-        # edge maps are latched by perception; goals are events
+        # edge maps are latched by perception; goals are events. The other robots come just
+        # before the edge map of their frame: subscribed first, they are taken first.
+        self.others = OthersInput(self)
         self.create_subscription(OccupancyGrid, 'edge_map', self.on_map, LATCHED_QOS)
         self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, EVENT_QOS)
         self.create_subscription(PoseStamped, 'ugv_pose', self.on_pose, SENSOR_QOS)
         self.map_msg: OccupancyGrid | None = None
         self.map_bytes: bytes | None = None
         self.edges: np.ndarray | None = None  # the edge map's obstacle cells
+        # the same without the other robots, and its configuration space (goal checks)
+        self.static_edges: np.ndarray | None = None
+        self.static_occupied: np.ndarray | None = None
         self.occupied: np.ndarray | None = None  # the configuration space of the last solve
         self.goal_xy: tuple[float, float] | None = None
         self.robot_xy: tuple[float, float] | None = None
@@ -146,6 +160,7 @@ class PlannerNode(Node):
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
         """Rebuild the solver's configuration after an accepted parameter change."""
         self.config = solver_config(values)
+        self.others.traffic.config = traffic_config(values)
 
     def solve_stats(self) -> dict[str, object]:
         """The solve figures of the node's ``diagnostics``: what a run's summary reports.
@@ -195,7 +210,7 @@ class PlannerNode(Node):
             return
         data = bytes(msg.data)
         if self.map_msg is not None and data == self.map_bytes and same_grid(
-                msg.info, self.map_msg.info):
+                msg.info, self.map_msg.info) and self.others.unchanged():
             self.skipped_maps += 1
             if self.field is not None:  # the field is this map's: say so (control's freshness)
                 self.info_pub.publish(msg.info)
@@ -206,19 +221,32 @@ class PlannerNode(Node):
         self.map_msg = msg
         self.map_bytes = data
         self.edges = cells >= self.values['occupied_threshold']
-        self.occupied = self._configuration_space()
+        self._static_space()
         self.replan('edge_map')
 
-    def _configuration_space(self) -> np.ndarray:
-        """The edge map grown by the UGV's size, its own footprint freed (module text)."""
+    def _other_robots(self) -> list[OtherRobot]:
+        """The other robots sensed in the current map's frame, in cells."""
+        return self.others.cells(self.map_msg.info, stamp_to_sec(self.map_msg.header.stamp))
+
+    def _sizes(self) -> tuple[float, float]:
+        """The growth (body radius + margin) and the own footprint radius [cells]."""
         res = self.map_msg.info.resolution
         radius = self.values['body_radius']
-        robot = None
-        if self.robot_xy is not None:
-            robot = self._grid_point(*self.robot_xy)
-        return configuration_space(
-            self.edges, growth=(radius + self.values['clearance_margin']) / res, robot=robot,
-            footprint=radius / res)
+        return (radius + self.values['clearance_margin']) / res, radius / res
+
+    def _robot_cell(self) -> tuple[float, float] | None:
+        return self._grid_point(*self.robot_xy) if self.robot_xy is not None else None
+
+    def _static_space(self) -> None:
+        """The edge map without the other robots and its configuration space (goal checks)."""
+        growth, footprint = self._sizes()
+        others = self._other_robots()
+        margin = self.values['robot_clear_margin'] / self.map_msg.info.resolution
+        self.static_edges = (without_others(self.edges, others, margin=margin) if others
+                             else self.edges)
+        self.static_occupied = configuration_space(
+            self.static_edges, growth=growth, robot=self._robot_cell(), footprint=footprint)
+        self.occupied = self.static_occupied
 
     def on_goal(self, msg: PoseStamped) -> None:
         """Take a new goal and re-solve; a goal the map cannot take keeps the last field."""
@@ -247,13 +275,17 @@ class PlannerNode(Node):
         if self.fm and self.travel is not None and self.plan_msg is None:
             self.replan('ugv_pose')  # planned before any pose: the path starts here
             return
+        if self.others.mode == 'wait' or (self.others.mode == 'yield'
+                                          and self.others.traffic.waypoint is None):
+            self.replan('ugv_pose')  # waiting for the robots (or for the first pose)
+            return
         if self.field is None and self.travel is None:
             return
         cell = self._cell(x, y)
         if cell is not None and self.occupied[cell]:
             # the UGV left the footprint the last solve kept free, into the grown edges:
             # solve again with its footprint where it is now
-            self.occupied = self._configuration_space()
+            self._static_space()
             self.replan('ugv_pose')
         else:
             self.publish_reachable()
@@ -269,12 +301,12 @@ class PlannerNode(Node):
             self.guard.reject(topic, 'goal_off_map', f'goal ({x:.3f}, {y:.3f}) m is outside '
                               'the map interior; keeping the previous field')
             return False
-        if self.edges[cell]:
+        if self.static_edges[cell]:
             self.guard.reject(topic, 'goal_occupied', f'goal ({x:.3f}, {y:.3f}) m is on an '
                               f'occupied cell {cell}: unreachable; keeping the previous field')
             self._say_unreachable()
             return False
-        if self.occupied[cell]:
+        if self.static_occupied[cell]:
             grown = self.values['body_radius'] + self.values['clearance_margin']
             self.guard.reject(topic, 'goal_in_clearance', f'goal ({x:.3f}, {y:.3f}) m is within '
                               f'body_radius + clearance_margin ({grown:.3f} m) of an edge: '
@@ -298,7 +330,9 @@ class PlannerNode(Node):
             return
         if not self._goal_ok(*self.goal_xy, topic):
             return
-        goal = self._cell(*self.goal_xy)
+        goal = self.others.target(self._cell(*self.goal_xy))  # the traffic rules'
+        if goal is None:
+            return
         if self.fm:
             self._plan_fm(goal, topic)
             return

@@ -13,13 +13,18 @@ from dataclasses import KW_ONLY, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import yaml
+from ispace_common.camera_array import CalibrationError, CameraArray, parse_cameras
 from ispace_common.markers import MAX_ROBOTS
 from numpy.typing import NDArray
 
 WORLDS_DIR = Path(__file__).resolve().parent.parent / 'worlds'
+# The single-robot worlds (every one-UGV experiment and test runs these) and the
+# multi-robot scenario worlds (paper Sec. VI.F; README 'World files').
 WORLD_NAMES = ('default', 'barrier', 'cluttered', 'corridor', 'empty')
+SCENARIO_NAMES = ('antipodal2', 'antipodal4', 'antipodal5', 'crossing', 'corridor2', 'fig28')
 # The longest side of a workspace [m]: the camera renders it into a few thousand pixels.
 MAX_SIDE = 1000.0
 
@@ -86,6 +91,7 @@ class World:
     floor_texture: float  # relative amplitude of the floor's texture, 0 = plain
     obstacles: tuple[Obstacle, ...]
     robots: tuple[RobotSpec, ...]
+    cameras: CameraArray | None = None  # the world's camera array; None: one camera
 
     def robot(self, robot_id: str) -> RobotSpec:
         """The robot with this id; KeyError if there is none."""
@@ -104,7 +110,8 @@ def world_path(name_or_path: str | Path) -> Path:
         candidate = directory / f'{name_or_path}.yaml'
         if candidate.exists():
             return candidate
-    raise WorldError(f'no world named {name_or_path!r} (packaged: {", ".join(WORLD_NAMES)})')
+    packaged = ', '.join(WORLD_NAMES + SCENARIO_NAMES)
+    raise WorldError(f'no world named {name_or_path!r} (packaged: {packaged})')
 
 
 def _world_dirs() -> list[Path]:
@@ -155,15 +162,53 @@ def parse_world(data: Any, *, default_name: str = 'world') -> World:
     )
     if len(robots) > MAX_ROBOTS:
         raise WorldError(f'robots: at most {MAX_ROBOTS} robots, got {len(robots)}')
-    ids = [r.id for r in robots]
-    if len(set(ids)) != len(ids):
-        raise WorldError(f'robots: ids must be unique, got {ids}')
-    marker_ids = [r.marker_id for r in robots]
-    if len(set(marker_ids)) != len(marker_ids):
-        raise WorldError(f'robots: marker_id must be unique, got {marker_ids}')
+    check_placements(robots, obstacles)
+    cameras = None
+    if doc.get('cameras', dict, None) is not None:
+        try:
+            cameras = parse_cameras(doc.data['cameras'], width, height)
+        except CalibrationError as exc:
+            raise WorldError(str(exc)) from None
     doc.reject_unknown()
     return World(name=name, width=width, height=height, floor_bgr=floor_bgr,
-                 floor_texture=texture, obstacles=obstacles, robots=robots)
+                 floor_texture=texture, obstacles=obstacles, robots=robots, cameras=cameras)
+
+
+def check_placements(robots: tuple[RobotSpec, ...], obstacles: tuple[Obstacle, ...]) -> None:
+    """Refuse robots that cannot all run together, naming both robots or the obstacle.
+
+    A shared id or marker id (the camera tells robots apart only by their marker), a start
+    inside an obstacle or another robot, or two goals closer than the two bodies.
+    """
+    for j, b in enumerate(robots):
+        for i, a in enumerate(robots[:j]):
+            if a.id == b.id:
+                raise WorldError(f"robots[{j}].id: {b.id!r} is also robots[{i}]'s id")
+            if a.marker_id == b.marker_id:
+                raise WorldError(f'robots[{j}].marker_id: {b.id} has marker {b.marker_id}, '
+                                 f'as {a.id} has: the camera could not tell them apart')
+            gap = math.dist(a.start[:2], b.start[:2]) - a.body_radius - b.body_radius
+            if gap < 0:
+                raise WorldError(f'robots[{j}].start: {b.id} starts inside {a.id} '
+                                 f'({-gap * 100:.1f} cm overlap)')
+            if a.goal is not None and b.goal is not None and (
+                    math.dist(a.goal, b.goal) < a.body_radius + b.body_radius):
+                raise WorldError(f"robots[{j}].goal: {b.id}'s goal is closer to {a.id}'s "
+                                 'than their two body radii: both cannot arrive')
+    for j, r in enumerate(robots):
+        for k, ob in enumerate(obstacles):
+            depth = _depth_in(ob, r.start[:2]) + r.body_radius
+            if depth > 0:
+                raise WorldError(f'robots[{j}].start: {r.id} starts inside obstacles[{k}] '
+                                 f'(a {ob.kind}, {depth * 100:.1f} cm overlap)')
+
+
+def _depth_in(ob: Obstacle, point: tuple[float, float]) -> float:
+    """How far ``point`` [m] lies inside the obstacle (negative: its distance outside)."""
+    if ob.kind == 'circle':
+        return ob.radius - math.dist(point, ob.center)
+    contour = ob.vertices.astype(np.float32).reshape(-1, 1, 2)
+    return float(cv2.pointPolygonTest(contour, (float(point[0]), float(point[1])), True))
 
 
 def _parse_obstacle(item: Any, where: str, width: float, height: float) -> Obstacle:

@@ -1,0 +1,156 @@
+"""The planner's ``other_robots`` input and traffic parameters: glue, no algorithm.
+
+Subscribes ``other_robots`` (visualization_msgs/MarkerArray from perception: a cylinder per
+other robot sensed, id = marker id, scale = diameter), keeps the newest list with each
+robot's velocity (``right_of_way.MotionEstimate``) and gives them to the planner in grid
+cells (``right_of_way.OtherRobot``). A list with a bad stamp or pose is refused on the
+node's :class:`~ispace_common.input_guard.InputGuard` and the last one kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from ispace_common.conversions import field_to_image, markers_to_robots, stamp_to_sec
+from ispace_common.geometry import map_to_cell
+from ispace_common.markers import MAX_ROBOTS
+from ispace_common.params import Param
+from ispace_common.qos import LATCHED_QOS
+from ispace_common.validation import InvalidInputError, check_stamp
+from nav_msgs.msg import MapMetaData
+from std_msgs.msg import Bool, Header
+from visualization_msgs.msg import MarkerArray
+
+from ispace_planner.right_of_way import (
+    MotionEstimate,
+    OtherRobot,
+    RightOfWay,
+    TrafficConfig,
+)
+
+OTHERS_MAX_AGE = 1.0  # [s] other robots farther than this from the map's frame are not used
+MAX_MAP_AGE = 2.0  # [s] the most map age the other robots' motion is extrapolated over
+
+TRAFFIC_PARAMS = (
+    Param('marker_id', 0, 'Marker id of this UGV: blocked by a robot of a lower id, it backs '
+          'off (the lower id goes first).', low=0, high=MAX_ROBOTS - 1, read_only=True),
+    Param('robot_margin', TrafficConfig.robot_margin, 'Another robot (other_robots) is an '
+          'obstacle disc of its radius plus this [m], swept along its motion over robot_lead '
+          'plus the age of the map.', low=0.0, high=1.0),
+    Param('robot_lead', 0.2, "Beyond the age of the map, how far ahead the other robots' "
+          'motion (estimated from their poses) is taken [s].', low=0.0, high=5.0),
+    Param('robot_clear_margin', TrafficConfig.clear_margin, 'Cleared beyond another '
+          "robot's radius around its pose, its own edges, before its disc is drawn [m].",
+          low=0.0, high=1.0),
+    Param('keep_right_stub', TrafficConfig.stub_length, 'Pass on the right: a stub this long '
+          "[m] on each near robot's left side as seen from this UGV; 0 = no rule.",
+          low=0.0, high=2.0),
+    Param('keep_right_range', TrafficConfig.stub_range, 'Robots within this distance of the '
+          'UGV get the pass-on-the-right stub [m].', low=0.0, high=100.0),
+    Param('goal_hysteresis', TrafficConfig.goal_hysteresis, 'A goal covered by another '
+          "robot's disc is replaced by a waypoint on its right until the goal is this far "
+          'outside every disc [m].', low=0.0, high=1.0),
+)
+
+
+def traffic_config(values: Mapping[str, Any]) -> TrafficConfig:
+    """The traffic rules' configuration from the node's parameter values."""
+    return TrafficConfig(
+        clear_margin=values['robot_clear_margin'], robot_margin=values['robot_margin'],
+        stub_length=values['keep_right_stub'], stub_range=values['keep_right_range'],
+        goal_hysteresis=values['goal_hysteresis'])
+
+
+class OthersInput:
+    """The newest ``other_robots`` of a planner node, with velocities, and the rules' state.
+
+    :param node: the planner node (its subscriptions, publishers, map, pose and ``guard``).
+    """
+
+    def __init__(self, node: Any) -> None:
+        self.node = node
+        self.traffic = RightOfWay(traffic_config(node.values))
+        self.mode = 'goal'  # the traffic plan of the last solve (right_of_way.MODES)
+        self.waits = 0  # maps on which the robots blocked every way (zero field)
+        self.motion = MotionEstimate()
+        # (marker id, x, y, radius, vx, vy) [m, m/s] and their frame's stamp [s]
+        self.robots: list[tuple[int, float, float, float, float, float]] = []
+        self.stamp = -1.0
+        self._planned: list[tuple[int, float, float, float, float, float]] = []  # last used
+        self.received = 0
+        node.create_subscription(MarkerArray, 'other_robots', self.on_others, LATCHED_QOS)
+
+    def on_others(self, msg: MarkerArray) -> None:
+        """Take the other robots sensed in one frame (the first marker's stamp is its)."""
+        try:
+            stamp = msg.markers[0].header.stamp if msg.markers else Time()
+            check_stamp('other_robots', stamp.sec, stamp.nanosec)
+            robots = markers_to_robots(msg)
+        except (InvalidInputError, ValueError) as exc:
+            self.node.guard.reject('other_robots', 'bad_robots', str(exc))
+            return
+        self.received += 1
+        t = stamp_to_sec(stamp)
+        v = self.motion.update(t, [(i, x, y) for i, x, y, _, _ in robots])
+        self.robots = [(i, x, y, r, *v[i]) for i, x, y, _, r in robots]
+        self.stamp = t
+
+    def unchanged(self) -> bool:
+        """Whether the robots are those of the last plan (and it was not a wait)."""
+        return self.robots == self._planned and self.mode != 'wait'
+
+    def cells(self, info: MapMetaData, map_stamp: float) -> list[OtherRobot]:
+        """The other robots on a map of ``info`` captured at ``map_stamp`` [s], in cells.
+
+        Empty when none were sensed within ``OTHERS_MAX_AGE`` of the map's frame.
+        """
+        if not self.robots or abs(map_stamp - self.stamp) > OTHERS_MAX_AGE:
+            return []
+        res = info.resolution
+        origin = (info.origin.position.x, info.origin.position.y)
+        out = []
+        for marker_id, x, y, radius, vx, vy in self.robots:
+            row, col = map_to_cell(x, y, res, origin=origin)
+            out.append(OtherRobot(marker_id=marker_id, row=float(row), col=float(col),
+                                  radius=radius / res, v_row=vy / res, v_col=vx / res))
+        return out
+
+    def target(self, goal: tuple[int, int]) -> tuple[int, int] | None:
+        """The traffic rules' target (goal or yield waypoint); sets the node's ``occupied``.
+
+        None: wait (the robots block every way to the goal): a zero field goes out (no plan
+        with ``method: fm``), with ``goal_reachable`` true unless the goal is unreachable
+        even without the robots.
+        """
+        n = self.node
+        others = n._other_robots()
+        growth, footprint = n._sizes()
+        now = n.get_clock().now().nanoseconds * 1e-9
+        age = min(max(0.0, now - stamp_to_sec(n.map_msg.header.stamp)), MAX_MAP_AGE)
+        self._planned = list(self.robots)
+        plan = self.traffic.plan(
+            n.edges if others else n.static_edges, own=n._robot_cell(), goal=goal,
+            others=others, lead=age + n.values['robot_lead'],
+            resolution=n.map_msg.info.resolution, growth=growth, footprint=footprint,
+            own_id=n.values['marker_id'])
+        n.occupied = plan.occupied
+        if plan.mode != self.mode:
+            n.get_logger().info(f'traffic: {self.mode} -> {plan.mode}' + (
+                f' (waypoint cell {plan.target})' if plan.target != goal else ''))
+            self.mode = plan.mode
+        if plan.target is not None:
+            return plan.target
+        self.waits += 1
+        if not n.fm:  # no field: the robot waits where it is
+            n.field = None
+            header = Header(stamp=n.map_msg.header.stamp, frame_id='map')
+            zero = np.zeros(n.edges.shape, np.float32)
+            n.field_pub.publish(field_to_image(zero, zero, header=header))
+            n.info_pub.publish(n.map_msg.info)
+        if plan.reachable != n.reachable:
+            n.reachable = plan.reachable
+            n.reach_pub.publish(Bool(data=plan.reachable))
+        return None
