@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ispace_common.image_codec import write_image_file
 from ispace_common.params import ParameterError
-from ispace_sim.world import WORLD_NAMES, WorldError, load_world
+from ispace_sim.world import SCENARIO_NAMES, WORLD_NAMES, WorldError, load_world
 
 from ispace_bringup import gsm_tune
 from ispace_bringup.bag import BagError
@@ -95,7 +95,7 @@ def _set_discovery(visible: bool) -> None:
 
 def _worlds(args: argparse.Namespace) -> int:
     """List the packaged worlds."""
-    for name in WORLD_NAMES:
+    for name in WORLD_NAMES + SCENARIO_NAMES:
         w = load_world(name)
         robots = ', '.join(f'{r.id} at ({r.start[0]:.2f}, {r.start[1]:.2f})' for r in w.robots)
         print(f'{name:10s} {w.width:.1f} x {w.height:.1f} m, {len(w.obstacles):2d} obstacles, '
@@ -136,7 +136,7 @@ def _run(args: argparse.Namespace) -> int:
         transport=args.transport, record=Path(args.record) if args.record else None,
         command_latency=args.command_latency, overwrite=args.overwrite,
         respawn=args.respawn, camera_noise=args.camera_noise, start_jitter=args.start_jitter,
-        nc=args.nc)
+        nc=args.nc, sensing_radius=args.sensing_radius, cameras=args.cameras)
     log = (lambda s: print(s, file=sys.stderr)) if args.json else print
     try:
         # SIGINT/SIGTERM end the run between two steps: results and bag are written.
@@ -149,9 +149,13 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        for key in ('reached', 'reason', 'total_time_s', 'mean_error_cm', 'max_error_cm',
-                    'collisions', 'frames', 'commands', 'dropped_uplink', 'dropped_downlink',
-                    'latency_ms', 'out'):
+        keys = ['reached', 'reason', 'total_time_s', 'mean_error_cm', 'max_error_cm',
+                'collisions', 'frames', 'commands', 'dropped_uplink', 'dropped_downlink',
+                'latency_ms', 'out']
+        if len(summary['robots']) > 1:
+            keys[1:1] = ['arrived', 'makespan_s', 'min_robot_distance_cm', 'robot_collisions',
+                         'obstacle_collisions', 'stalls']
+        for key in keys:
             print(f'{key:18s} {summary.get(key)}')
         out = summary['out']
         print(f'{"pictures":18s} {out}/overlay.png {out}/error.png {out}/overhead.png')
@@ -221,7 +225,13 @@ def build_parser() -> argparse.ArgumentParser:
                            '--seed; the Case 5 noise: 4; default 0)')
     runp.add_argument('--start-jitter', type=float, default=0.0, metavar='M',
                       help='move the start by up to M [m], uniform in a disc drawn from '
-                           '--seed (default 0)')
+                           '--seed (default 0); every robot by a stream of its own')
+    runp.add_argument('--sensing-radius', type=float, default=0.0, metavar='R',
+                      help='each NC keeps only the other robots within R [m] of its own in '
+                           'its edge map (nearest-neighbour awareness; default 0: all)')
+    runp.add_argument('--cameras', metavar='KxL',
+                      help="an array of K x L overhead cameras whose edge maps are OR-ed "
+                           "(default: the world's cameras, else one camera)")
     runp.set_defaults(func=_run)
     worlds = sub.add_parser('worlds', help='list the packaged worlds')
     worlds.set_defaults(func=_worlds)

@@ -17,6 +17,7 @@ import numpy as np
 import yaml
 from ispace_sim.world import World, WorldError, load_world, parse_world, world_path
 
+from ispace_bringup.camera_array import CameraSpecError, array_parameters
 from ispace_bringup.graph import NodeSetup, expand
 from ispace_bringup.nc import nc_profile
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
@@ -91,8 +92,14 @@ class RunConfig:
     start_jitter: float = 0.0
     # The network controller (:mod:`ispace_bringup.nc`): 'ispace', 'paper' or 'baseline'.
     nc: str = 'ispace'
+    # Each NC keeps only the other robots within this distance of its own [m]; 0: all.
+    sensing_radius: float = 0.0
+    # An overhead camera array, 'KxL' (K columns, L rows); None: the world's, else one camera.
+    cameras: str | None = None
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.sensing_radius) and self.sensing_radius >= 0):
+            raise RunError(f'--sensing-radius must be at least 0, got {self.sensing_radius}')
         try:
             nc_profile(self.nc)
         except ValueError as exc:
@@ -135,13 +142,15 @@ class RunConfig:
         return self.pose_timeout() + STALE_MARGIN
 
 
-def start_offset(seed: int, radius: float) -> tuple[float, float]:
+def start_offset(seed: int, radius: float, robot: int = 0) -> tuple[float, float]:
     """The start jitter of a seed: a point uniform in the disc of ``radius`` [m].
 
     Its own generator (not the links' or the camera's), so the same seed moves the start
-    the same way whatever else the run changes.
+    the same way whatever else the run changes; each robot of a world (its index) has a
+    stream of its own.
     """
-    rng = np.random.default_rng([seed, _JITTER_STREAM])
+    key = [seed, _JITTER_STREAM] if robot == 0 else [seed, _JITTER_STREAM, robot]
+    rng = np.random.default_rng(key)
     r = radius * math.sqrt(rng.random())
     angle = 2.0 * math.pi * rng.random()
     return r * math.cos(angle), r * math.sin(angle)
@@ -168,47 +177,51 @@ def prepare_out(config: RunConfig) -> Path:
 
 
 def prepare_world(config: RunConfig, out: Path) -> tuple[World, Path]:
-    """The world with the run's start and goal, written to ``out/world.yaml``.
+    """The world with the run's starts and goals, written to ``out/world.yaml``.
 
-    :raises RunError: an unreadable world, one without exactly one robot (only one robot is
-        driven), or a goal that is missing or outside the workspace.
+    ``--start`` and ``--goal`` are the first robot's; ``start_jitter`` moves every robot's
+    start (each by a stream of its own).
+
+    :raises RunError: an unreadable world, one without a robot or with more than
+        :data:`~ispace_common.markers.MAX_ROBOTS`, robots that cannot all run (a shared
+        marker id, a start inside an obstacle or another robot), or a goal that is missing
+        or outside the workspace.
     """
     try:
         src = world_path(config.world)
         load_world(src)  # the file as given: a message names it and its first bad field
         doc = yaml.safe_load(src.read_text())
         robots = doc.get('robots') or []  # a list of mappings (load_world checked)
-        if len(robots) != 1:
-            raise RunError(f'world {src}: {len(robots)} robots; only one robot is driven yet'
-                           if robots else f'world {src}: no robot')
-        robot = robots[0]
+        if not robots:
+            raise RunError(f'world {src}: no robot')
         if config.start is not None:
-            robot['start'] = [float(v) for v in config.start]
+            robots[0]['start'] = [float(v) for v in config.start]
         if config.start_jitter > 0:
-            x, y, *rest = (float(v) for v in robot['start'])
             if config.seed < 0:
                 raise RunError(f'--seed must be at least 0, got {config.seed}')
-            dx, dy = start_offset(config.seed, config.start_jitter)
-            robot['start'] = [x + dx, y + dy, *rest]
+            for k, robot in enumerate(robots):
+                x, y, *rest = (float(v) for v in robot['start'])
+                dx, dy = start_offset(config.seed, config.start_jitter, k)
+                robot['start'] = [x + dx, y + dy, *rest]
         if config.goal is not None:
-            robot['goal'] = [float(v) for v in config.goal]
+            robots[0]['goal'] = [float(v) for v in config.goal]
         try:
             parse_world(doc, default_name=src.stem)
         except WorldError as exc:
-            raise RunError(f'world {src} with --start/--goal: {exc}') from None
+            raise RunError(f'world {src} with --start/--goal/--start-jitter: {exc}') from None
         path = out / 'world.yaml'
         path.write_text(yaml.safe_dump(doc, sort_keys=False))
         world = load_world(path)
     except (WorldError, OSError, yaml.YAMLError) as exc:
         raise RunError(str(exc)) from exc
-    spec = world.robots[0]
-    if spec.goal is None:
-        raise RunError(f'no goal: give --goal X Y (world {config.world} has none for '
-                       f'{spec.id})')
-    gx, gy = spec.goal
-    if not (0.0 <= gx <= world.width and 0.0 <= gy <= world.height):
-        raise RunError(f'--goal ({gx}, {gy}) is outside the {world.width} x {world.height} m '
-                       'workspace')
+    for spec in world.robots:
+        if spec.goal is None:
+            hint = 'give --goal X Y' if spec is world.robots[0] else 'give it one in the file'
+            raise RunError(f'no goal for {spec.id}: {hint} (world {config.world})')
+        gx, gy = spec.goal
+        if not (0.0 <= gx <= world.width and 0.0 <= gy <= world.height):
+            raise RunError(f'the goal ({gx}, {gy}) of {spec.id} is outside the {world.width} '
+                           f'x {world.height} m workspace')
     return world, path
 
 
@@ -229,6 +242,14 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
             if config.compensation is not None:
                 preset.pop('compensation', None)
             params[placed.fqn].update(preset)
+    try:
+        cameras = array_parameters(config.cameras, world, world_file.parent)
+    except CameraSpecError as exc:
+        raise RunError(str(exc)) from None
+    if cameras is not None:  # one tiled stream to every NC, fused in each perception
+        for placed in expand([r.id for r in world.robots]):
+            if placed.entry.name in ('camera', 'perception'):
+                params[placed.fqn].update(cameras[placed.entry.name == 'perception'])
     if config.params_file is not None:
         # Checked against every node's specs first: a typo or bad value names the file.
         specs = {p.fqn: import_module(p.entry.module).PARAMS
@@ -247,4 +268,38 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
             for n in nodes:
                 if n.entry.name == 'control' and 'cmd_timeout' not in from_file[n.fqn]:
                     params[n.fqn]['cmd_timeout'] = from_file[sim]['cmd_timeout']
+    check_goal_spacing(world, params)
     return params
+
+
+def check_goal_spacing(world: World, params: dict[str, dict[str, Any]]) -> None:
+    """Refuse two goals so close that a robot standing on one covers the other for good.
+
+    A planner takes a goal within another robot's disc (its radius plus ``robot_margin``,
+    grown by the own body and ``clearance_margin``, one cell more) as covered and yields,
+    until the goal is ``goal_hysteresis`` clear; a robot arrived on a goal that near would
+    keep the other yielding for ever.
+
+    :raises RunError: naming both robots and the distance needed.
+    """
+    robots = world.robots
+    for j, b in enumerate(robots):
+        for a in robots[:j]:
+            if a.goal is None or b.goal is None:
+                continue
+            need = 0.0
+            for me, other in ((a, b), (b, a)):
+                planner = next(p for p in expand([me.id]) if p.entry.name == 'planner')
+                perception = next(p for p in expand([me.id]) if p.entry.name == 'perception')
+                cell = (float(perception.value(params, 'grid_resolution'))
+                        or world.width / float(params['/camera']['width_px']))
+                need = max(need, me.body_radius + other.body_radius + cell + sum(
+                    float(planner.value(params, k))
+                    for k in ('robot_margin', 'clearance_margin', 'goal_hysteresis')))
+            gap = math.dist(a.goal, b.goal)
+            if gap < need:
+                raise RunError(
+                    f'the goals of {a.id} and {b.id} are {gap:.3f} m apart, less than '
+                    f"{need:.3f} m (their body radii, the planner's robot_margin, "
+                    'clearance_margin and goal_hysteresis and a cell): one standing on its '
+                    'goal would keep the other yielding')

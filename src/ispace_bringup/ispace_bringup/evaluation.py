@@ -1,12 +1,13 @@
 """The run metrics of DESIGN.md (no ROS imports): ideal path, errors, curvature, clearance.
 
-D_M too; the clearance is between the UGV's body and the world's true obstacles.
+D_M, stalls; the clearance is between the UGV's body and the world's true obstacles.
 
 Points are map coordinates [m], arrays of shape (N, 2) with columns (x, y).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -114,7 +115,7 @@ def discrete_curvature(trajectory: ArrayLike, min_step: float = 0.005) -> Points
     return np.asarray(2.0 * cross / np.maximum(denom, 1e-18), dtype=float)
 
 
-def min_pairwise_distance(positions: dict[str, ArrayLike]) -> Points:
+def min_pairwise_distance(positions: Mapping[str, ArrayLike]) -> Points:
     """D_M(t): the smallest distance [m] between any two UGVs at each sample (Figs. 28, 29).
 
     :param positions: robot id -> (N, 2) positions, all sampled at the same N times.
@@ -129,6 +130,57 @@ def min_pairwise_distance(positions: dict[str, ArrayLike]) -> Points:
     r = len(ids)
     dist[np.arange(r), np.arange(r)] = np.inf
     return np.asarray(dist.min(axis=(0, 1)), dtype=float)
+
+
+def stall_spans(times: ArrayLike, positions: ArrayLike, *, goal: tuple[float, float],
+                tolerance: float, max_speed: float, after: float, fraction: float = 0.2,
+                hold: float = 3.0, window: float = 0.5) -> list[tuple[float, float]]:
+    """The stalls of a run: (begin, end) [s] of each span of ``hold`` seconds or more.
+
+    In a stall the UGV's speed stays below ``fraction`` x ``max_speed`` away from its goal.
+
+    The speed at a sample is its displacement over the last ``window`` seconds, so sensor
+    noise and a brief turn in place do not end a stall; samples before ``after`` (the first
+    command plus a window) and within ``tolerance`` [m] of the goal never stall.
+
+    :param times: sample times [s], increasing; ``positions`` (N, 2) [m] at those times.
+    """
+    t = np.asarray(times, dtype=float)
+    xy = np.asarray(positions, dtype=float).reshape(-1, 2)
+    if len(t) < 2:
+        return []
+    back = np.searchsorted(t, t - window, side='left')
+    dt = t - t[back]
+    speed = np.where(dt > 0, np.linalg.norm(xy - xy[back], axis=1) / np.maximum(dt, 1e-9),
+                     np.inf)
+    away = np.linalg.norm(xy - np.asarray(goal, dtype=float), axis=1) > tolerance
+    slow = (speed < fraction * max_speed) & away & (t >= after + window)
+    spans: list[tuple[float, float]] = []
+    edges = np.diff(np.concatenate([[0], slow.astype(np.int8), [0]]))
+    for begin, end in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0], strict=True):
+        if t[end - 1] - t[begin] >= hold:
+            spans.append((float(t[begin]), float(t[end - 1])))
+    return spans
+
+
+def aligned_positions(tables: Mapping[str, NDArray[np.float64]]) -> tuple[
+        NDArray[np.float64], dict[str, NDArray[np.float64]]]:
+    """The sample times every robot has, and each robot's (N, 2) positions at them.
+
+    :param tables: robot id -> its samples (columns t, x, y, ...); the simulator stamps the
+        ground truth of every robot of one step alike.
+    """
+    keys = {rid: np.rint(tab[:, 0] * 1e6).astype(np.int64) for rid, tab in tables.items()}
+    common = None
+    for k in keys.values():
+        common = k if common is None else np.intersect1d(common, k)
+    if common is None:
+        return np.zeros(0), {}
+    out = {}
+    for rid, tab in tables.items():
+        idx = np.searchsorted(keys[rid], common)
+        out[rid] = tab[idx, 1:3]
+    return common.astype(float) * 1e-6, out
 
 
 def arrival_index(positions: ArrayLike, goal: tuple[float, float], *,

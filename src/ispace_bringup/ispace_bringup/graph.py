@@ -219,14 +219,19 @@ def _downlink(s: NodeSetup) -> Parameters:
 
 
 def _perception(s: NodeSetup) -> Parameters:
-    return {'use_sim_time': s.sim_time, 'workspace_width': s.world.width,
-            'workspace_height': s.world.height, 'marker_id': s.ugv.marker_id,
-            'body_radius': s.ugv.body_radius, 'transport': s.config.transport}
+    params: Parameters = {
+        'use_sim_time': s.sim_time, 'workspace_width': s.world.width,
+        'workspace_height': s.world.height, 'marker_id': s.ugv.marker_id,
+        'body_radius': s.ugv.body_radius, 'transport': s.config.transport}
+    if s.config.sensing_radius > 0:
+        params['sensing_radius'] = float(s.config.sensing_radius)
+    return params
 
 
 def _planner(s: NodeSetup) -> Parameters:
     # the configuration space: edges grown by the robot's own size
-    return {'use_sim_time': s.sim_time, 'body_radius': s.ugv.body_radius}
+    return {'use_sim_time': s.sim_time, 'body_radius': s.ugv.body_radius,
+            'marker_id': s.ugv.marker_id}  # its priority in the traffic rules
 
 
 def _control(s: NodeSetup) -> Parameters:
@@ -260,7 +265,8 @@ GRAPH: tuple[Entry, ...] = (
           inputs={'cmd_vel': '{ns}/cmd_vel'},
           outputs={'clock': '/clock', 'world_markers': '/world_markers',
                    'ground_truth': '{ns}/ground_truth', 'collision': '{ns}/collision',
-                   'collision_count': '{ns}/collision_count'}),
+                   'collision_count': '{ns}/collision_count',
+                   'robot_collision_count': '{ns}/robot_collision_count'}),
     Entry('camera', 'ispace_camera.camera_node:CameraNode', 'ispace-camera', 'site', _camera,
           inputs={'world_markers': '/world_markers', 'ground_truth': '{ns}/ground_truth'},
           outputs={'image_raw': '/camera/image_raw',
@@ -275,7 +281,8 @@ GRAPH: tuple[Entry, ...] = (
     Entry('perception', 'ispace_perception.perception_node:PerceptionNode',
           'ispace-perception', 'ugv', _perception,
           inputs={'image': '{ns}/nc/camera/image_raw{image}'},
-          outputs={'edge_map': '{ns}/edge_map', 'ugv_pose': '{ns}/ugv_pose'},
+          outputs={'edge_map': '{ns}/edge_map', 'ugv_pose': '{ns}/ugv_pose',
+                   'other_robots': '{ns}/other_robots'},
           work=('compressed', 'image_raw')),
     Entry('control', 'ispace_control.control_node:ControlNode', 'ispace-control', 'ugv',
           _control,
@@ -287,7 +294,7 @@ GRAPH: tuple[Entry, ...] = (
     Entry('planner', 'ispace_planner.planner_node:PlannerNode', 'ispace-planner', 'ugv',
           _planner,
           inputs={'edge_map': '{ns}/edge_map', 'goal_pose': '{ns}/goal_pose',
-                  'ugv_pose': '{ns}/ugv_pose'},
+                  'ugv_pose': '{ns}/ugv_pose', 'other_robots': '{ns}/other_robots'},
           outputs={'guidance_field': '{ns}/guidance_field',
                    'guidance_field/info': '{ns}/guidance_field/info',
                    'goal_reachable': '{ns}/goal_reachable', 'plan': '{ns}/plan'},

@@ -9,7 +9,7 @@ the overlay picture.
 For the latency figures it notes (sim and wall time) when each capture stamp reaches it on
 the site's camera stream, the NC's image (with ``nc_image``), ``nc/cmd_vel`` and the robot's
 ``cmd_vel``, and the wall time of every /clock tick it hears (a frame is captured at its
-tick): each frame's capture-to-command time (:func:`~ispace_bringup.results.frame_latency`).
+tick): each frame's capture-to-command time (:func:`~ispace_bringup.latency.frame_latency`).
 With ``stamps``
 it also notes the pose, edge map and field (the stages of a run with one process per node).
 With ``diagnostics`` it reads the relays' counters and the perception and planner figures
@@ -23,6 +23,7 @@ frames' way.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -82,15 +83,20 @@ class Monitor:
     :param diagnostics: read the relays' counters (see :meth:`dropped`).
     :param transport: what the uplink carries (the NC's image topic).
     :param nc_image: note the NC image's arrivals without ``stamps`` (a delaying uplink's
-        release, for :func:`~ispace_bringup.results.frame_latency`).
+        release, for :func:`~ispace_bringup.latency.frame_latency`).
+    :param picture: turns a decoded camera frame into the picture of the edge map's grid (a
+        camera array's tiled views into one top-down picture); None: the frame is that.
     """
 
     def __init__(self, node: Node, state: RunState, *, robot: str, stamped: bool,
                  occupied_threshold: int, planner: Any = None, out: Path | None = None,
                  stamps: bool = False, diagnostics: bool = False,
                  transport: str = 'compressed', nc_image: bool = False,
-                 configuration: tuple[float, float] = (0.0, 0.0)) -> None:
+                 configuration: tuple[float, float] = (0.0, 0.0),
+                 picture: Callable[[NDArray[np.uint8]], NDArray[np.uint8]] | None = None,
+                 ) -> None:
         self.node = node
+        self._picture = picture
         self.configuration = configuration
         self.state = state
         self.planner = planner
@@ -136,6 +142,7 @@ class Monitor:
         sub(Bool, 'planner', 'goal_reachable', self._on_reachable, LATCHED_QOS)
         sub(PathMsg, 'planner', 'plan', self._on_plan, LATCHED_QOS)
         sub(UInt32, 'sim', 'collision_count', self._on_count, LATCHED_QOS)
+        sub(UInt32, 'sim', 'robot_collision_count', self._on_robot_count, LATCHED_QOS)
         # The monitor watches the site's JPEG stream for the overlay (not the NC's copy).
         sub(CompressedImage, 'camera', 'compressed', self._on_frame, SENSOR_QOS)
         if stamps or nc_image:
@@ -154,6 +161,11 @@ class Monitor:
             PoseStamped, topic_name(RUN_OUTPUTS['goal_pose'], robot=robot), EVENT_QOS)
         self._goal_msg = make_pose_stamped(state.goal[0], state.goal[1], 0.0,
                                            Header(frame_id='map'))
+
+    def _decode(self, jpeg: Any) -> NDArray[np.uint8]:
+        """A camera frame as the picture of the edge map's grid (see ``picture``)."""
+        frame = decode_bgr(jpeg)
+        return frame if self._picture is None else self._picture(frame)
 
     def _now(self) -> float:
         return float(self._clock.now().nanoseconds * 1e-9)
@@ -274,7 +286,7 @@ class Monitor:
             self._last_field_msg = None
         if self._last_jpeg is not None:
             try:
-                s.last_frame = decode_bgr(self._last_jpeg)
+                s.last_frame = self._decode(self._last_jpeg)
             except ValueError:
                 pass
             self._last_jpeg = None
@@ -302,6 +314,9 @@ class Monitor:
     def _on_count(self, msg: UInt32) -> None:
         self.state.collisions = int(msg.data)
 
+    def _on_robot_count(self, msg: UInt32) -> None:
+        self.state.robot_collisions = int(msg.data)
+
     def _on_frame(self, msg: CompressedImage) -> None:
         self._arrived('frame', msg.header.stamp, always=True)
         s = self.state
@@ -311,7 +326,7 @@ class Monitor:
             self._last_jpeg = msg.data  # decoded when needed (settle)
             return
         try:
-            frame = decode_bgr(msg.data)
+            frame = self._decode(msg.data)
         except ValueError:
             return
         s.last_frame, self._last_jpeg = frame, None

@@ -2,8 +2,9 @@
 
 The overlay draws, on a camera frame (BGR, top row first), the edge map (red), the
 guidance field (arrows, every ``arrow_every`` cells), the ideal path (blue), the driven
-trajectory (green) and the goal (a ring). Grids and fields are bottom row first, paths
-are map coordinates [m]; all are converted with ``ispace_common.geometry``.
+trajectory (green) and the goal (a ring); the fleet overlay every robot's paths and goal.
+Grids and fields are bottom row first, paths are map coordinates [m]; all are converted
+with ``ispace_common.geometry``.
 """
 
 from __future__ import annotations
@@ -68,14 +69,54 @@ def draw_overlay(
                       * scale)
                 cv2.arrowedLine(out, tuple(map(round, p0)), tuple(map(round, p1)),
                                 _FIELD_BGR, 1, cv2.LINE_AA, tipLength=0.35)
-    for path, colour in ((ideal_path, _IDEAL_BGR), (trajectory, _DRIVEN_BGR)):
+    draw_paths(out, resolution, [(ideal_path, _IDEAL_BGR), (trajectory, _DRIVEN_BGR)],
+               scale=scale)
+    if goal is not None:
+        draw_goal(out, resolution, goal, _GOAL_BGR, scale=scale)
+    return out
+
+
+def draw_paths(out: NDArray[np.uint8], resolution: float,
+               paths: list[tuple[ArrayLike | None, tuple[int, int, int]]], *,
+               scale: int = 2) -> None:
+    """Draw each (points [m], BGR colour) path in place on an image enlarged ``scale`` times."""
+    h = out.shape[0] // scale
+    for path, colour in paths:
         points = np.asarray(path, dtype=float).reshape(-1, 2) if path is not None else None
         if points is not None and len(points) >= 2:
             pts = _polyline_px(points, resolution, h, scale)
             cv2.polylines(out, [pts], False, colour, 2, cv2.LINE_AA)
-    if goal is not None:
-        g = _polyline_px(np.asarray([goal], dtype=float), resolution, h, scale)[0]
-        cv2.circle(out, (int(g[0]), int(g[1])), 4 * scale, _GOAL_BGR, 2, cv2.LINE_AA)
+
+
+def draw_goal(out: NDArray[np.uint8], resolution: float, goal: tuple[float, float],
+              colour: tuple[int, int, int], *, scale: int = 2) -> None:
+    """Draw a goal ring in place on an image enlarged ``scale`` times."""
+    g = _polyline_px(np.asarray([goal], dtype=float), resolution, out.shape[0] // scale,
+                     scale)[0]
+    cv2.circle(out, (int(g[0]), int(g[1])), 4 * scale, colour, 2, cv2.LINE_AA)
+
+
+# One colour per robot of a fleet overlay (BGR), by its index in the world's list.
+FLEET_BGR = ((30, 170, 30), (200, 60, 200), (20, 140, 230), (200, 160, 20), (60, 60, 200))
+
+
+def draw_fleet(frame: NDArray[np.uint8], resolution: float, *,
+               trajectories: list[ArrayLike], ideal_paths: list[ArrayLike | None],
+               goals: list[tuple[float, float]], scale: int = 2) -> NDArray[np.uint8]:
+    """The camera frame with every robot's ideal path (thin), driven path and goal.
+
+    Robot k is drawn in ``FLEET_BGR[k]``; its ideal path in a lighter shade of it.
+    """
+    h, w = frame.shape[:2]
+    out = np.asarray(cv2.resize(frame, (w * scale, h * scale),
+                                interpolation=cv2.INTER_NEAREST), dtype=np.uint8)
+    for k, (traj, ideal, goal) in enumerate(zip(trajectories, ideal_paths, goals,
+                                                strict=True)):
+        colour = FLEET_BGR[k % len(FLEET_BGR)]
+        light = tuple(int(c + (255 - c) * 0.5) for c in colour)
+        draw_paths(out, resolution, [(ideal, (light[0], light[1], light[2])), (traj, colour)],
+                   scale=scale)
+        draw_goal(out, resolution, goal, colour, scale=scale)
     return out
 
 
@@ -96,6 +137,33 @@ def plot_error(path: Path, *, times: NDArray[np.float64], error_cm: NDArray[np.f
                    label=f'max {np.max(error_cm):.2f} cm')
     ax.set_xlabel('time [s]')
     ax.set_ylabel('distance to the ideal path [cm]')
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(loc='upper right', fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_min_distance(path: Path, *, times: NDArray[np.float64], distance_m: NDArray[np.float64],
+                      contact_m: float, title: str) -> None:
+    """D_M, the least distance between robot centres [m], against time [s] (Figs. 28, 29).
+
+    :param contact_m: the distance at which two bodies touch (drawn as a line).
+    """
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.2), dpi=110)
+    ax.plot(times, distance_m, color='tab:blue', lw=1.2, label='$D_M$')
+    ax.axhline(contact_m, color='tab:red', ls=':', lw=1, label=f'contact {contact_m:.2f} m')
+    if len(distance_m):
+        ax.axhline(float(np.min(distance_m)), color='tab:green', ls='--', lw=1,
+                   label=f'min {np.min(distance_m):.3f} m')
+    ax.set_xlabel('time [s]')
+    ax.set_ylabel('least distance between robots [m]')
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(loc='upper right', fontsize=8)

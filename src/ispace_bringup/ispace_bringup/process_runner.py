@@ -1,9 +1,9 @@
 """Running the graph with one process per node, over DDS on a private domain.
 
-Every node runs its console script with a parameter file; this process watches the first
-robot with the shared monitor (:func:`~ispace_bringup.runners.watch_robot`), hears the
+Every node runs its console script with a parameter file; this process watches every
+robot with the shared monitors (:func:`~ispace_bringup.runners.watch_robots`), hears the
 relays' diagnostics and, with ``respawn``, starts a dead node again (not the sim: it is the
-robot) and sends a restarted planner or control the goal once more.
+robot) and sends a restarted planner or control the goals once more.
 """
 
 from __future__ import annotations
@@ -31,18 +31,17 @@ from rclpy.executors import SingleThreadedExecutor
 from ispace_bringup.config import RunConfig
 from ispace_bringup.executors import CallbackTimer
 from ispace_bringup.graph import DIAGNOSTICS_PERIOD, RUN_OUTPUTS, Placed, expand, place, topic_name
-from ispace_bringup.monitor import Monitor, monitor_node
-from ispace_bringup.results import (
-    Log,
+from ispace_bringup.latency import (
     capture_to_command,
-    conclude,
     frame_latency_figures,
     planner_figures,
     stamp_keep_up,
     stamp_latency,
 )
-from ispace_bringup.run_state import finished
-from ispace_bringup.runners import Params, frame_times, make_recorder, watch_robot
+from ispace_bringup.monitor import Monitor, monitor_node
+from ispace_bringup.results import Log, conclude
+from ispace_bringup.run_state import finished_all
+from ispace_bringup.runners import Params, frame_times, make_recorder, watch_robots
 from ispace_bringup.signals import stop_requested
 
 # Times a node's process is started again at most in one run.
@@ -128,51 +127,59 @@ class _Fleet:
         stop_processes(list(self.procs.values()), sig=signal.SIGINT, timeout=10.0)
 
 
-def _watch_processes(config: RunConfig, mon: Monitor, timer: CallbackTimer, fleet: _Fleet, *,
-                     listeners: int, takers: set[str],
+def _watch_processes(config: RunConfig, monitors: dict[str, Monitor], timer: CallbackTimer,
+                     fleet: _Fleet, *, listeners: int, takers: set[str],
                      ready: Callable[[], None]) -> tuple[str, float]:
-    """Publish the goal once ``listeners`` nodes take it, then watch until the run ends.
+    """Publish the goals once ``listeners`` nodes take them, then watch until the run ends.
 
-    :param takers: the nodes that take the goal: one started again is sent it again.
-    :param ready: called once every node listens, before the goal goes out.
-    :returns: why the run ended, and the wall time [s] from the goal to the end.
+    :param listeners: the goal's takers of each robot (planner and control).
+    :param takers: the nodes that take a goal: one started again is sent the goals again.
+    :param ready: called once every node listens, before the goals go out.
+    :returns: why the run ended, and the wall time [s] from the goals to the end.
     """
     deadline = time.monotonic() + 30.0
+    mons = list(monitors.values())
     # The goal is volatile: publish it once planner and control listen.
-    while (mon.goal_pub.get_subscription_count() < listeners and time.monotonic() < deadline
-           and not stop_requested()):
+    while (any(m.goal_pub.get_subscription_count() < listeners for m in mons)
+           and time.monotonic() < deadline and not stop_requested()):
         timer.run_one(0.05)
     ready()
-    mon.publish_goal()
+    for m in mons:
+        m.publish_goal()
     wall0 = last_goal = time.monotonic()
-    state, reason = mon.state, None
+    states = {rid: m.state for rid, m in monitors.items()}
+    first, reason = mons[0].state, None
     wall_limit = config.time_limit * 3 + 30
     # A killed node's reader stays matched until its DDS lease ends: a restarted planner
     # or control is known by a reader that was not there when it was started again.
-    readers: set[bytes] | None = None  # the goal's readers when a taker was restarted
+    readers: set[bytes] | None = None  # the goals' readers when a taker was restarted
     resend: float | None = None  # wall time its new reader was seen
     while reason is None:
         timer.run_one(0.05)
         now = time.monotonic()
-        t = state.samples[-1].t if state.samples else 0.0
+        t = first.samples[-1].t if first.samples else 0.0
         restarted, sim_alive = fleet.check(t)
         if set(restarted) & takers:
-            readers, resend = _goal_readers(mon), None
+            readers, resend = _goal_readers(mons), None
         if readers is not None:
-            if resend is None and _goal_readers(mon) - readers:
+            if resend is None and _goal_readers(mons) - readers:
                 resend = now
             if resend is not None:
                 if now - last_goal >= GOAL_RESEND:
-                    mon.publish_goal()
+                    for m in mons:
+                        m.publish_goal()
                     last_goal = now
                 if now - resend > GOAL_RESEND_FOR:
                     readers = None
-        # Re-send the goal until the planner answers (a late subscriber misses it).
-        elif (state.first_field is None and state.reachable is None
-              and now - last_goal >= GOAL_RESEND):
-            mon.publish_goal()
-            last_goal = now
-        reason = finished(state, config, now=t)
+        # Re-send a goal until its planner answers (a late subscriber misses it).
+        elif now - last_goal >= GOAL_RESEND:
+            unanswered = [m for m in mons
+                          if m.state.first_field is None and m.state.reachable is None]
+            for m in unanswered:
+                m.publish_goal()
+            if unanswered:
+                last_goal = now
+        reason = finished_all(states, config, now=t)
         if reason is None and not sim_alive:
             reason = 'sim_exited'
         if reason is None and now - wall0 > wall_limit:
@@ -180,10 +187,10 @@ def _watch_processes(config: RunConfig, mon: Monitor, timer: CallbackTimer, flee
     return reason, time.monotonic() - wall0
 
 
-def _goal_readers(mon: Monitor) -> set[bytes]:
-    """The endpoint ids of the goal's subscriptions in the graph."""
-    infos = mon.node.get_subscriptions_info_by_topic(mon.goal_pub.topic_name)
-    return {bytes(i.endpoint_gid) for i in infos}
+def _goal_readers(monitors: list[Monitor]) -> set[bytes]:
+    """The endpoint ids of the goals' subscriptions in the graph."""
+    return {bytes(i.endpoint_gid) for m in monitors
+            for i in m.node.get_subscriptions_info_by_topic(m.goal_pub.topic_name)}
 
 
 def _last_diagnostics(mon: Monitor, timer: CallbackTimer, relays: list[str],
@@ -217,9 +224,10 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     placed = expand([r.id for r in world.robots])
-    goal = topic_name(RUN_OUTPUTS['goal_pose'], robot=robot)
-    takers = {p.fqn for p in placed
-              if goal in p.topics('inputs', robots=[robot], transport=config.transport)}
+    # each robot's goal takers (its planner and control)
+    takers = {p.fqn for r in world.robots for p in placed
+              if topic_name(RUN_OUTPUTS['goal_pose'], robot=r.id)
+              in p.topics('inputs', robots=[r.id], transport=config.transport)}
     relays = [place(name, robot=robot).fqn for name in ('uplink', 'downlink')]
     perception, planner = (place(name, robot=robot).fqn for name in ('perception', 'planner'))
     logs = out / 'logs'
@@ -241,13 +249,15 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
             executor.add_node(recorder)
 
     try:
-        mon = watch_robot(config, world, params, watcher, out=out, processes=True)
+        monitors = watch_robots(config, world, params, watcher, out=out, processes=True)
+        mon = monitors[robot]
         timer = CallbackTimer(executor)
         with tempfile.TemporaryDirectory() as tmp:
             fleet = _Fleet(placed, params, tmp=Path(tmp), logs=logs, env=env,
                            respawn=config.respawn, log=log)
             fleet.start_all()
-            reason, wall = _watch_processes(config, mon, timer, fleet, listeners=len(takers),
+            reason, wall = _watch_processes(config, monitors, timer, fleet,
+                                            listeners=len(takers) // len(world.robots),
                                             takers=takers, ready=record)
             _last_diagnostics(mon, timer, relays, [perception, planner])
         for recorder in recorders:
@@ -263,7 +273,8 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
         frames = frame_times(config, mon)
         seen = mon.statuses.get(perception, {}).get('frames_processed')
         processed = int(seen) if seen is not None else None
-        mon.settle()
+        for m in monitors.values():
+            m.settle()
         extra = {'dropped_uplink': mon.dropped(relays[0]),
                  'dropped_downlink': mon.dropped(relays[1]),
                  **stamp_latency(mon.arrivals, uplink_delay=config.uplink_delay,
@@ -278,7 +289,8 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
                  'wall_time_s': round(wall, 3), 'mode': 'processes', 'domain_id': domain,
                  'respawns': dict(fleet.respawns),
                  'faults': [{k: v for k, v in f.items() if k != 'pid'} for f in fleet.faults]}
-        return conclude(config, mon.state, out=out, reason=reason, world=world.name,
+        states = {rid: m.state for rid, m in monitors.items()}
+        return conclude(config, states, out=out, reason=reason, world=world.name,
                         extra=extra, log=log, how=', one process per node', geometry=world)
     finally:
         watcher.destroy_node()

@@ -189,6 +189,10 @@ class RunState:
     last_frame: NDArray[np.uint8] | None = None
     ideal: NDArray[np.float64] | None = None  # [m], the ideal path, once the first field is in
     plan_points: int | None = None  # N_p of the first plan (a path-tracking NC's ideal path)
+    robot_collisions: int = 0  # of ``collisions``, those with another robot
+    arrived_at: float | None = None  # [s] of sim time, the first sample within tolerance
+    max_speed: float = 0.45  # [m/s], the NC's speed limit (a stall is slower than a fifth)
+    body_radius: float = 0.12  # [m]
 
 
 def finished(state: RunState, config: RunConfig, *, now: float) -> str | None:
@@ -206,6 +210,39 @@ def finished(state: RunState, config: RunConfig, *, now: float) -> str | None:
             return 'arrived'
     if (state.unreachable_since is not None
             and now - state.unreachable_since >= config.unreachable_hold):
+        return 'unreachable'
+    if now >= config.time_limit:
+        return 'time_limit'
+    return None
+
+
+def _arrived(state: RunState, config: RunConfig) -> bool:
+    """Whether the robot is, or has been, within the goal tolerance (noted in the state)."""
+    if state.arrived_at is None and state.samples:
+        s = state.samples[-1]
+        if math.hypot(s.x - state.goal[0], s.y - state.goal[1]) <= config.goal_tolerance:
+            state.arrived_at = s.t
+    return state.arrived_at is not None
+
+
+def finished_all(states: Mapping[str, RunState], config: RunConfig, *,
+                 now: float) -> str | None:
+    """Why a run of several robots ends at sim time ``now`` [s], or None.
+
+    One robot: :func:`finished`. Several: 'arrived' once every robot has arrived (one that
+    arrives stops there: control holds it), 'unreachable' once every robot not arrived has
+    been unreachable for ``unreachable_hold`` (another robot may block a goal for a while),
+    'time_limit', or 'interrupted'.
+    """
+    if len(states) == 1:
+        return finished(next(iter(states.values())), config, now=now)
+    if stop_requested():
+        return 'interrupted'
+    waiting = [s for s in states.values() if not _arrived(s, config)]
+    if not waiting:
+        return 'arrived'
+    if all(s.unreachable_since is not None
+           and now - s.unreachable_since >= config.unreachable_hold for s in waiting):
         return 'unreachable'
     if now >= config.time_limit:
         return 'time_limit'

@@ -1,8 +1,9 @@
 """Running the graph in this process, and the pieces both runners share.
 
 Both runners build the nodes of the graph table (:mod:`ispace_bringup.graph`) in table
-order, watch the first robot with a :class:`~ispace_bringup.monitor.Monitor`
-(:func:`watch_robot`), publish its goal and end with
+order, watch every robot with a :class:`~ispace_bringup.monitor.Monitor` of its own
+(:func:`watch_robots`; the latency figures are the first robot's), publish the goals and
+end with
 :func:`~ispace_bringup.results.conclude`; ``--record`` is a
 :class:`~ispace_bringup.record.Recorder` beside the monitor in both (:func:`make_recorder`).
 This module runs every node on one executor here (:func:`run_in_process`); one process per
@@ -19,13 +20,16 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import numpy as np
 import rclpy
 from ispace_common.rclpy_shim import share_time_source
 from ispace_sim.world import World
+from numpy.typing import NDArray
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from ispace_bringup.camera_array import workspace_picture
 from ispace_bringup.config import RunConfig, RunError
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor, deliver_latched
 from ispace_bringup.graph import (
@@ -33,18 +37,17 @@ from ispace_bringup.graph import (
     expand,
     place,
 )
-from ispace_bringup.monitor import Monitor, monitor_node
-from ispace_bringup.results import (
-    Log,
+from ispace_bringup.latency import (
     capture_to_command,
-    conclude,
     frame_latency,
     frame_latency_figures,
     keep_up,
     latency_figures,
     planner_figures,
 )
-from ispace_bringup.run_state import RunState, finished
+from ispace_bringup.monitor import Monitor, monitor_node
+from ispace_bringup.results import Log, conclude
+from ispace_bringup.run_state import RunState, finished_all
 
 Params = dict[str, dict[str, Any]]
 
@@ -53,13 +56,17 @@ Params = dict[str, dict[str, Any]]
 class Live:
     """What an in-process run's ``on_step`` hook gets after every step.
 
-    :param nodes: the driven robot's nodes (and the site's) by stage name (``sim``,
+    :param nodes: the first robot's nodes (and the site's) by stage name (``sim``,
         ``uplink``, ``control``, ...), to read or to set parameters on while it runs.
-    :param state: what the monitor has seen so far.
+    :param state: what the monitor has seen of the first robot so far.
+    :param states: what the monitors have seen of each robot, by id.
+    :param fleet: every robot's nodes by id, then by stage name.
     """
 
     nodes: dict[str, Any]
     state: RunState
+    states: dict[str, RunState]
+    fleet: dict[str, dict[str, Any]]
 
     @property
     def sim_time(self) -> float:
@@ -74,23 +81,46 @@ def _overrides(values: dict[str, Any]) -> list[Parameter]:
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
-def watch_robot(config: RunConfig, world: World, params: Params, node: Node, *,
-           planner: Any = None, out: Path, processes: bool = False) -> Monitor:
-    """The monitor of the world's first robot, on ``node``."""
-    robot = world.robots[0]
-    assert robot.goal is not None  # prepare_world refuses a robot without a goal
-    camera = place('camera', robot=robot.id)
-    resolution = world.width / params[camera.fqn]['width_px']
-    state = RunState(goal=robot.goal, start=robot.start[:2], resolution=resolution)
-    planner_node = place('planner', robot=robot.id)
-    threshold = planner_node.value(params, 'occupied_threshold')
-    body = planner_node.value(params, 'body_radius')
-    growth = body + planner_node.value(params, 'clearance_margin')
-    return Monitor(node, state, robot=robot.id, stamped=config.commands_stamped,
-                   occupied_threshold=threshold, planner=planner, out=out,
-                   configuration=(growth, body),
-                   stamps=processes, diagnostics=processes, transport=config.transport,
-                   nc_image=config.uplink_delay > 0 or config.jitter > 0)
+def watch_robots(config: RunConfig, world: World, params: Params, node: Node, *,
+                 planners: dict[str, Any] | None = None, out: Path,
+                 processes: bool = False) -> dict[str, Monitor]:
+    """A monitor of every robot of the world, by id, all on ``node``.
+
+    The first robot's writes the run's ``overhead.png``.
+
+    :param planners: the in-process planner node of each robot, whose field gives its ideal
+        path (None: each monitor solves its robot's first edge map again).
+    """
+    camera = place('camera', robot=world.robots[0].id)
+    perception = place('perception', robot=world.robots[0].id)
+    calibration = perception.value(params, 'calibration')
+    picture = None
+    if calibration:  # a camera array: the edge map's grid, and the views fused onto it
+        resolution = float(perception.value(params, 'grid_resolution'))
+
+        def picture(frame: NDArray[np.uint8]) -> NDArray[np.uint8]:
+            return workspace_picture(frame, calibration, world, resolution)
+    else:
+        resolution = world.width / params[camera.fqn]['width_px']
+    monitors = {}
+    for k, robot in enumerate(world.robots):
+        assert robot.goal is not None  # prepare_world refuses a robot without a goal
+        planner_node = place('planner', robot=robot.id)
+        control_node = place('control', robot=robot.id)
+        state = RunState(goal=robot.goal, start=robot.start[:2], resolution=resolution,
+                         max_speed=float(control_node.value(params, 'max_linear_speed')),
+                         body_radius=robot.body_radius)
+        threshold = planner_node.value(params, 'occupied_threshold')
+        body = planner_node.value(params, 'body_radius')
+        growth = body + planner_node.value(params, 'clearance_margin')
+        monitors[robot.id] = Monitor(
+            node, state, robot=robot.id, stamped=config.commands_stamped,
+            occupied_threshold=threshold,
+            planner=planners.get(robot.id) if planners is not None else None,
+            out=out if k == 0 else None, configuration=(growth, body),
+            stamps=processes, diagnostics=processes, transport=config.transport,
+            nc_image=config.uplink_delay > 0 or config.jitter > 0, picture=picture)
+    return monitors
 
 
 # The services no one can call in one process (its Context does not discover others):
@@ -138,13 +168,13 @@ def _drive(config: RunConfig, live: Live, timer: CallbackTimer,
     the background callbacks of the drain before (they would run beside the loop).
     """
     reason = None
-    sim, state = live.nodes['sim'], live.state
+    sim, states = live.nodes['sim'], live.states
     if config.realtime:
         while reason is None:
             timer.run_one(0.05)
             if on_step is not None:
                 on_step(live)
-            reason = finished(state, config, now=sim.sim.time)
+            reason = finished_all(states, config, now=sim.sim.time)
     else:
         steps = sim.clock_every
         while reason is None:
@@ -158,12 +188,12 @@ def _drive(config: RunConfig, live: Live, timer: CallbackTimer,
             if on_step is not None:
                 on_step(live)
                 timer.drain()
-            reason = finished(state, config, now=sim.sim.time)
+            reason = finished_all(states, config, now=sim.sim.time)
     return reason
 
 
 def frame_times(config: RunConfig, mon: Monitor) -> list[float]:
-    """Each commanded frame's capture-to-command time [s] (``results.frame_latency``)."""
+    """Each commanded frame's capture-to-command time [s] (``latency.frame_latency``)."""
     lockstep = not (config.realtime or config.processes)
     return frame_latency(mon.arrivals, mon.ticks,
                          uplink_holds=config.uplink_delay > 0 or config.jitter > 0,
@@ -250,9 +280,13 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         except ParameterError as exc:
             watcher.destroy_node()
             raise RunError(str(exc)) from exc
-        by_name = {p.entry.name: built[p.fqn] for p in placed if p.robot in (None, robot)}
+        fleet = {r.id: {p.entry.name: built[p.fqn] for p in placed if p.robot in (None, r.id)}
+                 for r in world.robots}
+        by_name = fleet[robot]
         add(watcher)
-        mon = watch_robot(config, world, params, watcher, planner=by_name['planner'], out=out)
+        monitors = watch_robots(config, world, params, watcher, out=out,
+                                planners={rid: nodes['planner'] for rid, nodes in fleet.items()})
+        mon = monitors[robot]
         recorder = make_recorder(config, context, sim_time=config.realtime)
         if recorder is not None:
             add(recorder)
@@ -265,19 +299,22 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
             raise RunError(f'latched samples not delivered in {LATCHED_TIMEOUT} s on {late}')
         timer = CallbackTimer(executor, background=background)
         timer.drain()
-        mon.publish_goal()
+        for m in monitors.values():
+            m.publish_goal()
         timer.drain()
         wall0 = time.monotonic()
-        reason = _drive(config, Live(by_name, mon.state), timer, on_step, mon)
+        states = {rid: m.state for rid, m in monitors.items()}
+        reason = _drive(config, Live(by_name, mon.state, states, fleet), timer, on_step, mon)
         stages = [p for p in placed if p.entry.work and p.robot in (None, robot)]
         extra = _figures(config, by_name, timer, mon, stages=stages,
                          wall=time.monotonic() - wall0)
         extra['capture_to_command_ms'] = capture_to_command(mon.arrivals)
         if recorder is not None:
             recorder.drain(executor)
-        mon.state.frames = by_name['camera'].frames
-        mon.settle()
-        return conclude(config, mon.state, out=out, reason=reason, world=world.name,
+        for m in monitors.values():
+            m.state.frames = by_name['camera'].frames
+            m.settle()
+        return conclude(config, states, out=out, reason=reason, world=world.name,
                         extra=extra, log=log, geometry=world)
     finally:
         if recorder is not None:

@@ -18,8 +18,8 @@ from ispace_sim.world import world_path
 def _world(tmp_path: Path, robots: int) -> Path:
     doc = yaml.safe_load(world_path('default').read_text())
     first = doc['robots'][0]
-    doc['robots'] = [dict(first, id=f'ugv{k}', marker_id=k, start=[0.5 + k, 0.5, 0.0])
-                     for k in range(robots)]
+    doc['robots'] = [dict(first, id=f'ugv{k}', marker_id=k, start=[0.4 + 0.5 * k, 0.3, 0.0],
+                          goal=[0.4 + 0.5 * k, 2.7]) for k in range(robots)]
     path = tmp_path / f'robots{robots}.yaml'
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
@@ -34,22 +34,44 @@ def test_the_robot_comes_from_the_world_with_the_runs_start_and_goal(tmp_path: P
     assert robot.id == 'ugv0' and robot.goal == (3.0, 2.0) and robot.start == (0.4, 0.6, 1.5)
 
 
-@pytest.mark.parametrize(('robots', 'text'), [(2, 'only one robot is driven yet'),
-                                               (0, 'no robot')])
-def test_a_world_without_exactly_one_robot_is_refused(tmp_path: Path, robots: int,
-                                                      text: str) -> None:
-    config = RunConfig(world=str(_world(tmp_path, robots)), out=tmp_path / 'out')
-    with pytest.raises(RunError, match=text):
+def test_a_world_without_a_robot_is_refused(tmp_path: Path) -> None:
+    config = RunConfig(world=str(_world(tmp_path, 0)), out=tmp_path / 'out')
+    with pytest.raises(RunError, match='no robot'):
         run(config, log=lambda s: None)
     assert not (tmp_path / 'out' / 'trajectory.csv').exists()
 
 
-def test_the_command_line_exits_2_on_a_world_of_two_robots(tmp_path: Path) -> None:
+def test_every_robot_of_a_world_gets_an_nc_of_its_own(tmp_path: Path) -> None:
+    config = RunConfig(world=str(_world(tmp_path, 3)), sensing_radius=0.8, start_jitter=0.02,
+                       seed=4)
+    world, world_file = prepare_world(config, tmp_path)
+    params = node_parameters(config, world_file)
+    for k, robot in enumerate(world.robots):
+        assert params[f'/ugv{k}/perception']['marker_id'] == k
+        assert params[f'/ugv{k}/perception']['sensing_radius'] == 0.8
+        assert params[f'/ugv{k}/uplink']['output_topic'].startswith(f'/ugv{k}/nc/')
+        assert np.hypot(robot.start[0] - (0.4 + 0.5 * k), robot.start[1] - 0.3) <= 0.02
+    assert len({r.start for r in world.robots}) == 3  # each robot its own jitter
+
+
+@pytest.mark.parametrize(('change', 'words'), [
+    ({'marker_id': 0}, ['robots[1].marker_id', 'ugv1 has marker 0, as ugv0 has']),
+    ({'start': [0.5, 0.4, 0.0]}, ['robots[1].start', 'ugv1 starts inside ugv0']),
+    ({'start': [1.3, 1.0, 0.0]}, ['robots[1].start', 'ugv1 starts inside obstacles[0]']),
+])
+def test_the_command_line_exits_2_on_robots_that_cannot_run_together(
+        tmp_path: Path, change: dict[str, object], words: list[str]) -> None:
+    doc = yaml.safe_load(_world(tmp_path, 2).read_text())
+    doc['robots'][1].update(change, goal=[3.5, 0.5])
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump(doc))
     ispace = str(Path(sys.executable).parent / 'ispace')
-    result = subprocess.run([ispace, 'run', '--world', str(_world(tmp_path, 2)), '--out',
+    result = subprocess.run([ispace, 'run', '--world', str(path), '--out',
                              str(tmp_path / 'out')], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2, result
-    assert 'only one robot is driven yet' in result.stderr
+    for word in words:
+        assert word in result.stderr
+    assert not (tmp_path / 'out').exists()
 
 
 def test_the_start_jitter_follows_the_seed_within_its_radius(tmp_path: Path) -> None:
@@ -111,3 +133,19 @@ def test_playout_covers_the_worst_delay_of_the_links() -> None:
         pytest.approx(0.75))
     assert RunConfig(uplink_delay=0.2, stamped_commands=False).playout() == 0.0
     assert RunConfig(uplink_delay=0.2, command_latency=1.0).playout() == 1.0
+
+
+def test_two_goals_a_parked_robot_would_keep_covered_are_refused(tmp_path: Path) -> None:
+    doc = yaml.safe_load(_world(tmp_path, 2).read_text())
+    doc['robots'][1]['goal'] = [0.4 + 0.3, 2.7]  # 0.30 m: the bodies fit, a yield would not end
+    path = tmp_path / 'close.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    config = RunConfig(world=str(path))
+    _, world_file = prepare_world(config, tmp_path)  # the bodies alone fit
+    with pytest.raises(RunError, match=r'goals of ugv0 and ugv1 are 0\.300 m apart'):
+        node_parameters(config, world_file)
+    doc['robots'][1]['goal'] = [0.4 + 0.5, 2.7]
+    path.write_text(yaml.safe_dump(doc))
+    (tmp_path / 'far').mkdir()
+    _, world_file = prepare_world(config, tmp_path / 'far')
+    assert '/ugv1/planner' in node_parameters(config, world_file)

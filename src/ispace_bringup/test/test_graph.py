@@ -34,7 +34,8 @@ CONFIGS = {
 
 def _two_robot_world(tmp_path: Path) -> Path:
     doc = yaml.safe_load(world_path('default').read_text())
-    second = dict(doc['robots'][0], id='ugv1', marker_id=1, start=[3.5, 2.5, 3.14])
+    second = dict(doc['robots'][0], id='ugv1', marker_id=1, start=[3.5, 2.5, 3.14],
+                  goal=[0.45, 0.45])
     doc['robots'].append(second)
     path = tmp_path / 'two.yaml'
     path.write_text(yaml.safe_dump(doc, sort_keys=False))

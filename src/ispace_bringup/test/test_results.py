@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from ispace_bringup.config import RunConfig
 from ispace_bringup.graph import expand
-from ispace_bringup.results import conclude, latency_figures
+from ispace_bringup.latency import latency_figures
+from ispace_bringup.results import conclude
 from ispace_bringup.run_state import RunState, Sample
 
 
@@ -75,7 +76,7 @@ def test_latency_adds_the_work_of_each_stage_and_leaves_the_planner_off_the_comm
 
 def test_each_frame_counts_from_its_capture_tick_to_its_command_less_the_links_holds(
 ) -> None:
-    from ispace_bringup.results import frame_latency, frame_latency_figures
+    from ispace_bringup.latency import frame_latency, frame_latency_figures
 
     # frames captured at 1, 2, 3 s (their ticks heard at wall 101, 102, 103 s); 0.1 s links
     ticks, arrivals = {}, {e: {} for e in ('frame', 'image', 'sent', 'delivered')}
@@ -99,7 +100,7 @@ def test_each_frame_counts_from_its_capture_tick_to_its_command_less_the_links_h
 
 
 def test_the_planner_keys_from_its_solve_figures() -> None:
-    from ispace_bringup.results import keep_up, planner_figures
+    from ispace_bringup.latency import keep_up, planner_figures
 
     stats = {'maps_skipped': 4, 'solves': 11, 'maps_unchanged': 2, 'maps_corrected': 7,
              'maps_full': 1, 'maps_sor': 0, 'solve_ms_p50': '3.500', 'solve_ms_p90': '9.250'}
@@ -110,7 +111,7 @@ def test_the_planner_keys_from_its_solve_figures() -> None:
     none = planner_figures(None)
     assert none['planner_incremental_share'] is None and none['planner_ms']['p50'] is None
     assert keep_up(200, 199) == 0.995 and keep_up(0, 0) is None and keep_up(5, None) is None
-    from ispace_bringup.results import stamp_keep_up
+    from ispace_bringup.latency import stamp_keep_up
 
     # 30 Hz: stamps on 10 ms ticks 30 or 40 ms apart; 2 of 31 frames not processed
     stamps = [round(k * 1e9 / 30, -7) for k in range(31) if k not in (7, 20)]
@@ -119,7 +120,7 @@ def test_the_planner_keys_from_its_solve_figures() -> None:
 
 
 def test_stage_figures_and_capture_to_command_from_the_stamps() -> None:
-    from ispace_bringup.results import capture_to_command, stamp_latency
+    from ispace_bringup.latency import capture_to_command, stamp_latency
 
     # three frames captured at 1, 2, 3 s; 0.1 s links, 10 ms perception, 2 ms control
     arrivals: dict[str, dict[int, tuple[float, float]]] = {

@@ -38,7 +38,7 @@ MAX_STAMP_LEAD = 1.0
 
 PARAMS = (
     Param('world', 'default',
-          'World name (default, barrier, cluttered, corridor, empty) or YAML path',
+          'Packaged world name (`ispace worlds` lists them) or YAML path',
           read_only=True),
     Param('time_step', 0.005, 'Physics step [s]', low=0.0005, high=0.05, read_only=True),
     Param('real_time_factor', 1.0,
@@ -89,6 +89,7 @@ class SimNode(Node):
         self.clock_every = max(1, round(p['clock_period'] / p['time_step']))
         self._reported_events = 0
         self._counts = dict.fromkeys(self.sim.robots, 0)
+        self._robot_counts = dict.fromkeys(self.sim.robots, 0)  # of those, with a robot
         self._last_stamp: dict[str, int] = {}  # [ns] newest TwistStamped applied, per robot
         self.stale_commands = 0  # TwistStamped commands dropped for arriving out of order
         self.late_commands = 0  # buffered commands that came after their due time
@@ -106,6 +107,7 @@ class SimNode(Node):
         self._gt_pubs = {}
         self._collision_pubs = {}
         self._count_pubs = {}
+        self._robot_count_pubs = {}
         cmd_type = TwistStamped if p['use_stamped_cmd_vel'] else Twist
         for rid in self.sim.robots:
             # Ground truth: reliable, so the evaluation sees every sample it is sent.
@@ -114,12 +116,15 @@ class SimNode(Node):
                 PointStamped, f'{rid}/collision', EVENT_QOS)
             self._count_pubs[rid] = self.create_publisher(
                 UInt32, f'{rid}/collision_count', LATCHED_QOS)
+            self._robot_count_pubs[rid] = self.create_publisher(
+                UInt32, f'{rid}/robot_collision_count', LATCHED_QOS)
             self.create_subscription(
                 cmd_type, f'{rid}/cmd_vel', lambda msg, rid=rid: self._on_cmd(rid, msg),
                 COMMAND_QOS)
         self._markers_pub.publish(world_to_markers(self.world, sec_to_stamp(0.0)))
         for rid in self.sim.robots:
             self._count_pubs[rid].publish(UInt32(data=0))
+            self._robot_count_pubs[rid].publish(UInt32(data=0))
         self._publish_state()
 
         self._wall0 = time.monotonic()
@@ -276,8 +281,11 @@ class SimNode(Node):
             self._collision_pubs[ev.robot_id].publish(msg)
             self.get_logger().info(f'{ev.robot_id} hit {ev.other} at t={ev.time:.2f} s')
             self._counts[ev.robot_id] += 1
+            if ev.other.startswith('robot '):
+                self._robot_counts[ev.robot_id] += 1
         for rid in {ev.robot_id for ev in events}:
             self._count_pubs[rid].publish(UInt32(data=self._counts[rid]))
+            self._robot_count_pubs[rid].publish(UInt32(data=self._robot_counts[rid]))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -38,7 +38,7 @@ def test_colours_are_rgb_in_the_file_and_bgr_in_memory() -> None:
 
 def test_polygons_are_made_counter_clockwise() -> None:
     doc = yaml.safe_load(yaml.safe_dump(MINIMAL))
-    doc['obstacles'] = [{'type': 'polygon', 'points': [[0, 0], [0, 1], [1, 0]], 'color': 'red'}]
+    doc['obstacles'] = [{'type': 'polygon', 'points': [[2, 2], [2, 3], [3, 2]], 'color': 'red'}]
     v = parse_world(doc).obstacles[0].vertices
     area = 0.5 * (np.dot(v[:, 0], np.roll(v[:, 1], -1)) - np.dot(v[:, 1], np.roll(v[:, 0], -1)))
     assert area > 0
@@ -78,3 +78,39 @@ def test_bad_world_names_the_field(tmp_path: Path, path: tuple, value: object,
 def test_unknown_world_name_lists_the_packaged_ones() -> None:
     with pytest.raises(WorldError, match='default'):
         load_world('atlantis')
+
+
+def _two_robots(**second: object) -> dict[str, object]:
+    doc = yaml.safe_load(yaml.safe_dump(MINIMAL))
+    doc['robots'][0]['goal'] = [3.5, 2.5]
+    doc['robots'].append({'id': 'ugv1', 'marker_id': 1, 'start': [3.5, 0.5, 0.0],
+                          'goal': [0.5, 2.5], **second})
+    return doc
+
+
+@pytest.mark.parametrize(('change', 'words'), [
+    ({'marker_id': 0}, ['robots[1].marker_id', 'ugv1', 'ugv0', 'marker 0']),
+    ({'id': 'ugv0'}, ['robots[1].id', 'ugv0']),
+    ({'start': [0.6, 0.55, 0.0]}, ['robots[1].start', 'ugv1 starts inside ugv0']),
+    ({'start': [1.1, 1.0, 0.0]}, ['robots[1].start', 'ugv1 starts inside obstacles[0]',
+                                  'circle']),
+    ({'goal': [3.45, 2.45]}, ['robots[1].goal', 'ugv1', 'ugv0']),
+])
+def test_robots_that_cannot_all_run_are_refused(change: dict[str, object],
+                                                words: list[str]) -> None:
+    with pytest.raises(WorldError) as info:
+        parse_world(_two_robots(**change))
+    for word in words:
+        assert word in str(info.value)
+
+
+def test_a_start_inside_a_polygon_is_refused_and_one_beside_it_is_not() -> None:
+    doc = yaml.safe_load(yaml.safe_dump(MINIMAL))
+    doc['obstacles'] = [{'type': 'polygon', 'points': [[1, 1], [2, 1], [1.5, 2]],
+                         'color': 'red'}]
+    doc['robots'][0]['start'] = [1.5, 0.91, 0.0]  # body overlaps the bottom edge by 3 cm
+    with pytest.raises(WorldError, match=r'robots\[0\].start: ugv0 starts inside obstacles\[0\]'):
+        parse_world(doc)
+    doc['robots'][0]['start'] = [1.5, 0.87, 0.0]  # 1 cm clear
+    assert parse_world(doc).robots[0].start[1] == 0.87
+    assert parse_world(_two_robots()).robots[1].id == 'ugv1'
