@@ -20,6 +20,7 @@ _MODULES = {
     'reversal': 'reversal',
     'unreachable': 'unreachable',
     'lighting': 'lighting',
+    'multi': 'multi',
     'cost': 'cost',
     'sor': 'sor',
 }
