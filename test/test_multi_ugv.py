@@ -13,8 +13,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
+import yaml
+from ispace_bringup.evaluation import obstacle_distance
 from ispace_bringup.system import RunConfig, run
+from ispace_sim.world import parse_world
 
 BODY_RADIUS = 0.12  # [m] of every robot in the antipodal worlds
 D_M_FLOOR_CM = 100 * (2 * BODY_RADIUS + 0.05)  # 2 R + 5 cm
@@ -52,3 +56,44 @@ def test_antipodal5_arrives_without_contact_and_keeps_its_distance(
     s = _run(tmp_path, 'antipodal5', seed, uplink_delay=uplink_delay)
     _assert_all_arrived_clear(s, 5)
     assert (tmp_path / f'antipodal5_{seed}' / 'min_distance.csv').is_file()
+
+
+def _random_world(seed: int, robots: int) -> dict:
+    """A 4 m x 3 m floor with 1 to 3 random obstacles and ``robots`` random starts and goals.
+
+    Starts (and goals) 0.55 m apart, 0.3 m clear of every obstacle and wall, each goal 1 m
+    or more from its start.
+    """
+    rng = np.random.default_rng(seed)
+    obstacles = [{'type': 'circle', 'radius': float(rng.uniform(0.1, 0.3)), 'color': 'blue',
+                  'center': [float(rng.uniform(0.8, 3.2)), float(rng.uniform(0.8, 2.2))]}
+                 for _ in range(int(rng.integers(1, 4)))]
+    doc: dict = {'workspace': {'width': 4.0, 'height': 3.0}, 'obstacles': obstacles}
+    floor = parse_world(doc)
+    starts: list[tuple[float, float]] = []
+    goals: list[tuple[float, float]] = []
+    while len(goals) < robots:
+        p = (float(rng.uniform(0.3, 3.7)), float(rng.uniform(0.3, 2.7)))
+        if obstacle_distance(np.array([p]), floor)[0] < 0.3:
+            continue
+        if len(starts) < robots:
+            if all(np.hypot(p[0] - q[0], p[1] - q[1]) >= 0.55 for q in starts):
+                starts.append(p)
+        elif (all(np.hypot(p[0] - q[0], p[1] - q[1]) >= 0.55 for q in goals)
+              and np.hypot(p[0] - starts[len(goals)][0], p[1] - starts[len(goals)][1]) >= 1.0):
+            goals.append(p)
+    doc['robots'] = [{'id': f'ugv{k}', 'marker_id': k, 'goal': list(g),
+                      'start': [s[0], s[1], float(rng.uniform(-3.1, 3.1))]}
+                     for k, (s, g) in enumerate(zip(starts, goals, strict=True))]
+    return doc
+
+
+@pytest.mark.parametrize('seed', [11])
+def test_three_ugvs_on_a_random_floor_arrive_without_contact(tmp_path: Path,
+                                                             seed: int) -> None:
+    path = tmp_path / f'random{seed}.yaml'
+    path.write_text(yaml.safe_dump(_random_world(seed, 3)))
+    s = _run(tmp_path, str(path), seed)
+    robots = s['robots']
+    assert s['all_arrived'] and s['collisions'] == 0, {k: r['reason'] for k, r in robots.items()}
+    assert s['min_robot_distance_cm'] > 100 * 2 * BODY_RADIUS  # never touching

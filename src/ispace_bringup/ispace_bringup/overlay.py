@@ -120,29 +120,39 @@ def draw_fleet(frame: NDArray[np.uint8], resolution: float, *,
     return out
 
 
-def plot_error(path: Path, *, times: NDArray[np.float64], error_cm: NDArray[np.float64],
+def _time_plot(path: Path, *, times: NDArray[np.float64], values: NDArray[np.float64],
+               label: str, lines: list[tuple[float, str, str, str]], ylabel: str,
                title: str) -> None:
-    """Distance error [cm] against time [s], with its mean and max (paper Fig. 18)."""
+    """One quantity against time [s] with horizontal lines (value, colour, style, label)."""
     import matplotlib
 
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 3.2), dpi=110)
-    ax.plot(times, error_cm, color='tab:blue', lw=1.2, label='distance error')
-    if len(error_cm):
-        ax.axhline(float(np.mean(error_cm)), color='tab:green', ls='--', lw=1,
-                   label=f'mean {np.mean(error_cm):.2f} cm')
-        ax.axhline(float(np.max(error_cm)), color='tab:red', ls=':', lw=1,
-                   label=f'max {np.max(error_cm):.2f} cm')
+    ax.plot(times, values, color='tab:blue', lw=1.2, label=label)
+    for y, colour, style, text in lines:
+        ax.axhline(y, color=colour, ls=style, lw=1, label=text)
     ax.set_xlabel('time [s]')
-    ax.set_ylabel('distance to the ideal path [cm]')
+    ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(loc='upper right', fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def plot_error(path: Path, *, times: NDArray[np.float64], error_cm: NDArray[np.float64],
+               title: str) -> None:
+    """Distance error [cm] against time [s], with its mean and max (paper Fig. 18)."""
+    lines = []
+    if len(error_cm):
+        mean, top = float(np.mean(error_cm)), float(np.max(error_cm))
+        lines = [(mean, 'tab:green', '--', f'mean {mean:.2f} cm'),
+                 (top, 'tab:red', ':', f'max {top:.2f} cm')]
+    _time_plot(path, times=times, values=error_cm, label='distance error', lines=lines,
+               ylabel='distance to the ideal path [cm]', title=title)
 
 
 def plot_min_distance(path: Path, *, times: NDArray[np.float64], distance_m: NDArray[np.float64],
@@ -151,22 +161,9 @@ def plot_min_distance(path: Path, *, times: NDArray[np.float64], distance_m: NDA
 
     :param contact_m: the distance at which two bodies touch (drawn as a line).
     """
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 3.2), dpi=110)
-    ax.plot(times, distance_m, color='tab:blue', lw=1.2, label='$D_M$')
-    ax.axhline(contact_m, color='tab:red', ls=':', lw=1, label=f'contact {contact_m:.2f} m')
+    lines = [(contact_m, 'tab:red', ':', f'contact {contact_m:.2f} m')]
     if len(distance_m):
-        ax.axhline(float(np.min(distance_m)), color='tab:green', ls='--', lw=1,
-                   label=f'min {np.min(distance_m):.3f} m')
-    ax.set_xlabel('time [s]')
-    ax.set_ylabel('least distance between robots [m]')
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(loc='upper right', fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+        least = float(np.min(distance_m))
+        lines.append((least, 'tab:green', '--', f'min {least:.3f} m'))
+    _time_plot(path, times=times, values=distance_m, label='$D_M$', lines=lines,
+               ylabel='least distance between robots [m]', title=title)
