@@ -56,6 +56,9 @@ def test_antipodal5_arrives_without_contact_and_keeps_its_distance(
     s = _run(tmp_path, 'antipodal5', seed, uplink_delay=uplink_delay)
     _assert_all_arrived_clear(s, 5)
     assert (tmp_path / f'antipodal5_{seed}' / 'min_distance.csv').is_file()
+    for r in s['robots'].values():  # every NC's own commands, each through its own links
+        latency = r['capture_to_command_ms']
+        assert latency['n'] > 0 and latency['p50'] >= 1000 * uplink_delay, latency
 
 
 def _random_world(seed: int, robots: int) -> dict:

@@ -275,6 +275,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
         processed = int(seen) if seen is not None else None
         for m in monitors.values():
             m.settle()
+            m.state.figures['capture_to_command_ms'] = capture_to_command(m.arrivals)
         extra = {'dropped_uplink': mon.dropped(relays[0]),
                  'dropped_downlink': mon.dropped(relays[1]),
                  **stamp_latency(mon.arrivals, uplink_delay=config.uplink_delay,

@@ -121,6 +121,7 @@ def robot_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
         'first_command_s': (round(state.first_command_t, 3)
                             if state.first_command_t is not None else None),
         **({'plan_points': state.plan_points} if state.plan_points is not None else {}),
+        **state.figures,
     }
     times = table[:, 0] - t0
     plot_error(out / 'error.png', times=times[moving], error_cm=err[moving] * 100, title=title)

@@ -193,6 +193,8 @@ class RunState:
     arrived_at: float | None = None  # [s] of sim time, the first sample within tolerance
     max_speed: float = 0.45  # [m/s], the NC's speed limit (a stall is slower than a fifth)
     body_radius: float = 0.12  # [m]
+    # the runner's figures of this robot's NC, added to its entry of the summary's robots
+    figures: dict[str, object] = field(default_factory=dict)
 
 
 def finished(state: RunState, config: RunConfig, *, now: float) -> str | None:

@@ -309,6 +309,8 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         extra = _figures(config, by_name, timer, mon, stages=stages,
                          wall=time.monotonic() - wall0)
         extra['capture_to_command_ms'] = capture_to_command(mon.arrivals)
+        for m in monitors.values():  # each NC's own, in its robot's entry
+            m.state.figures['capture_to_command_ms'] = capture_to_command(m.arrivals)
         if recorder is not None:
             recorder.drain(executor)
         for m in monitors.values():
