@@ -18,7 +18,7 @@ import yaml
 from ispace_sim.world import World, WorldError, load_world, parse_world, world_path
 
 from ispace_bringup.camera_array import CameraSpecError, array_parameters
-from ispace_bringup.graph import NodeSetup, expand
+from ispace_bringup.graph import NodeSetup, expand, place
 from ispace_bringup.nc import nc_profile
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
 from ispace_bringup.params_file import checked_params
@@ -272,6 +272,13 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
     return params
 
 
+def grid_resolution(world: World, params: dict[str, dict[str, Any]]) -> float:
+    """The cell of the edge maps [m]: a camera array's ``grid_resolution``, else a pixel."""
+    first = world.robots[0].id
+    cell = float(place('perception', robot=first).value(params, 'grid_resolution'))
+    return cell or world.width / float(params[place('camera', robot=first).fqn]['width_px'])
+
+
 def check_goal_spacing(world: World, params: dict[str, dict[str, Any]]) -> None:
     """Refuse two goals so close that a robot standing on one covers the other for good.
 
@@ -283,16 +290,14 @@ def check_goal_spacing(world: World, params: dict[str, dict[str, Any]]) -> None:
     :raises RunError: naming both robots and the distance needed.
     """
     robots = world.robots
+    cell = grid_resolution(world, params)
     for j, b in enumerate(robots):
         for a in robots[:j]:
             if a.goal is None or b.goal is None:
                 continue
             need = 0.0
             for me, other in ((a, b), (b, a)):
-                planner = next(p for p in expand([me.id]) if p.entry.name == 'planner')
-                perception = next(p for p in expand([me.id]) if p.entry.name == 'perception')
-                cell = (float(perception.value(params, 'grid_resolution'))
-                        or world.width / float(params['/camera']['width_px']))
+                planner = place('planner', robot=me.id)
                 need = max(need, me.body_radius + other.body_radius + cell + sum(
                     float(planner.value(params, k))
                     for k in ('robot_margin', 'clearance_margin', 'goal_hysteresis')))

@@ -21,18 +21,15 @@ from ispace_sim.world import World
 from ispace_bringup.config import RunConfig
 from ispace_bringup.evaluation import aligned_positions, min_pairwise_distance
 from ispace_bringup.overlay import draw_fleet, plot_min_distance
-from ispace_bringup.results import robot_results, run_keys
-from ispace_bringup.run_state import RunState
+from ispace_bringup.results import fleet_keys, robot_results, run_keys
+from ispace_bringup.run_state import RunState, unreachable_held
 
 
 def robot_reason(state: RunState, config: RunConfig, *, run_reason: str, now: float) -> str:
     """Why one robot's part of a run ended: 'arrived', 'unreachable' or the run's reason."""
     if state.arrived_at is not None:
         return 'arrived'
-    if (state.unreachable_since is not None
-            and now - state.unreachable_since >= config.unreachable_hold):
-        return 'unreachable'
-    return run_reason
+    return 'unreachable' if unreachable_held(state, config, now=now) else run_reason
 
 
 def write_fleet_results(config: RunConfig, states: Mapping[str, RunState], *, out: Path,
@@ -63,38 +60,27 @@ def write_fleet_results(config: RunConfig, states: Mapping[str, RunState], *, ou
     plot_min_distance(out / 'min_distance.png', times=times, distance_m=d_m,
                       contact_m=radii[0] + radii[1],
                       title=f'{config.world}: {len(states)} UGVs, {reason}')
-    all_arrived = all(r['reached'] for r in robots.values())
-    starts = [r['first_command_s'] for r in robots.values() if r['first_command_s'] is not None]
-    ends = [r['arrival_s'] for r in robots.values()]
-    makespan = (round(max(ends) - min(starts), 3)
-                if all_arrived and starts else None)
+    fleet = fleet_keys(robots, min_distance_cm=round(float(d_m.min()) * 100, 2)
+                       if len(d_m) else None)
     means = [r['mean_error_cm'] for r in robots.values() if r['mean_error_cm'] is not None]
     maxes = [r['max_error_cm'] for r in robots.values() if r['max_error_cm'] is not None]
-    robot_contacts = sum(r['robot_collisions'] for r in robots.values()) // 2  # both count it
-    obstacle_contacts = sum(r['obstacle_collisions'] for r in robots.values())
     clearances = [r['min_clearance_cm'] for r in robots.values()
                   if r['min_clearance_cm'] is not None]
     summary = {
-        'reached': all_arrived,
+        'reached': fleet['all_arrived'],
         'reason': reason,
         'unreachable': reason == 'unreachable',
-        'total_time_s': makespan,
+        'total_time_s': fleet['makespan_s'],
         'mean_error_cm': round(float(np.mean(means)), 3) if means else None,
         'max_error_cm': max(maxes) if maxes else None,
-        'collisions': robot_contacts + obstacle_contacts,
+        'collisions': fleet['robot_collisions'] + fleet['obstacle_collisions'],
         'min_clearance_cm': min(clearances) if clearances else None,
         'frames': next(iter(states.values())).frames,
         'commands': sum(r['commands'] for r in robots.values()),
         **run_keys(config),
         'sim_time_s': round(now, 3),
         'robots': robots,
-        'all_arrived': all_arrived,
-        'arrived': sum(r['reached'] for r in robots.values()),
-        'makespan_s': makespan,
-        'min_robot_distance_cm': round(float(d_m.min()) * 100, 2) if len(d_m) else None,
-        'robot_collisions': robot_contacts,
-        'obstacle_collisions': obstacle_contacts,
-        'stalls': sum(r['stalls'] for r in robots.values()),
+        **fleet,
         **extra,
         'out': str(out),
     }

@@ -144,6 +144,28 @@ def run_keys(config: RunConfig) -> dict[str, Any]:
     }
 
 
+def fleet_keys(robots: Mapping[str, Mapping[str, Any]], *,
+               min_distance_cm: float | None) -> dict[str, Any]:
+    """The summary's fleet keys from each robot's figures (:func:`robot_results`).
+
+    :param min_distance_cm: D_M over the run (None with one robot).
+    """
+    all_arrived = all(r['reached'] for r in robots.values())
+    starts = [r['first_command_s'] for r in robots.values() if r['first_command_s'] is not None]
+    makespan = (round(max(r['arrival_s'] for r in robots.values()) - min(starts), 3)
+                if all_arrived and starts else None)
+    return {
+        'all_arrived': all_arrived,
+        'arrived': sum(bool(r['reached']) for r in robots.values()),
+        'makespan_s': makespan,
+        'min_robot_distance_cm': min_distance_cm,
+        # a contact of two robots is counted by both
+        'robot_collisions': sum(r['robot_collisions'] for r in robots.values()) // 2,
+        'obstacle_collisions': sum(r['obstacle_collisions'] for r in robots.values()),
+        'stalls': sum(r['stalls'] for r in robots.values()),
+    }
+
+
 def write_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
                   extra: Mapping[str, Any], geometry: World | None = None) -> dict[str, Any]:
     """trajectory.csv, ideal_path.csv, summary.json, overlay.png, error.png; the summary.
@@ -171,13 +193,7 @@ def write_results(config: RunConfig, state: RunState, *, out: Path, reason: str,
         'sim_time_s': round(state.samples[-1].t, 3) if state.samples else 0.0,
         **({'plan_points': state.plan_points} if state.plan_points is not None else {}),
         'robots': {rid: figures},
-        'all_arrived': figures['reached'],
-        'arrived': int(figures['reached']),
-        'makespan_s': figures['total_time_s'],
-        'min_robot_distance_cm': None,
-        'robot_collisions': state.robot_collisions,
-        'obstacle_collisions': figures['obstacle_collisions'],
-        'stalls': figures['stalls'],
+        **fleet_keys({rid: figures}, min_distance_cm=None),
         **extra,
         'out': str(out),
     }

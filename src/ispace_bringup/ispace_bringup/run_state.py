@@ -198,27 +198,11 @@ class RunState:
 
 
 def finished(state: RunState, config: RunConfig, *, now: float) -> str | None:
-    """Why the run ends at sim time ``now`` [s], or None.
-
-    'arrived' (the newest sample is within the goal tolerance), 'unreachable' (the planner
-    has said so for ``unreachable_hold``) or 'time_limit', checked in that order, or
-    'interrupted' (SIGINT or SIGTERM inside :func:`~ispace_bringup.signals.stop_on_signals`).
-    """
-    if stop_requested():
-        return 'interrupted'
-    if state.samples:
-        s = state.samples[-1]
-        if math.hypot(s.x - state.goal[0], s.y - state.goal[1]) <= config.goal_tolerance:
-            return 'arrived'
-    if (state.unreachable_since is not None
-            and now - state.unreachable_since >= config.unreachable_hold):
-        return 'unreachable'
-    if now >= config.time_limit:
-        return 'time_limit'
-    return None
+    """Why a run of one robot ends at sim time ``now`` [s], or None (:func:`finished_all`)."""
+    return finished_all({'': state}, config, now=now)
 
 
-def _arrived(state: RunState, config: RunConfig) -> bool:
+def arrived(state: RunState, config: RunConfig) -> bool:
     """Whether the robot is, or has been, within the goal tolerance (noted in the state)."""
     if state.arrived_at is None and state.samples:
         s = state.samples[-1]
@@ -227,24 +211,28 @@ def _arrived(state: RunState, config: RunConfig) -> bool:
     return state.arrived_at is not None
 
 
+def unreachable_held(state: RunState, config: RunConfig, *, now: float) -> bool:
+    """Whether the planner has said the goal is unreachable for ``unreachable_hold``."""
+    return (state.unreachable_since is not None
+            and now - state.unreachable_since >= config.unreachable_hold)
+
+
 def finished_all(states: Mapping[str, RunState], config: RunConfig, *,
                  now: float) -> str | None:
-    """Why a run of several robots ends at sim time ``now`` [s], or None.
+    """Why a run ends at sim time ``now`` [s], or None.
 
-    One robot: :func:`finished`. Several: 'arrived' once every robot has arrived (one that
-    arrives stops there: control holds it), 'unreachable' once every robot not arrived has
-    been unreachable for ``unreachable_hold`` (another robot may block a goal for a while),
-    'time_limit', or 'interrupted'.
+    'arrived' once every robot has arrived (one that arrives stops there: control holds
+    it), 'unreachable' once every robot not arrived has been unreachable for
+    ``unreachable_hold`` (another robot may block a goal for a while) or 'time_limit',
+    checked in that order, or 'interrupted' (SIGINT or SIGTERM inside
+    :func:`~ispace_bringup.signals.stop_on_signals`).
     """
-    if len(states) == 1:
-        return finished(next(iter(states.values())), config, now=now)
     if stop_requested():
         return 'interrupted'
-    waiting = [s for s in states.values() if not _arrived(s, config)]
+    waiting = [s for s in states.values() if not arrived(s, config)]
     if not waiting:
         return 'arrived'
-    if all(s.unreachable_since is not None
-           and now - s.unreachable_since >= config.unreachable_hold for s in waiting):
+    if all(unreachable_held(s, config, now=now) for s in waiting):
         return 'unreachable'
     if now >= config.time_limit:
         return 'time_limit'

@@ -30,7 +30,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ispace_bringup.camera_array import workspace_picture
-from ispace_bringup.config import RunConfig, RunError
+from ispace_bringup.config import RunConfig, RunError, grid_resolution
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor, deliver_latched
 from ispace_bringup.graph import (
     Placed,
@@ -91,17 +91,13 @@ def watch_robots(config: RunConfig, world: World, params: Params, node: Node, *,
     :param planners: the in-process planner node of each robot, whose field gives its ideal
         path (None: each monitor solves its robot's first edge map again).
     """
-    camera = place('camera', robot=world.robots[0].id)
-    perception = place('perception', robot=world.robots[0].id)
-    calibration = perception.value(params, 'calibration')
+    calibration = place('perception', robot=world.robots[0].id).value(params, 'calibration')
+    resolution = grid_resolution(world, params)
     picture = None
-    if calibration:  # a camera array: the edge map's grid, and the views fused onto it
-        resolution = float(perception.value(params, 'grid_resolution'))
+    if calibration:  # a camera array: its views fused onto the edge map's grid
 
         def picture(frame: NDArray[np.uint8]) -> NDArray[np.uint8]:
             return workspace_picture(frame, calibration, world, resolution)
-    else:
-        resolution = world.width / params[camera.fqn]['width_px']
     monitors = {}
     for k, robot in enumerate(world.robots):
         assert robot.goal is not None  # prepare_world refuses a robot without a goal
