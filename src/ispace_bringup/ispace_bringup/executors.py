@@ -117,7 +117,9 @@ class CallbackTimer:
         t0 = time.perf_counter()
         handler()
         topic = getattr(entity, 'topic_name', None) or 'timer'
-        key = (node.get_fully_qualified_name(), topic.rsplit('/', 1)[-1])
+        # a task (a coroutine or a future's done callback) belongs to no node
+        owner = node.get_fully_qualified_name() if node is not None else '(task)'
+        key = (owner, topic.rsplit('/', 1)[-1])
         took = time.perf_counter() - t0
         self.times[key].append(took)
         if executor is self.background:

@@ -126,11 +126,16 @@ QUIET = {'start_type_description_service': False}
 LATCHED_TIMEOUT = 10.0
 
 
-def _build(placed: Placed, values: dict[str, Any], context: Context) -> Node:
-    """One node of the graph, in this process, without parameter and type services."""
+def _build(placed: Placed, values: dict[str, Any], context: Context, *,
+           services: bool = False) -> Node:
+    """One node of the graph, in this process, without type services.
+
+    :param services: with its parameter services (a live loop's console sets parameters
+        through them); without, a run's executor has fewer entities to visit.
+    """
     e = placed.entry
     args = (e.name,) if e.takes_name else ()
-    kwargs: dict[str, Any] = {'context': context, 'start_parameter_services': False}
+    kwargs: dict[str, Any] = {'context': context, 'start_parameter_services': services}
     if placed.namespace:
         kwargs['namespace'] = placed.namespace
     node: Node = e.load()(*args, **kwargs, parameter_overrides=_overrides(

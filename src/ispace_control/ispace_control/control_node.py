@@ -69,6 +69,7 @@ class ControlNode(Node):
         self.watchdog_stops = 0  # zero commands the pose watchdog sent
         self.guard = InputGuard(self)  # refused input, counted on diagnostics
         self.commands_sent = 0
+        self.holds = 0  # zero commands sent for poses while ``hold`` is set
 
         self._stamped = bool(self._values['use_stamped_cmd_vel'])
         # Commands: reliable, short queue (COMMAND_QOS): each one matters to the watchdog.
@@ -255,6 +256,8 @@ class ControlNode(Node):
             self._reject('stale_pose', f'ugv_pose is {now - capture:.2f} s old (> {timeout} s)')
         elif capture - now > timeout:
             self._reject('future_pose', f'ugv_pose stamp is {capture - now:.2f} s in the future')
+        elif self._values['hold']:
+            self.holds += 1  # the operator's stop: the zero command below, not a refusal
         elif self.plan is not None and (why := self.plan.refusal(now, field_timeout)):
             self._reject(*why)
         elif self.plan is None and (self.field_shape is None or self.info is None):

@@ -77,7 +77,13 @@ PARAMS = (
     Param(
         'command_latency', 0.0,
         'the robot applies each command at its pose capture stamp + this [s] (a playout '
-        'buffer; needs use_stamped_cmd_vel); 0: on arrival, downlink_delay after sending',
-        low=0.0, high=10.0, read_only=True,
+        'buffer; needs use_stamped_cmd_vel); 0: on arrival, downlink_delay after sending. '
+        "May change while running (a console's new link delay), as the robot's own does",
+        low=0.0, high=10.0,
+    ),
+    Param(
+        'hold', False,
+        "the operator's stop: while true every pose gives a zero command (the predictor "
+        'knows the robot stands); false: track again',
     ),
 )

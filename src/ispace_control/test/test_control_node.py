@@ -209,3 +209,24 @@ def test_probe_rule_and_fixed_steps_set_the_lookahead(ros) -> None:
     assert spin_until(ros.executor, lambda: len(rig.looks) > n, 3.0)
     assert rig.looks[-1].data == pytest.approx(3 * RES)
     assert not rig.ctl.set_parameters([Parameter('lookahead_rule', value='floor')])[0].successful
+
+
+def test_hold_sends_zero_commands_until_released(ros) -> None:
+    from rclpy.parameter import Parameter
+
+    rig = Rig(ros, use_stamped_cmd_vel=True, command_latency=0.2)
+    rig.send_field(*uniform())
+    cmd, _ = rig.send_pose(0.3, 0.3, 0.0)
+    assert cmd.twist.linear.x > 0.0
+    assert rig.ctl.set_parameters([Parameter('hold', value=True)])[0].successful
+    for _ in range(3):
+        cmd, _ = rig.send_pose(0.3, 0.3, 0.0)
+        assert (cmd.twist.linear.x, cmd.twist.angular.z) == (0.0, 0.0)
+    assert rig.ctl.holds == 3
+    assert 'hold' not in rig.ctl.rejected  # the operator's stop is not a refused pose
+    # the playout may change while running (a console's new link delay)
+    assert rig.ctl.set_parameters([Parameter('command_latency', value=0.6)])[0].successful
+    assert rig.ctl.controller.cfg.command_latency == pytest.approx(0.6)
+    assert rig.ctl.set_parameters([Parameter('hold', value=False)])[0].successful
+    cmd, _ = rig.send_pose(0.3, 0.3, 0.0)
+    assert cmd.twist.linear.x > 0.0

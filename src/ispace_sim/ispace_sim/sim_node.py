@@ -5,6 +5,8 @@ from __future__ import annotations
 import bisect
 import sys
 import time
+from collections.abc import Mapping
+from typing import Any
 
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from ispace_common.conversions import sec_to_stamp, xyyaw_to_pose
@@ -52,12 +54,12 @@ PARAMS = (
           'a command stamped earlier than the last one applied is dropped', read_only=True),
     Param('command_latency', 0.0, 'With use_stamped_cmd_vel: apply each command at its stamp + '
           'this [s] of sim time (a playout buffer: a constant loop delay however the link '
-          'jitters); one that comes later is applied at once. 0: apply on arrival',
-          low=0.0, high=10.0, read_only=True),
+          'jitters); one that comes later is applied at once. 0: apply on arrival. May change '
+          'while running (for the commands that come after)', low=0.0, high=10.0),
     Param('max_command_age', 0.5, 'With use_stamped_cmd_vel: drop a command that comes this '
           'much later than its due time (stamp + command_latency; its stamp when '
           'command_latency is 0) [s of sim time]; 0: never drop. A zero stamp is never late',
-          low=0.0, high=3600.0, read_only=True),
+          low=0.0, high=3600.0),
     Param('clock_period', 0.0, 'Sim time between /clock messages [s]; 0: every physics step. '
           'Coarser is cheaper for the nodes that follow the clock', low=0.0, high=1.0,
           read_only=True),
@@ -67,6 +69,14 @@ PARAMS = (
 )
 
 
+def _playout_refusal(p: Mapping[str, Any]) -> str | None:
+    """Why these values cannot be (a playout buffer needs stamped commands), or None."""
+    if p['command_latency'] > 0 and not p['use_stamped_cmd_vel']:
+        return ("parameter 'command_latency': needs use_stamped_cmd_vel, commands are "
+                'scheduled by their stamps')
+    return None
+
+
 class SimNode(Node):
     """Steps the pymunk world and publishes sim time; see README.md for topics."""
 
@@ -74,10 +84,10 @@ class SimNode(Node):
         super().__init__('sim', **kwargs)
         if self.get_parameter('use_sim_time').value:
             raise ParameterError("parameter 'use_sim_time': the sim makes /clock; leave it off")
-        p = declare_params(self, PARAMS)
-        if p['command_latency'] > 0 and not p['use_stamped_cmd_vel']:
-            raise ParameterError("parameter 'command_latency': needs use_stamped_cmd_vel, "
-                                 'commands are scheduled by their stamps')
+        p = declare_params(self, PARAMS, on_change=self._on_params,
+                           extra_check=_playout_refusal)
+        if (why := _playout_refusal(p)) is not None:
+            raise ParameterError(why)
         try:
             self.world = load_world(p['world'])
         except WorldError as exc:
@@ -94,8 +104,7 @@ class SimNode(Node):
         self.stale_commands = 0  # TwistStamped commands dropped for arriving out of order
         self.late_commands = 0  # buffered commands that came after their due time
         self.expired_commands = 0  # TwistStamped commands dropped as max_command_age late
-        self._max_age_ns = round(p['max_command_age'] * 1e9)
-        self._latency_ns = round(p['command_latency'] * 1e9)
+        self._on_params(p, frozenset())
         # Playout buffer per robot: (due [ns], v, omega), in due order.
         self._pending: dict[str, list[tuple[int, float, float]]] = {
             rid: [] for rid in self.sim.robots}
@@ -135,6 +144,11 @@ class SimNode(Node):
             period = 0.0 if self.real_time_factor == 0 else p['time_step'] / self.real_time_factor
             # The pacing timer runs on the steady clock: the sim is the source of ROS time.
             self._timer = self.create_timer(period, self._on_timer, clock=steady)
+
+    def _on_params(self, p: Mapping[str, Any], changed: frozenset[str]) -> None:
+        """The playout buffer's latency and age limit [ns], from the current values."""
+        self._max_age_ns = round(p['max_command_age'] * 1e9)
+        self._latency_ns = round(p['command_latency'] * 1e9)
 
     def _command_ok(self, rid: str, msg: Twist | TwistStamped) -> bool:
         """Whether a command may reach the physics (else it is counted and logged)."""

@@ -186,3 +186,27 @@ def test_playout_needs_stamped_commands(ros) -> None:
     with pytest.raises(ParameterError, match='command_latency'):
         SimNode(context=ros.context, parameter_overrides=[
             Parameter('command_latency', value=0.5)])
+    sim = _sim(ros, world='empty', lockstep=True)
+    # set while running: refused the same way, the buffer stays off
+    result = sim.set_parameters([Parameter('command_latency', value=0.5)])[0]
+    assert not result.successful and 'use_stamped_cmd_vel' in result.reason
+    assert sim._latency_ns == 0
+
+
+def test_playout_changes_while_running(ros) -> None:
+    from geometry_msgs.msg import TwistStamped
+    from ispace_common.conversions import sec_to_stamp
+
+    sim = _sim(ros, world='empty', lockstep=True, use_stamped_cmd_vel=True, cmd_timeout=5.0)
+    assert sim.set_parameters([Parameter('command_latency', value=0.3),
+                               Parameter('max_command_age', value=0.2)])[0].successful
+    pub = ros.node('nc').create_publisher(TwistStamped, 'ugv0/cmd_vel', COMMAND_QOS)
+    msg = TwistStamped()
+    msg.header.stamp = sec_to_stamp(0.0)
+    msg.twist.linear.x = 0.2
+    pub.publish(msg)
+    spin_until(ros.executor, lambda: bool(sim._pending['ugv0']), timeout=2.0)
+    sim.advance(50)  # 0.25 s: the new latency holds it
+    assert sim.sim.robots['ugv0'].command == (0.0, 0.0)
+    sim.advance(20)  # 0.35 s
+    assert sim.sim.robots['ugv0'].command == (0.2, 0.0)
