@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
@@ -161,6 +162,28 @@ def open_graph(args: argparse.Namespace, parser: argparse.ArgumentParser | None 
 
 
 def add_plugin_commands(sub: Any) -> None:
-    """Add the subcommands other installed packages register (``ispace.commands``)."""
+    """Add the subcommands other installed packages register (``ispace.commands``).
+
+    One that cannot be loaded (a dependency missing) still appears, and says why when it is
+    called: the other commands keep working.
+    """
     for ep in sorted(entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
-        ep.load()(sub)
+        try:
+            ep.load()(sub)
+        except Exception as exc:  # an ImportError, or a bug of that package
+            # every argument is taken as it comes (none is an option): it only says why
+            broken = sub.add_parser(ep.name, help=f'(cannot load: {exc})', add_help=False,
+                                    prefix_chars='\x00')
+            broken.add_argument('rest', nargs='*')
+            broken.set_defaults(func=_cannot_load(ep.name, ep.value, exc))
+
+
+def _cannot_load(name: str, where: str, exc: Exception) -> Any:
+    """The function of a subcommand whose package failed to load: exit status 2."""
+
+    def report(args: argparse.Namespace) -> int:
+        print(f'error: ispace {name} is installed ({where}) but cannot load: {exc!r}',
+              file=sys.stderr)
+        return 2
+
+    return report

@@ -112,3 +112,28 @@ def test_attach_refuses_loop_options() -> None:
         open_graph(args, parser)
     with pytest.raises(SystemExit):  # --world and --attach exclude each other
         parser.parse_args(['--attach', '--world', 'default'])
+
+
+def test_a_command_that_cannot_load_says_why_and_the_others_work(monkeypatch, capsys) -> None:
+    import argparse
+    from types import SimpleNamespace
+
+    from ispace_bringup import live_cli
+
+    def missing() -> None:
+        raise ImportError('No module named aiohttp')
+
+    def fine(sub) -> None:
+        sub.add_parser('fine').set_defaults(func=lambda args: 0)
+
+    eps = [SimpleNamespace(name='broken', value='pkg.cli:add_command', load=missing),
+           SimpleNamespace(name='fine', value='ok.cli:add_command', load=lambda: fine)]
+    monkeypatch.setattr(live_cli, 'entry_points', lambda group: eps)
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest='command', required=True)
+    live_cli.add_plugin_commands(sub)
+    assert parser.parse_args(['fine']).func(None) == 0
+    args = parser.parse_args(['broken', '--port', '1'])
+    assert args.func(args) == 2
+    assert 'ispace broken is installed (pkg.cli:add_command) but cannot load' in \
+        capsys.readouterr().err
