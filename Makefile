@@ -6,7 +6,8 @@ PACKAGES := $(sort $(wildcard src/ispace_*))
 SETUPS := $(foreach p,$(PACKAGES),$(p)/setup.py)
 STAMP := $(VENV)/.installed
 
-.PHONY: all install test test-under-load lint typecheck demo bench soak experiments clean
+.PHONY: all install test test-under-load lint typecheck chromium demo bench soak experiments \
+  clean
 
 all: test
 
@@ -31,7 +32,12 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/python tools/typecheck.py
 
-test: lint typecheck
+# Debian's Chromium for the console's browser tests, installed when root with apt-get;
+# never fails (without it those tests skip and say why).
+chromium:
+	@sh tools/ensure_chromium.sh
+
+test: lint typecheck chromium
 	$(BIN)/python -m pytest
 
 # The whole loop on the default world with 0.3 s of delay, headless.

@@ -17,6 +17,8 @@ import re
 import tempfile
 import threading
 import time
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -56,14 +58,14 @@ class LiveGraph:
         self.context = context
         self.robots = robots
         self.world_name = world_name
-        self._thread: threading.Thread | None = None
+        self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
         self._nodes: list[Node] = []
         self.error: BaseException | None = None  # what ended the loop's thread, if anything
 
     def add(self, node: Node) -> None:
         """Spin ``node`` with the graph (before :meth:`start`); it is destroyed at close."""
-        if self._thread is not None:
+        if self._threads:
             raise RuntimeError('add nodes before start()')
         self._nodes.append(node)
         self._add(node)
@@ -71,40 +73,49 @@ class LiveGraph:
     def _add(self, node: Node) -> None:
         raise NotImplementedError
 
-    def _spin_once(self) -> None:
+    def _spinners(self) -> list[Callable[[], None]]:
+        """One step of each background thread's spin (a thread each)."""
         raise NotImplementedError
 
     def _shutdown_executors(self) -> None:
         raise NotImplementedError
 
     def start(self) -> None:
-        """Spin every node in a background thread until :meth:`close`."""
-        if self._thread is not None:
+        """Spin every node in background threads until :meth:`close`."""
+        if self._threads:
             return
 
-        def spin() -> None:
+        def spin(step: Callable[[], None]) -> None:
             try:
                 while not self._stop.is_set() and self.context.ok():
-                    self._spin_once()
+                    step()
             except ExternalShutdownException:
                 pass
             except BaseException as exc:  # seen by close() and the console's status
                 self.error = exc
+                self._stop.set()  # the others stop too: the graph is broken
                 raise
 
-        self._thread = threading.Thread(target=spin, name='ispace-live', daemon=True)
-        self._thread.start()
+        for k, step in enumerate(self._spinners()):
+            thread = threading.Thread(target=spin, args=(step,), name=f'ispace-live-{k}',
+                                      daemon=True)
+            self._threads.append(thread)
+            thread.start()
 
     @property
     def running(self) -> bool:
-        """Whether the loop's thread spins."""
-        return self._thread is not None and self._thread.is_alive()
+        """Whether every background thread spins."""
+        return bool(self._threads) and all(t.is_alive() for t in self._threads)
+
+    def _join(self) -> None:
+        """Stop the background threads and wait for them."""
+        self._stop.set()
+        for thread in self._threads:
+            thread.join(timeout=10.0)
 
     def close(self) -> None:
-        """Stop the thread, destroy every node newest first, shut the Context down."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=10.0)
+        """Stop the threads, destroy every node newest first, shut the Context down."""
+        self._join()
         self._shutdown_executors()
         for node in reversed(self._nodes):
             node.destroy_node()
@@ -147,9 +158,11 @@ class LiveLoop(LiveGraph):
         rclpy.init(args=[], context=context, domain_id=domain_id)
         super().__init__(context, [r.id for r in world.robots], world.name)
         self.executor = OrderedExecutor(context=context, quiet_events=True)
-        # the planner, and every node added (a console), when nothing on the command's
-        # path is ready: as in `ispace run`
+        # the planner when nothing on the command's path is ready: as in `ispace run`
         self.background = OrderedExecutor(context=context, quiet_events=True)
+        # the nodes added (a console, a bridge): a thread of their own, so that a loop
+        # whose command path is always busy (five UGVs) does not starve them, nor they it
+        self.attached = SingleThreadedExecutor(context=context)
         self.timer = CallbackTimer(self.executor, background=self.background)
         self.nodes: dict[str, Node] = {}  # by fully qualified name
         self.recorder: Any = None
@@ -161,11 +174,12 @@ class LiveLoop(LiveGraph):
                 self.nodes[p.fqn] = node
                 self._nodes.append(node)
                 (self.executor if p.entry.command_path else self.background).add_node(node)
-            # --record: every topic of the loop to a bag, on sim time, closed at close()
+            # --record: every topic of the loop to a bag, on sim time, closed at close(); in
+            # the added nodes' thread, so that a busy loop does not make it miss messages
             self.recorder = make_recorder(config, context, sim_time=True)
             if self.recorder is not None:
                 self._nodes.append(self.recorder)
-                self.background.add_node(self.recorder)
+                self.attached.add_node(self.recorder)
         except (ParameterError, RunError) as exc:
             self.close()
             raise RunError(str(exc)) from exc
@@ -188,18 +202,20 @@ class LiveLoop(LiveGraph):
         return self.nodes[place(name, robot=robot or self.robots[0]).fqn]
 
     def _add(self, node: Node) -> None:
-        self.background.add_node(node)
+        self.attached.add_node(node)
 
-    def _spin_once(self) -> None:
-        self.timer.run_one(_WAIT)
+    def _spinners(self) -> list[Callable[[], None]]:
+        return [partial(self.timer.run_one, _WAIT),
+                partial(self.attached.spin_once, timeout_sec=_WAIT)]
 
     def _shutdown_executors(self) -> None:
         self.executor.shutdown()
         self.background.shutdown()
+        self.attached.shutdown()
 
     def start(self) -> None:
         """Send the goals asked for, then spin in the background until :meth:`close`."""
-        if self._goals and self._thread is None:
+        if self._goals and not self._threads:
             sender = Node('live_goals', context=self.context,
                           parameter_overrides=[Parameter(k, value=v)
                                                for k, v in QUIET.items()])
@@ -217,9 +233,7 @@ class LiveLoop(LiveGraph):
         """Stop and tear the loop down (the bag is closed); its temporary world file goes."""
         try:
             if self.recorder is not None:
-                self._stop.set()
-                if self._thread is not None:
-                    self._thread.join(timeout=10.0)
+                self._join()
                 self.recorder.close()
         finally:
             super().close()
@@ -301,8 +315,8 @@ class Attached(LiveGraph):
     def _add(self, node: Node) -> None:
         self.executor.add_node(node)
 
-    def _spin_once(self) -> None:
-        self.executor.spin_once(timeout_sec=_WAIT)
+    def _spinners(self) -> list[Callable[[], None]]:
+        return [partial(self.executor.spin_once, timeout_sec=_WAIT)]
 
     def _shutdown_executors(self) -> None:
         self.executor.shutdown()

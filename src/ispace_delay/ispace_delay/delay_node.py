@@ -42,6 +42,8 @@ from ispace_delay.transport import INPUT_WAIT_NS, Batch, Transport
 __all__ = ['PARAMS', 'DelayNode', 'main']
 
 _DELAY_WINDOW = 1000  # released messages the delay percentiles are taken over
+# [s of ROS time] the recent_* figures are taken over: a live change shows within it
+RECENT_WINDOW = 5.0
 _GRAPH_PERIOD = 0.2  # [s] between looks at the input's publishers until one is found
 _CONNECTED_PERIOD_NS = 1_000_000_000  # and then
 
@@ -87,6 +89,9 @@ class DelayNode(Node):
         self._count_out = 0
         self._dropped: Counter[str] = Counter({c: 0 for c in (*DROP_CAUSES, 'clock_reset')})
         self._delays: deque[float] = deque(maxlen=_DELAY_WINDOW)  # [s] measured
+        # the last RECENT_WINDOW: (taken in [ns], lost) and (released [ns], delay [s])
+        self._recent_in: deque[tuple[int, bool]] = deque()
+        self._recent_out: deque[tuple[int, float]] = deque()
         self._late_max = 0.0  # [s] worst release after the scheduled time, this period
         # bytes the output refuses (larger than a bounded type's most), on the diagnostics
         self.guard = InputGuard(self, publish=False)
@@ -208,6 +213,7 @@ class DelayNode(Node):
                 verdict = self._link.send(t, len(data))
                 for cause in verdict.causes:
                     self._dropped[cause] += 1
+                self._recent_in.append((now, not verdict.releases))
                 for release in verdict.releases:
                     queue.push(queue.release_ns(release), (data, now))
             self._release_due(now)
@@ -231,6 +237,7 @@ class DelayNode(Node):
                 continue
             self._count_out += 1
             self._delays.append((now - received_ns) * 1e-9)
+            self._recent_out.append((now, self._delays[-1]))
             late = (now - release_ns) * 1e-9
             if late > self._late_max:
                 self._late_max = late
@@ -294,8 +301,16 @@ class DelayNode(Node):
 
     def stats(self) -> dict[str, Any]:
         """The counters the diagnostics report (also handy in tests)."""
+        now = self.get_clock().now().nanoseconds
         with self._lock:
             delays = np.array(self._delays)
+            since = now - round(RECENT_WINDOW * 1e9)
+            for recent in (self._recent_in, self._recent_out):
+                while recent and (recent[0][0] < since or recent[0][0] > now):
+                    recent.popleft()  # old, or from before a clock reset
+            recent_delays = np.array([d for _, d in self._recent_out])
+            recent_in = len(self._recent_in)
+            recent_lost = sum(lost for _, lost in self._recent_in)
             stats: dict[str, Any] = {
                 'in': self._count_in,
                 'out': self._count_out,
@@ -307,6 +322,11 @@ class DelayNode(Node):
             self._late_max = 0.0
         for q in (50, 90, 99):
             stats[f'delay_p{q}'] = float(np.percentile(delays, q)) if delays.size else None
+        # the last RECENT_WINDOW of ROS time only: what a live change of the link does
+        stats['recent_in'] = recent_in
+        stats['recent_loss'] = recent_lost / recent_in if recent_in else None
+        stats['recent_delay_p50'] = (float(np.median(recent_delays)) if recent_delays.size
+                                     else None)
         return stats
 
     def _publish_diagnostics(self) -> None:

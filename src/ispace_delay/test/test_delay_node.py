@@ -254,3 +254,24 @@ def test_an_idle_relay_has_no_timer_armed(ros) -> None:
     probe.send([twist(i) for i in range(5)], 0.003)
     assert spin_until(ros.executor, lambda: len(probe.received) == 5, timeout=3.0)
     assert relay.stats()['queued'] == 0 and relay._timer.is_canceled()
+
+
+def test_recent_figures_follow_a_live_change_of_the_link(ros) -> None:
+    relay = make_relay(ros, delay=0.0, message_type='geometry_msgs/msg/Twist')
+    probe = Probe(ros, Twist)
+    probe.connect(relay)
+    assert relay.stats()['recent_delay_p50'] is None and relay.stats()['recent_loss'] is None
+    probe.send([twist(i) for i in range(20)], 0.002)
+    assert spin_until(ros.executor, lambda: len(probe.received) == 20, timeout=5.0)
+    assert relay.stats()['recent_loss'] == 0.0 and relay.stats()['recent_in'] == 20
+    assert relay.set_parameters([Parameter('delay', value=0.2),
+                                 Parameter('loss', value=1.0)])[0].successful
+    probe.send([twist(i) for i in range(20)], 0.002)
+    stats = relay.stats()
+    # the 40 of the window: the first 20 all through, the last 20 all lost
+    assert stats['recent_in'] == 40 and stats['recent_loss'] == pytest.approx(0.5)
+    assert relay.set_parameters([Parameter('loss', value=0.0)])[0].successful
+    probe.send([twist(i) for i in range(40)], 0.002)
+    assert spin_until(ros.executor, lambda: len(probe.received) == 60, timeout=5.0)
+    # the median of the window is now a delayed copy's: at least the new delay, at once
+    assert relay.stats()['recent_delay_p50'] >= 0.2

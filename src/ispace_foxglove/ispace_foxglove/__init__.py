@@ -1,0 +1,1 @@
+"""A Foxglove WebSocket server on the loop's topics (``ispace foxglove``)."""
