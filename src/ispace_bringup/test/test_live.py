@@ -137,3 +137,13 @@ def test_a_command_that_cannot_load_says_why_and_the_others_work(monkeypatch, ca
     assert args.func(args) == 2
     assert 'ispace broken is installed (pkg.cli:add_command) but cannot load' in \
         capsys.readouterr().err
+
+
+@pytest.mark.parametrize('host, loopback', [
+    ('127.0.0.1', True), ('127.8.0.2', True), ('::1', True), ('localhost', True),
+    ('LOCALHOST', True), ('0.0.0.0', False), ('10.1.2.3', False), ('::', False),
+    ('robot-lab', False), ('', False)])
+def test_loopback_hosts(host: str, loopback: bool) -> None:
+    from ispace_bringup.live_cli import is_loopback
+
+    assert is_loopback(host) is loopback

@@ -9,27 +9,16 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import ipaddress
 import secrets
 import signal
 import sys
 from dataclasses import dataclass
 from typing import Any
 
+from ispace_bringup.live_cli import is_loopback
+
 from ispace_console.hub import Hub, Requests
 from ispace_console.server import ConsoleServer
-
-LOOPBACK_NAMES = ('localhost',)
-
-
-def is_loopback(host: str) -> bool:
-    """Whether ``host`` is this machine only (127.0.0.0/8, ::1, localhost)."""
-    if host.lower() in LOOPBACK_NAMES:
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 def url_token(host: str, token: str | None) -> str | None:

@@ -8,14 +8,13 @@ SIGINT or SIGTERM, then stops the server and closes the loop.
 from __future__ import annotations
 
 import argparse
-import ipaddress
 import sys
 import time
 from functools import partial
 from typing import Any
 
 from ispace_bringup.config import RunError
-from ispace_bringup.live_cli import add_loop_arguments, open_graph
+from ispace_bringup.live_cli import add_loop_arguments, is_loopback, open_graph
 from ispace_bringup.signals import exit_status, received_signal, stop_on_signals
 from rclpy.parameter import Parameter
 
@@ -42,15 +41,6 @@ def add_command(subparsers: Any) -> None:
     p.set_defaults(func=partial(run, parser=p))
 
 
-def _loopback(host: str) -> bool:
-    if host == 'localhost':
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
 def run(args: argparse.Namespace, parser: argparse.ArgumentParser | None = None) -> int:
     """Serve until a stop signal; the exit status (2: bad option, or nothing to serve)."""
     if not 0 <= args.port <= 65535:
@@ -73,7 +63,7 @@ def run(args: argparse.Namespace, parser: argparse.ArgumentParser | None = None)
         return 2
     if graph.world_name is None and bridge.count_publishers('/clock'):
         bridge.set_parameters([Parameter('use_sim_time', value=True)])  # a simulated graph
-    if not _loopback(args.host):
+    if not is_loopback(args.host):
         print(f'warning: listening on {args.host}: anyone who reaches it can watch the loop '
               'and send goals', file=sys.stderr)
     graph.add(bridge)
