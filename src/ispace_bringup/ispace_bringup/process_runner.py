@@ -50,6 +50,10 @@ RESPAWN_LIMIT = 5
 GOAL_RESEND = 0.5
 GOAL_RESEND_FOR = 2.0
 
+# How a node's process is started: (node, command, environment) -> the command and
+# environment to run, e.g. inside a network namespace on a domain of its own (netns.Host.wrap).
+Launcher = Callable[[Placed, list[str], dict[str, str]], tuple[list[str], dict[str, str]]]
+
 
 def _ros_args(name: str, namespace: str, params_file: Path) -> list[str]:
     """The ROS arguments that start a node as ``/namespace/name`` with a parameter file."""
@@ -64,13 +68,16 @@ class _Fleet:
 
     :param respawn: start a dead node again (never the sim, which is the robot), at most
         ``RESPAWN_LIMIT`` times each.
+    :param launcher: turns each node's command and environment into the ones started
+        (default: as they are).
     """
 
     def __init__(self, placed: tuple[Placed, ...], params: Params, *, tmp: Path, logs: Path,
-                 env: dict[str, str], respawn: bool, log: Log) -> None:
+                 env: dict[str, str], respawn: bool, log: Log,
+                 launcher: Launcher | None = None) -> None:
         self.placed = {p.fqn: p for p in placed}
         self.params, self.tmp, self.logs, self.env = params, tmp, logs, env
-        self.respawn, self.log = respawn, log
+        self.respawn, self.log, self.launcher = respawn, log, launcher
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.respawns: Counter[str] = Counter()
         self.faults: list[dict[str, Any]] = []  # every exit seen while the run went on
@@ -83,10 +90,12 @@ class _Fleet:
         file = self.tmp / f'{stem}.yaml'
         file.write_text(yaml.safe_dump({fqn: {'ros__parameters': self.params[fqn]}}))
         exe = Path(sys.executable).parent / placed.entry.script
-        cmd = [str(exe), *_ros_args(placed.entry.name, placed.namespace, file)]
+        cmd, env = [str(exe), *_ros_args(placed.entry.name, placed.namespace, file)], self.env
+        if self.launcher is not None:
+            cmd, env = self.launcher(placed, cmd, dict(env))
         # A node started again appends to its log: the life that ended stays readable.
         with open(self.logs / f'{stem}.log', 'a' if fqn in self.procs else 'w') as fh:
-            self.procs[fqn] = subprocess.Popen(cmd, env=self.env, stdout=fh,
+            self.procs[fqn] = subprocess.Popen(cmd, env=env, stdout=fh,
                                                stderr=subprocess.STDOUT)
         self.pids_file.write_text(json.dumps(self.pids()))
 
