@@ -21,6 +21,7 @@ ROSDEP = {
     'pytest': 'python3-pytest', 'foxglove': 'python3-foxglove-sdk-pip',
     'websockets': 'python3-websockets', 'aiohttp': 'python3-aiohttp',
     'playwright': 'python3-playwright-pip',
+    'zenoh': 'python3-eclipse-zenoh-pip', 'cryptography': 'python3-cryptography',
 }
 ROS = ('rclpy', 'builtin_interfaces', 'rcl_interfaces', 'rosgraph_msgs', 'ament_index_python')
 

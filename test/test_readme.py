@@ -12,12 +12,14 @@ README = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
 NODES = {'sim': 'ispace_sim.sim_node', 'camera': 'ispace_camera.camera_node',
          'perception': 'ispace_perception.perception_node',
          'planner': 'ispace_planner.planner_node', 'control': 'ispace_control.control_node',
-         'delay': 'ispace_delay.delay_node'}
+         'delay': 'ispace_delay.delay_node', 'zenoh_bridge': 'ispace_zenoh.bridge_node'}
+# A node whose console script is not ispace-<node name>.
+SCRIPTS = {'zenoh_bridge': 'ispace-bridge'}
 
 
 def _section(node: str) -> str:
     """The README text under the heading of a node (up to the next heading)."""
-    start = README.index(f'### `{node}` (`ispace-{node}`)')
+    start = README.index(f'### `{node}` (`{SCRIPTS.get(node, f"ispace-{node}")}`)')
     end = README.find('\n#', start + 1)
     return README[start:end if end > 0 else None]
 

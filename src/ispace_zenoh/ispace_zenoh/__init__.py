@@ -1,0 +1,1 @@
+"""The links over Zenoh: the bridge (``ispace-bridge``), its keys and metadata, TLS."""

@@ -1,0 +1,62 @@
+"""What crosses a split link, read off the graph table, and the two bridges' parameters."""
+
+from __future__ import annotations
+
+import pytest
+from ispace_bringup.graph import GRAPH, Placed
+from ispace_common.params import ParameterError
+from ispace_zenoh.parameters import PARAMS, bridge_settings, split_list
+from ispace_zenoh.session import session_settings
+from ispace_zenoh.split import bridge_parameters, crossing
+
+
+def test_the_camera_stream_goes_up_and_the_command_comes_down() -> None:
+    link = crossing('ugv0')
+    assert link.uplink == ('/clock', '/camera/image_raw/compressed', '/ugv0/goal_pose')
+    assert link.downlink == ('/ugv0/cmd_vel',)
+    raw = crossing('ugv3', transport='raw', clock=False)
+    assert raw.uplink == ('/camera/image_raw', '/ugv3/goal_pose')
+    assert raw.downlink == ('/ugv3/cmd_vel',)
+
+
+def test_nothing_else_the_nc_takes_comes_from_the_site() -> None:
+    # the NC's inputs are its own nodes' outputs, or cross the link
+    nc = [Placed(e, 'ugv0') for e in GRAPH if e.scope == 'ugv']
+    made = {t for p in nc for t in p.topics('outputs', robots=['ugv0'], transport='compressed')}
+    taken = {t for p in nc for t in p.topics('inputs', robots=['ugv0'], transport='compressed')}
+    assert taken - made - set(crossing('ugv0').uplink) == set()
+
+
+def test_the_two_sides_mirror_each_other() -> None:
+    sides = bridge_parameters('lab', 'ugv0', endpoint='tcp/127.0.0.1:7447')
+    site, nc = sides['site'], sides['nc']
+    assert site['outgoing'] == nc['incoming'] and site['incoming'] == nc['outgoing']
+    assert site['connect'] == nc['listen'] == 'tcp/127.0.0.1:7447'
+    assert not site['listen'] and not nc['connect']
+    names = {p.name for p in PARAMS}
+    for values in sides.values():
+        assert set(values) <= names
+        settings = bridge_settings({**{p.name: p.default for p in PARAMS}, **values},
+                                   namespace='/', resolve=lambda t: t)
+        assert settings.ugv == 'ugv0'
+    with pytest.raises(ValueError, match='site'):
+        bridge_parameters('a/b', 'ugv0', endpoint='tcp/127.0.0.1:7447')
+
+
+def test_lists_and_sessions() -> None:
+    assert split_list(' a, b ,,c ') == ('a', 'b', 'c')
+    settings = session_settings('peer', [], ['tcp/127.0.0.1:7447'])
+    assert settings['listen/endpoints'] == []  # no listener on every interface
+    assert settings['scouting/multicast/enabled'] is False
+    assert settings['scouting/gossip/enabled'] is False
+    for bad in [('router', ['tcp/h:1'], []), ('peer', [], []), ('client', ['tcp/h:1'], []),
+                ('peer', ['127.0.0.1:7447'], [])]:
+        with pytest.raises(ValueError):
+            session_settings(*bad)
+
+
+def test_an_empty_ugv_in_the_root_namespace_is_refused() -> None:
+    values = {**{p.name: p.default for p in PARAMS}, 'outgoing': '/x'}
+    with pytest.raises(ParameterError, match='ugv'):
+        bridge_settings(values, namespace='/', resolve=lambda t: t)
+    assert bridge_settings(values, namespace='/ugv2', resolve=lambda t: t).ugv == 'ugv2'
