@@ -12,9 +12,10 @@ README = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
 NODES = {'sim': 'ispace_sim.sim_node', 'camera': 'ispace_camera.camera_node',
          'perception': 'ispace_perception.perception_node',
          'planner': 'ispace_planner.planner_node', 'control': 'ispace_control.control_node',
-         'delay': 'ispace_delay.delay_node', 'zenoh_bridge': 'ispace_zenoh.bridge_node'}
+         'delay': 'ispace_delay.delay_node', 'zenoh_bridge': 'ispace_zenoh.bridge_node',
+         'edge_decoder': 'ispace_perception.edge_decoder'}
 # A node whose console script is not ispace-<node name>.
-SCRIPTS = {'zenoh_bridge': 'ispace-bridge'}
+SCRIPTS = {'zenoh_bridge': 'ispace-bridge', 'edge_decoder': 'ispace-edge-decoder'}
 
 
 def _section(node: str) -> str:

@@ -21,6 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'ispace-perception = ispace_perception.perception_node:main',
+            'ispace-edge-decoder = ispace_perception.edge_decoder:main',
         ],
     },
 )

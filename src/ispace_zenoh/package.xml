@@ -10,6 +10,13 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ispace_common</exec_depend>
   <exec_depend>ispace_bringup</exec_depend>
+  <exec_depend>ispace_sim</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-eclipse-zenoh-pip</exec_depend>
   <exec_depend>python3-cryptography</exec_depend>
 

@@ -22,9 +22,15 @@ setup(
     entry_points={
         'console_scripts': [
             'ispace-bridge = ispace_zenoh.bridge_node:main',
+            'ispace-zenoh-router = ispace_zenoh.router:main',
+        ],
+        'ispace.splits': [
+            'netns = ispace_zenoh.split_runner:run_split',
         ],
         'ispace.commands': [
             'certs = ispace_zenoh.certs_cli:add_command',
+            'nc = ispace_zenoh.deploy_cli:add_nc_command',
+            'site = ispace_zenoh.deploy_cli:add_site_command',
         ],
     },
 )

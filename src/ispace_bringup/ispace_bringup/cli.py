@@ -110,7 +110,7 @@ def _run(args: argparse.Namespace) -> int:
     from ispace_bringup.params_file import ParamsFileError
     from ispace_bringup.system import RunError, run
 
-    if args.respawn and not args.processes:
+    if args.respawn and not (args.processes or args.split):
         print('error: --respawn needs --processes (it starts node processes again)',
               file=sys.stderr)
         return 2

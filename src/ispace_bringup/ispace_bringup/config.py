@@ -41,6 +41,10 @@ _RUN_OWNED = ('world', 'lockstep', 'real_time_factor', 'use_sim_time', 'clock_pe
               'command_latency')
 
 
+# The ways ``--split`` puts the site and the NC on two hosts.
+SPLITS = ('netns',)
+
+
 class RunError(ValueError):
     """A run that cannot start (bad option, world or parameter); exit status 2."""
 
@@ -96,8 +100,22 @@ class RunConfig:
     sensing_radius: float = 0.0
     # An overhead camera array, 'KxL' (K columns, L rows); None: the world's, else one camera.
     cameras: str | None = None
+    # The site and the NC on two hosts joined by Zenoh (a processes run): 'netns', two network
+    # namespaces of this machine (``ispace_zenoh.split_runner``); None: one host.
+    split: str | None = None
+    # Perception at the site; the uplink carries the encoded edge map and the pose, not
+    # frames (the paper's Sec. VII; the graph's variant, :func:`ispace_bringup.graph.graph`).
+    edge_at_site: bool = False
 
     def __post_init__(self) -> None:
+        if self.split not in (None, *SPLITS):
+            raise RunError(f'--split must be one of {", ".join(SPLITS)}, got {self.split!r}')
+        if self.split is not None and self.realtime:
+            raise RunError('--split runs every node in a process of its own (paced to the '
+                           'wall clock): not with --realtime, the in-process run')
+        if self.split is not None and self.edge_at_site:
+            # the split's bridges place the NC's nodes by scope; a site perception is not yet
+            raise RunError('--edge-at-site does not run with --split yet')
         if not (math.isfinite(self.sensing_radius) and self.sensing_radius >= 0):
             raise RunError(f'--sensing-radius must be at least 0, got {self.sensing_radius}')
         try:
@@ -232,7 +250,7 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
     """
     world = load_world(world_file)
     params: dict[str, dict[str, Any]] = {}
-    for placed in expand([r.id for r in world.robots]):
+    for placed in expand([r.id for r in world.robots], edge_at_site=config.edge_at_site):
         robot = world.robot(placed.robot) if placed.robot is not None else None
         setup = NodeSetup(config, world, world_file, placed.entry, robot)
         params[placed.fqn] = placed.entry.parameters(setup)
@@ -247,13 +265,13 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
     except CameraSpecError as exc:
         raise RunError(str(exc)) from None
     if cameras is not None:  # one tiled stream to every NC, fused in each perception
-        for placed in expand([r.id for r in world.robots]):
+        for placed in expand([r.id for r in world.robots], edge_at_site=config.edge_at_site):
             if placed.entry.name in ('camera', 'perception'):
                 params[placed.fqn].update(cameras[placed.entry.name == 'perception'])
     if config.params_file is not None:
         # Checked against every node's specs first: a typo or bad value names the file.
         specs = {p.fqn: import_module(p.entry.module).PARAMS
-                 for p in expand([r.id for r in world.robots])}
+                 for p in expand([r.id for r in world.robots], edge_at_site=config.edge_at_site)}
         from_file = checked_params(config.params_file, specs)
         for name in params:
             user = from_file[name]
@@ -262,7 +280,7 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
             params[name] = {**params[name], **user, **keep}
         # control's predictor models the robot's watchdog: a file that changes the sim's
         # follows through to control, unless it sets control's own
-        nodes = expand([r.id for r in world.robots])
+        nodes = expand([r.id for r in world.robots], edge_at_site=config.edge_at_site)
         sim = next(n.fqn for n in nodes if n.entry.name == 'sim')
         if 'cmd_timeout' in from_file[sim]:
             for n in nodes:

@@ -306,12 +306,75 @@ GRAPH: tuple[Entry, ...] = (
           work=('cmd_vel', 'timer'), in_process=_RELAY_IN_PROCESS, takes_name=True),
 )
 
+
+def _site_perception(s: NodeSetup) -> Parameters:
+    # at the site: the camera's own raw frames, the outputs on the site's side of the uplink
+    return {**_perception(s), 'transport': 'raw', 'image_topic': '/camera/image_raw',
+            'output_namespace': 'site', 'edge_map_encoding': EDGE_MAP_ENCODING}
+
+
+def _uplink_of(message_type: str) -> Builder:
+    # Every uplink relay has the frame uplink's delay and seed: each carries one message per
+    # frame, so they drop and delay alike while every frame gives a pose.
+    def build(s: NodeSetup) -> Parameters:
+        return _link(s, delay=s.config.uplink_delay, seed=2 * s.config.seed + 1,
+                     message_type=message_type)
+    return build
+
+
+def _decoder(s: NodeSetup) -> Parameters:
+    return {'use_sim_time': s.sim_time}
+
+
+# The edge map's lossless encoding on an edge-only uplink (ispace_common.edge_msg): the
+# 1-bit PNG (3.7 KB/s with the pose, bench/bench_uplink_bytes.py), decoded by OpenCV.
+EDGE_MAP_ENCODING = 'png'
+
+
+def _relay(name: str, message_type: str, source: str, target: str) -> Entry:
+    return Entry(name, 'ispace_delay.delay_node:DelayNode', 'ispace-delay', 'ugv',
+                 _uplink_of(message_type), inputs={'input': source},
+                 outputs={'output': target}, in_process=_RELAY_IN_PROCESS, takes_name=True)
+
+
+# --edge-at-site (the paper's Sec. VII): perception at the site on the raw frames; the
+# uplink carries the encoded edge map, the pose and the other robots (a relay each) instead
+# of frames; at the NC edge_decoder gives back the edge map: planner and control as ever.
+_EDGE_AT_SITE: tuple[Entry, ...] = (
+    GRAPH[0], GRAPH[1],
+    Entry('perception', 'ispace_perception.perception_node:PerceptionNode',
+          'ispace-perception', 'ugv', _site_perception,
+          inputs={'image': '/camera/image_raw'},
+          outputs={'edge_map/compressed': '{ns}/site/edge_map/compressed',
+                   'ugv_pose': '{ns}/site/ugv_pose', 'other_robots': '{ns}/site/other_robots'},
+          work=('image_raw',)),
+    Entry('uplink', 'ispace_delay.delay_node:DelayNode', 'ispace-delay', 'ugv',
+          _uplink_of('sensor_msgs/msg/CompressedImage'),
+          inputs={'input': '{ns}/site/edge_map/compressed'},
+          outputs={'output': '{ns}/nc/edge_map/compressed'},
+          work=('compressed', 'timer'), in_process=_RELAY_IN_PROCESS, takes_name=True),
+    _relay('uplink_pose', 'geometry_msgs/msg/PoseStamped', '{ns}/site/ugv_pose',
+           '{ns}/ugv_pose'),
+    _relay('uplink_others', 'visualization_msgs/msg/MarkerArray', '{ns}/site/other_robots',
+           '{ns}/other_robots'),
+    Entry('edge_decoder', 'ispace_perception.edge_decoder:EdgeDecoderNode',
+          'ispace-edge-decoder', 'ugv', _decoder,
+          inputs={'edge_map/compressed': '{ns}/nc/edge_map/compressed'},
+          outputs={'edge_map': '{ns}/edge_map'}),
+    *GRAPH[4:],
+)
+
 STAGES = tuple(entry.name for entry in GRAPH if entry.work)
 
 
-def entry(name: str) -> Entry:
-    """The table's entry of a node name."""
-    return next(e for e in GRAPH if e.name == name)
+def graph(*, edge_at_site: bool = False) -> tuple[Entry, ...]:
+    """The entries of a run: the table, or its ``--edge-at-site`` variant."""
+    return _EDGE_AT_SITE if edge_at_site else GRAPH
+
+
+def entry(name: str, *, edge_at_site: bool = False) -> Entry:
+    """The table's entry of a node name (in the ``--edge-at-site`` variant: :func:`graph`)."""
+    return next(e for e in graph(edge_at_site=edge_at_site) if e.name == name)
 
 
 def topic(node: str, role: str, *, robot: str, transport: str = 'compressed') -> str:
@@ -319,10 +382,14 @@ def topic(node: str, role: str, *, robot: str, transport: str = 'compressed') ->
     return topic_name(entry(node).template(role), robot=robot, transport=transport)
 
 
-def expand(robots: Sequence[str]) -> tuple[Placed, ...]:
-    """Every node of a run: the site nodes, then each robot's NC nodes, in table order."""
-    site = [Placed(e, None) for e in GRAPH if e.scope == 'site']
-    ugv = [Placed(e, rid) for rid in robots for e in GRAPH if e.scope == 'ugv']
+def expand(robots: Sequence[str], *, edge_at_site: bool = False) -> tuple[Placed, ...]:
+    """Every node of a run: the site nodes, then each robot's NC nodes, in table order.
+
+    :param edge_at_site: the ``--edge-at-site`` variant of the table (:func:`graph`).
+    """
+    entries = graph(edge_at_site=edge_at_site)
+    site = [Placed(e, None) for e in entries if e.scope == 'site']
+    ugv = [Placed(e, rid) for rid in robots for e in entries if e.scope == 'ugv']
     return (*site, *ugv)
 
 

@@ -18,7 +18,7 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
-from ispace_bringup.config import RunConfig, RunError
+from ispace_bringup.config import SPLITS, RunConfig, RunError
 from ispace_bringup.nc import NC_NAMES
 
 # The entry-point group of the ``ispace`` subcommands other packages add.
@@ -72,6 +72,13 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, live: bool = False) -> Non
         p.add_argument('--processes', action='store_true',
                        help='every node in its own process, over DDS (paced to the wall '
                             'clock)')
+        p.add_argument('--split', choices=SPLITS,
+                       help='the site and the NC on two hosts joined only by Zenoh over TLS, '
+                            'each on a ROS domain of its own (netns: two network namespaces '
+                            'of this machine; needs root); a processes run')
+        p.add_argument('--edge-at-site', action='store_true',
+                       help='perception at the site: the uplink carries the edge map (1-bit '
+                            'PNG) and the pose instead of frames (Sec. VII)')
         p.add_argument('--respawn', action='store_true',
                        help='with --processes: start a node that dies again (not the sim)')
         p.add_argument('--time-limit', type=float, default=60.0, help='[s] of sim time')
@@ -126,7 +133,8 @@ def loop_config(args: argparse.Namespace) -> RunConfig:
     if hasattr(args, 'out'):  # ispace run's own
         extra = dict(realtime=args.realtime, processes=args.processes,
                      time_limit=args.time_limit, out=Path(args.out),
-                     overwrite=args.overwrite, respawn=args.respawn)
+                     overwrite=args.overwrite, respawn=args.respawn, split=args.split,
+                     edge_at_site=args.edge_at_site)
     return RunConfig(
         world=args.world or 'default', goal=tuple(args.goal) if args.goal else None,
         start=tuple(args.start) if args.start else None, uplink_delay=up, downlink_delay=down,

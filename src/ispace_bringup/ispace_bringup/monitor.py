@@ -54,7 +54,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Bool, Header, UInt32
 
 from ispace_bringup.evaluation import ideal_path, solve_edges
-from ispace_bringup.graph import MONITOR_NAME, RUN_OUTPUTS, topic, topic_name
+from ispace_bringup.graph import MONITOR_NAME, RUN_OUTPUTS, entry, topic, topic_name
 from ispace_bringup.overlay import draw_overlay
 from ispace_bringup.run_state import RunState, Sample, StampTimes, TickTimes
 
@@ -81,7 +81,8 @@ class Monitor:
     :param out: the results folder, for the first camera frame (``overhead.png``).
     :param stamps: also note the arrivals of each stage's output (see the module).
     :param diagnostics: read the relays' counters (see :meth:`dropped`).
-    :param transport: what the uplink carries (the NC's image topic).
+    :param transport: what the uplink carries (the NC's image topic); ``edges``: the encoded
+        edge maps of ``--edge-at-site``, stamped with their frame's capture.
     :param nc_image: note the NC image's arrivals without ``stamps`` (a delaying uplink's
         release, for :func:`~ispace_bringup.latency.frame_latency`).
     :param picture: turns a decoded camera frame into the picture of the edge map's grid (a
@@ -146,9 +147,12 @@ class Monitor:
         # The monitor watches the site's JPEG stream for the overlay (not the NC's copy).
         sub(CompressedImage, 'camera', 'compressed', self._on_frame, SENSOR_QOS)
         if stamps or nc_image:
-            image_type = CompressedImage if transport == 'compressed' else Image
+            image_type = CompressedImage if transport in ('compressed', 'edges') else Image
+            uplink = (topic_name(entry('uplink', edge_at_site=True).template('output'),
+                                 robot=robot) if transport == 'edges'
+                      else topic('uplink', 'output', robot=robot, transport=transport))
             node.create_subscription(
-                image_type, topic('uplink', 'output', robot=robot, transport=transport),
+                image_type, uplink,
                 lambda msg: self._arrived('image', msg.header.stamp, always=True), SENSOR_QOS)
         if diagnostics:  # the relays of this robot publish in its namespace
             node.create_subscription(DiagnosticArray,

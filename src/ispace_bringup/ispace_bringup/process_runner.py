@@ -226,13 +226,20 @@ def _domain(config: RunConfig) -> int:
 
 
 def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
-                  log: Log) -> dict[str, Any]:
-    """Every node in its own process, over DDS on a private domain; this one watches."""
+                  log: Log, launcher: Launcher | None = None, goal_listeners: int | None = None,
+                  summary: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Every node in its own process, over DDS on a private domain; this one watches.
+
+    :param launcher: how each node is started (default: on this domain, as it is).
+    :param goal_listeners: the goal's subscribers awaited before it goes out (default: each
+        robot's planner and control; a split run's: the site bridge).
+    :param summary: entries added to the summary (they win over the runner's own).
+    """
     robot = world.robots[0].id
     domain = _domain(config)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    placed = expand([r.id for r in world.robots])
+    placed = expand([r.id for r in world.robots], edge_at_site=config.edge_at_site)
     # each robot's goal takers (its planner and control)
     takers = {p.fqn for r in world.robots for p in placed
               if topic_name(RUN_OUTPUTS['goal_pose'], robot=r.id)
@@ -263,10 +270,11 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
         timer = CallbackTimer(executor)
         with tempfile.TemporaryDirectory() as tmp:
             fleet = _Fleet(placed, params, tmp=Path(tmp), logs=logs, env=env,
-                           respawn=config.respawn, log=log)
+                           respawn=config.respawn, log=log, launcher=launcher)
             fleet.start_all()
             reason, wall = _watch_processes(config, monitors, timer, fleet,
-                                            listeners=len(takers) // len(world.robots),
+                                            listeners=goal_listeners or (
+                                                len(takers) // len(world.robots)),
                                             takers=takers, ready=record)
             _last_diagnostics(mon, timer, relays, [perception, planner])
         for recorder in recorders:
@@ -298,7 +306,8 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
                  **planner_figures(mon.statuses.get(planner)),
                  'wall_time_s': round(wall, 3), 'mode': 'processes', 'domain_id': domain,
                  'respawns': dict(fleet.respawns),
-                 'faults': [{k: v for k, v in f.items() if k != 'pid'} for f in fleet.faults]}
+                 'faults': [{k: v for k, v in f.items() if k != 'pid'} for f in fleet.faults],
+                 **(summary or {})}
         states = {rid: m.state for rid, m in monitors.items()}
         return conclude(config, states, out=out, reason=reason, world=world.name,
                         extra=extra, log=log, how=', one process per node', geometry=world)

@@ -114,7 +114,8 @@ def watch_robots(config: RunConfig, world: World, params: Params, node: Node, *,
             occupied_threshold=threshold,
             planner=planners.get(robot.id) if planners is not None else None,
             out=out if k == 0 else None, configuration=(growth, body),
-            stamps=processes, diagnostics=processes, transport=config.transport,
+            stamps=processes, diagnostics=processes,
+            transport='edges' if config.edge_at_site else config.transport,
             nc_image=config.uplink_delay > 0 or config.jitter > 0, picture=picture)
     return monitors
 
@@ -260,7 +261,7 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         return node
 
     try:
-        placed = expand([r.id for r in world.robots])
+        placed = expand([r.id for r in world.robots], edge_at_site=config.edge_at_site)
         for p in placed:  # import every class first: no import between two constructions
             p.entry.load()
         # The monitor's node exists first (it joins the executor after the loop's nodes).

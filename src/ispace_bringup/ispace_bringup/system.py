@@ -15,6 +15,8 @@ results folder. Three ways to drive it:
 - ``processes``: every node in its own process (``ispace-sim``, ...), talking over DDS on a
   private domain with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; the sim paces to the wall
   clock, and this process only watches and publishes the goal.
+- ``split``: as ``processes``, with the site and the NC on two hosts joined only by Zenoh
+  (``ispace_zenoh.split_runner``, found by its entry point).
 
 The robots are those of the world's ``robots:`` list. Only one robot is driven yet: a world
 with more than one is refused with a :class:`RunError` (exit status 2) before any node
@@ -24,12 +26,17 @@ starts, while the graph and the parameters are built for every robot.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
 from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_out, prepare_world
 
 __all__ = ['RunConfig', 'RunError', 'run']
+
+# The entry-point group of the ``--split`` runners (name: the way, e.g. netns).
+SPLITS_GROUP = 'ispace.splits'
 
 
 def _fresh(out: Path) -> bool:
@@ -47,6 +54,17 @@ def _undo(out: Path, *, existed: bool) -> None:
             pass
 
 
+def _split_runner(way: str) -> Callable[..., dict[str, Any]]:
+    """The runner of ``--split WAY``, from the entry points ``ispace.splits`` (ispace_zenoh).
+
+    :raises RunError: no installed package gives it.
+    """
+    for ep in entry_points(group=SPLITS_GROUP, name=way):
+        runner: Callable[..., dict[str, Any]] = ep.load()
+        return runner
+    raise RunError(f'--split {way}: no runner installed (package ispace_zenoh)')
+
+
 def run(config: RunConfig, *, log: Callable[[str], None] = print,
         on_step: Callable[[Any], None] | None = None) -> dict[str, Any]:
     """Run the loop and write the results folder; the summary dict (see README.md).
@@ -59,6 +77,8 @@ def run(config: RunConfig, *, log: Callable[[str], None] = print,
     from ispace_bringup.process_runner import run_processes
     from ispace_bringup.runners import run_in_process
 
+    if config.split is not None and not config.processes:  # a split run is one of processes
+        config = replace(config, processes=True)
     existed, fresh = Path(config.out).exists(), _fresh(Path(config.out))
     out = prepare_out(config)
     try:
@@ -71,5 +91,7 @@ def run(config: RunConfig, *, log: Callable[[str], None] = print,
     if config.processes:
         if on_step is not None:
             raise ValueError('on_step needs an in-process run')
+        if config.split is not None:
+            return _split_runner(config.split)(config, world, params=params, out=out, log=log)
         return run_processes(config, world, params=params, out=out, log=log)
     return run_in_process(config, world, params=params, out=out, log=log, on_step=on_step)

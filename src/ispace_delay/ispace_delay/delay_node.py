@@ -87,6 +87,7 @@ class DelayNode(Node):
         self._armed_ns: int | None = None  # the release the timer is armed for
         self._count_in = 0
         self._count_out = 0
+        self.bytes_out = 0  # serialised bytes released (what the link carried)
         self._dropped: Counter[str] = Counter({c: 0 for c in (*DROP_CAUSES, 'clock_reset')})
         self._delays: deque[float] = deque(maxlen=_DELAY_WINDOW)  # [s] measured
         # the last RECENT_WINDOW: (taken in [ns], lost) and (released [ns], delay [s])
@@ -236,6 +237,7 @@ class DelayNode(Node):
                 self.guard.reject(self._output_topic, 'unpublishable', f'{len(raw)} bytes: {exc}')
                 continue
             self._count_out += 1
+            self.bytes_out += len(raw)
             self._delays.append((now - received_ns) * 1e-9)
             self._recent_out.append((now, self._delays[-1]))
             late = (now - release_ns) * 1e-9
@@ -314,6 +316,7 @@ class DelayNode(Node):
             stats: dict[str, Any] = {
                 'in': self._count_in,
                 'out': self._count_out,
+                'bytes_out': self.bytes_out,
                 'dropped': sum(self._dropped.values()),
                 **{f'dropped_{c}': n for c, n in self._dropped.items()},
                 'queued': len(self._queue),

@@ -3,7 +3,9 @@
 Glue only: the algorithm is ``ispace_perception.edge_map.process_frame`` (``detector:
 edges``) or ``ispace_perception.obstacle_discs.template_frame`` (``detector: templates``, the
 baseline: discs of ``safety_radius`` around template-matched obstacle centres, in the same
-grid, and the pose by marker templates). Every output
+grid, and the pose by marker templates). At the site (``--edge-at-site``) it takes the
+camera's own frames (``image_topic``), publishes under ``output_namespace`` and sends the edge
+map encoded (``edge_map_encoding``, decoded at the NC by ``edge_decoder``). Every output
 carries the frame's capture stamp (the image header's). A bad frame (wrong encoding, size
 not matching ``step``, a side outside [16, 4096] px or not the workspace's aspect ratio, a
 bad stamp, a JPEG that does not decode) is skipped, counted by the node's
@@ -38,6 +40,7 @@ from ispace_common.conversions import (
     stamp_to_sec,
     xyyaw_to_pose,
 )
+from ispace_common.edge_msg import grid_to_compressed
 from ispace_common.image_codec import decode_bgr, peek_size
 from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
@@ -82,8 +85,18 @@ PARAMS = (
           'the image aspect ratio).', low=0.1, high=1000.0, read_only=True),
     Param('marker_id', 0, 'Marker id of this UGV (index into the marker palette).',
           low=0, high=markers.MAX_ROBOTS - 1, read_only=True),
-    Param('transport', 'raw', 'Input: raw = nc/camera/image_raw (sensor_msgs/Image bgr8), '
-          'compressed = nc/camera/image_raw/compressed (JPEG).', choices=('raw', 'compressed'),
+    Param('transport', 'raw', 'Input: raw = image_topic (sensor_msgs/Image bgr8), '
+          'compressed = image_topic/compressed (JPEG).', choices=('raw', 'compressed'),
+          read_only=True),
+    Param('image_topic', 'nc/camera/image_raw', 'The raw frames topic (compressed adds '
+          "'/compressed'): the NC's relayed copy, or /camera/image_raw when perception runs "
+          'at the site (--edge-at-site).', read_only=True),
+    Param('output_namespace', '', "Where edge_map, ugv_pose and other_robots go: '' = the "
+          "node's namespace, else this sub-namespace (site: the site's side of the uplink).",
+          read_only=True),
+    Param('edge_map_encoding', '', "'' = edge_map (nav_msgs/OccupancyGrid); png or rle = "
+          'edge_map/compressed instead (sensor_msgs/CompressedImage, ispace_common.edge_msg: '
+          'the lossless codec, the grid info in format).', choices=('', 'png', 'rle'),
           read_only=True),
     Param('body_radius', 0.12, 'UGV body (marker) radius [m].', low=0.01, high=2.0),
     Param('footprint_margin', DEFAULT_FOOTPRINT_MARGIN, 'Cleared beyond the body radius '
@@ -174,21 +187,28 @@ class PerceptionNode(Node):
         warm_up()  # compile (or load) the numba kernels now, not on the first frame
         # refused frames and the frame counters, on diagnostics
         self.guard = InputGuard(self, extra=self.counters)
-        # Edge maps: a planner that joins late needs the last one at once (latched).
-        self.edge_pub = self.create_publisher(OccupancyGrid, 'edge_map', LATCHED_QOS)
+        out = f"{self.values['output_namespace'].strip('/')}/".lstrip('/')
+        self.encoding = str(self.values['edge_map_encoding'])
+        # Edge maps: a planner that joins late needs the last one at once (latched); encoded
+        # for the uplink when perception runs at the site.
+        self.edge_pub = (self.create_publisher(CompressedImage, f'{out}edge_map/compressed',
+                                               LATCHED_QOS) if self.encoding else
+                         self.create_publisher(OccupancyGrid, f'{out}edge_map', LATCHED_QOS))
         # Poses: only the newest matters to the controller (sensor data).
-        self.pose_pub = self.create_publisher(PoseStamped, 'ugv_pose', SENSOR_QOS)
+        self.pose_pub = self.create_publisher(PoseStamped, f'{out}ugv_pose', SENSOR_QOS)
         # The other robots sensed, with their marker ids (the planner's traffic rules, and
         # viewers); latched like the edge map they go with, sent just before it.
-        self.others_pub = self.create_publisher(MarkerArray, 'other_robots', LATCHED_QOS)
+        self.others_pub = self.create_publisher(MarkerArray, f'{out}other_robots', LATCHED_QOS)
         self.robots_pub = (self.create_publisher(PoseArray, '~/robots', SENSOR_QOS)
                            if self.values['publish_robots'] else None)
         # Camera frames: a late frame is worthless (best effort, and only the newest waits).
+        self.image_topic = str(self.values['image_topic'])
         if self.values['transport'] == 'compressed':
-            self.create_subscription(CompressedImage, 'nc/camera/image_raw/compressed',
+            self.image_topic += '/compressed'
+            self.create_subscription(CompressedImage, self.image_topic,
                                      self.on_compressed, NEWEST_FRAME_QOS)
         else:
-            self.create_subscription(Image, 'nc/camera/image_raw', self.on_image,
+            self.create_subscription(Image, self.image_topic, self.on_image,
                                      NEWEST_FRAME_QOS)
         if self.values['stats_period'] > 0:
             self.create_timer(float(self.values['stats_period']), self._log_stats)
@@ -251,7 +271,7 @@ class PerceptionNode(Node):
             pixels = image_to_array(msg)
             self._check_frame(int(msg.width), int(msg.height), msg.header)
         except InvalidInputError as exc:
-            self._refuse('nc/camera/image_raw', exc)
+            self._refuse(self.image_topic, exc)
             return
         if msg.encoding == 'rgb8':
             pixels = cv2.cvtColor(pixels, cv2.COLOR_RGB2BGR)
@@ -264,7 +284,7 @@ class PerceptionNode(Node):
         """A compressed frame (JPEG or PNG; the header's size is checked before decoding)."""
         start = time.perf_counter()
         self.frames_received += 1
-        topic = 'nc/camera/image_raw/compressed'
+        topic = self.image_topic
         try:
             try:
                 self._check_frame(*peek_size(msg.data), msg.header)
@@ -308,9 +328,10 @@ class PerceptionNode(Node):
         self.others_pub.publish(robots_to_markers(
             [(r.marker_id, r.x, r.y, r.theta) for r in result.others],
             radius=float(self.values['body_radius']), header=out_header))
-        self.edge_pub.publish(
-            array_to_occupancy_grid(result.cells, resolution, header=out_header,
-                                    stamp=header.stamp))
+        grid = array_to_occupancy_grid(result.cells, resolution, header=out_header,
+                                       stamp=header.stamp)
+        self.edge_pub.publish(grid_to_compressed(grid, self.encoding) if self.encoding
+                              else grid)
         if result.own is not None:
             own = result.own
             self.pose_pub.publish(make_pose_stamped(own.x, own.y, own.theta, out_header))

@@ -1,0 +1,298 @@
+"""One NC host serving many sites through one Zenoh router, all on this machine (no ROS).
+
+Site ``k`` (``site<k>``, its UGV ``ugv<k>``) is a ROS domain of its own: the simulator of a
+one-robot world, the camera and a site bridge (``mode: client``) to the router. The NC host
+is one more domain: for every UGV its NC nodes (uplink relay, perception, control, planner,
+downlink relay) in namespace ``ugv<k>`` and an NC bridge of its own, a client of the same
+router. Only the router joins the domains; the key space (``ispace/site<k>/ugv<k>/...``)
+keeps the sites apart.
+
+Each site has its own clock, so on the NC host the topics that are one per site are taken
+in the UGV's namespace: the NC bridge republishes the site's ``/clock`` as ``/ugv<k>/clock``
+(every NC node of the UGV is remapped to it) and its camera stream as
+``/ugv<k>/camera/image_raw/compressed`` (the uplink relay's input); the keys are the same
+as the site's (:func:`ispace_zenoh.keys.key_topic` drops the UGV's namespace). Every process
+paces to the wall clock; automatic discovery stays on this host and the domains are private.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from ispace_bringup.config import RunConfig, node_parameters
+from ispace_bringup.graph import GRAPH
+from ispace_common.processes import stop_processes
+from ispace_sim.world import world_path
+
+from ispace_zenoh.split import CLOCK, bridge_parameters
+
+ROUTER_SCRIPT = 'ispace-zenoh-router'
+BRIDGE_SCRIPT = 'ispace-bridge'
+ROUTER_WAIT = 10.0  # [s] for the router's ``ready`` line
+SITE_NODES = tuple(e.name for e in GRAPH if e.scope == 'site')
+NC_NODES = tuple(e.name for e in GRAPH if e.scope == 'ugv')
+_CLK_TCK = os.sysconf('SC_CLK_TCK')
+
+
+@dataclass(frozen=True)
+class Site:
+    """Site ``index``: its name, its UGV and its ROS domain."""
+
+    index: int
+    domain: int
+
+    @property
+    def name(self) -> str:
+        """The site's name (the keys' second part)."""
+        return f'site{self.index}'
+
+    @property
+    def robot(self) -> str:
+        """Its UGV's id (the NC's namespace)."""
+        return f'ugv{self.index}'
+
+
+@dataclass
+class Proc:
+    """A started process: what it runs (``kind``: a node name, ``bridge`` or ``router``)."""
+
+    kind: str
+    side: str  # 'site', 'nc' or 'router'
+    robot: str
+    popen: subprocess.Popen[bytes]
+
+
+def domains(n: int, *, base: int | None = None) -> tuple[list[int], int]:
+    """The sites' domains and the NC host's: ``n + 1`` consecutive private ids.
+
+    :param base: the first; None: one of 101, 114, ..., 205 by this process's id.
+    """
+    first = 101 + (os.getpid() % 9) * 13 if base is None else base
+    if n < 1 or first < 0 or first + n > 232:
+        raise ValueError(f'{n} sites from domain {first} do not fit in ROS domains 0..232')
+    return list(range(first, first + n)), first + n
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 now."""
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return int(s.getsockname()[1])
+
+
+def site_world(base: str, robot: str, out: Path) -> Path:
+    """A copy of world ``base`` whose one robot is ``robot`` (marker 0: it is alone there)."""
+    data = yaml.safe_load(world_path(base).read_text())
+    data['robots'] = [{**data['robots'][0], 'id': robot, 'marker_id': 0}]
+    data['name'] = f'{data.get("name", "world")}_{robot}'
+    file = out / f'world_{robot}.yaml'
+    file.write_text(yaml.safe_dump(data, sort_keys=False))
+    return file
+
+
+def site_parameters(site: Site, world_file: Path, endpoint: str,
+                    rate: float) -> dict[str, dict[str, Any]]:
+    """Every node's parameters of one site and of its UGV's NC, by fully qualified name.
+
+    ``/<ugv>/bridge_site`` and ``/<ugv>/bridge_nc`` are the two bridges (both clients of the
+    router at ``endpoint``).
+    """
+    config = RunConfig(world=str(world_file), processes=True, camera_rate=rate,
+                       stamped_commands=True)
+    params = node_parameters(config, world_file)
+    rid = site.robot
+    uplink = params[f'/{rid}/uplink']
+    uplink['input_topic'] = f'/{rid}{uplink["input_topic"]}'
+    bridges = bridge_parameters(site.name, rid, endpoint=endpoint)
+    for side in bridges.values():
+        side.update(mode='client', listen='', connect=endpoint)
+    up = [t.lstrip('/') if not t.startswith(f'/{rid}/') else t
+          for t in bridges['nc']['incoming'].split(',')]
+    bridges['nc']['incoming'] = ','.join(up)  # one per site: in the UGV's namespace
+    params[f'/{rid}/bridge_site'] = bridges['site']
+    params[f'/{rid}/bridge_nc'] = bridges['nc']
+    return params
+
+
+def _command(script: str, name: str, namespace: str, params_file: Path,
+             remaps: Mapping[str, str]) -> list[str]:
+    cmd = [str(Path(sys.executable).parent / script), '--ros-args', '-r', f'__node:={name}',
+           '--params-file', str(params_file)]
+    if namespace:
+        cmd += ['-r', f'__ns:=/{namespace}']
+    for old, new in remaps.items():
+        cmd += ['-r', f'{old}:={new}']
+    return cmd
+
+
+@dataclass
+class Fleet:
+    """The router, every site's processes and the NC host's; started and stopped together.
+
+    :param n: the sites (one UGV each).
+    :param work: a folder for the worlds, parameter files and each process's log.
+    """
+
+    n: int
+    work: Path
+    rate: float = 5.0
+    world: str = 'default'
+    base_domain: int | None = None
+    clock_period: float | None = None  # [s] of the sims' /clock; None: the run's
+    procs: list[Proc] = field(default_factory=list)
+    sites: list[Site] = field(default_factory=list)
+    nc_domain: int = 0
+    endpoint: str = ''
+
+    def start(self) -> None:
+        """The router (once it is ready), then each site and its UGV's NC processes.
+
+        :raises RuntimeError: the router did not come up.
+        """
+        site_domains, self.nc_domain = domains(self.n, base=self.base_domain)
+        self.sites = [Site(k, d) for k, d in enumerate(site_domains)]
+        self.endpoint = f'tcp/127.0.0.1:{free_port()}'
+        self._router()
+        for site in self.sites:
+            self._site(site)
+
+    def _spawn(self, kind: str, side: str, robot: str, cmd: list[str], domain: int,
+               stem: str) -> None:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+        with open(self.work / f'{stem}.log', 'w') as log:
+            popen = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
+        self.procs.append(Proc(kind, side, robot, popen))
+
+    def _router(self) -> None:
+        exe = str(Path(sys.executable).parent / ROUTER_SCRIPT)
+        popen = subprocess.Popen([exe, '--listen', self.endpoint], stdout=subprocess.PIPE,
+                                 stderr=subprocess.STDOUT)
+        self.procs.append(Proc('router', 'router', '', popen))
+        assert popen.stdout is not None
+        ready, _, _ = select.select([popen.stdout], [], [], ROUTER_WAIT)
+        line = popen.stdout.readline().decode(errors='replace') if ready else ''
+        if not line.startswith('ready'):
+            raise RuntimeError(f'the Zenoh router did not start: {line.strip()!r}')
+
+    def _site(self, site: Site) -> None:
+        rid = site.robot
+        folder = self.work / site.name
+        folder.mkdir(parents=True, exist_ok=True)
+        params = site_parameters(site, site_world(self.world, rid, folder), self.endpoint,
+                                 self.rate)
+        if self.clock_period is not None:
+            params['/sim']['clock_period'] = self.clock_period
+        script = {e.name: e.script for e in GRAPH}
+        script['bridge_site'] = script['bridge_nc'] = BRIDGE_SCRIPT
+        for fqn, values in params.items():
+            parts = fqn.strip('/').split('/')
+            name, namespace = parts[-1], '/'.join(parts[:-1])
+            file = folder / f'{"_".join(parts)}.yaml'
+            file.write_text(yaml.safe_dump({fqn: {'ros__parameters': values}}))
+            at_site = name in SITE_NODES or name == 'bridge_site'
+            remaps = {} if at_site else {CLOCK: f'/{rid}{CLOCK}'}
+            kind = 'bridge' if name.startswith('bridge') else name
+            self._spawn(kind, 'site' if at_site else 'nc', rid,
+                        _command(script[name], name, namespace, file, remaps),
+                        site.domain if at_site else self.nc_domain, f'{site.name}_{name}')
+
+    def exited(self) -> list[str]:
+        """The processes that have exited (``side/robot/kind: status``); empty when all run."""
+        return [f'{p.side}/{p.robot}/{p.kind}: {p.popen.returncode}' for p in self.procs
+                if p.popen.poll() is not None]
+
+    def stop(self) -> None:
+        """SIGINT to every process (the router last), a bounded wait, SIGKILL if it lingers."""
+        nodes = [p.popen for p in self.procs if p.kind != 'router']
+        stop_processes(nodes, sig=signal.SIGINT, timeout=10.0)
+        stop_processes([p.popen for p in self.procs if p.kind == 'router'],
+                       sig=signal.SIGINT, timeout=5.0)
+
+    def __enter__(self) -> Fleet:
+        try:
+            self.start()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def cpu_seconds(pid: int) -> float:
+    """User plus system CPU time [s] of process ``pid`` so far (/proc/<pid>/stat); 0 if gone."""
+    try:
+        stat = Path(f'/proc/{pid}/stat').read_text()
+    except OSError:
+        return 0.0
+    fields = stat[stat.rindex(')') + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / _CLK_TCK  # utime, stime (fields 14, 15)
+
+
+def machine_busy() -> tuple[float, float]:
+    """Busy and total CPU time [s] of the whole machine so far (/proc/stat, every core)."""
+    values = [int(v) for v in Path('/proc/stat').read_text().split('\n')[0].split()[1:]]
+    idle = values[3] + values[4]  # idle, iowait
+    total = sum(values[:8])  # without guest times, which user already counts
+    return (total - idle) / _CLK_TCK, total / _CLK_TCK
+
+
+@dataclass
+class CpuWindow:
+    """CPU use over a window: per process and of the machine, from two readings."""
+
+    start: dict[int, float]
+    machine: tuple[float, float]
+    wall: float
+
+    @classmethod
+    def begin(cls, pids: list[int]) -> CpuWindow:
+        """Read every process's CPU time and the machine's now."""
+        return cls({p: cpu_seconds(p) for p in pids}, machine_busy(), time.monotonic())
+
+    def end(self) -> tuple[dict[int, float], float, float]:
+        """Each process's cores used (CPU s per wall s), the machine's, and the window [s]."""
+        wall = time.monotonic() - self.wall
+        used = {p: (cpu_seconds(p) - t0) / wall for p, t0 in self.start.items()}
+        busy, total = machine_busy()
+        cores = (os.cpu_count() or 1) * (busy - self.machine[0]) / max(total - self.machine[1],
+                                                                      1e-9)
+        return used, cores, wall
+
+
+def by_kind(procs: list[Proc], used: Mapping[int, float]) -> dict[str, float]:
+    """Cores used by each ``side/kind`` (``nc/perception``, ``site/sim``, ``router``)."""
+    out: dict[str, float] = {}
+    for p in procs:
+        key = p.kind if p.side == 'router' else f'{p.side}/{p.kind}'
+        out[key] = round(out.get(key, 0.0) + used.get(p.popen.pid, 0.0), 3)
+    return out
+
+
+def quantiles_ms(ages: list[float]) -> dict[str, float | None]:
+    """p50, p90, p99 and max [ms] of capture-to-command ages [s]; None when there are none."""
+    if not ages:
+        return {'p50': None, 'p90': None, 'p99': None, 'max': None}
+    a = np.asarray(ages) * 1e3
+    return {'p50': round(float(np.quantile(a, 0.5)), 1),
+            'p90': round(float(np.quantile(a, 0.9)), 1),
+            'p99': round(float(np.quantile(a, 0.99)), 1), 'max': round(float(a.max()), 1)}
+
+
+def pids(procs: list[Proc]) -> Iterator[int]:
+    """The pids of ``procs``."""
+    return (p.popen.pid for p in procs)

@@ -1,0 +1,202 @@
+"""``ispace run --split netns``: the site and the NC on two hosts of one machine, over Zenoh.
+
+This process makes the two hosts (:class:`~ispace_bringup.netns.HostPair`: namespaces
+``site`` and ``nc`` joined by a veth) and the deployment's certificates (a CA, the site's and
+the NC's, the NC's naming its veth address), then runs the processes run *inside the site
+namespace* (``python -m ispace_zenoh.split_runner JOB``): its watcher (monitor, goals,
+results) sits on the site's ROS domain beside the simulator and the camera, as it reads the
+ground truth. That run starts the NC's nodes (relays, perception, planner, control) inside
+the NC namespace on a ROS domain of their own, and one ``zenoh_bridge`` on each side: the
+site's connects to the NC's veth address over TLS with mutual authentication, the NC's
+listens there. DDS discovery reaches only each namespace's loopback: only Zenoh crosses.
+
+What crosses is :func:`ispace_zenoh.split.crossing` (up: ``/clock``, so the NC follows the
+simulator's time, the camera stream and the goal; down: ``cmd_vel``) plus, down, the
+evaluation traffic the watcher needs of the NC (:data:`EVALUATION`: the edge map whose
+first copy gives the ideal path, the pose, control's commands, the plan, ``goal_reachable``
+and the diagnostics); a real deployment (``ispace site``) does not send it.
+
+``ispace_bringup.system`` finds :func:`run_split` through the entry point group
+``ispace.splits`` (``netns``), so that the run's package does not depend on this one.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from ispace_bringup.config import RunConfig, RunError
+from ispace_bringup.graph import Placed, topic, topic_name
+from ispace_bringup.results import Log
+from ispace_bringup.runners import Params
+from ispace_sim.world import World
+
+SITE = 'site'  # the site's name (its keys' second part and its certificate's name)
+NC = 'nc'  # the NC's certificate name
+PORT = 7447  # where the NC listens on its veth address
+# NC topics the watcher takes for the evaluation: (node, role) of the graph table. The first
+# guidance field gives the ideal path (the baseline's first plan), the relayed frames and
+# the pose the stage latencies.
+EVALUATION = (('uplink', 'output'), ('perception', 'edge_map'), ('perception', 'ugv_pose'),
+              ('planner', 'guidance_field'), ('planner', 'plan'),
+              ('planner', 'goal_reachable'), ('control', 'cmd_vel'))
+BRIDGE = 'ispace-bridge'
+BRIDGE_NODE = 'zenoh_bridge'
+
+
+def evaluation_topics(robot: str, transport: str = 'compressed') -> tuple[str, ...]:
+    """The NC topics of ``robot`` that come down for the watcher only (not in a deployment)."""
+    return (*(topic(node, role, robot=robot, transport=transport)
+              for node, role in EVALUATION),
+            topic_name('{ns}/diagnostics', robot=robot))
+
+
+def split_bridges(robot: str, *, endpoint: str, tls_dir: str, transport: str,
+                  evaluation: bool, site: str = SITE,
+                  nc_name: str = NC) -> dict[str, dict[str, Any]]:
+    """Both bridges' parameters of one UGV; with ``evaluation``, the watcher's topics too."""
+    from ispace_zenoh.split import bridge_parameters
+
+    sides = bridge_parameters(site, robot, endpoint=endpoint, transport=transport,
+                              tls_dir=tls_dir, nc_name=nc_name)
+    if evaluation:
+        extra = ','.join(evaluation_topics(robot, transport))
+        sides['nc']['outgoing'] += ',' + extra
+        sides['site']['incoming'] += ',' + extra
+    return sides
+
+
+def bridge_command(robot: str, values: dict[str, Any], params_file: Path) -> list[str]:
+    """The command of one side's bridge for ``robot`` (its parameters written to a file)."""
+    import yaml
+
+    fqn = f'/{robot}/{BRIDGE_NODE}'
+    params_file.write_text(yaml.safe_dump({fqn: {'ros__parameters': values}}))
+    return [str(Path(sys.executable).parent / BRIDGE), '--ros-args', '-r',
+            f'__node:={BRIDGE_NODE}', '-r', f'__ns:=/{robot}', '--params-file', str(params_file)]
+
+
+def run_split(config: RunConfig, world: World, *, params: Params, out: Path,
+              log: Log) -> dict[str, Any]:
+    """The run with the site and the NC in two network namespaces; the summary.
+
+    :raises RunError: namespaces cannot be made here, or the world has several robots.
+    """
+    from ispace_bringup.netns import HostPair, unavailable_reason
+    from ispace_bringup.signals import stop_requested
+
+    from ispace_zenoh.certs import make_set, write_set
+
+    if config.split != 'netns':
+        raise RunError(f'--split {config.split}: not a way this run knows')
+    if len(world.robots) != 1:
+        raise RunError('--split drives one UGV yet; the world has '
+                       f'{len(world.robots)}')
+    if getattr(config, 'edge_at_site', False):
+        raise RunError('--split with --edge-at-site: not yet (the crossing is that of frames)')
+    reason = unavailable_reason()
+    if reason is not None:
+        raise RunError(f'--split netns: {reason}')
+    with tempfile.TemporaryDirectory(prefix='ispace-split-') as tmp, HostPair() as pair:
+        certs = Path(tmp) / 'certs'
+        write_set(certs, make_set(SITE, NC, [pair.host('nc').address]))
+        job = Path(tmp) / 'job.pickle'
+        result = Path(tmp) / 'summary.pickle'
+        job.write_bytes(pickle.dumps({
+            'config': config, 'world': world, 'params': params, 'out': out,
+            'site': pair.host('site'), 'nc': pair.host('nc'), 'certs': str(certs),
+            'result': str(result)}))
+        inner = pair.host('site').popen(
+            [sys.executable, '-m', 'ispace_zenoh.split_runner', str(job)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        stream = inner.stdout
+        assert stream is not None
+
+        def relay() -> None:  # the run's log lines, as they come
+            for line in stream:
+                log(line.decode(errors='replace').rstrip('\n'))
+
+        reader = threading.Thread(target=relay, daemon=True)
+        reader.start()
+        forwarded = False
+        while inner.poll() is None:  # a stop signal to this process goes on to the run
+            if stop_requested() and not forwarded:
+                inner.send_signal(signal.SIGINT)
+                forwarded = True
+            time.sleep(0.1)
+        reader.join(timeout=5.0)
+        code = inner.returncode
+        if not result.exists():
+            raise RunError(f'--split netns: the run inside the site namespace failed '
+                           f'(status {code}); its output is above')
+        summary: dict[str, Any] = pickle.loads(result.read_bytes())
+        if isinstance(summary, Exception):
+            raise summary
+        return summary
+
+
+def _inner(job_file: Path) -> int:
+    """The run inside the site namespace (the job this module's outer part wrote)."""
+    from ispace_bringup.netns import Host, ros_env
+    from ispace_bringup.process_runner import _domain, run_processes
+    from ispace_bringup.signals import stop_on_signals
+    from ispace_common.processes import stop_processes
+
+    job = pickle.loads(job_file.read_bytes())
+    config: RunConfig = job['config']
+    site, nc = job['site'], job['nc']
+    assert isinstance(site, Host) and isinstance(nc, Host)
+    robot = job['world'].robots[0].id
+    domain = _domain(config)
+    nc_domain = (domain + 1) % 233  # apart in any case: another namespace
+    sides = split_bridges(robot, endpoint=f'tls/{nc.address}:{PORT}', tls_dir=job['certs'],
+                          transport=config.transport, evaluation=True)
+    logs = Path(job['out']) / 'logs'
+    logs.mkdir(parents=True, exist_ok=True)
+    tmp = Path(job_file).parent
+
+    def launcher(placed: Placed, cmd: list[str],
+                 env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
+        if placed.robot is None:  # a site node: here, on the site's domain
+            return cmd, env
+        return nc.wrap(cmd, ros_env(nc_domain, env))
+
+    bridges: list[subprocess.Popen[bytes]] = []
+    site_env = ros_env(domain)
+    try:
+        for side, host, env in (('nc', nc, ros_env(nc_domain)), ('site', None, site_env)):
+            cmd = bridge_command(robot, sides[side], tmp / f'bridge_{side}.yaml')
+            if host is not None:
+                cmd = host.command(cmd)
+            with open(logs / f'{robot}.{BRIDGE_NODE}_{side}.log', 'w') as fh:
+                bridges.append(subprocess.Popen(cmd, env=env, stdout=fh,
+                                                stderr=subprocess.STDOUT))
+        with stop_on_signals():
+            summary: Any = run_processes(
+                config, job['world'], params=job['params'], out=Path(job['out']),
+                log=lambda s: print(s, flush=True), launcher=launcher, goal_listeners=1,
+                summary={'mode': 'split', 'split': {
+                    'how': 'netns', 'site': {'namespace': site.name, 'address': site.address,
+                                             'domain_id': domain},
+                    'nc': {'namespace': nc.name, 'address': nc.address,
+                           'domain_id': nc_domain},
+                    'link': f'tls/{nc.address}:{PORT}'}})
+    except Exception as exc:  # handed to the outer process, which raises it
+        summary = exc
+    finally:
+        stop_processes(bridges, timeout=5.0)
+    Path(job['result']).write_bytes(pickle.dumps(summary))
+    return 0
+
+
+if __name__ == '__main__':
+    os.environ.setdefault('PYTHONUNBUFFERED', '1')
+    sys.exit(_inner(Path(sys.argv[1])))

@@ -1,0 +1,67 @@
+"""``ispace run --split netns`` arrives as the same run in one process paced to the wall clock.
+
+The site and the NC run in two network namespaces, only Zenoh over TLS between them.
+
+Skipped, with the reason, where network namespaces cannot be made (not root, no ``ip``).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from ispace_bringup.config import RunConfig, RunError
+from ispace_bringup.netns import namespaces, unavailable_reason
+from ispace_bringup.system import run
+from ispace_zenoh.split import bridge_parameters
+from ispace_zenoh.split_runner import evaluation_topics, split_bridges
+
+REASON = unavailable_reason()
+needs_netns = pytest.mark.skipif(REASON is not None, reason=str(REASON))
+
+
+def test_evaluation_traffic_comes_down_only_in_the_split_run() -> None:
+    kw = dict(endpoint='tls/10.0.0.2:7447', tls_dir='/certs', transport='compressed')
+    plain = split_bridges('ugv0', evaluation=False, **kw)
+    assert plain == bridge_parameters('site', 'ugv0', endpoint=kw['endpoint'],
+                                      tls_dir='/certs', nc_name='nc')
+    both = split_bridges('ugv0', evaluation=True, **kw)
+    extra = set(evaluation_topics('ugv0'))
+    assert {'/ugv0/edge_map', '/ugv0/guidance_field', '/ugv0/goal_reachable'} <= extra
+    assert set(both['nc']['outgoing'].split(',')) == (
+        set(plain['nc']['outgoing'].split(',')) | extra)
+    assert set(both['site']['incoming'].split(',')) == (
+        set(plain['site']['incoming'].split(',')) | extra)
+    assert both['nc']['incoming'] == plain['nc']['incoming']  # nothing more goes up
+    assert both['site']['connect'] == both['nc']['listen'] == kw['endpoint']
+
+
+def test_split_is_a_processes_run_not_an_in_process_one(tmp_path: Path) -> None:
+    with pytest.raises(RunError, match='--realtime'):
+        RunConfig(split='netns', realtime=True)
+    with pytest.raises(RunError, match='--split'):
+        RunConfig(split='docker')
+    ispace = str(Path(sys.executable).parent / 'ispace')
+    done = subprocess.run([ispace, 'run', '--split', 'netns', '--realtime', '--out',
+                           str(tmp_path / 'x')], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and '--realtime' in done.stderr
+    assert not (tmp_path / 'x').exists()
+
+
+@needs_netns
+def test_split_run_arrives_as_the_paced_run_in_one_process(tmp_path: Path) -> None:
+    kw = dict(world='default', uplink_delay=0.15, downlink_delay=0.15, time_limit=60.0)
+    paced = run(RunConfig(out=tmp_path / 'paced', realtime=True, **kw), log=lambda s: None)
+    split = run(RunConfig(out=tmp_path / 'split', split='netns', **kw), log=lambda s: None)
+    assert paced['reached'] and split['reached'], (paced['reason'], split['reason'])
+    assert split['collisions'] == 0
+    assert split['mode'] == 'split'
+    site, nc = split['split']['site'], split['split']['nc']
+    assert site['namespace'] != nc['namespace'] and site['address'] != nc['address']
+    assert split['split']['link'].startswith('tls/' + nc['address'])
+    assert abs(split['max_error_cm'] - paced['max_error_cm']) <= 1.0, (
+        split['max_error_cm'], paced['max_error_cm'])
+    assert split['frames_processed'] > 0 and split['latency_ms']['perception'] is not None
+    assert not {site['namespace'], nc['namespace']} & set(namespaces())  # removed
