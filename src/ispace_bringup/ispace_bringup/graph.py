@@ -331,10 +331,12 @@ def _decoder(s: NodeSetup) -> Parameters:
 EDGE_MAP_ENCODING = 'png'
 
 
-def _relay(name: str, message_type: str, source: str, target: str) -> Entry:
+def _relay(name: str, message_type: str, source: str, target: str, *,
+           work: tuple[str, ...] = ()) -> Entry:
     return Entry(name, 'ispace_delay.delay_node:DelayNode', 'ispace-delay', 'ugv',
                  _uplink_of(message_type), inputs={'input': source},
-                 outputs={'output': target}, in_process=_RELAY_IN_PROCESS, takes_name=True)
+                 outputs={'output': target}, work=work, in_process=_RELAY_IN_PROCESS,
+                 takes_name=True)
 
 
 # --edge-at-site (the paper's Sec. VII): perception at the site on the raw frames; the
@@ -348,11 +350,8 @@ _EDGE_AT_SITE: tuple[Entry, ...] = (
           outputs={'edge_map/compressed': '{ns}/site/edge_map/compressed',
                    'ugv_pose': '{ns}/site/ugv_pose', 'other_robots': '{ns}/site/other_robots'},
           work=('image_raw',)),
-    Entry('uplink', 'ispace_delay.delay_node:DelayNode', 'ispace-delay', 'ugv',
-          _uplink_of('sensor_msgs/msg/CompressedImage'),
-          inputs={'input': '{ns}/site/edge_map/compressed'},
-          outputs={'output': '{ns}/nc/edge_map/compressed'},
-          work=('compressed', 'timer'), in_process=_RELAY_IN_PROCESS, takes_name=True),
+    _relay('uplink', 'sensor_msgs/msg/CompressedImage', '{ns}/site/edge_map/compressed',
+           '{ns}/nc/edge_map/compressed', work=('compressed', 'timer')),
     _relay('uplink_pose', 'geometry_msgs/msg/PoseStamped', '{ns}/site/ugv_pose',
            '{ns}/ugv_pose'),
     _relay('uplink_others', 'visualization_msgs/msg/MarkerArray', '{ns}/site/other_robots',
