@@ -11,7 +11,6 @@ theirs.
 from __future__ import annotations
 
 import argparse
-import ipaddress
 import os
 import sys
 from importlib.metadata import entry_points
@@ -168,19 +167,6 @@ def open_graph(args: argparse.Namespace, parser: argparse.ArgumentParser | None 
     return live_loop(loop_config(args), visible=args.visible,
                      domain_id=args.domain_id if args.visible else None,
                      world_goals=args.world_goals)
-
-
-def is_loopback(host: str) -> bool:
-    """Whether a server bound to ``host`` is reached from this machine only.
-
-    127.0.0.0/8, ::1 and ``localhost``; a name or any other address is not.
-    """
-    if host.lower() == 'localhost':
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 def add_plugin_commands(sub: Any) -> None:

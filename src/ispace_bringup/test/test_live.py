@@ -144,6 +144,6 @@ def test_a_command_that_cannot_load_says_why_and_the_others_work(monkeypatch, ca
     ('LOCALHOST', True), ('0.0.0.0', False), ('10.1.2.3', False), ('::', False),
     ('robot-lab', False), ('', False)])
 def test_loopback_hosts(host: str, loopback: bool) -> None:
-    from ispace_bringup.live_cli import is_loopback
+    from ispace_common.network import is_loopback
 
     assert is_loopback(host) is loopback
