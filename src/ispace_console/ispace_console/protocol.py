@@ -4,10 +4,12 @@ Client -> server text messages are JSON objects with a ``type``: ``goal`` (``rob
 either view fractions ``u``, ``v`` or map ``x``, ``y`` [m]), ``link`` (``robot`` or
 ``all``; ``link`` ``uplink``, ``downlink`` or ``both``, default both; any of ``delay``,
 ``jitter`` [s], ``loss``), ``stop`` (``hold`` true or false). Anything else is a
-:class:`Refusal` whose text the page shows: not JSON, not an object, an unknown type, an
-unknown robot, a value that is not a JSON number (or NaN, or a bool) or out of its range.
-Server -> client binary messages: a 4-byte big-endian header length, the JSON header, the
-payload (:func:`pack_binary`). No ROS imports.
+:class:`Refusal` whose text the page shows: longer than :data:`MAX_MESSAGE` bytes, not
+UTF-8, not JSON (nested too deep for the decoder too), not an object, an unknown type, an
+unknown robot, a value that is not a JSON number (or a bool, NaN, +-Infinity, or too large
+for a float) or out of its range. :func:`parse_request` is total: whatever it is given, it
+returns a request or a refusal. Server -> client binary messages: a 4-byte big-endian
+header length, the JSON header, the payload (:func:`pack_binary`). No ROS imports.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Any
 LINKS = ('uplink', 'downlink')
 LINK_VALUES = ('delay', 'jitter', 'loss')
 MAX_MESSAGE = 4096  # [bytes] a longer client message is refused unread
+_SHOWN = 40  # [characters] of a refused value quoted back
 
 
 @dataclass(frozen=True)
@@ -67,13 +70,27 @@ Request = GoalRequest | LinkRequest | StopRequest
 Limits = Mapping[str, tuple[float, float]]
 
 
+def _show(value: Any) -> str:
+    """A value as JSON, cut short; never raises (any value the decoder made)."""
+    try:
+        text = json.dumps(value)
+    except (ValueError, TypeError, RecursionError):
+        text = type(value).__name__
+    return text[:_SHOWN] + ('…' if len(text) > _SHOWN else '')
+
+
 def _number(msg: Mapping[str, Any], key: str, kind: str) -> float | Refusal:
     value = msg[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return Refusal(kind, f'{key} must be a number, got {json.dumps(value)[:40]}')
-    if not math.isfinite(value):
-        return Refusal(kind, f'{key} must be a finite number, got {value}')
-    return float(value)
+        return Refusal(kind, f'{key} must be a number, got {_show(value)}')
+    try:
+        number = float(value)
+    except OverflowError:  # an integer of hundreds of digits
+        return Refusal(kind, f'{key} must be a finite number, got an integer too large '
+                             'for a float')
+    if not math.isfinite(number):
+        return Refusal(kind, f'{key} must be a finite number, got {number}')
+    return number
 
 
 def _robot(msg: Mapping[str, Any], kind: str, robots: Sequence[str],
@@ -83,7 +100,7 @@ def _robot(msg: Mapping[str, Any], kind: str, robots: Sequence[str],
         return 'all'
     if not isinstance(rid, str) or rid not in robots:
         known = ', '.join(robots) + (', all' if allow_all else '')
-        return Refusal(kind, f'unknown robot {json.dumps(rid)[:40]} (known: {known})')
+        return Refusal(kind, f'unknown robot {_show(rid)} (known: {known})')
     return rid
 
 
@@ -114,8 +131,7 @@ def _link(msg: Mapping[str, Any], robots: Sequence[str], limits: Limits) -> Requ
         return rid
     link = msg.get('link', 'both')
     if link not in (*LINKS, 'both'):
-        return Refusal('link', f'link must be uplink, downlink or both, got '
-                               f'{json.dumps(link)[:40]}')
+        return Refusal('link', f'link must be uplink, downlink or both, got {_show(link)}')
     values: dict[str, float] = {}
     for key in LINK_VALUES:
         if key not in msg:
@@ -138,22 +154,30 @@ def _link(msg: Mapping[str, Any], robots: Sequence[str], limits: Limits) -> Requ
 def _stop(msg: Mapping[str, Any]) -> Request | Refusal:
     hold = msg.get('hold', True)
     if not isinstance(hold, bool):
-        return Refusal('stop', f'hold must be true or false, got {json.dumps(hold)[:40]}')
+        return Refusal('stop', f'hold must be true or false, got {_show(hold)}')
     return StopRequest(hold)
 
 
 def parse_request(text: str | bytes, robots: Sequence[str], limits: Limits) -> Request | Refusal:
-    """The request of one client message, or why it is refused.
+    """The request of one client message, or why it is refused; never raises.
 
+    :param text: the message (bytes: UTF-8 text).
     :param robots: the robot ids a request may name.
     :param limits: the ranges of the link values.
     """
-    if len(text) > MAX_MESSAGE:
-        return Refusal('message', f'message of {len(text)} bytes refused (at most '
-                                  f'{MAX_MESSAGE})')
+    size = len(text if isinstance(text, bytes) else text.encode('utf-8', 'surrogatepass'))
+    if size > MAX_MESSAGE:
+        return Refusal('message', f'message of {size} bytes refused (at most {MAX_MESSAGE})')
+    if isinstance(text, bytes):
+        try:
+            text = text.decode('utf-8')
+        except UnicodeDecodeError as exc:
+            return Refusal('message', f'not UTF-8 text: {exc.reason} at byte {exc.start}')
     try:
         msg = json.loads(text)
-    except (ValueError, UnicodeDecodeError) as exc:
+    except RecursionError:
+        return Refusal('message', 'not JSON this server reads: nested too deep')
+    except ValueError as exc:  # JSONDecodeError; an integer of more digits than Python takes
         return Refusal('message', f'not JSON: {exc}')
     if not isinstance(msg, dict):
         return Refusal('message', 'a message must be a JSON object with a "type"')
@@ -164,7 +188,7 @@ def parse_request(text: str | bytes, robots: Sequence[str], limits: Limits) -> R
         return _link(msg, robots, limits)
     if kind == 'stop':
         return _stop(msg)
-    return Refusal('message', f'unknown message type {json.dumps(kind)[:40]} (goal, link, '
+    return Refusal('message', f'unknown message type {_show(kind)} (goal, link, '
                               'stop)')
 
 

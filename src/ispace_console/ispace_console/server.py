@@ -2,12 +2,17 @@
 
 ``/`` is the package's ``static/index.html``, ``/static/<file>`` its assets (nothing comes
 from the internet), ``/ws`` the WebSocket of the protocol in :mod:`ispace_console.protocol`
-and README.md ("Operator console"). With a token, ``/`` and ``/ws`` need ``?token=T``
-(403 without it). Each client gets ``hello``, then every item of the
+and README.md ("Operator console"). Every request must name the console in its ``Host``,
+``/ws`` must come from the console's own page (``Origin``), and with a token ``/`` and
+``/ws`` need ``?token=T``: else 403 with a short text, before any WebSocket opens (the
+rules: :mod:`ispace_console.access`). Each client gets ``hello``, then every item of the
 :class:`~ispace_console.hub.Hub` newer than it has been sent (the newest only: a slow client
 skips frames rather than queueing them): ``map``, ``field`` and ``state`` as JSON, the view
 and the edge map as binary messages. Its requests are parsed here, refused at once when
-malformed, else handed to the ROS side and answered with its ``ack`` or ``refused``.
+malformed, else handed to the ROS side and answered with its ``ack`` or ``refused``;
+whatever a client sends, the socket keeps being served, except a message over
+:data:`MAX_READ` (closed: 1009, message too big) or a text frame that is not UTF-8 (1007,
+as RFC 6455 asks).
 """
 
 from __future__ import annotations
@@ -15,20 +20,26 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import secrets
 import threading
-from collections.abc import Hashable
+from collections.abc import Awaitable, Callable, Hashable, Iterable
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 from aiohttp import WSCloseCode, WSMsgType, web
 
+from ispace_console.access import Access, Local
+from ispace_console.hosts import normal_name
 from ispace_console.hub import Hub, Requests
 from ispace_console.protocol import Limits, Refusal, pack_binary, parse_request
 
 _log = logging.getLogger(__name__)
 STATIC = Path(__file__).resolve().parent / 'static'
 REPLY_TIMEOUT = 10.0  # [s] the ROS side has to answer a request
+# [bytes] the longest client message read (aiohttp's default); a longer one closes the socket
+# (1009). Those over the protocol's MAX_MESSAGE and up to this are refused, the socket kept.
+MAX_READ = 4 << 20
+Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
 # the order items go out in when several are new: a frame is drawn on its map
 _ORDER = {'map': 0, 'edges': 1, 'field': 2, 'state': 3, 'frame': 4}
 
@@ -41,20 +52,27 @@ class ConsoleServer:
     """The aiohttp application of the console.
 
     :param mode: ``world`` (a loop run here) or ``attach``.
-    :param token: needed in the URL of ``/`` and ``/ws`` when not None.
+    :param token: needed in the URL of ``/`` and ``/ws`` when not None (never empty).
+    :param host: the address it is served on: the ``Host`` names it answers to follow.
+    :param allowed_hosts: more names it answers to: (name, None) with its own port, or
+        (name, port) as they are (``--allowed-host``).
+    :raises ValueError: an empty token.
     """
 
     def __init__(self, hub: Hub, requests: Requests, *, robots: list[str], mode: str,
                  world: str | None, limits: Limits, token: str | None = None,
-                 static: Path = STATIC) -> None:
+                 static: Path = STATIC, host: str = '127.0.0.1',
+                 allowed_hosts: Iterable[tuple[str, int | None]] = ()) -> None:
         self.hub, self.requests = hub, requests
         self.robots, self.mode, self.world = list(robots), mode, world
         self.limits, self.token, self.static = limits, token, static
+        self.host, self.allowed_hosts = host, list(allowed_hosts)
+        self.access = Access.bound_to(host, allowed=self.allowed_hosts, token=token)
         self.sockets: set[web.WebSocketResponse] = set()  # the clients connected now
 
     def app(self) -> web.Application:
-        """The application: ``/``, ``/static``, ``/ws``."""
-        app = web.Application()
+        """The application: ``/``, ``/static``, ``/ws``, each behind the Host check."""
+        app = web.Application(middlewares=[self._check_host])
         app.router.add_get('/', self._index)
         app.router.add_get('/ws', self._ws)
         if self.static.is_dir():
@@ -68,10 +86,25 @@ class ConsoleServer:
             with contextlib.suppress(Exception):
                 await ws.close(code=WSCloseCode.GOING_AWAY, message=b'server stopping')
 
+    @staticmethod
+    def _local(request: web.Request) -> Local | None:
+        """(address, port) the request came in at; None when its connection is gone."""
+        sockname = request.get_extra_info('sockname')
+        if not isinstance(sockname, tuple) or len(sockname) < 2:
+            return None
+        return str(sockname[0]), int(sockname[1])
+
+    @web.middleware
+    async def _check_host(self, request: web.Request, handler: Handler) -> web.StreamResponse:
+        """Refuse (403) a request whose Host is not a name of this console: DNS rebinding."""
+        refusal = self.access.host_refusal(request.headers.getall('Host', []),
+                                           self._local(request))
+        if refusal is not None:
+            raise web.HTTPForbidden(text=refusal)
+        return await handler(request)
+
     def _allowed(self, request: web.Request) -> bool:
-        if self.token is None:
-            return True
-        return secrets.compare_digest(request.query.get('token', ''), self.token)
+        return self.access.token_ok(request.query.get('token'))
 
     async def _index(self, request: web.Request) -> web.StreamResponse:
         if not self._allowed(request):
@@ -93,7 +126,11 @@ class ConsoleServer:
     async def _ws(self, request: web.Request) -> web.StreamResponse:
         if not self._allowed(request):
             raise web.HTTPForbidden(text='a token is needed: /ws?token=…')
-        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=1 << 16)
+        refusal = self.access.origin_refusal(request.headers.getall('Origin', []),
+                                             self._local(request))
+        if refusal is not None:
+            raise web.HTTPForbidden(text=refusal)
+        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=MAX_READ)
         await ws.prepare(request)
         loop = asyncio.get_running_loop()
         wake = asyncio.Event()
@@ -113,9 +150,11 @@ class ConsoleServer:
                 if msg.type == WSMsgType.TEXT:
                     reply = await self._answer(msg.data)
                 elif msg.type == WSMsgType.BINARY:
-                    reply = Refusal('message', 'binary messages are not taken: send JSON '
-                                               'text').as_json()
-                else:
+                    reply = Refusal('message', f'binary message of {len(msg.data)} bytes '
+                                               'refused: send JSON text').as_json()
+                else:  # ERROR: aiohttp closes the socket (too big: 1009, not UTF-8: 1007)
+                    if msg.type == WSMsgType.ERROR:
+                        _log.info('client WebSocket closed: %s', msg.data)
                     continue
                 async with lock:
                     await ws.send_json(reply)
@@ -129,7 +168,14 @@ class ConsoleServer:
         return ws
 
     async def _answer(self, text: str) -> dict[str, Any]:
-        """The reply to one client message."""
+        """The reply to one client message; a failure here is a refusal, never the socket's end."""
+        try:
+            return await self._reply(text)
+        except Exception as exc:  # a bug behind the parser: the client is told, the socket kept
+            _log.exception('reply to a client message failed')
+            return Refusal('message', f'internal error: {type(exc).__name__}').as_json()
+
+    async def _reply(self, text: str) -> dict[str, Any]:
         request = parse_request(text, self.robots, self.limits)
         if isinstance(request, Refusal):
             return request.as_json()
@@ -209,6 +255,14 @@ async def serve(app: web.Application, host: str, port: int, stop: asyncio.Event,
         await runner.cleanup()
 
 
+def page_url(host: str, port: int, token: str | None) -> str:
+    """The page's URL on ``host:port``, with the token (quoted) when there is one."""
+    name = normal_name(host) or host
+    shown = f'[{name}]' if ':' in name else name
+    query = f'?token={quote(token, safe="")}' if token else ''
+    return f'http://{shown}:{port}/{query}'
+
+
 class ServerThread:
     """The console's server in a thread of its own (tests, and tools that keep the main one).
 
@@ -242,8 +296,7 @@ class ServerThread:
         self._thread.start()
         if not self._ready.wait(10.0) or self.error is not None:
             raise RuntimeError(f'the console server did not start: {self.error!r}')
-        query = f'?token={token}' if token else ''
-        self.url = f'http://{host}:{self.port}/{query}'
+        self.url = page_url(host, self.port, token)
 
     def close(self) -> None:
         """Stop serving and join the thread."""

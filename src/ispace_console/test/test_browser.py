@@ -10,7 +10,9 @@ the nodes themselves. Each test opens its own page and keeps its screenshots in 
 
 from __future__ import annotations
 
+import http.server
 import math
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -217,3 +219,43 @@ def test_the_page_passes_its_token_on_to_the_websocket(console: Console, tab: Ta
     page.wait_for_function('window.ispace.connected && window.ispace.firstPaintMs !== null',
                            timeout=10_000)
     assert robot_status(page, 'ugv0') in STATUS_TEXTS
+
+
+class _Elsewhere(http.server.BaseHTTPRequestHandler):
+    """Another site's page: any path, one empty document."""
+
+    def do_GET(self) -> None:
+        body = b'<!doctype html><title>elsewhere</title>'
+        self.send_response(200)
+        self.send_header('Content-Type', 'text/html')
+        self.send_header('Content-Length', str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, *args: Any) -> None:
+        pass
+
+
+def test_only_the_consoles_own_origin_opens_its_websocket(console: Console, tab: Tab) -> None:
+    page = tab.page
+    port = console.web.port
+    # the page by its other loopback name is the console's own origin too
+    page.goto(console.url.replace('127.0.0.1', 'localhost'))
+    page.wait_for_function('window.ispace.connected === true', timeout=10_000)
+    # a page of another site (another web server on this machine) cannot open it
+    elsewhere = http.server.ThreadingHTTPServer(('127.0.0.1', 0), _Elsewhere)
+    thread = threading.Thread(target=elsewhere.serve_forever, daemon=True)
+    thread.start()
+    try:
+        page.goto(f'http://localhost:{elsewhere.server_address[1]}/')
+        outcome = page.evaluate("""(url) => new Promise((done) => {
+            const ws = new WebSocket(url);
+            ws.onopen = () => done('open');
+            ws.onerror = () => done('refused');
+            setTimeout(() => done('no answer'), 10000);
+        })""", f'ws://127.0.0.1:{port}/ws')
+    finally:
+        elsewhere.shutdown()
+        elsewhere.server_close()
+        thread.join(timeout=5.0)
+    assert outcome == 'refused'

@@ -2,7 +2,7 @@
 
 One loop for the module (paced to the wall clock, as ``ispace console`` runs it), one
 aiohttp client per test. The command line itself is run once as a process: it serves the
-page and ends cleanly on SIGTERM.
+page by its names and its ``--allowed-host`` only, and ends cleanly on SIGTERM.
 """
 
 from __future__ import annotations
@@ -288,10 +288,21 @@ def test_a_token_is_needed_when_asked_and_off_loopback() -> None:
         thread.close()
 
 
+def http_status(url: str, host: str) -> int:
+    """The status of GET ``url`` with the header ``Host: host``."""
+    try:
+        with urllib.request.urlopen(urllib.request.Request(url, headers={'Host': host}),
+                                    timeout=10) as reply:
+            return int(reply.status)
+    except urllib.error.HTTPError as exc:
+        return int(exc.code)
+
+
 def test_the_command_serves_and_ends_cleanly_on_sigterm() -> None:
     env = {**os.environ, 'PYTHONUNBUFFERED': '1'}
     ispace = str(Path(sys.executable).parent / 'ispace')  # the console script of the venv
-    proc = subprocess.Popen([ispace, 'console', '--world', 'default', '--port', '0'],
+    proc = subprocess.Popen([ispace, 'console', '--world', 'default', '--port', '0',
+                             '--allowed-host', 'console.lan'],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
                             env=env)
     try:
@@ -302,6 +313,10 @@ def test_the_command_serves_and_ends_cleanly_on_sigterm() -> None:
         url = line.split()[-1]
         with urllib.request.urlopen(url, timeout=10) as page:
             assert page.status == 200
+        port = int(url.rstrip('/').rsplit(':', 1)[1])
+        for host, code in ((f'localhost:{port}', 200), (f'console.lan:{port}', 200),
+                           (f'evil.example:{port}', 403), (f'console.lan:{port + 1}', 403)):
+            assert http_status(url, host) == code, host
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=15) == 128 + signal.SIGTERM
     finally:
