@@ -18,7 +18,7 @@ ROSDEP = {
     'skfmm': 'python3-scikit-fmm-pip', 'numba': 'python3-numba',
     'rosbags': 'python3-rosbags-pip', 'matplotlib': 'python3-matplotlib',
     'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip',
-    'pytest': 'python3-pytest', 'foxglove': 'python3-foxglove-sdk-pip',
+    'pytest': 'python3-pytest',
     'websockets': 'python3-websockets', 'aiohttp': 'python3-aiohttp',
     'playwright': 'python3-playwright-pip',
     'zenoh': 'python3-eclipse-zenoh-pip', 'cryptography': 'python3-cryptography',

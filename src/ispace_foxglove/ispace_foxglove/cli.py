@@ -14,11 +14,13 @@ from functools import partial
 from typing import Any
 
 from ispace_bringup.config import RunError
-from ispace_bringup.live_cli import add_loop_arguments, is_loopback, open_graph
+from ispace_bringup.live_cli import add_loop_arguments, open_graph
 from ispace_bringup.signals import exit_status, received_signal, stop_on_signals
+from ispace_common.network import is_loopback
 from rclpy.parameter import Parameter
 
 from ispace_foxglove.bridge import BridgeError, FoxgloveBridge
+from ispace_foxglove.origins import normalise_origin
 
 DEFAULT_PORT = 8765  # Foxglove's default WebSocket port
 # [s] between two looks at the stop flag and the loop's thread
@@ -37,6 +39,11 @@ def add_command(subparsers: Any) -> None:
     p.add_argument('--host', default='127.0.0.1',
                    help='address to listen on (default 127.0.0.1; another one lets anyone '
                         'who reaches it watch and send goals: the protocol has no login)')
+    p.add_argument('--allow-origin', action='append', default=[], metavar='ORIGIN',
+                   help='let web pages of ORIGIN (scheme://host[:port], e.g. '
+                        'https://app.foxglove.dev for the Foxglove web app) connect; '
+                        'repeatable. Taken anyway: clients that send no Origin (Foxglove '
+                        'desktop, scripts) and loopback pages (http://localhost:PORT ...)')
     add_loop_arguments(p, live=True)
     p.set_defaults(func=partial(run, parser=p))
 
@@ -47,13 +54,18 @@ def run(args: argparse.Namespace, parser: argparse.ArgumentParser | None = None)
         print(f'error: --port must be in [0, 65535], got {args.port}', file=sys.stderr)
         return 2
     try:
+        origins = [normalise_origin(o) for o in args.allow_origin]
+    except ValueError as exc:
+        print(f'error: --allow-origin: {exc}', file=sys.stderr)
+        return 2
+    try:
         graph = open_graph(args, parser)
     except (RunError, OSError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     try:
         bridge = FoxgloveBridge(
-            host=args.host, port=args.port, context=graph.context,
+            host=args.host, port=args.port, allowed_origins=origins, context=graph.context,
             name=f'ispace {graph.world_name or "(attached)"}',
             parameter_overrides=[Parameter('use_sim_time', value=True)]
             if graph.world_name is not None else [])

@@ -4,13 +4,16 @@ It speaks the protocol of https://github.com/foxglove/ws-protocol (docs/spec.md)
 ``websockets`` package only: JSON ``serverInfo``/``advertise``/``status`` from the server,
 binary message data (opcode 1, uint32 subscription id, uint64 timestamp, payload; little
 endian); JSON ``subscribe``/``advertise``/``unadvertise`` and binary client message data
-(opcode 1, uint32 channel id, payload) from the client. foxglove-sdk 0.30 accepts only the
-subprotocol name ``foxglove.sdk.v1`` (the same protocol as ``foxglove.websocket.v1``).
+(opcode 1, uint32 channel id, payload) from the client. It offers the subprotocol
+``foxglove.websocket.v1``, as the Foxglove app does.
 """
 
 from __future__ import annotations
 
+import base64
 import json
+import os
+import socket
 import struct
 import time
 from collections.abc import Callable, Iterator
@@ -20,7 +23,7 @@ from typing import Any
 import pytest
 from websockets.sync.client import ClientConnection, connect
 
-SUBPROTOCOLS = ['foxglove.sdk.v1', 'foxglove.websocket.v1']
+SUBPROTOCOLS = ['foxglove.websocket.v1']
 
 
 class FoxgloveClient:
@@ -109,13 +112,61 @@ class FoxgloveClient:
 
 
 @pytest.fixture
-def foxglove_client() -> Iterator[Callable[[int], FoxgloveClient]]:
-    """A factory of clients of ``ws://127.0.0.1:<port>``, closed at teardown."""
+def foxglove_client() -> Iterator[Callable[..., FoxgloveClient]]:
+    """A factory of clients of ``ws://127.0.0.1:<port>``, closed at teardown.
+
+    Keyword arguments go to ``websockets``' ``connect`` (``origin=``, ``subprotocols=``...).
+    """
     with ExitStack() as stack:
 
-        def make(port: int) -> FoxgloveClient:
-            return FoxgloveClient(stack.enter_context(connect(
-                f'ws://127.0.0.1:{port}', subprotocols=SUBPROTOCOLS, max_size=None,
-                open_timeout=10)))
+        def make(port: int, **kwargs: Any) -> FoxgloveClient:
+            options: dict[str, Any] = {'subprotocols': SUBPROTOCOLS, 'max_size': None,
+                                       'open_timeout': 10, **kwargs}
+            return FoxgloveClient(stack.enter_context(connect(f'ws://127.0.0.1:{port}',
+                                                              **options)))
 
         yield make
+
+
+def handshake(port: int, *, host: str | None = None, origin: str | None = None,
+              protocols: tuple[str, ...] = ('foxglove.websocket.v1',),
+              timeout: float = 10.0) -> tuple[int, bytes]:
+    """The HTTP status and what follows the headers of one raw WebSocket upgrade request.
+
+    ``host`` is sent as the ``Host`` header (default ``127.0.0.1:<port>``), ``origin`` as
+    ``Origin`` when given. On a 101 the bytes after the headers are the first frames (read
+    until ``timeout`` or the first frame); on a refusal, the response body.
+    """
+    key = base64.b64encode(os.urandom(16)).decode()
+    lines = ['GET / HTTP/1.1', f'Host: {host if host is not None else f"127.0.0.1:{port}"}',
+             'Upgrade: websocket', 'Connection: Upgrade', f'Sec-WebSocket-Key: {key}',
+             'Sec-WebSocket-Version: 13']
+    if protocols:
+        lines.append('Sec-WebSocket-Protocol: ' + ', '.join(protocols))
+    if origin is not None:
+        lines.append(f'Origin: {origin}')
+    deadline = time.monotonic() + timeout
+    with socket.create_connection(('127.0.0.1', port), timeout=timeout) as sock:
+        sock.sendall(('\r\n'.join(lines) + '\r\n\r\n').encode())
+        data = b''
+        while b'\r\n\r\n' not in data or len(data.partition(b'\r\n\r\n')[2]) < 2:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            sock.settimeout(left)
+            try:
+                chunk = sock.recv(65536)
+            except TimeoutError:
+                break
+            if not chunk:
+                break
+            data += chunk
+    head, _, rest = data.partition(b'\r\n\r\n')
+    status = int(head.split(b' ', 2)[1]) if head.startswith(b'HTTP/1.1 ') else 0
+    return status, rest
+
+
+@pytest.fixture
+def raw_handshake() -> Callable[..., tuple[int, bytes]]:
+    """:func:`handshake`, for tests (their modules cannot import this one)."""
+    return handshake

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -17,9 +18,10 @@ from ispace_common.conversions import (
     image_to_array,
 )
 from ispace_common.qos import EVENT_QOS, LATCHED_QOS, SENSOR_QOS
-from ispace_common.testing import RosHarness
-from ispace_foxglove.bridge import FoxgloveBridge
+from ispace_common.testing import RosHarness, spin_until
+from ispace_foxglove.bridge import MAX_TOPIC_KEYS, BridgeError, FoxgloveBridge
 from nav_msgs.msg import OccupancyGrid
+from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Image
 
@@ -77,7 +79,7 @@ def test_topics_are_advertised_with_their_ros2msg_schemas(graph: Graph, foxglove
             '/r7/guidance_field': 'sensor_msgs/msg/Image',
             '/r7/guidance_field/image': 'sensor_msgs/msg/Image'}
     assert client.wait(lambda: all(client.channel(t) for t in want), WAIT), client.topics()
-    assert client.ws.subprotocol == 'foxglove.sdk.v1'
+    assert client.ws.subprotocol == 'foxglove.websocket.v1'
     assert 'clientPublish' in client.server_info['capabilities']
     assert set(client.server_info['supportedEncodings']) == {'cdr', 'json'}
     for topic, msgtype in want.items():
@@ -191,3 +193,87 @@ def test_refusals_are_reported_and_serving_goes_on(graph: Graph, foxglove_client
     assert client.wait(lambda: client.messages(sub), WAIT)
     assert graph.bridge.guard.total >= 9
     assert graph.bridge.guard.counts_of('/r7/goal_pose') >= 5
+
+
+def test_origins_and_the_allowed_origins_parameter(ros: RosHarness, foxglove_client,
+                                                   raw_handshake):
+    bridge = ros.add(FoxgloveBridge(
+        port=0, context=ros.context, parameter_overrides=[
+            Parameter('allowed_origins', value=['https://app.foxglove.dev'])]))
+    port = bridge.port
+    assert bridge.get_parameter('allowed_origins').value == ['https://app.foxglove.dev']
+    for origin in (None, 'http://localhost:5173', 'http://127.0.0.1', 'https://[::1]:8443',
+                   'https://app.foxglove.dev'):
+        client = foxglove_client(port, origin=origin)
+        assert client.wait(lambda c=client: c.server_info is not None, WAIT), origin
+    status, body = raw_handshake(port, origin='http://evil.example')
+    assert status == 403 and b'serverInfo' not in body
+    status, body = raw_handshake(port, host=f'evil.example:{port}')
+    assert status == 403 and b'serverInfo' not in body
+    assert spin_until(ros.executor, lambda: bridge.guard.counts_of('websocket') == 2, WAIT)
+    assert bridge.guard.counts[('websocket', 'origin')] == 1
+    assert bridge.guard.counts[('websocket', 'host')] == 1
+    default = ros.add(FoxgloveBridge(port=0, context=ros.context, node_name='second',
+                                     allowed_origins=['https://studio.example:8443']))
+    assert raw_handshake(default.port, origin='https://app.foxglove.dev')[0] == 403
+    assert raw_handshake(default.port, origin='https://studio.example:8443')[0] == 101
+    with pytest.raises(BridgeError, match='not an origin'):
+        FoxgloveBridge(port=0, context=ros.context, node_name='third',
+                       allowed_origins=['app.foxglove.dev'])
+
+
+def test_a_client_state_goes_when_it_leaves(graph: Graph, foxglove_client):
+    client = foxglove_client(graph.bridge.port)
+    assert client.wait(lambda: client.channel('/r7/edge_map') is not None, WAIT)
+    sub = client.subscribe('/r7/edge_map')
+    client.advertise('/r7/goal_pose', 'geometry_msgs/msg/PoseStamped', 'json')
+    assert client.wait(lambda: client.messages(sub), WAIT)
+    forward = graph.bridge._forwards['/r7/edge_map']
+    assert forward.clients and forward.sub is not None
+    client.ws.close()
+    server = graph.bridge.server
+    deadline = time.monotonic() + WAIT
+    while (server.client_states() or forward.sub is not None) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not server.client_states() and forward.sub is None and not forward.clients
+
+
+def test_counter_keys_stay_bounded(graph: Graph, foxglove_client):
+    """5000 refused topics: at most MAX_TOPIC_KEYS of them as keys, the rest as 'other'."""
+    client = foxglove_client(graph.bridge.port, max_queue=None)
+    for batch in range(100):
+        ids = list(range(batch * 50, batch * 50 + 50))
+        client.send({'op': 'advertise', 'channels': [
+            {'id': i, 'topic': f'/refused{i}/cmd_vel', 'encoding': 'json',
+             'schemaName': 'geometry_msgs/msg/Twist'} for i in ids]})
+        client.send({'op': 'unadvertise', 'channelIds': ids})
+    client.send({'op': 'advertise', 'channels': [
+        {'id': 9000, 'topic': '/r7/goal_pose\ud800', 'encoding': 'json', 'schemaName': 'x'}]})
+    guard = graph.bridge.guard
+    assert client.wait(lambda: guard.total >= 5001, WAIT), guard.total
+    topics = {topic for topic, _ in guard.counts}
+    assert len(topics) <= MAX_TOPIC_KEYS + 1 and 'other' in topics
+    assert guard.counts[('other', 'not_goal_pose')] == 5000 - MAX_TOPIC_KEYS + 1
+    assert len(guard.key_values()) <= MAX_TOPIC_KEYS + 3
+    assert len(graph.bridge._keys) == MAX_TOPIC_KEYS
+    assert graph.thread.is_alive()  # the lone surrogate in a name was logged safely
+
+
+def test_a_message_that_fails_is_counted_and_dropped(graph: Graph, foxglove_client,
+                                                     monkeypatch):
+    from ispace_foxglove import bridge as bridge_module
+
+    def broken(data: bytes):
+        raise RuntimeError('a parser bug')
+
+    client = foxglove_client(graph.bridge.port)
+    chan = client.advertise('/r7/goal_pose', 'geometry_msgs/msg/PoseStamped', 'json')
+    monkeypatch.setattr(bridge_module, 'goal_from_json', broken)
+    client.publish(chan, _pose_json(1.0, 1.0))
+    assert client.wait(lambda: client.refusals(), WAIT)
+    assert 'a message failed: RuntimeError: a parser bug' in client.refusals()[0]
+    assert graph.bridge.guard.counts[('/r7/goal_pose', 'internal_error')] == 1
+    monkeypatch.undo()
+    client.publish(chan, _pose_json(0.5, 0.5))
+    assert client.wait(lambda: len(graph.goals) == 1, WAIT)
+    assert graph.thread.is_alive()

@@ -17,8 +17,9 @@ ISPACE = os.path.join(os.path.dirname(sys.executable), 'ispace')
 WAIT = 30.0  # [s] for the loop to build and the server to listen, on a busy machine
 
 
-def test_the_command_serves_the_loop_and_stops_on_sigint(foxglove_client):
-    proc = subprocess.Popen([ISPACE, 'foxglove', '--port', '0', '--camera-rate', '2'],
+def test_the_command_serves_the_loop_and_stops_on_sigint(foxglove_client, raw_handshake):
+    proc = subprocess.Popen([ISPACE, 'foxglove', '--port', '0', '--camera-rate', '2',
+                             '--allow-origin', 'https://app.foxglove.dev/'],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         sel = selectors.DefaultSelector()
@@ -30,9 +31,11 @@ def test_the_command_serves_the_loop_and_stops_on_sigint(foxglove_client):
                 line = proc.stdout.readline()
         match = re.search(r'ws://127\.0\.0\.1:(\d+)', line)
         assert match, f'no server line: {line!r} (exit {proc.poll()})'
-        client = foxglove_client(int(match.group(1)))
+        port = int(match.group(1))
+        client = foxglove_client(port, origin='https://app.foxglove.dev')  # the web app
         assert client.wait(lambda: client.channel('/ugv0/edge_map') is not None, WAIT)
         assert client.server_info['name'] == 'ispace default'
+        assert raw_handshake(port, origin='https://evil.example')[0] == 403
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=WAIT) == 128 + signal.SIGINT
     finally:
@@ -48,6 +51,15 @@ def test_a_bad_port_is_refused(argv, capsys):
     args = build_parser().parse_args(['foxglove', *argv])
     assert run(args) == 2
     assert '--port must be in [0, 65535]' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('origin', ['null', 'app.foxglove.dev', 'https://a.dev/path'])
+def test_a_bad_allowed_origin_is_refused(origin, capsys):
+    from ispace_bringup.cli import build_parser
+
+    args = build_parser().parse_args(['foxglove', '--allow-origin', origin])
+    assert run(args) == 2
+    assert '--allow-origin' in capsys.readouterr().err
 
 
 def test_a_taken_port_is_refused_and_the_loop_closed(capsys):

@@ -100,3 +100,23 @@ def test_a_publish_off_goal_pose_is_refused_on_the_live_loop(served, foxglove_cl
     assert '/ugv0/cmd_vel' in text and 'not a CDR PoseStamped' in text
     assert bridge.guard.counts_of('/ugv0/cmd_vel') >= 2
     assert graph.running
+
+
+def test_hostile_goals_do_not_stop_the_live_loop(served, foxglove_client):
+    """The inputs that once ended ``ispace foxglove``: a null header, a 400-digit number."""
+    graph, bridge = served
+    client = foxglove_client(bridge.port)
+    assert client.wait(lambda: client.channel('/ugv0/edge_map') is not None, WAIT)
+    goal = client.advertise('/ugv0/goal_pose', 'geometry_msgs/msg/PoseStamped', 'json')
+    client.publish(goal, b'{"header": null}')
+    client.publish(goal, b'{"pose": {"position": {"x": ' + b'9' * 400 + b'}}}')
+    client.publish(goal, b'{"header": {"stamp": {"sec": ' + b'9' * 400 + b'}}}')
+    client.send({'op': 'subscribe', 'subscriptions': [{'id': 10**400, 'channelId': 1}]})
+    assert client.wait(lambda: len(client.refusals()) >= 4, WAIT), client.statuses
+    sent = bridge.goals_sent
+    gx, gy = graph.world.robots[0].goal
+    client.publish(goal, json.dumps({'header': {'frame_id': 'map'}, 'pose': {
+        'position': {'x': gx, 'y': gy}}}).encode())
+    assert client.wait(lambda: bridge.goals_sent == sent + 1, WAIT), client.statuses
+    assert graph.running and graph.error is None
+    assert bridge.guard.counts[('websocket', 'internal_error')] == 0
