@@ -15,7 +15,7 @@ import pytest
 from ispace_bringup.config import RunConfig, RunError
 from ispace_bringup.netns import namespaces, unavailable_reason
 from ispace_bringup.system import run
-from ispace_zenoh.split import bridge_parameters
+from ispace_zenoh.split import bridge_parameters, typed
 from ispace_zenoh.split_runner import evaluation_topics, split_bridges
 
 REASON = unavailable_reason()
@@ -23,13 +23,17 @@ needs_netns = pytest.mark.skipif(REASON is not None, reason=str(REASON))
 
 
 def test_evaluation_traffic_comes_down_only_in_the_split_run() -> None:
-    kw = dict(endpoint='tls/10.0.0.2:7447', tls_dir='/certs', transport='compressed')
+    kw = dict(endpoint='tls/10.0.0.2:7447', site_tls='/certs/site', nc_tls='/certs/nc',
+              transport='compressed', stamped=True)
     plain = split_bridges('ugv0', evaluation=False, **kw)
-    assert plain == bridge_parameters('site', 'ugv0', endpoint=kw['endpoint'],
-                                      tls_dir='/certs', nc_name='nc')
+    assert plain == bridge_parameters('site', 'ugv0', endpoint=kw['endpoint'], stamped=True,
+                                      site_tls='/certs/site', nc_tls='/certs/nc',
+                                      nc_name='nc')
     both = split_bridges('ugv0', evaluation=True, **kw)
-    extra = set(evaluation_topics('ugv0'))
-    assert {'/ugv0/edge_map', '/ugv0/guidance_field', '/ugv0/goal_reachable'} <= extra
+    extra = set(typed(evaluation_topics('ugv0'), 'ugv0', stamped=True).split(','))
+    assert {'/ugv0/edge_map=nav_msgs/msg/OccupancyGrid',
+            '/ugv0/guidance_field=sensor_msgs/msg/Image',
+            '/ugv0/goal_reachable=std_msgs/msg/Bool'} <= extra
     assert set(both['nc']['outgoing'].split(',')) == (
         set(plain['nc']['outgoing'].split(',')) | extra)
     assert set(both['site']['incoming'].split(',')) == (

@@ -396,3 +396,53 @@ def place(name: str, *, robot: str) -> Placed:
     """The node ``name`` of the graph as placed for ``robot`` (site nodes have no robot)."""
     e = entry(name)
     return Placed(e, robot if e.scope == 'ugv' else None)
+
+
+# The message type of every topic template of the table, of the run's own topics and of the
+# nodes' diagnostics: what a bridge republishes a linked topic as (never the type a far end
+# claims). The images of '{image}' and the commands depend on the run: see topic_types.
+_IMAGE = 'sensor_msgs/msg/{image}'
+_COMMAND = 'geometry_msgs/msg/{command}'
+TOPIC_TYPES: Mapping[str, str] = {
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    '/world_markers': 'visualization_msgs/msg/MarkerArray',
+    '{ns}/ground_truth': 'nav_msgs/msg/Odometry',
+    '{ns}/cmd_vel': _COMMAND,
+    '{ns}/collision': 'geometry_msgs/msg/PointStamped',
+    '{ns}/collision_count': 'std_msgs/msg/UInt32',
+    '{ns}/robot_collision_count': 'std_msgs/msg/UInt32',
+    '/camera/image_raw': 'sensor_msgs/msg/Image',
+    '/camera/image_raw/compressed': 'sensor_msgs/msg/CompressedImage',
+    '/camera/image_raw{image}': _IMAGE,
+    '{ns}/nc/camera/image_raw{image}': _IMAGE,
+    '{ns}/edge_map': 'nav_msgs/msg/OccupancyGrid',
+    '{ns}/ugv_pose': 'geometry_msgs/msg/PoseStamped',
+    '{ns}/other_robots': 'visualization_msgs/msg/MarkerArray',
+    '{ns}/nc/cmd_vel': _COMMAND,
+    '{ns}/guidance_field': 'sensor_msgs/msg/Image',
+    '{ns}/guidance_field/info': 'nav_msgs/msg/MapMetaData',
+    '{ns}/goal_pose': 'geometry_msgs/msg/PoseStamped',
+    '{ns}/goal_reachable': 'std_msgs/msg/Bool',
+    '{ns}/plan': 'nav_msgs/msg/Path',
+    '{ns}/overlay': 'sensor_msgs/msg/Image',
+    '{ns}/site/edge_map/compressed': 'sensor_msgs/msg/CompressedImage',
+    '{ns}/nc/edge_map/compressed': 'sensor_msgs/msg/CompressedImage',
+    '{ns}/site/ugv_pose': 'geometry_msgs/msg/PoseStamped',
+    '{ns}/site/other_robots': 'visualization_msgs/msg/MarkerArray',
+    '{ns}/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+}
+
+
+def topic_types(robot: str, *, transport: str = 'compressed',
+                stamped: bool = False) -> dict[str, str]:
+    """Every topic of ``robot``'s run (site topics too) -> its message type.
+
+    :param transport: what the uplink carries (the relayed image's type).
+    :param stamped: commands are TwistStamped (else Twist).
+    """
+    image = 'CompressedImage' if IMAGE_SUFFIX[transport] else 'Image'
+    command = 'TwistStamped' if stamped else 'Twist'
+    return {topic_name(t, robot=robot, transport=transport): v.format(image=image,
+                                                                     command=command)
+            for t, v in TOPIC_TYPES.items()}

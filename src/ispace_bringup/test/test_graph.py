@@ -13,10 +13,13 @@ from ispace_bringup.graph import (
     GRAPH,
     RUN_OUTPUTS,
     STAGES,
+    TOPIC_TYPES,
     expand,
+    graph,
     place,
     topic,
     topic_name,
+    topic_types,
 )
 from ispace_sim.world import world_path
 from rclpy.node import Node
@@ -129,6 +132,7 @@ def test_the_table_names_what_the_nodes_really_subscribe_and_publish(tmp_path: P
     config = RunConfig()
     _, world_file = prepare_world(config, tmp_path)
     params = node_parameters(config, world_file)
+    types = topic_types('ugv0', stamped=config.commands_stamped)
     context = Context()
     rclpy.init(args=[], context=context)
     nodes = []
@@ -144,7 +148,24 @@ def test_the_table_names_what_the_nodes_really_subscribe_and_publish(tmp_path: P
             assert outputs <= pubs, (p.fqn, outputs - pubs)
             if p.entry.name != 'camera':  # the camera takes ground truth once it sees robots
                 assert inputs <= subs, (p.fqn, inputs - subs)
+            for q in node.publishers:  # the types a bridge republishes the topics as
+                if q.topic_name in types:
+                    cls = q.msg_type
+                    name = f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
+                    assert name == types[q.topic_name], (p.fqn, q.topic_name, name)
     finally:
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.shutdown(context=context)
+
+
+@pytest.mark.parametrize('edge_at_site', [False, True])
+def test_every_topic_of_the_table_has_a_message_type(edge_at_site: bool) -> None:
+    templates = {t for e in graph(edge_at_site=edge_at_site)
+                 for t in (*e.inputs.values(), *e.outputs.values())} | set(RUN_OUTPUTS.values())
+    assert templates <= set(TOPIC_TYPES), templates - set(TOPIC_TYPES)
+    raw = topic_types('ugv1', transport='raw', stamped=True)
+    assert raw['/ugv1/nc/camera/image_raw'] == 'sensor_msgs/msg/Image'
+    assert raw['/ugv1/cmd_vel'] == 'geometry_msgs/msg/TwistStamped'
+    assert topic_types('ugv1')['/ugv1/nc/camera/image_raw/compressed'] == \
+        'sensor_msgs/msg/CompressedImage'

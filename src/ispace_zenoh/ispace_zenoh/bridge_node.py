@@ -8,12 +8,18 @@ Zenoh publisher keeps its last samples (an advanced publisher's cache, announced
 liveliness), so a far bridge that starts later still gets the grid sent before it existed.
 
 Incoming: each key is subscribed with history (late publishers are queried for their
-cache); a sample is republished raw on its ROS topic by a publisher of the carried type and
-QoS, made on the first sample and again when the metadata changes. A sample without valid
-metadata, of a type this install lacks, or whose bytes are not that type's CDR is refused,
-counted on the node's diagnostics (``ispace_common.input_guard``) and logged; the bridge
-keeps serving. Zenoh's callbacks run on Zenoh's threads: they only queue the sample and
-wake the executor, which does all ROS work.
+cache); a sample is republished raw on its ROS topic by a publisher of the topic's
+configured type (``TOPIC=pkg/msg/Type``) with the carried QoS, made on the first sample and
+again when the QoS changes. A sample without valid metadata, whose metadata names another
+type than the configured one, larger than ``max_sample_bytes``, or whose bytes are not that
+type's CDR is refused, counted on the node's diagnostics (``ispace_common.input_guard``)
+and logged; the bridge keeps serving. Zenoh's callbacks run on Zenoh's threads: they only
+queue the sample (the queue bounded in samples and in bytes) and wake the executor, which
+does all ROS work.
+
+Secured (``tls_dir``), the session is TLS only with mutual authentication, and its access
+control lets only the ``peer_names`` certificates send on the incoming keys and get the
+outgoing ones (:mod:`ispace_zenoh.tls`); unsecured, it reaches loopback addresses only.
 """
 
 from __future__ import annotations
@@ -43,16 +49,22 @@ from zenoh import ext
 from ispace_zenoh.metadata import SampleMeta, carried_depth, decode, encode
 from ispace_zenoh.parameters import PARAMS, BridgeSettings, bridge_settings
 from ispace_zenoh.session import SessionError, open_session, session_config
-from ispace_zenoh.tls import TlsFiles
+from ispace_zenoh.tls import Grant, TlsFiles
 
 __all__ = ['PARAMS', 'ZenohBridge', 'main']
 
 CDR = str(zenoh.Encoding.APPLICATION_CDR)
 UNKNOWN_TYPE = 'unknown_type'
+WRONG_TYPE = 'wrong_type'
+TOO_LARGE = 'too_large'
 UNPUBLISHABLE = 'unpublishable'
 GRAPH_PERIOD = 0.25  # [s] of steady time between looks at the outgoing topics' publishers
-# Samples waiting for the executor; beyond this the oldest are dropped (counted).
+# Samples waiting for the executor; beyond this many, or MAX_PENDING_SAMPLES_BYTES times the
+# sample cap in bytes, the oldest are dropped (counted).
 MAX_PENDING = 256
+MAX_PENDING_SAMPLES_BYTES = 4
+# [bytes] Zenoh's cap on one message: a sample, its key and its attachment.
+MESSAGE_OVERHEAD = 64 * 1024
 
 
 @dataclass
@@ -89,13 +101,19 @@ class ZenohBridge(Node):
         self.settings: BridgeSettings = bridge_settings(
             values, namespace=self.get_namespace(), resolve=self.resolve_topic_name)
         s = self.settings
+        grants = [Grant(name, receive=tuple(s.incoming), send=tuple(s.outgoing.values()))
+                  for name in s.peer_names]
         try:
-            config = session_config(s.mode, s.listen, s.connect, self._tls_files())
+            config = session_config(s.mode, s.listen, s.connect, self._tls_files(), grants,
+                                    max_message_bytes=s.max_sample_bytes + MESSAGE_OVERHEAD)
         except ValueError as exc:  # the mode, endpoints and TLS files do not go together
             raise ParameterError(f"parameters 'mode', 'listen', 'connect', 'tls_dir': {exc}") \
                 from exc
         self.guard = InputGuard(self, extra=self.counts)
-        self._pending: deque[tuple[str, bytes, bytes | None, str]] = deque(maxlen=MAX_PENDING)
+        self._pending: deque[tuple[str, bytes, bytes | None, str]] = deque()
+        self._pending_bytes = 0
+        self._max_pending_bytes = MAX_PENDING_SAMPLES_BYTES * s.max_sample_bytes
+        self._too_large: dict[str, int] = {}
         self._overflow = 0
         self._lock = threading.Lock()  # the closing flag against Zenoh's threads
         self._closing = False
@@ -117,14 +135,15 @@ class ZenohBridge(Node):
         self._check_graph()
         self.get_logger().info(
             f'Zenoh {s.mode} (listen {list(s.listen)}, connect {list(s.connect)}, '
-            f'{"TLS" if s.tls_dir else "plain TCP"}): out {s.outgoing}, in {s.incoming}')
+            f'{"TLS, taking " + ", ".join(s.peer_names) if s.tls_dir else "plain, loopback"}): '
+            f'out {s.outgoing}, in {s.incoming}')
 
     def _tls_files(self) -> TlsFiles | None:
         s = self.settings
         if not s.tls_dir:
             return None
         try:
-            return TlsFiles.in_dir(s.tls_dir, s.tls_name)
+            return TlsFiles.in_dir(s.tls_dir, s.tls_name or None)
         except (OSError, ValueError) as exc:
             raise ParameterError(f"parameter 'tls_dir': {exc}") from exc
 
@@ -133,6 +152,7 @@ class ZenohBridge(Node):
         out: dict[str, object] = {f'sent/{o.topic}': o.sent for o in self._out.values()}
         out.update({f'republished/{i.topic}': i.published for i in self._in.values()})
         out['queue_overflow'] = self._overflow
+        out.update({f'too_large/{k}': n for k, n in self._too_large.items()})
         out['zenoh_peers'] = len(list(self._session.info.peers_zid()))
         return out
 
@@ -144,6 +164,16 @@ class ZenohBridge(Node):
             if not infos:
                 continue  # keep what there is: the publisher may come back
             types = sorted({i.topic_type for i in infos})
+            wanted = self.settings.types.get(out.topic)
+            if wanted is not None:
+                if wanted not in types:
+                    self.get_logger().warning(
+                        f'{out.topic} has publishers of {types}, not of its configured '
+                        f'{wanted}: not bridged', throttle_duration_sec=5.0)
+                    if out.meta is not None:
+                        self._disconnect(out)
+                    continue
+                types = [wanted]
             if len(types) > 1:
                 self.get_logger().warning(f'{out.topic} has publishers of types {types}; '
                                           f'bridging {types[0]}', throttle_duration_sec=5.0)
@@ -198,24 +228,34 @@ class ZenohBridge(Node):
     # --- incoming: Zenoh -> the ROS graph -----------------------------------------------
 
     def _on_sample(self, key: str, sample: zenoh.Sample) -> None:
-        """Zenoh's thread: copy the sample out, queue it, wake the executor."""
+        """Zenoh's thread: copy the sample out (unless too large), queue it, wake the executor."""
+        size = len(sample.payload)
+        if size > self.settings.max_sample_bytes:
+            with self._lock:
+                self._too_large[key] = self._too_large.get(key, 0) + 1
+            return
         attachment = sample.attachment
         item = (key, sample.payload.to_bytes(),
                 None if attachment is None else attachment.to_bytes(), str(sample.encoding))
         with self._lock:
             if self._closing:
                 return
-            if len(self._pending) == self._pending.maxlen:
-                self._overflow += 1
             self._pending.append(item)
+            self._pending_bytes += size
+            while (len(self._pending) > MAX_PENDING
+                   or self._pending_bytes > self._max_pending_bytes):
+                self._pending_bytes -= len(self._pending.popleft()[1])
+                self._overflow += 1
             self._wake.trigger()
 
     def _drain(self) -> None:
         while True:
-            try:
-                key, payload, attachment, encoding = self._pending.popleft()
-            except IndexError:
-                return
+            with self._lock:
+                try:
+                    key, payload, attachment, encoding = self._pending.popleft()
+                except IndexError:
+                    return
+                self._pending_bytes -= len(payload)
             incoming = self._in[key]
             try:
                 self._republish(incoming, payload, attachment, encoding)
@@ -227,8 +267,12 @@ class ZenohBridge(Node):
         if encoding != CDR:
             raise InvalidInputError(BAD_ENCODING, f'encoding {encoding[:60]!r} is not {CDR}')
         meta = decode(attachment)
+        wanted = self.settings.types[incoming.topic]
+        if meta.msgtype != wanted:
+            raise InvalidInputError(WRONG_TYPE, f'sample of {meta.msgtype!r}, the topic is '
+                                                f'configured as {wanted}')
         try:
-            msg_type = self._type(meta.msgtype)
+            msg_type = self._type(wanted)
         except LookupError as exc:
             raise InvalidInputError(UNKNOWN_TYPE, str(exc)) from exc
         try:

@@ -1,11 +1,21 @@
-"""The certificates of a TLS link: a CA, and the site's and the NC's certificates it signs.
+"""The certificates of a deployment's TLS links: a CA, and the certificates it signs.
 
-Both ends of a Zenoh TLS link (mutual authentication) trust one CA and each present a
-certificate it signed: its common name names the end (Zenoh's access control matches on it),
-its subject alternative names the hosts it may be reached at (the connecting side checks
-them). Keys are ECDSA P-256 (what rustls, Zenoh's TLS, accepts everywhere). The functions
-that make certificates are pure; :func:`write_set` is the one that touches files, private
-keys written readable by the owner only.
+Every end of a Zenoh TLS link (mutual authentication) trusts one CA and presents a
+certificate it signed; its common name names the end (Zenoh's access control matches on
+it). An end has a role, and its certificate can do that role's part of a link only:
+
+- a **site** connects out (to its NC or a router): clientAuth only, no host names, so a
+  copied site certificate cannot pose as a listener;
+- an **NC** listens for its sites or connects to a router: serverAuth and clientAuth, the
+  hosts it is reached at as subject alternative names (what a connecting end checks);
+- a **router** listens and forwards: serverAuth, with the hosts.
+
+Keys are ECDSA P-256 (what rustls, Zenoh's TLS, accepts everywhere). The functions that
+make certificates are pure; :func:`write_deployment` is the one that touches files: folders
+0700, keys 0600, each file written to a temporary name and renamed, never through a
+symbolic link. The layout: ``OUT/ca/`` (``ca.pem``, ``ca.key``) and one folder per end,
+``OUT/<name>/`` (``ca.pem``, ``<name>.pem``, ``<name>.key``), the folder a host is given;
+it never holds ``ca.key``.
 """
 
 from __future__ import annotations
@@ -14,7 +24,9 @@ import datetime as dt
 import ipaddress
 import os
 import re
-from collections.abc import Sequence
+import secrets
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,18 +35,22 @@ from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-# The file names in a certificate directory: the CA's, then <name>.pem/<name>.key per end.
-CA_NAME = 'ca'
+CA_NAME = 'ca'  # the CA's file stem and folder
 CERT_SUFFIX = '.pem'
 KEY_SUFFIX = '.key'
 DEFAULT_HOSTS = ('localhost', '127.0.0.1')
 DEFAULT_DAYS = 365
+ROLES = ('site', 'nc', 'router')
+_USAGES = {'site': (ExtendedKeyUsageOID.CLIENT_AUTH,),
+           'nc': (ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH),
+           'router': (ExtendedKeyUsageOID.SERVER_AUTH,)}
 # Names go into file names and Zenoh keys (ispace/<site>/...): one plain chunk.
 _NAME = re.compile(r'[A-Za-z0-9][A-Za-z0-9_.-]{0,62}')
 _DNS = re.compile(r'(?=.{1,253}$)([A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)'
                   r'(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*')
 # Certificates start an hour early: a host whose clock is a little behind still accepts them.
 _SKEW = dt.timedelta(hours=1)
+_DIR_MODE = 0o700
 
 
 @dataclass(frozen=True)
@@ -53,8 +69,18 @@ class Issued:
     def key(self) -> ec.EllipticCurvePrivateKey:
         """The private key, parsed."""
         key = serialization.load_pem_private_key(self.key_pem, password=None)
-        assert isinstance(key, ec.EllipticCurvePrivateKey)
+        if not isinstance(key, ec.EllipticCurvePrivateKey):
+            raise ValueError('the key is not an elliptic-curve key')
         return key
+
+
+@dataclass(frozen=True)
+class Deployment:
+    """A CA and the ends it signed, by name (:param new_ca: the CA was made now)."""
+
+    ca: Issued
+    ends: Mapping[str, Issued]
+    new_ca: bool = True
 
 
 def check_name(name: str) -> str:
@@ -62,6 +88,14 @@ def check_name(name: str) -> str:
     if not _NAME.fullmatch(name) or name == CA_NAME:
         raise ValueError(f'bad name {name!r}: letters, digits and _.- only (not {CA_NAME!r})')
     return name
+
+
+def common_name(cert: x509.Certificate) -> str:
+    """The common name of ``cert`` (ValueError if it has none)."""
+    names = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)
+    if not names:
+        raise ValueError('the certificate has no common name')
+    return str(names[0].value)
 
 
 def san_entries(hosts: Sequence[str]) -> list[x509.GeneralName]:
@@ -86,8 +120,8 @@ def _pem(key: ec.EllipticCurvePrivateKey, cert: x509.Certificate) -> Issued:
     return Issued(key_pem, cert.public_bytes(serialization.Encoding.PEM))
 
 
-def _subject(common_name: str) -> x509.Name:
-    return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, common_name)])
+def _subject(name: str) -> x509.Name:
+    return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)])
 
 
 def _key_usage(*, ca: bool) -> x509.KeyUsage:
@@ -96,7 +130,7 @@ def _key_usage(*, ca: bool) -> x509.KeyUsage:
                          key_cert_sign=ca, crl_sign=ca, encipher_only=False, decipher_only=False)
 
 
-def make_ca(common_name: str = 'ispace-ca', *, days: int = DEFAULT_DAYS,
+def make_ca(name: str = 'ispace-ca', *, days: int = DEFAULT_DAYS,
             now: dt.datetime | None = None) -> Issued:
     """A new CA: a key and its self-signed certificate (basicConstraints CA, no sub-CAs)."""
     if days < 1:
@@ -104,7 +138,7 @@ def make_ca(common_name: str = 'ispace-ca', *, days: int = DEFAULT_DAYS,
     now = now or dt.datetime.now(dt.timezone.utc)
     key = ec.generate_private_key(ec.SECP256R1())
     cert = (x509.CertificateBuilder()
-            .subject_name(_subject(common_name)).issuer_name(_subject(common_name))
+            .subject_name(_subject(name)).issuer_name(_subject(name))
             .public_key(key.public_key()).serial_number(x509.random_serial_number())
             .not_valid_before(now - _SKEW).not_valid_after(now + dt.timedelta(days=days))
             .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
@@ -115,79 +149,178 @@ def make_ca(common_name: str = 'ispace-ca', *, days: int = DEFAULT_DAYS,
     return _pem(key, cert)
 
 
-def issue(ca: Issued, common_name: str, hosts: Sequence[str] = DEFAULT_HOSTS, *,
+def issue(ca: Issued, name: str, hosts: Sequence[str] = DEFAULT_HOSTS, *, role: str = 'nc',
           days: int = DEFAULT_DAYS, now: dt.datetime | None = None) -> Issued:
-    """A new key and its certificate signed by ``ca``, valid as TLS server and client.
+    """A new key and its certificate for end ``name`` of ``role``, signed by ``ca``.
 
-    The common name is ``common_name`` (what access control matches), the subject alternative
-    names are ``hosts`` (what a connecting peer checks the listener against).
+    The common name is ``name`` (what access control matches); a listening role (``nc``,
+    ``router``) has ``hosts`` as subject alternative names (what a connecting end checks
+    the listener against); a ``site`` has none and may only connect.
     """
+    check_name(name)
+    if role not in ROLES:
+        raise ValueError(f'role {role!r} is not one of {", ".join(ROLES)}')
     if days < 1:
         raise ValueError('days must be at least 1')
     now = now or dt.datetime.now(dt.timezone.utc)
     ca_cert, ca_key = ca.cert, ca.key
     key = ec.generate_private_key(ec.SECP256R1())
-    usages = [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]
-    cert = (x509.CertificateBuilder()
-            .subject_name(_subject(common_name)).issuer_name(ca_cert.subject)
-            .public_key(key.public_key()).serial_number(x509.random_serial_number())
-            .not_valid_before(now - _SKEW).not_valid_after(now + dt.timedelta(days=days))
-            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-            .add_extension(_key_usage(ca=False), critical=True)
-            .add_extension(x509.ExtendedKeyUsage(usages), critical=False)
-            .add_extension(x509.SubjectAlternativeName(san_entries(hosts)), critical=False)
-            .add_extension(x509.SubjectKeyIdentifier.from_public_key(key.public_key()),
-                           critical=False)
-            .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(
-                ca_key.public_key()), critical=False)
-            .sign(ca_key, hashes.SHA256()))
-    return _pem(key, cert)
+    builder = (x509.CertificateBuilder()
+               .subject_name(_subject(name)).issuer_name(ca_cert.subject)
+               .public_key(key.public_key()).serial_number(x509.random_serial_number())
+               .not_valid_before(now - _SKEW).not_valid_after(now + dt.timedelta(days=days))
+               .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+               .add_extension(_key_usage(ca=False), critical=True)
+               .add_extension(x509.ExtendedKeyUsage(list(_USAGES[role])), critical=False)
+               .add_extension(x509.SubjectKeyIdentifier.from_public_key(key.public_key()),
+                              critical=False)
+               .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(
+                   ca_key.public_key()), critical=False))
+    if role != 'site':
+        builder = builder.add_extension(x509.SubjectAlternativeName(san_entries(hosts)),
+                                        critical=False)
+    return _pem(key, builder.sign(ca_key, hashes.SHA256()))
+
+
+def make_deployment(sites: Sequence[str], ncs: Sequence[str], *, router: str | None = None,
+                    hosts: Sequence[str] = DEFAULT_HOSTS, days: int = DEFAULT_DAYS,
+                    now: dt.datetime | None = None, ca: Issued | None = None) -> Deployment:
+    """The certificates of ``sites``, ``ncs`` and ``router``, signed by ``ca`` (new if None).
+
+    :raises ValueError: a bad or repeated name, bad hosts or days, or no end at all.
+    """
+    roles = [*((n, 'site') for n in sites), *((n, 'nc') for n in ncs),
+             *(((router, 'router'),) if router else ())]
+    names = [check_name(n) for n, _ in roles]
+    if not names:
+        raise ValueError('no end to make a certificate for')
+    if len(set(names)) != len(names):
+        raise ValueError(f'names must differ: {", ".join(names)}')
+    if any(r != 'site' for _, r in roles):
+        san_entries(hosts)
+    new_ca = ca is None
+    if ca is None:
+        ca = make_ca(days=days, now=now)
+    return Deployment(ca, {n: issue(ca, n, hosts, role=r, days=days, now=now)
+                           for n, r in roles}, new_ca)
 
 
 def make_set(site: str, nc: str, hosts: Sequence[str] = DEFAULT_HOSTS, *,
-             days: int = DEFAULT_DAYS, now: dt.datetime | None = None) -> dict[str, Issued]:
-    """A CA and the certificates of ``site`` and ``nc`` it signs, by file stem."""
-    check_name(site)
-    check_name(nc)
-    if site == nc:
-        raise ValueError('the site and the NC need different names')
-    ca = make_ca(days=days, now=now)
-    return {CA_NAME: ca, site: issue(ca, site, hosts, days=days, now=now),
-            nc: issue(ca, nc, hosts, days=days, now=now)}
+             days: int = DEFAULT_DAYS, now: dt.datetime | None = None) -> Deployment:
+    """A new CA with one site's and one NC's certificates (:func:`make_deployment`)."""
+    return make_deployment([site], [nc], hosts=hosts, days=days, now=now)
 
 
-def set_paths(directory: Path, names: Sequence[str]) -> list[Path]:
-    """The files of the ends ``names`` in ``directory``: each one's certificate and key."""
-    return [directory / f'{n}{suffix}' for n in names for suffix in (CERT_SUFFIX, KEY_SUFFIX)]
-
-
-def write_set(directory: Path, issued: dict[str, Issued], *,
-              overwrite: bool = False) -> list[Path]:
-    """Write ``issued`` into ``directory`` (made if missing); the paths written.
-
-    Keys are written mode 0600, certificates 0644. Without ``overwrite``, nothing is written
-    when any of the files exists (FileExistsError names them).
-    """
-    paths = set_paths(directory, list(issued))
-    if not overwrite:
-        present = [str(p) for p in paths if p.exists()]
-        if present:
-            raise FileExistsError(f'exist already (use --overwrite): {", ".join(present)}')
-    directory.mkdir(parents=True, exist_ok=True)
-    for name, pair in issued.items():
-        _write(directory / f'{name}{KEY_SUFFIX}', pair.key_pem, 0o600, overwrite)
-        _write(directory / f'{name}{CERT_SUFFIX}', pair.cert_pem, 0o644, overwrite)
+def deployment_paths(out: Path, deployment: Deployment) -> list[Path]:
+    """The files :func:`write_deployment` writes for ``deployment`` under ``out``."""
+    paths = ([out / CA_NAME / f'{CA_NAME}{CERT_SUFFIX}', out / CA_NAME / f'{CA_NAME}{KEY_SUFFIX}']
+             if deployment.new_ca else [])
+    for name in deployment.ends:
+        folder = out / name
+        paths += [folder / f'{CA_NAME}{CERT_SUFFIX}', folder / f'{name}{CERT_SUFFIX}',
+                  folder / f'{name}{KEY_SUFFIX}']
     return paths
 
 
-def _write(path: Path, data: bytes, mode: int, overwrite: bool) -> None:
-    """Write ``data`` to ``path`` with ``mode`` from the start (a key is never readable)."""
-    flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if overwrite else os.O_EXCL)
-    fd = os.open(path, flags, mode)
+def read_ca(out: Path) -> Issued:
+    """The CA of an ``ispace certs`` folder (``OUT/ca/``).
+
+    :raises FileNotFoundError: it has none; ValueError: the files are not a CA's.
+    """
+    folder = out / CA_NAME
+    issued = Issued((folder / f'{CA_NAME}{KEY_SUFFIX}').read_bytes(),
+                    (folder / f'{CA_NAME}{CERT_SUFFIX}').read_bytes())
+    if issued.key.public_key() != issued.cert.public_key():
+        raise ValueError(f'{folder}: ca.key is not the key of ca.pem')
+    return issued
+
+
+def write_deployment(out: Path, deployment: Deployment, *,
+                     overwrite: bool = False) -> list[Path]:
+    """Write ``deployment`` into ``out`` (made if missing); the paths written.
+
+    Without ``overwrite`` nothing is written when any of the files exists (FileExistsError
+    names them). No path is followed through a symbolic link (OSError).
+    """
+    paths = deployment_paths(out, deployment)
+    if not overwrite:
+        present = [str(p) for p in paths if os.path.lexists(p)]
+        if present:
+            raise FileExistsError(f'exist already (use --overwrite): {", ".join(present)}')
+    ca_pem = deployment.ca.cert_pem
+    Path(out).absolute().parent.mkdir(parents=True, exist_ok=True)
+    with _folder(out) as root:
+        if deployment.new_ca:
+            with _folder(CA_NAME, parent=root) as fd:
+                _write(fd, f'{CA_NAME}{KEY_SUFFIX}', deployment.ca.key_pem, 0o600)
+                _write(fd, f'{CA_NAME}{CERT_SUFFIX}', ca_pem, 0o644)
+        for name, pair in deployment.ends.items():
+            with _folder(name, parent=root) as fd:
+                _write(fd, f'{name}{KEY_SUFFIX}', pair.key_pem, 0o600)
+                _write(fd, f'{name}{CERT_SUFFIX}', pair.cert_pem, 0o644)
+                _write(fd, f'{CA_NAME}{CERT_SUFFIX}', ca_pem, 0o644)
+    return paths
+
+
+@contextmanager
+def _folder(path: str | Path, *, parent: int | None = None) -> Iterator[int]:
+    """A descriptor of folder ``path`` (made 0700 if missing, set 0700), never a link."""
     try:
-        os.fchmod(fd, mode)  # an overwritten file keeps its old mode otherwise
-        view = memoryview(data)
-        while view:
-            view = view[os.write(fd, view):]
+        os.mkdir(path, _DIR_MODE, dir_fd=parent)
+    except FileExistsError:
+        pass
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW, dir_fd=parent)
+    try:
+        os.fchmod(fd, _DIR_MODE)
+        yield fd
     finally:
         os.close(fd)
+
+
+def _write(folder: int, name: str, data: bytes, mode: int) -> None:
+    """Write ``data`` as ``name`` in ``folder``: a new file of ``mode``, then a rename."""
+    tmp = f'.{name}.{secrets.token_hex(6)}.tmp'
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, mode,
+                 dir_fd=folder)
+    try:
+        try:
+            os.fchmod(fd, mode)  # the umask may have taken bits away; never adds any
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, name, src_dir_fd=folder, dst_dir_fd=folder)  # a link is replaced
+    except BaseException:
+        os.unlink(tmp, dir_fd=folder)
+        raise
+
+
+def end_files(folder: Path, name: str | None = None) -> tuple[Path, Path, Path, str]:
+    """(ca.pem, certificate, key, name) of the end in a host folder (``OUT/<name>/``).
+
+    ``name`` None: the folder's one certificate besides ``ca.pem``.
+
+    :raises FileNotFoundError: a file is missing; ValueError: the folder holds ``ca.key``
+        (it is the CA's folder or a flat one: a host gets only its own folder), or several
+        certificates and no ``name``.
+    """
+    folder = Path(folder).absolute()
+    if (folder / f'{CA_NAME}{KEY_SUFFIX}').exists():
+        raise ValueError(f'{folder} holds the CA key {CA_NAME}{KEY_SUFFIX}: give a host only '
+                         'its own folder of `ispace certs` (OUT/<name>/)')
+    if name is None:
+        stems = sorted(p.stem for p in folder.glob(f'*{CERT_SUFFIX}') if p.stem != CA_NAME)
+        if len(stems) != 1:
+            raise (FileNotFoundError if not stems else ValueError)(
+                f'{folder}: {"no" if not stems else "several"} certificates besides '
+                f'{CA_NAME}{CERT_SUFFIX} ({", ".join(stems)}); name the one to use')
+        name = stems[0]
+    check_name(name)
+    files = (folder / f'{CA_NAME}{CERT_SUFFIX}', folder / f'{name}{CERT_SUFFIX}',
+             folder / f'{name}{KEY_SUFFIX}')
+    missing = [str(p) for p in files if not p.is_file()]
+    if missing:
+        raise FileNotFoundError(f'TLS files missing: {", ".join(missing)}')
+    return (*files, name)

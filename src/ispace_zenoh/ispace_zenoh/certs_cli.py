@@ -1,4 +1,4 @@
-"""``ispace certs DIR``: a CA and the site's and the NC's certificates for a TLS link."""
+"""``ispace certs OUT``: a CA and the certificates of a deployment's sites, NCs and router."""
 
 from __future__ import annotations
 
@@ -7,41 +7,59 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ispace_zenoh.certs import DEFAULT_DAYS, DEFAULT_HOSTS, make_set, write_set
+from ispace_zenoh.certs import (
+    CA_NAME,
+    DEFAULT_DAYS,
+    DEFAULT_HOSTS,
+    make_deployment,
+    read_ca,
+    write_deployment,
+)
 
 
 def add_command(subparsers: Any) -> None:
     """Add ``ispace certs`` to the ``ispace`` parser (entry point ``ispace.commands``)."""
     p = subparsers.add_parser(
-        'certs', help='make a CA and the site and NC certificates of a TLS Zenoh link')
-    p.add_argument('dir', type=Path, metavar='DIR',
-                   help='directory to write into (made if missing)')
-    p.add_argument('--site', default='site', metavar='NAME',
-                   help="the site's name: its certificate's common name and file stem "
-                        '(default site)')
-    p.add_argument('--nc', default='nc', metavar='NAME',
-                   help="the NC's name: its certificate's common name and file stem "
-                        '(default nc)')
+        'certs', help="make a CA and the sites', NCs' and router's certificates of TLS links")
+    p.add_argument('dir', type=Path, metavar='OUT',
+                   help='folder to write into (made if missing): OUT/ca/ and OUT/<name>/')
+    p.add_argument('--site', nargs='+', metavar='NAME',
+                   help="the sites' names: each certificate's common name and folder "
+                        '(a new CA: default site; a site certificate can only connect)')
+    p.add_argument('--nc', nargs='+', metavar='NAME',
+                   help="the NCs' names (a new CA: default nc; an NC may listen or connect)")
+    p.add_argument('--router', metavar='NAME',
+                   help="a router's name (ispace-zenoh-router; default: none)")
     p.add_argument('--hosts', nargs='+', default=list(DEFAULT_HOSTS), metavar='H',
-                   help='DNS names and IP addresses the certificates are valid for '
+                   help='DNS names and IP addresses the NCs and the router are reached at '
                         f'(default {" ".join(DEFAULT_HOSTS)})')
     p.add_argument('--days', type=int, default=DEFAULT_DAYS, metavar='N',
                    help=f'days the certificates are valid (default {DEFAULT_DAYS})')
     p.add_argument('--overwrite', action='store_true',
-                   help='replace files that exist (default: refuse and write nothing)')
+                   help='replace files that exist, the CA too (default: refuse and write '
+                        'nothing; an existing OUT/ca/ signs the new names)')
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Make and write the set; 0, or 2 with the reason on stderr."""
+    """Make and write the certificates; 0, or 2 with the reason on stderr."""
+    out: Path = args.dir
     try:
-        issued = make_set(args.site, args.nc, args.hosts, days=args.days)
-        paths = write_set(args.dir, issued, overwrite=args.overwrite)
+        ca = None
+        if not args.overwrite and (out / CA_NAME).exists():
+            ca = read_ca(out)  # more ends of the same deployment: the names given only
+        sites, ncs = args.site or [], args.nc or []
+        if ca is None:  # a new deployment has a site and an NC at least
+            sites, ncs = sites or ['site'], ncs or ['nc']
+        deployment = make_deployment(sites, ncs, router=args.router, hosts=args.hosts,
+                                     days=args.days, ca=ca)
+        paths = write_deployment(out, deployment, overwrite=args.overwrite)
     except (ValueError, OSError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
     for path in paths:
         print(path)
-    print(f'copy {args.dir / "ca.pem"} and {args.site}.pem/.key to the site, '
-          f'ca.pem and {args.nc}.pem/.key to the NC; keep ca.key off both')
+    names = ', '.join(f'{out / n}/' for n in deployment.ends)
+    print(f'give each host its own folder ({names}) as --certs; keep {out / CA_NAME}/ '
+          '(its ca.key signs new certificates) off every host')
     return 0

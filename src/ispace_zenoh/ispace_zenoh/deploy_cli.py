@@ -5,9 +5,12 @@ Each starts its side's nodes of the graph table as processes on this host's ROS 
 ``zenoh_bridge`` (:func:`ispace_zenoh.split_runner.split_bridges`, without the evaluation
 traffic): the site (simulator, camera) connects out to the NC (``--connect tls/HOST:PORT``),
 the NC (relays, perception, planner, control of each UGV) listens (``--listen
-tls/0.0.0.0:PORT``), both with the certificates of ``ispace certs`` (``--certs DIR``). The
-site sends the first robot's goal (the world's, or ``--goal``) every second until the robot
-has moved, so either side may start first. Both run until SIGINT or SIGTERM.
+tls/0.0.0.0:PORT``), both with the certificates of ``ispace certs`` (``--certs DIR``: this
+host's own folder of it). Each side's bridges take only the far end's certificate name:
+the site's only its NC's (``--nc-name``), the NC's only its site's (``--site``); any other
+certificate of the same CA may connect but exchanges no sample. The site sends the first
+robot's goal (the world's, or ``--goal``) every second until the robot has moved, so either
+side may start first. Both run until SIGINT or SIGTERM.
 """
 
 from __future__ import annotations
@@ -49,15 +52,21 @@ def _add(subparsers: Any, side: str) -> None:
                        help="the NC's Zenoh endpoint (its certificate names HOST)")
         p.add_argument('--goal', nargs=2, type=float, metavar=('X', 'Y'),
                        help="the first robot's goal [m] (default: the world file's)")
+        p.add_argument('--nc-name', action='append', metavar='NAME[=UGV,...]',
+                       help="the NC's certificate name, the one whose commands the robots "
+                            'take (default nc); NAME=ugv0,ugv1 for the UGVs one of several '
+                            'NCs serves (repeatable; a plain NAME serves the others)')
     else:
         p.add_argument('--listen', required=True, metavar='tls/ADDRESS:PORT',
                        help='where to listen for the site, e.g. tls/0.0.0.0:7447')
+        p.add_argument('--robots', metavar='UGV[,UGV]',
+                       help='the UGVs this NC serves (default: every robot of the world)')
     p.add_argument('--certs', required=True, metavar='DIR',
-                   help="the `ispace certs` directory: ca.pem and this end's certificate")
+                   help="this host's folder of `ispace certs` (OUT/<name>/: ca.pem, its "
+                        'certificate and key; never the CA key)')
     p.add_argument('--site', default='site', metavar='NAME',
-                   help="the site's name (its keys and its certificate's; default site)")
-    p.add_argument('--nc-name', default='nc', metavar='NAME',
-                   help="the NC's certificate name (default nc)")
+                   help="the site's name: its keys' second part and its certificate's name "
+                        '(default site)')
     p.add_argument('--world', default='default', help='world name or YAML path (the same '
                    'on both hosts)')
     p.add_argument('--delay', type=float, default=0.0,
@@ -81,6 +90,37 @@ def _parameters(args: argparse.Namespace, tmp: Path) -> tuple[Any, Any, dict[str
     return config, world, node_parameters(config, world_file)
 
 
+def serving_ncs(items: list[str] | None, robots: list[str]) -> dict[str, str]:
+    """Each robot's NC certificate name from ``--nc-name`` items (``NAME`` or ``NAME=UGV,...``).
+
+    :raises ValueError: a bad name, a UGV of no robot or named twice, or several plain names.
+    """
+    from ispace_zenoh.certs import check_name
+
+    plain: list[str] = []
+    named: dict[str, str] = {}
+    for item in items or ['nc']:
+        name, sep, ugvs = item.partition('=')
+        check_name(name)
+        if not sep:
+            plain.append(name)
+            continue
+        for ugv in (u.strip() for u in ugvs.split(',')):
+            if ugv not in robots:
+                raise ValueError(f'--nc-name {item}: {ugv!r} is not a robot of the world '
+                                 f'({", ".join(robots)})')
+            if ugv in named:
+                raise ValueError(f'--nc-name: {ugv} is named for {named[ugv]} and {name}')
+            named[ugv] = name
+    if len(plain) > 1:
+        raise ValueError(f'--nc-name: several plain names ({", ".join(plain)}): give each its '
+                         'UGVs, NAME=ugv0,ugv1')
+    rest = [r for r in robots if r not in named]
+    if rest and not plain:
+        raise ValueError(f'--nc-name: no NC serves {", ".join(rest)}')
+    return {r: named.get(r, plain[0] if plain else '') for r in robots}
+
+
 def run(args: argparse.Namespace, side: str) -> int:
     """Start one side's nodes and bridge; watch them until a stop signal; exit status."""
     from ispace_bringup.config import RunError
@@ -91,7 +131,17 @@ def run(args: argparse.Namespace, side: str) -> int:
     from ispace_common.processes import stop_processes
 
     from ispace_zenoh.split_runner import bridge_command, split_bridges
+    from ispace_zenoh.tls import TlsFiles
 
+    try:
+        own = TlsFiles.in_dir(args.certs)
+    except (OSError, ValueError) as exc:
+        print(f'error: --certs: {exc}', file=sys.stderr)
+        return 2
+    if side == 'site' and own.name != args.site:  # the NC's access control decides
+        print(f'warning: {own.cert} is the certificate of {own.name!r}, not of the site '
+              f'{args.site!r} (--site): an NC serving {args.site!r} takes nothing from it',
+              file=sys.stderr, flush=True)
     logs = Path(args.logs)
     logs.mkdir(parents=True, exist_ok=True)
     env = ros_env(args.domain_id)
@@ -102,14 +152,31 @@ def run(args: argparse.Namespace, side: str) -> int:
             print(f'error: {exc}', file=sys.stderr)
             return 2
         robots = [r.id for r in world.robots]
+        try:
+            if side == 'site':
+                ncs = serving_ncs(args.nc_name, robots)
+            else:
+                served = [r.strip() for r in (args.robots or ','.join(robots)).split(',')]
+                unknown = [r for r in served if r not in robots]
+                if unknown or not served:
+                    raise ValueError(f'--robots: {", ".join(unknown) or "none"} of the world\'s '
+                                     f'{", ".join(robots)}')
+                robots = served
+                ncs = dict.fromkeys(robots, own.name)
+        except ValueError as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
         placed = tuple(p for p in expand(robots) if (p.robot is None) == (side == 'site'))
         bridges = []
+        folder = str(Path(args.certs).resolve())
         try:
             for robot in robots:
-                sides = split_bridges(robot, site=args.site, nc_name=args.nc_name,
+                sides = split_bridges(robot, site=args.site, nc_name=ncs[robot],
                                       endpoint=getattr(args, 'connect', None) or args.listen,
-                                      tls_dir=str(Path(args.certs).resolve()),
-                                      transport=config.transport, evaluation=False)
+                                      site_tls=folder if side == 'site' else '',
+                                      nc_tls=folder if side == 'nc' else '',
+                                      transport=config.transport,
+                                      stamped=config.commands_stamped, evaluation=False)
                 cmd = bridge_command(robot, sides[side], Path(tmp) / f'bridge_{robot}.yaml')
                 with open(logs / f'{robot}.zenoh_bridge.log', 'w') as fh:
                     bridges.append(subprocess.Popen(cmd, env=env, stdout=fh,

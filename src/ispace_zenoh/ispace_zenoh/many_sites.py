@@ -5,7 +5,10 @@ one-robot world, the camera and a site bridge (``mode: client``) to the router. 
 is one more domain: for every UGV its NC nodes (uplink relay, perception, control, planner,
 downlink relay) in namespace ``ugv<k>`` and an NC bridge of its own, a client of the same
 router. Only the router joins the domains; the key space (``ispace/site<k>/ugv<k>/...``)
-keeps the sites apart.
+keeps the sites apart, and so does access control: the run makes a CA and a certificate for
+each site, the NC host and the router (:mod:`ispace_zenoh.certs`), every link is TLS, the
+router forwards only each site's keys between it and the NC (``--serve``), and each bridge
+takes only the router's and its far end's names.
 
 Each site has its own clock, so on the NC host the topics that are one per site are taken
 in the UGV's namespace: the NC bridge republishes the site's ``/clock`` as ``/ugv<k>/clock``
@@ -36,11 +39,14 @@ from ispace_bringup.graph import GRAPH
 from ispace_common.processes import stop_processes
 from ispace_sim.world import world_path
 
+from ispace_zenoh.certs import make_deployment, write_deployment
 from ispace_zenoh.split import CLOCK, bridge_parameters
 
 ROUTER_SCRIPT = 'ispace-zenoh-router'
 BRIDGE_SCRIPT = 'ispace-bridge'
 ROUTER_WAIT = 10.0  # [s] for the router's ``ready`` line
+NC_NAME = 'nc'  # the NC host's certificate name
+ROUTER_NAME = 'router'  # the router's
 SITE_NODES = tuple(e.name for e in GRAPH if e.scope == 'site')
 NC_NODES = tuple(e.name for e in GRAPH if e.scope == 'ugv')
 _CLK_TCK = os.sysconf('SC_CLK_TCK')
@@ -102,12 +108,14 @@ def site_world(base: str, robot: str, out: Path) -> Path:
     return file
 
 
-def site_parameters(site: Site, world_file: Path, endpoint: str,
-                    rate: float) -> dict[str, dict[str, Any]]:
+def site_parameters(site: Site, world_file: Path, endpoint: str, rate: float,
+                    certs: Path | None = None) -> dict[str, dict[str, Any]]:
     """Every node's parameters of one site and of its UGV's NC, by fully qualified name.
 
     ``/<ugv>/bridge_site`` and ``/<ugv>/bridge_nc`` are the two bridges (both clients of the
     router at ``endpoint``).
+
+    :param certs: the ``ispace certs`` folder of the run (None: plain links on loopback).
     """
     config = RunConfig(world=str(world_file), processes=True, camera_rate=rate,
                        stamped_commands=True)
@@ -115,7 +123,11 @@ def site_parameters(site: Site, world_file: Path, endpoint: str,
     rid = site.robot
     uplink = params[f'/{rid}/uplink']
     uplink['input_topic'] = f'/{rid}{uplink["input_topic"]}'
-    bridges = bridge_parameters(site.name, rid, endpoint=endpoint)
+    bridges = bridge_parameters(
+        site.name, rid, endpoint=endpoint, nc_name=NC_NAME, stamped=config.commands_stamped,
+        site_tls='' if certs is None else str(certs / site.name),
+        nc_tls='' if certs is None else str(certs / NC_NAME),
+        router='' if certs is None else ROUTER_NAME)
     for side in bridges.values():
         side.update(mode='client', listen='', connect=endpoint)
     up = [t.lstrip('/') if not t.startswith(f'/{rid}/') else t
@@ -155,6 +167,7 @@ class Fleet:
     sites: list[Site] = field(default_factory=list)
     nc_domain: int = 0
     endpoint: str = ''
+    tls: bool = True  # TLS with access control (else plain links on loopback)
 
     def start(self) -> None:
         """The router (once it is ready), then each site and its UGV's NC processes.
@@ -163,7 +176,11 @@ class Fleet:
         """
         site_domains, self.nc_domain = domains(self.n, base=self.base_domain)
         self.sites = [Site(k, d) for k, d in enumerate(site_domains)]
-        self.endpoint = f'tcp/127.0.0.1:{free_port()}'
+        self.endpoint = f'{"tls" if self.tls else "tcp"}/127.0.0.1:{free_port()}'
+        if self.tls:
+            write_deployment(self.certs, make_deployment(
+                [s.name for s in self.sites], [NC_NAME], router=ROUTER_NAME,
+                hosts=['127.0.0.1']))
         self._router()
         for site in self.sites:
             self._site(site)
@@ -176,10 +193,18 @@ class Fleet:
             popen = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
         self.procs.append(Proc(kind, side, robot, popen))
 
+    @property
+    def certs(self) -> Path:
+        """The run's ``ispace certs`` folder."""
+        return self.work / 'certs'
+
     def _router(self) -> None:
         exe = str(Path(sys.executable).parent / ROUTER_SCRIPT)
-        popen = subprocess.Popen([exe, '--listen', self.endpoint], stdout=subprocess.PIPE,
-                                 stderr=subprocess.STDOUT)
+        cmd = [exe, '--listen', self.endpoint]
+        if self.tls:
+            routes = ','.join(f'{s.name}/{s.robot}' for s in self.sites)
+            cmd += ['--tls-dir', str(self.certs / ROUTER_NAME), '--serve', f'{NC_NAME}={routes}']
+        popen = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         self.procs.append(Proc('router', 'router', '', popen))
         assert popen.stdout is not None
         ready, _, _ = select.select([popen.stdout], [], [], ROUTER_WAIT)
@@ -192,7 +217,7 @@ class Fleet:
         folder = self.work / site.name
         folder.mkdir(parents=True, exist_ok=True)
         params = site_parameters(site, site_world(self.world, rid, folder), self.endpoint,
-                                 self.rate)
+                                 self.rate, self.certs if self.tls else None)
         if self.clock_period is not None:
             params['/sim']['clock_period'] = self.clock_period
         script = {e.name: e.script for e in GRAPH}

@@ -5,6 +5,9 @@ Only the endpoints given are used: no multicast or gossip scouting, and no liste
 the background and retries every :data:`RETRY_MAX_MS` at most, so either side of a link may
 start first; a client waits up to :data:`CLIENT_TIMEOUT_MS` for its router at open and
 fails without one. Timestamping is on: the advanced publishers of latched topics need it.
+With certificates the session is TLS only and applies access control (its grants, see
+:mod:`ispace_zenoh.tls`); without, it reaches loopback addresses only. A message larger
+than ``max_message_bytes`` is dropped by Zenoh as it arrives, before it is put together.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from collections.abc import Sequence
 
 import zenoh
 
-from ispace_zenoh.tls import TlsFiles, apply, check_endpoints, tls_settings
+from ispace_zenoh.tls import Grant, TlsFiles, access_settings, apply, check_endpoints, tls_settings
 
 MODES = ('peer', 'client')
 RETRY_INIT_MS = 100  # first retry of a connect endpoint not answering
@@ -65,20 +68,37 @@ def session_settings(mode: str, listen: Sequence[str],
     return settings
 
 
-def session_config(mode: str, listen: Sequence[str], connect: Sequence[str],
-                   tls: TlsFiles | None = None) -> zenoh.Config:
-    """The Zenoh config of a bridge; with ``tls``, TLS only and mutual authentication.
+def secured_config(settings: dict[str, object], endpoints: Sequence[str],
+                   tls: TlsFiles | None, grants: Sequence[Grant],
+                   max_message_bytes: int | None) -> zenoh.Config:
+    """``settings`` with TLS and access control by ``grants`` (with ``tls``), as a config.
 
-    :raises ValueError: see :func:`session_settings`; with ``tls`` every endpoint must be
-        ``tls/...``, without it none may be.
+    :raises ValueError: the endpoints do not fit ``tls`` (:func:`check_endpoints`), or TLS
+        without a grant (every secured session checks who the far end is).
     """
-    settings = session_settings(mode, listen, connect)
-    check_endpoints([*listen, *connect], tls)
+    check_endpoints(endpoints, tls)
+    if tls is not None and not grants:
+        raise ValueError('TLS without access control: name the far ends this end takes')
+    if max_message_bytes is not None and max_message_bytes < 1024:
+        raise ValueError(f'max_message_bytes {max_message_bytes} is under 1024')
     config: zenoh.Config = zenoh.Config()
     apply(config, settings)
+    if max_message_bytes is not None:
+        apply(config, {'transport/link/rx/max_message_size': int(max_message_bytes)})
     if tls is not None:
-        apply(config, tls_settings(tls))
+        apply(config, {**tls_settings(tls), **access_settings(grants)})
     return config
+
+
+def session_config(mode: str, listen: Sequence[str], connect: Sequence[str],
+                   tls: TlsFiles | None = None, grants: Sequence[Grant] = (), *,
+                   max_message_bytes: int | None = None) -> zenoh.Config:
+    """The Zenoh config of a bridge; with ``tls``, TLS only, mTLS and access control.
+
+    :raises ValueError: see :func:`session_settings` and :func:`secured_config`.
+    """
+    return secured_config(session_settings(mode, listen, connect), [*listen, *connect], tls,
+                          grants, max_message_bytes)
 
 
 def open_session(config: zenoh.Config) -> zenoh.Session:

@@ -13,12 +13,15 @@ the site, often behind a NAT, opens the connection outwards.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
-from ispace_bringup.graph import GRAPH, RUN_OUTPUTS, Placed, topic_name
+from ispace_bringup.graph import GRAPH, IMAGE_SUFFIX, RUN_OUTPUTS, Placed, topic_name, topic_types
 
-from ispace_zenoh.keys import check_site, check_ugv
+from ispace_zenoh.certs import check_name
+from ispace_zenoh.keys import check_site, check_ugv, key_expr, key_topic
 from ispace_zenoh.session import check_endpoint
+from ispace_zenoh.tls import Grant
 
 CLOCK = '/clock'
 
@@ -49,24 +52,93 @@ def crossing(robot: str, *, transport: str = 'compressed', clock: bool = True) -
     return Crossing(((CLOCK,) if clock else ()) + tuple(sorted(up)), tuple(sorted(down)))
 
 
+def typed(topics: Iterable[str], robot: str, *, transport: str = 'compressed',
+          stamped: bool = False) -> str:
+    """``topics`` as a bridge's list, each item ``TOPIC=pkg/msg/Type`` (the graph's type).
+
+    :raises KeyError: a topic the graph gives no type.
+    """
+    types = topic_types(robot, transport=transport, stamped=stamped)
+    return ','.join(f'{t}={types[t]}' for t in topics)
+
+
 def bridge_parameters(site: str, robot: str, *, endpoint: str, transport: str = 'compressed',
-                      clock: bool = True, tls_dir: str = '', nc_name: str = 'nc',
+                      clock: bool = True, stamped: bool = False, site_tls: str = '',
+                      nc_tls: str = '', nc_name: str = 'nc', router: str = '',
                       ) -> dict[str, dict[str, Any]]:
     """The ``zenoh_bridge`` parameters of the site side and the NC side of one UGV.
 
-    :param endpoint: where the NC listens and the site connects (``tcp/HOST:PORT``, or
-        ``tls/HOST:PORT`` with ``tls_dir``).
-    :param nc_name: the NC's certificate name in ``tls_dir`` (the site's is ``site``).
+    :param endpoint: where the NC listens and the site connects (``tcp/HOST:PORT`` on
+        loopback, or ``tls/HOST:PORT`` with the certificates).
+    :param site_tls: the site's folder of ``ispace certs`` (``OUT/<site>``; '' plain).
+    :param nc_tls: the NC's folder (``OUT/<nc_name>``; '' plain).
+    :param nc_name: the NC's certificate name: the one the site's bridge takes.
+    :param router: a router's certificate name both sides also take ('' none).
+    :param stamped: commands are TwistStamped.
     :returns: ``{'site': {...}, 'nc': {...}}``.
     """
     check_site(site)
     check_endpoint(endpoint)
+    check_name(nc_name)
     link = crossing(robot, transport=transport, clock=clock)
-    up, down = ','.join(link.uplink), ','.join(link.downlink)
-    common = {'site': site, 'ugv': robot, 'mode': 'peer', 'tls_dir': tls_dir}
+    up = typed(link.uplink, robot, transport=transport, stamped=stamped)
+    down = typed(link.downlink, robot, transport=transport, stamped=stamped)
+    via = [router] if router else []
+    common = {'site': site, 'ugv': robot, 'mode': 'peer'}
     return {
         'site': {**common, 'outgoing': up, 'incoming': down, 'listen': '', 'connect': endpoint,
-                 'tls_name': site},
+                 'tls_dir': site_tls, 'tls_name': '',
+                 'peer_names': ','.join([nc_name, *via]) if site_tls else ''},
         'nc': {**common, 'outgoing': down, 'incoming': up, 'listen': endpoint, 'connect': '',
-               'tls_name': nc_name},
+               'tls_dir': nc_tls, 'tls_name': '',
+               'peer_names': ','.join([site, *via]) if nc_tls else ''},
     }
+
+
+def link_keys(site: str, robot: str, *, clock: bool = True) -> tuple[list[str], list[str]]:
+    """The keys of ``robot`` at ``site`` that go up and come down (either transport)."""
+    up: set[str] = set()
+    down: set[str] = set()
+    for transport in IMAGE_SUFFIX:
+        link = crossing(robot, transport=transport, clock=clock)
+        up.update(key_expr(site, robot, key_topic(t, robot)) for t in link.uplink)
+        down.update(key_expr(site, robot, key_topic(t, robot)) for t in link.downlink)
+    return sorted(up), sorted(down)
+
+
+def parse_routes(items: Sequence[str]) -> dict[str, list[tuple[str, str]]]:
+    """``NC=SITE/UGV[,SITE/UGV...]`` items -> NC name -> its (site, UGV) pairs.
+
+    :raises ValueError: a malformed item, a bad name, or a UGV served by two NCs.
+    """
+    routes: dict[str, list[tuple[str, str]]] = {}
+    served: dict[tuple[str, str], str] = {}
+    for item in items:
+        nc, sep, pairs = item.partition('=')
+        if not sep or not pairs:
+            raise ValueError(f'route {item!r} is not NC=SITE/UGV[,SITE/UGV...]')
+        check_name(nc)
+        for pair in pairs.split(','):
+            site, sep, ugv = pair.strip().partition('/')
+            if not sep:
+                raise ValueError(f'route {item!r}: {pair!r} is not SITE/UGV')
+            key = (check_site(site), check_ugv(ugv))
+            if served.setdefault(key, nc) != nc:
+                raise ValueError(f'{site}/{ugv} is served by {served[key]} and {nc}')
+            routes.setdefault(nc, []).append(key)
+    return routes
+
+
+def router_grants(routes: Mapping[str, Sequence[tuple[str, str]]]) -> list[Grant]:
+    """A router's grants, by the NCs' routes (:func:`parse_routes`).
+
+    Each site sends its UGVs' uplink keys and gets their downlink keys; the NC serving a
+    UGV the reverse. The router only forwards: it sends nothing of its own.
+    """
+    grants = []
+    for nc, pairs in routes.items():
+        for site, ugv in pairs:
+            up, down = link_keys(site, ugv)
+            grants += [Grant(site, receive=tuple(up), send=tuple(down)),
+                       Grant(nc, receive=tuple(down), send=tuple(up))]
+    return grants

@@ -8,7 +8,9 @@ results) sits on the site's ROS domain beside the simulator and the camera, as i
 ground truth. That run starts the NC's nodes (relays, perception, planner, control) inside
 the NC namespace on a ROS domain of their own, and one ``zenoh_bridge`` on each side: the
 site's connects to the NC's veth address over TLS with mutual authentication, the NC's
-listens there. DDS discovery reaches only each namespace's loopback: only Zenoh crosses.
+listens there; each is given only its own folder of the certificates and its access control
+takes only the other's name. DDS discovery reaches only each namespace's loopback: only
+Zenoh crosses.
 
 What crosses is :func:`ispace_zenoh.split.crossing` (up: ``/clock``, so the NC follows the
 simulator's time, the camera stream and the goal; down: ``cmd_vel``) plus, down, the
@@ -59,16 +61,22 @@ def evaluation_topics(robot: str, transport: str = 'compressed') -> tuple[str, .
             topic_name('{ns}/diagnostics', robot=robot))
 
 
-def split_bridges(robot: str, *, endpoint: str, tls_dir: str, transport: str,
-                  evaluation: bool, site: str = SITE,
+def split_bridges(robot: str, *, endpoint: str, site_tls: str, nc_tls: str, transport: str,
+                  stamped: bool, evaluation: bool, site: str = SITE,
                   nc_name: str = NC) -> dict[str, dict[str, Any]]:
-    """Both bridges' parameters of one UGV; with ``evaluation``, the watcher's topics too."""
-    from ispace_zenoh.split import bridge_parameters
+    """Both bridges' parameters of one UGV; with ``evaluation``, the watcher's topics too.
+
+    :param site_tls: the site's folder of ``ispace certs`` ('' on the NC's host).
+    :param nc_tls: the NC's folder ('' on the site's host).
+    """
+    from ispace_zenoh.split import bridge_parameters, typed
 
     sides = bridge_parameters(site, robot, endpoint=endpoint, transport=transport,
-                              tls_dir=tls_dir, nc_name=nc_name)
+                              stamped=stamped, site_tls=site_tls, nc_tls=nc_tls,
+                              nc_name=nc_name)
     if evaluation:
-        extra = ','.join(evaluation_topics(robot, transport))
+        extra = typed(evaluation_topics(robot, transport), robot, transport=transport,
+                      stamped=stamped)
         sides['nc']['outgoing'] += ',' + extra
         sides['site']['incoming'] += ',' + extra
     return sides
@@ -93,7 +101,7 @@ def run_split(config: RunConfig, world: World, *, params: Params, out: Path,
     from ispace_bringup.netns import HostPair, unavailable_reason
     from ispace_bringup.signals import stop_requested
 
-    from ispace_zenoh.certs import make_set, write_set
+    from ispace_zenoh.certs import make_set, write_deployment
 
     if config.split != 'netns':
         raise RunError(f'--split {config.split}: not a way this run knows')
@@ -107,7 +115,7 @@ def run_split(config: RunConfig, world: World, *, params: Params, out: Path,
         raise RunError(f'--split netns: {reason}')
     with tempfile.TemporaryDirectory(prefix='ispace-split-') as tmp, HostPair() as pair:
         certs = Path(tmp) / 'certs'
-        write_set(certs, make_set(SITE, NC, [pair.host('nc').address]))
+        write_deployment(certs, make_set(SITE, NC, [pair.host('nc').address]))
         job = Path(tmp) / 'job.pickle'
         result = Path(tmp) / 'summary.pickle'
         job.write_bytes(pickle.dumps({
@@ -157,8 +165,10 @@ def _inner(job_file: Path) -> int:
     robot = job['world'].robots[0].id
     domain = _domain(config)
     nc_domain = (domain + 1) % 233  # apart in any case: another namespace
-    sides = split_bridges(robot, endpoint=f'tls/{nc.address}:{PORT}', tls_dir=job['certs'],
-                          transport=config.transport, evaluation=True)
+    sides = split_bridges(robot, endpoint=f'tls/{nc.address}:{PORT}',
+                          site_tls=str(Path(job['certs']) / SITE),
+                          nc_tls=str(Path(job['certs']) / NC), transport=config.transport,
+                          stamped=config.commands_stamped, evaluation=True)
     logs = Path(job['out']) / 'logs'
     logs.mkdir(parents=True, exist_ok=True)
     tmp = Path(job_file).parent

@@ -1,30 +1,39 @@
-"""The TLS and access-control part of a bridge's Zenoh configuration.
+"""The TLS and access-control part of a Zenoh configuration, and the endpoint policy.
 
 Secured, a link carries TLS only (``transport/link/protocols``), both ends authenticate
 (mTLS: each presents a certificate the shared CA signed, see :mod:`ispace_zenoh.certs`),
-and Zenoh's access control lets each end put samples only on the keys of its direction,
-matched by the common name of the certificate the other end presented. The settings are
-plain ``{'a/b/c': value}`` dicts; :func:`apply` puts them into a ``zenoh.Config``. This
-module imports no Zenoh.
+and Zenoh's access control, default deny, lets each far end (matched by the common name of
+the certificate it presented) send data only on the keys granted to it and be sent data
+only on the keys granted to it (:class:`Grant`). A name without a grant may connect, but
+no sample of its gets in and none reaches it. Without TLS there are no names to check: a
+plaintext end may only listen on and dial loopback addresses (:func:`check_endpoints`).
+The settings are plain ``{'a/b/c': value}`` dicts; :func:`apply` puts them into a
+``zenoh.Config``. This module imports no Zenoh.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+import re
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-from ispace_zenoh.certs import CA_NAME, CERT_SUFFIX, KEY_SUFFIX, check_name
+from cryptography import x509
+from ispace_common.network import is_loopback
+
+from ispace_zenoh.certs import check_name, common_name, end_files
 
 _TLS = 'transport/link/tls/'
 # The messages that carry data (a reply: a latched sample from a publisher's cache), allowed
-# in their direction only; and those that carry none (the declarations, queries and
-# liveliness of Zenoh's advanced publishers and subscribers), allowed on every key.
+# per granted key and direction; and those that carry none (the declarations, queries and
+# liveliness of Zenoh's advanced publishers and subscribers), allowed to every granted name.
 DATA_MESSAGES = ('put', 'delete', 'reply')
 CONTROL_MESSAGES = ('declare_subscriber', 'declare_queryable', 'query', 'liveliness_token',
                     'declare_liveliness_subscriber', 'liveliness_query')
+PREFIX = 'ispace'
+_ENDPOINT_HOST = re.compile(r'[a-z][a-z0-9-]*/(\[[^\]]*\]|[^:/]*)(:.*)?')
 
 
 class JsonConfig(Protocol):
@@ -36,34 +45,40 @@ class JsonConfig(Protocol):
 
 @dataclass(frozen=True)
 class TlsFiles:
-    """The files one end of a TLS link needs: the CA's certificate, its own and its key."""
+    """The files one end of a TLS link needs, and its name (its certificate's common name)."""
 
     ca: Path
     cert: Path
     key: Path
+    name: str
 
     @classmethod
-    def in_dir(cls, directory: str | Path, name: str) -> TlsFiles:
-        """The files of end ``name`` in an ``ispace certs`` directory (absolute paths).
+    def in_dir(cls, directory: str | Path, name: str | None = None) -> TlsFiles:
+        """The files of the end in a host folder of ``ispace certs`` (``OUT/<name>/``).
 
-        FileNotFoundError names the files that are missing.
+        ``name`` None: the folder's one certificate besides ``ca.pem``.
+
+        :raises FileNotFoundError: naming the files that are missing; ValueError: the folder
+            holds ``ca.key``, several certificates, or one whose common name is not its
+            file's name.
         """
-        check_name(name)
-        folder = Path(directory).absolute()
-        files = cls(folder / f'{CA_NAME}{CERT_SUFFIX}', folder / f'{name}{CERT_SUFFIX}',
-                    folder / f'{name}{KEY_SUFFIX}')
-        missing = [str(p) for p in (files.ca, files.cert, files.key) if not p.is_file()]
-        if missing:
-            raise FileNotFoundError(f'TLS files missing: {", ".join(missing)}')
-        return files
+        ca, cert, key, stem = end_files(Path(directory), name)
+        try:
+            cn = common_name(x509.load_pem_x509_certificate(cert.read_bytes()))
+        except ValueError as exc:
+            raise ValueError(f'{cert}: not a PEM certificate with a common name: {exc}') \
+                from None
+        if cn != stem:
+            raise ValueError(f'{cert}: its common name is {cn!r}, not {stem!r}')
+        return cls(ca, cert, key, cn)
 
 
 def tls_settings(files: TlsFiles, *, verify_name: bool = True) -> dict[str, object]:
     """The Zenoh settings of a TLS-only, mutually authenticated end presenting ``files``.
 
-    The same certificate serves listening and connecting, so an end can do either.
-    ``verify_name``: a connecting end checks the listener's certificate names the host it
-    connected to (its subject alternative names, ``ispace certs --hosts``).
+    The same certificate serves listening and connecting (what its role allows:
+    :mod:`ispace_zenoh.certs`). ``verify_name``: a connecting end checks the listener's
+    certificate names the host it connected to (its subject alternative names).
     """
     cert, key = str(files.cert), str(files.key)
     return {
@@ -85,69 +100,90 @@ def apply(config: JsonConfig, settings: Mapping[str, object]) -> None:
         config.insert_json5(key, json.dumps(value))
 
 
+def endpoint_host(endpoint: str) -> str:
+    """The host of ``proto/host:port`` (brackets of an IPv6 address dropped)."""
+    match = _ENDPOINT_HOST.fullmatch(endpoint)
+    if match is None:
+        raise ValueError(f'endpoint {endpoint!r} is not proto/host:port')
+    return match.group(1).strip('[]')
+
+
 def check_endpoints(endpoints: Sequence[str], tls: TlsFiles | None) -> None:
-    """ValueError unless every endpoint is ``tls/`` when ``tls`` is given, and none is if not."""
+    """ValueError unless the endpoints fit the security.
+
+    With ``tls`` every one is ``tls/``; without it none is, and every one is a loopback
+    address: a plaintext link never leaves this machine (it has no names to check).
+    """
     for endpoint in endpoints:
         secured = endpoint.startswith('tls/')
         if tls is not None and not secured:
             raise ValueError(f'endpoint {endpoint!r} is not tls/HOST:PORT but TLS is on')
         if tls is None and secured:
             raise ValueError(f'endpoint {endpoint!r} is TLS but no certificates are given')
+        if tls is None and not is_loopback(endpoint_host(endpoint)):
+            raise ValueError(f'endpoint {endpoint!r}: without TLS only loopback addresses '
+                             '(127.0.0.1, ::1, localhost); give certificates (ispace certs) '
+                             'for any other')
 
 
-def _keys(prefix: str, site: str, suffixes: Sequence[str]) -> list[str]:
-    if not suffixes:
-        raise ValueError('each direction needs at least one key')
-    for s in suffixes:
-        if not s or s.startswith('/') or s.endswith('/'):
-            raise ValueError(f'bad key suffix {s!r}: like "*/cmd_vel", no leading "/"')
-    return [f'{prefix}/{site}/{s}' for s in suffixes]
+@dataclass(frozen=True)
+class Grant:
+    """What one far end (by its certificate's common name) may exchange with this end.
 
-
-def access_settings(sites: str | Sequence[str], nc: str, *, uplink: Sequence[str],
-                    downlink: Sequence[str], prefix: str = 'ispace',
-                    control: Sequence[str] = CONTROL_MESSAGES) -> dict[str, object]:
-    """Zenoh access control of secured links: each end puts only its direction's keys.
-
-    A peer whose certificate names a site may send data (put, delete, reply) only on
-    ``<prefix>/<site>/<uplink suffix>`` and is sent only ``<prefix>/<site>/<downlink suffix>``;
-    the NC's certificate the reverse, for every site. Anything else, and any other common
-    name, is denied; the ``control`` messages (no data) are allowed on ``<prefix>/**`` and
-    the advanced publishers' ``<prefix>/**/@adv/**``. The same settings serve both ends.
-    ``uplink``/``downlink``: key expressions under the site, e.g. ``'*/camera/image_raw'``,
-    ``'*/cmd_vel'``.
+    :param name: the far end's common name.
+    :param receive: keys whose data this end takes from it (ingress).
+    :param send: keys whose data this end gives it (egress).
     """
-    site_names = [sites] if isinstance(sites, str) else list(sites)
-    if not site_names:
-        raise ValueError('at least one site is needed')
-    for name in (*site_names, nc):
-        check_name(name)
-    if nc in site_names or len(set(site_names)) != len(site_names):
-        raise ValueError('the site and NC names must all differ')
-    data = list(DATA_MESSAGES)
+
+    name: str
+    receive: tuple[str, ...] = ()
+    send: tuple[str, ...] = ()
+
+
+def _check_key(key: str, prefix: str) -> str:
+    if not key.startswith(f'{prefix}/') or key.endswith('/') or '//' in key or '@' in key:
+        raise ValueError(f'bad key {key!r}: not under {prefix}/')
+    return key
+
+
+def merge(grants: Iterable[Grant]) -> list[Grant]:
+    """One grant per name, the keys of all of that name's grants (sorted, once each)."""
+    by_name: dict[str, tuple[set[str], set[str]]] = {}
+    for g in grants:
+        receive, send = by_name.setdefault(g.name, (set(), set()))
+        receive.update(g.receive)
+        send.update(g.send)
+    return [Grant(n, tuple(sorted(r)), tuple(sorted(s))) for n, (r, s) in by_name.items()]
+
+
+def access_settings(grants: Sequence[Grant], *, prefix: str = PREFIX,
+                    control: Sequence[str] = CONTROL_MESSAGES) -> dict[str, object]:
+    """Zenoh access control, default deny: each granted name sends and gets its keys only.
+
+    The ``control`` messages (no data) are allowed to every granted name on ``<prefix>/**``
+    and the advanced publishers' ``<prefix>/**/@adv/**``; any name not granted gets
+    nothing at all.
+
+    :raises ValueError: no grant, a bad name, or a key not under ``prefix``.
+    """
+    merged = merge(grants)
+    if not merged:
+        raise ValueError('access control needs at least one granted name')
     rules: list[dict[str, object]] = [
         {'id': 'control', 'messages': list(control), 'flows': ['ingress', 'egress'],
          'permission': 'allow', 'key_exprs': [f'{prefix}/**', f'{prefix}/**/@adv/**']}]
-
-    def rule(rule_id: str, flow: str, keys: list[str]) -> str:
-        rules.append({'id': rule_id, 'messages': data, 'flows': [flow],
-                      'permission': 'allow', 'key_exprs': keys})
-        return rule_id
-
     subjects: list[dict[str, object]] = []
     policies: list[dict[str, object]] = []
-    all_up: list[str] = []
-    all_down: list[str] = []
-    for i, site in enumerate(site_names):
-        up, down = _keys(prefix, site, uplink), _keys(prefix, site, downlink)
-        all_up += up
-        all_down += down
-        subjects.append({'id': f'site{i}', 'cert_common_names': [site]})
-        policies.append({'rules': ['control', rule(f'site{i}_in', 'ingress', up),
-                                   rule(f'site{i}_out', 'egress', down)],
-                         'subjects': [f'site{i}']})
-    subjects.append({'id': 'nc', 'cert_common_names': [nc]})
-    policies.append({'rules': ['control', rule('nc_in', 'ingress', all_down),
-                               rule('nc_out', 'egress', all_up)], 'subjects': ['nc']})
+    for i, grant in enumerate(merged):
+        check_name(grant.name)
+        own = ['control']
+        for flow, keys in (('ingress', grant.receive), ('egress', grant.send)):
+            if keys:
+                rules.append({'id': f'g{i}_{flow}', 'messages': list(DATA_MESSAGES),
+                              'flows': [flow], 'permission': 'allow',
+                              'key_exprs': [_check_key(k, prefix) for k in keys]})
+                own.append(f'g{i}_{flow}')
+        subjects.append({'id': f'g{i}', 'cert_common_names': [grant.name]})
+        policies.append({'rules': own, 'subjects': [f'g{i}']})
     return {'access_control': {'enabled': True, 'default_permission': 'deny', 'rules': rules,
                                'subjects': subjects, 'policies': policies}}

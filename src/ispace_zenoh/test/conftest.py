@@ -1,8 +1,10 @@
 """Fixtures of the TLS tests: certificates, Zenoh peers on loopback, an eavesdropping proxy.
 
-``tls_certs``: a directory per module with two certificate sets of distinct CAs
-(``main``: ends ``site-alpha``, ``site-beta`` and ``nc-omega``; ``other``: the same names,
-another CA).
+``tls_certs``: a directory per module with two deployments of ``ispace certs`` of distinct
+CAs, ``main`` and ``other``, each with the same ends: the sites
+``site-alpha`` and ``site-beta``, the NC ``nc-omega``, the router ``router-x`` and
+``intruder``, an NC-role end the CA signed but no access control grants anything. The
+files of end ``name`` of deployment ``d`` are ``TlsFiles.in_dir(root / d / name)``.
 ``peers``: opens Zenoh peers that reach only their own endpoints, closed at the test's end.
 ``eavesdropper``: a :class:`RecordingProxy` to a port, closed at the test's end.
 """
@@ -100,11 +102,32 @@ class Peers:
             except queue.Empty:
                 pass
 
+    def collect(self, session: zenoh.Session, key: str) -> list[bytes]:
+        """The list (growing) of the payloads a new subscriber of ``session`` on ``key`` gets."""
+        got: list[bytes] = []
+        self.subscribers.append(
+            session.declare_subscriber(key, lambda s: got.append(s.payload.to_bytes())))
+        return got
+
     @staticmethod
-    def connected(session: zenoh.Session, wait: float) -> bool:
-        """Whether ``session`` has a peer within ``wait`` seconds."""
+    def repeat(act: Callable[[], None], wait: float,
+               until: Callable[[], bool] = lambda: False) -> bool:
+        """Call ``act`` every 50 ms until ``until()`` holds (True) or ``wait`` s pass (False)."""
         end = time.monotonic() + wait
-        while not list(session.info.peers_zid()):
+        while True:
+            act()
+            if until():
+                return True
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            time.sleep(min(0.05, left))
+
+    @staticmethod
+    def connected(session: zenoh.Session, wait: float, count: int = 1) -> bool:
+        """Whether ``session`` has ``count`` peers (at least) within ``wait`` seconds."""
+        end = time.monotonic() + wait
+        while len(list(session.info.peers_zid())) < count:
             if time.monotonic() > end:
                 return False
             time.sleep(0.01)
@@ -174,15 +197,18 @@ class RecordingProxy:
         self._loop.close()
 
 
+# The ends of each deployment of ``tls_certs``, by role.
+TLS_SITES, TLS_NCS, TLS_ROUTER = ('site-alpha', 'site-beta'), ('nc-omega', 'intruder'), 'router-x'
+DEPLOYMENTS = ('main', 'other')
+
+
 @pytest.fixture(scope='module')
 def tls_certs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A directory with the sets ``main`` and ``other`` (see the module's docstring)."""
+    """A directory with the deployments ``main`` and ``other`` (see the module's docstring)."""
     root = tmp_path_factory.mktemp('tls')
-    hosts = ['localhost', '127.0.0.1']
-    for name in ('main', 'other'):
-        issued = certs.make_set('site-alpha', 'nc-omega', hosts)
-        issued['site-beta'] = certs.issue(issued['ca'], 'site-beta', hosts)
-        certs.write_set(root / name, issued)
+    for name in DEPLOYMENTS:
+        certs.write_deployment(root / name, certs.make_deployment(
+            TLS_SITES, TLS_NCS, router=TLS_ROUTER, hosts=['localhost', '127.0.0.1']))
     return root
 
 

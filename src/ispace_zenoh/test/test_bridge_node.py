@@ -18,7 +18,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from ispace_common.params import ParameterError
 from ispace_common.qos import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from ispace_common.testing import RosHarness
-from ispace_zenoh.bridge_node import UNKNOWN_TYPE, ZenohBridge
+from ispace_zenoh.bridge_node import WRONG_TYPE, ZenohBridge
 from ispace_zenoh.metadata import BAD_METADATA, SampleMeta, encode
 from ispace_zenoh.session import open_session, session_config
 from nav_msgs.msg import OccupancyGrid
@@ -28,7 +28,10 @@ from sensor_msgs.msg import Image
 
 WAIT = 10.0  # [s] bound of every wait (a busy machine)
 SITE_OUT = '/camera/image_raw,twist,edge_map'
-SITE_IN = 'cmd_vel'
+# what the NC republishes them as: its own configuration's types, never the sender's
+NC_IN = ('/camera/image_raw=sensor_msgs/msg/Image,twist=geometry_msgs/msg/Twist,'
+         'edge_map=nav_msgs/msg/OccupancyGrid')
+SITE_IN = 'cmd_vel=geometry_msgs/msg/TwistStamped'
 
 
 def free_port() -> int:
@@ -81,7 +84,7 @@ class Link:
                                       listen=self.endpoint)
 
     def start_nc(self, **extra: Any) -> ZenohBridge:
-        params = dict(site='lab', outgoing=SITE_IN, incoming=SITE_OUT, connect=self.endpoint)
+        params = dict(site='lab', outgoing='cmd_vel', incoming=NC_IN, connect=self.endpoint)
         return self.nc.start_bridge(**{**params, **extra})
 
     def spin_until(self, condition: Callable[[], bool], timeout: float = WAIT) -> bool:
@@ -205,8 +208,8 @@ def test_bad_samples_are_refused_and_the_bridge_keeps_serving(link: Link) -> Non
         cdr = zenoh.Encoding.APPLICATION_CDR
         bad = [(twist, None, cdr), (twist, b'ispace/0;type=x', cdr),
                (twist, encode(SampleMeta('nope_msgs/msg/Nothing', True, False, 1)), cdr),
-               (b'\x00\x01\x00\x00\x07', encode(SampleMeta('sensor_msgs/msg/Image', True,
-                                                             False, 1)), cdr),
+               (twist, encode(SampleMeta('sensor_msgs/msg/Image', True, False, 1)), cdr),
+               (b'\x00\x01\x00\x00\x07', good, cdr),
                (twist, good, zenoh.Encoding.TEXT_PLAIN)]
         pub = rogue.declare_publisher(key)
         heard = link.nc.listen(Twist, 'twist', COMMAND_QOS)
@@ -214,7 +217,7 @@ def test_bad_samples_are_refused_and_the_bridge_keeps_serving(link: Link) -> Non
         for payload, attachment, encoding in bad:
             pub.put(payload, attachment=attachment, encoding=encoding)
         assert link.spin_until(lambda: nc.guard.total >= len(bad))
-        assert dict(nc.guard.by_reason()) == {BAD_METADATA: 2, UNKNOWN_TYPE: 1,
+        assert dict(nc.guard.by_reason()) == {BAD_METADATA: 2, WRONG_TYPE: 2,
                                               'undecodable': 1, 'bad_encoding': 1}
         assert not heard
         pub.put(twist, attachment=good, encoding=cdr)
@@ -225,13 +228,22 @@ def test_bad_samples_are_refused_and_the_bridge_keeps_serving(link: Link) -> Non
 
 
 @pytest.mark.parametrize(('params', 'named'), [
-    ({'outgoing': 'cmd_vel', 'incoming': '/ugv0/cmd_vel', 'listen': 'tcp/127.0.0.1:1'},
-     'incoming'),
+    ({'outgoing': 'cmd_vel', 'incoming': '/ugv0/cmd_vel=geometry_msgs/msg/Twist',
+      'listen': 'tcp/127.0.0.1:1'}, 'incoming'),
     ({'outgoing': 'a,/a/b,a', 'listen': 'tcp/127.0.0.1:1'}, 'outgoing'),
     ({'outgoing': 'a', 'site': 'no/slash', 'listen': 'tcp/127.0.0.1:1'}, 'site'),
     ({'outgoing': 'a'}, 'listen'),
     ({'outgoing': 'a', 'listen': 'tls/127.0.0.1:1'}, 'tls_dir'),
-    ({'outgoing': 'a', 'listen': 'tcp/127.0.0.1:1', 'tls_dir': '/nonexistent'}, 'tls_dir'),
+    ({'outgoing': 'a', 'listen': 'tcp/127.0.0.1:1', 'tls_dir': '/nonexistent',
+      'peer_names': 'nc'}, 'tls_dir'),
+    ({'outgoing': 'a', 'listen': 'tls/127.0.0.1:1', 'tls_dir': '/nonexistent'}, 'peer_names'),
+    ({'outgoing': 'a', 'listen': 'tcp/127.0.0.1:1', 'peer_names': 'a/b'}, 'peer_names'),
+    ({'incoming': 'cmd_vel', 'listen': 'tcp/127.0.0.1:1'}, 'incoming'),
+    ({'incoming': 'cmd_vel=this/msg/Zen', 'listen': 'tcp/127.0.0.1:1'}, 'incoming'),
+    ({'incoming': 'cmd_vel=geometry_msgs/srv/Twist', 'listen': 'tcp/127.0.0.1:1'}, 'incoming'),
+    ({'outgoing': 'a', 'listen': 'tcp/0.0.0.0:7447'}, 'listen'),
+    ({'outgoing': 'a', 'connect': 'tcp/10.1.2.3:7447'}, 'connect'),
+    ({'outgoing': 'a', 'listen': 'tcp/127.0.0.1:1', 'max_sample_bytes': 10}, 'max_sample'),
     ({}, 'outgoing'),
 ])
 def test_bad_parameters_are_refused_by_name(params: dict[str, Any], named: str) -> None:
@@ -242,3 +254,19 @@ def test_bad_parameters_are_refused_by_name(params: dict[str, Any], named: str) 
                         parameter_overrides=_overrides(params))
     finally:
         ros.close()
+
+
+def test_an_outgoing_topic_of_another_type_than_configured_is_not_bridged(link: Link) -> None:
+    site = link.site.start_bridge(site='lab', outgoing='twist=geometry_msgs/msg/TwistStamped',
+                                  incoming=SITE_IN, listen=link.endpoint)
+    plain = link.site.node.create_publisher(Twist, 'twist', COMMAND_QOS)
+    assert link.spin_until(lambda: bool(link.site.node.get_publishers_info_by_topic(
+        '/ugv0/twist')))
+    link.spin_until(lambda: False, timeout=3 * 0.25)  # several looks at the graph
+    assert site._out['/ugv0/twist'].sub is None  # the Twist publisher is not taken
+    link.site.node.destroy_publisher(plain)  # a participant has one type per topic
+    assert link.spin_until(lambda: not link.site.node.get_publishers_info_by_topic(
+        '/ugv0/twist'))
+    link.site.node.create_publisher(TwistStamped, 'twist', COMMAND_QOS)
+    assert link.spin_until(lambda: site._out['/ugv0/twist'].sub is not None)
+    assert site._out['/ugv0/twist'].meta.msgtype == 'geometry_msgs/msg/TwistStamped'

@@ -1,6 +1,10 @@
-"""``ispace site`` and ``ispace nc`` on loopback: the robot moves toward its goal.
+"""``ispace site`` and ``ispace nc`` on loopback: who can move the robot.
 
-Two ROS domains of this machine, TLS on 127.0.0.1 between their bridges.
+Each side is the shipped command on a ROS domain of its own, TLS on 127.0.0.1 between their
+bridges, with the certificates of one ``ispace certs`` deployment (sites ``lab`` and
+``intruder``, NC ``nc``). The site's own certificate moves the robot toward its goal (the
+positive control); a site presenting another certificate of the same CA under lab's keys,
+and a listener holding lab's certificate posing as the NC, move it 0 cm in 40 s.
 """
 
 from __future__ import annotations
@@ -12,18 +16,23 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 import rclpy
-from ispace_zenoh.certs import make_set, write_set
+from ispace_zenoh.certs import make_deployment, write_deployment
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 ISPACE = str(Path(sys.executable).parent / 'ispace')
 START, GOAL = (0.45, 0.45), (3.5, 2.55)  # the default world's
-DEADLINE = 90.0  # [s] for the robot to come 0.3 m closer to its goal
+DEADLINE = 120.0  # [s] for the robot to come 0.3 m closer to its goal (a busy machine)
+START_WAIT = 90.0  # [s] for the site's simulator to publish (a busy machine)
+REFUSED_WINDOW = 40.0  # [s] of a running site in which a refused NC moves it 0 cm
+STILL = 0.005  # [m]: the simulator's robot at rest moves less than this
 
 
 def _free_port() -> int:
@@ -32,59 +41,139 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def test_site_and_nc_on_two_domains_move_the_robot_toward_its_goal(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')  # as the nodes have it
-    certs = tmp_path / 'certs'
-    write_set(certs, make_set('lab', 'nc', ['127.0.0.1']))
-    base = 150 + os.getpid() % 40
-    site_domain, nc_domain = base, base + 41
-    port = _free_port()
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    common = ['--certs', str(certs), '--site', 'lab', '--delay', '0.2']
-    procs = []
-    try:
-        with open(tmp_path / 'nc.out', 'w') as fh:
-            procs.append(subprocess.Popen(
-                [ISPACE, 'nc', '--listen', f'tls/127.0.0.1:{port}', *common,
-                 '--domain-id', str(nc_domain), '--logs', str(tmp_path / 'nc')],
-                env=env, stdout=fh, stderr=subprocess.STDOUT))
-        with open(tmp_path / 'site.out', 'w') as fh:
-            procs.append(subprocess.Popen(
-                [ISPACE, 'site', '--connect', f'tls/127.0.0.1:{port}', *common,
-                 '--domain-id', str(site_domain), '--logs', str(tmp_path / 'site')],
-                env=env, stdout=fh, stderr=subprocess.STDOUT))
-        context = Context()
-        rclpy.init(args=[], context=context, domain_id=site_domain)
+@pytest.fixture(scope='module')
+def deployment(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp('certs')
+    write_deployment(out, make_deployment(['lab', 'intruder'], ['nc'], hosts=['127.0.0.1']))
+    return out
+
+
+class Side:
+    """A started ``ispace site`` or ``ispace nc`` and its output file."""
+
+    def __init__(self, tmp: Path, name: str, argv: list[str], domain: int) -> None:
+        self.out = tmp / f'{name}.out'
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        with open(self.out, 'w') as fh:
+            self.proc = subprocess.Popen(
+                [ISPACE, *argv, '--delay', '0.2', '--domain-id', str(domain), '--logs',
+                 str(tmp / name)], env=env, stdout=fh, stderr=subprocess.STDOUT)
+
+    def text(self) -> str:
+        return self.out.read_text()[-3000:]
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
         try:
-            node = rclpy.create_node('watch', context=context)
-            executor = SingleThreadedExecutor(context=context)
-            executor.add_node(node)
-            closest = [math.dist(START, GOAL)]
+            return self.proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            return self.proc.wait()
 
-            def on_truth(msg: Odometry) -> None:
-                p = msg.pose.pose.position
-                closest[0] = min(closest[0], math.dist((p.x, p.y), GOAL))
 
-            node.create_subscription(Odometry, '/ugv0/ground_truth', on_truth, 10)
-            deadline = time.monotonic() + DEADLINE
-            while (closest[0] > math.dist(START, GOAL) - 0.3 and time.monotonic() < deadline
-                   and all(p.poll() is None for p in procs)):
-                executor.spin_once(timeout_sec=0.1)
-            node.destroy_node()
-        finally:
-            rclpy.shutdown(context=context)
-        outs = {n: (tmp_path / f'{n}.out').read_text() for n in ('nc', 'site')}
-        assert all(p.poll() is None for p in procs), outs
-        assert closest[0] <= math.dist(START, GOAL) - 0.3, (closest[0], outs)
+@pytest.fixture(autouse=True)
+def _localhost_discovery(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The watch hears the site's processes as they hear each other (not OFF, as others)."""
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+class Watch:
+    """The robot's ground truth on a site's domain: how far it came toward its goal."""
+
+    def __init__(self, domain: int) -> None:
+        self.context = Context()
+        rclpy.init(args=[], context=self.context, domain_id=domain)
+        self.node = rclpy.create_node('watch', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.first: tuple[float, float] | None = None
+        self.farthest = 0.0  # [m] from its first seen position
+        self.closest = math.dist(START, GOAL)  # [m] to the goal
+        self.node.create_subscription(Odometry, '/ugv0/ground_truth', self._on_truth, 10)
+
+    def _on_truth(self, msg: Odometry) -> None:
+        p = (msg.pose.pose.position.x, msg.pose.pose.position.y)
+        self.first = self.first or p
+        self.farthest = max(self.farthest, math.dist(p, self.first))
+        self.closest = min(self.closest, math.dist(p, GOAL))
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@contextmanager
+def _pair(tmp: Path, nc_args: list[str], site_args: list[str],
+          base: int) -> Iterator[tuple[Side, Side, Watch]]:
+    """An NC and a site (domains ``base + 41`` and ``base``) and a watch on the site's."""
+    port = _free_port()
+    sides = [Side(tmp, 'nc', ['nc', '--listen', f'tls/127.0.0.1:{port}', '--site', 'lab',
+                              *nc_args], base + 41),
+             Side(tmp, 'site', ['site', '--connect', f'tls/127.0.0.1:{port}', '--site', 'lab',
+                                *site_args], base)]
+    watch = Watch(base)
+    try:
+        yield sides[0], sides[1], watch
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-    assert [p.returncode for p in procs] == [0, 0], outs
+        watch.close()
+        codes = [s.stop() for s in sides]
+        assert codes == [0, 0], {s.out.name: s.text() for s in sides}
+
+
+def _base() -> int:
+    return 150 + os.getpid() % 40
+
+
+def test_the_site_s_own_certificate_moves_the_robot_toward_its_goal(
+        tmp_path: Path, deployment: Path) -> None:
+    with _pair(tmp_path, ['--certs', str(deployment / 'nc')],
+               ['--certs', str(deployment / 'lab')], _base()) as (nc, site, watch):
+        deadline = time.monotonic() + DEADLINE
+        while (watch.closest > math.dist(START, GOAL) - 0.3 and time.monotonic() < deadline
+               and nc.proc.poll() is None and site.proc.poll() is None):
+            watch.spin(0.2)
+        assert nc.proc.poll() is None and site.proc.poll() is None, (nc.text(), site.text())
+        assert watch.closest <= math.dist(START, GOAL) - 0.3, (watch.closest, nc.text(),
+                                                                site.text())
+
+
+def test_another_name_of_the_ca_and_the_site_s_certificate_as_a_listener_move_it_0_cm(
+        tmp_path: Path, deployment: Path) -> None:
+    # Both attacks at once (two pairs on four domains), each watched for 40 s of a running
+    # site: an intruder site under lab's keys at the real NC; the real site dialling a
+    # listener that holds lab's own certificate.
+    (tmp_path / 'a').mkdir()
+    (tmp_path / 'b').mkdir()
+    with _pair(tmp_path / 'a', ['--certs', str(deployment / 'nc')],
+               ['--certs', str(deployment / 'intruder')], _base()) as (nc_a, site_a, watch_a), \
+            _pair(tmp_path / 'b', ['--certs', str(deployment / 'lab')],
+                  ['--certs', str(deployment / 'lab')], _base() + 1) as (nc_b, site_b, watch_b):
+        deadline = time.monotonic() + START_WAIT
+        while (watch_a.first is None or watch_b.first is None) and time.monotonic() < deadline:
+            watch_a.spin(0.1)
+            watch_b.spin(0.1)
+        assert watch_a.first and watch_b.first, (site_a.text(), site_b.text())
+        end = time.monotonic() + REFUSED_WINDOW
+        while time.monotonic() < end:
+            watch_a.spin(0.1)
+            watch_b.spin(0.1)
+        procs = [nc_a, site_a, nc_b, site_b]
+        assert all(s.proc.poll() is None for s in procs), [s.text() for s in procs]
+        assert watch_a.farthest < STILL, ('intruder', watch_a.farthest, nc_a.text())
+        assert watch_b.farthest < STILL, ('listener with the site certificate',
+                                          watch_b.farthest, nc_b.text())
+        assert 'not of the site' in site_a.text()  # the intruder was told why
+
+
+def test_a_host_folder_holding_the_ca_key_is_refused(tmp_path: Path,
+                                                     deployment: Path) -> None:
+    done = subprocess.run([ISPACE, 'site', '--connect', 'tls/127.0.0.1:1', '--certs',
+                           str(deployment / 'ca'), '--logs', str(tmp_path)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and 'ca.key' in done.stderr, done.stderr

@@ -27,17 +27,25 @@ def test_each_site_s_clock_and_camera_are_taken_in_its_ugv_s_namespace_at_the_nc
     site = Site(3, 140)
     world = site_world('default', site.robot, tmp_path)
     assert [(r.id, r.marker_id) for r in load_world(world).robots] == [('ugv3', 0)]
-    params = site_parameters(site, world, 'tcp/127.0.0.1:7447', 5.0)
+    params = site_parameters(site, world, 'tls/127.0.0.1:7447', 5.0, tmp_path / 'certs')
     up, down = params['/ugv3/bridge_site'], params['/ugv3/bridge_nc']
-    assert up['outgoing'].split(',') == ['/clock', '/camera/image_raw/compressed',
-                                        '/ugv3/goal_pose']
+    assert up['outgoing'].split(',') == [
+        '/clock=rosgraph_msgs/msg/Clock',
+        '/camera/image_raw/compressed=sensor_msgs/msg/CompressedImage',
+        '/ugv3/goal_pose=geometry_msgs/msg/PoseStamped']
     # relative at the NC: /ugv3/clock and /ugv3/camera/..., the same keys as the site's
-    assert down['incoming'].split(',') == ['clock', 'camera/image_raw/compressed',
-                                          '/ugv3/goal_pose']
-    assert up['incoming'] == down['outgoing'] == '/ugv3/cmd_vel'
+    assert down['incoming'].split(',') == [
+        'clock=rosgraph_msgs/msg/Clock',
+        'camera/image_raw/compressed=sensor_msgs/msg/CompressedImage',
+        '/ugv3/goal_pose=geometry_msgs/msg/PoseStamped']
+    assert up['incoming'] == down['outgoing'] == '/ugv3/cmd_vel=geometry_msgs/msg/TwistStamped'
     for side in (up, down):
         assert (side['site'], side['ugv'], side['mode']) == ('site3', 'ugv3', 'client')
-        assert (side['connect'], side['listen']) == ('tcp/127.0.0.1:7447', '')
+        assert (side['connect'], side['listen']) == ('tls/127.0.0.1:7447', '')
+    # each bridge its own folder, taking the router's and its far end's names only
+    assert (up['tls_dir'], up['peer_names']) == (str(tmp_path / 'certs' / 'site3'), 'nc,router')
+    assert (down['tls_dir'], down['peer_names']) == (str(tmp_path / 'certs' / 'nc'),
+                                                     'site3,router')
     assert params['/ugv3/uplink']['input_topic'] == '/ugv3/camera/image_raw/compressed'
     assert params['/camera']['rate'] == 5.0
     assert params['/sim']['real_time_factor'] == 1.0

@@ -16,14 +16,18 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PoseStamped, Twist
 from ispace_common.qos import COMMAND_QOS
 from ispace_common.testing import RosHarness
 from ispace_zenoh.bridge_node import ZenohBridge
+from ispace_zenoh.certs import make_deployment, write_deployment
 from ispace_zenoh.router import router_config
 from rclpy.parameter import Parameter
 
 WAIT = 15.0  # [s] bound of every wait (a busy machine)
+QUIET = 1.0  # [s] without a sample that must not come, after the one that must
+TWIST = 'geometry_msgs/msg/Twist'
+POSE = 'geometry_msgs/msg/PoseStamped'
 ROUTER = str(Path(sys.executable).parent / 'ispace-zenoh-router')
 
 
@@ -56,11 +60,12 @@ def router() -> Iterator[tuple[str, subprocess.Popen[bytes]]]:
 class Graph:
     """One ROS graph (a Context) with a probe node and a client bridge in ``ugv0``."""
 
-    def __init__(self, endpoint: str, *, site: str, outgoing: str, incoming: str) -> None:
+    def __init__(self, endpoint: str, *, site: str, outgoing: str, incoming: str,
+                 **tls: str) -> None:
         self.ros = RosHarness()
         self.node = self.ros.node('probe', namespace='ugv0')
         params = dict(site=site, mode='client', connect=endpoint, outgoing=outgoing,
-                      incoming=incoming)
+                      incoming=incoming, **tls)
         self.bridge = self.ros.add(ZenohBridge(
             context=self.ros.context, namespace='ugv0',
             parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]))
@@ -94,9 +99,9 @@ def test_two_client_bridges_meet_through_the_router_and_other_sites_stay_apart(
         router: tuple[str, subprocess.Popen[bytes]], monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
     endpoint, _ = router
-    site = Graph(endpoint, site='lab', outgoing='twist', incoming='cmd_vel')
-    nc = Graph(endpoint, site='lab', outgoing='cmd_vel', incoming='twist')
-    other = Graph(endpoint, site='yard', outgoing='cmd_vel', incoming='twist')
+    site = Graph(endpoint, site='lab', outgoing='twist', incoming=f'cmd_vel={TWIST}')
+    nc = Graph(endpoint, site='lab', outgoing='cmd_vel', incoming=f'twist={TWIST}')
+    other = Graph(endpoint, site='yard', outgoing='cmd_vel', incoming=f'twist={TWIST}')
     graphs = [site, nc, other]
     try:
         nc.listen('twist')
@@ -132,3 +137,66 @@ def test_router_config_needs_an_endpoint_and_tls_endpoints_with_certificates() -
         router_config([])
     with pytest.raises(ValueError, match='no certificates'):
         router_config(['tls/127.0.0.1:7447'])
+    with pytest.raises(ValueError, match='loopback'):
+        router_config(['tcp/0.0.0.0:7447'])
+
+
+def test_serve_without_certificates_is_a_usage_error() -> None:
+    done = subprocess.run([ROUTER, '--listen', 'tcp/127.0.0.1:1', '--serve', 'nc=lab/ugv0'],
+                          capture_output=True, timeout=WAIT)
+    assert done.returncode == 2 and b'--tls-dir' in done.stderr
+
+
+def test_a_tls_router_forwards_only_the_routed_site_s_keys(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Site lab and its NC meet through the router; an end of the same CA under another
+    # name, claiming lab's keys, neither reaches the NC nor hears its commands.
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+    write_deployment(tmp_path, make_deployment(['lab', 'yard'], ['nc'], router='hub',
+                                               hosts=['127.0.0.1']))
+    endpoint = f'tls/127.0.0.1:{_free_port()}'
+    proc = subprocess.Popen([ROUTER, '--listen', endpoint, '--tls-dir', str(tmp_path / 'hub'),
+                             '--serve', 'nc=lab/ugv0'], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
+    goal = f'goal_pose={POSE}'
+    graphs: list[Graph] = []
+    try:
+        assert _ready(proc).startswith('ready'), 'the router did not start'
+
+        def end(name: str, outgoing: str, incoming: str) -> Graph:
+            graphs.append(Graph(endpoint, site='lab', outgoing=outgoing, incoming=incoming,
+                                tls_dir=str(tmp_path / name), peer_names='hub'))
+            return graphs[-1]
+
+        site = end('lab', 'goal_pose', f'cmd_vel={TWIST}')
+        nc = end('nc', 'cmd_vel', goal)
+        rogue = end('yard', 'goal_pose', f'cmd_vel={TWIST}')  # a site of the CA, not routed
+        goals: list[PoseStamped] = []
+        nc.node.create_subscription(PoseStamped, 'goal_pose', goals.append, COMMAND_QOS)
+        site.listen('cmd_vel')
+        rogue.listen('cmd_vel')
+        fake = PoseStamped()
+        fake.pose.position.x = 9.0
+        fake_pub = rogue.node.create_publisher(PoseStamped, 'goal_pose', COMMAND_QOS)
+        real = PoseStamped()
+        real.pose.position.x = 1.0
+        real_pub = site.node.create_publisher(PoseStamped, 'goal_pose', COMMAND_QOS)
+        deadline = time.monotonic() + WAIT
+        while not goals and time.monotonic() < deadline:
+            fake_pub.publish(fake)  # first: were it let through, it would arrive first
+            real_pub.publish(real)
+            _spin(graphs, lambda: bool(goals), 0.1)
+        assert goals, 'site -> router -> NC failed'
+        down = nc.node.create_publisher(Twist, 'cmd_vel', COMMAND_QOS)
+        assert _send_until(graphs, down, Twist(), site.heard), 'NC -> router -> site failed'
+        for _ in range(int(QUIET / 0.1)):
+            fake_pub.publish(fake)
+            down.publish(Twist())
+            _spin(graphs, lambda: False, 0.1)
+        assert {g.pose.position.x for g in goals} == {1.0}
+        assert not rogue.heard, 'the NC commands reached an end that is not the site'
+    finally:
+        for g in reversed(graphs):
+            g.ros.close()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(WAIT)

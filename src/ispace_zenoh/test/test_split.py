@@ -7,7 +7,8 @@ from ispace_bringup.graph import GRAPH, Placed
 from ispace_common.params import ParameterError
 from ispace_zenoh.parameters import PARAMS, bridge_settings, split_list
 from ispace_zenoh.session import session_settings
-from ispace_zenoh.split import bridge_parameters, crossing
+from ispace_zenoh.split import bridge_parameters, crossing, parse_routes, router_grants
+from ispace_zenoh.tls import merge
 
 
 def test_the_camera_stream_goes_up_and_the_command_comes_down() -> None:
@@ -41,6 +42,40 @@ def test_the_two_sides_mirror_each_other() -> None:
         assert settings.ugv == 'ugv0'
     with pytest.raises(ValueError, match='site'):
         bridge_parameters('a/b', 'ugv0', endpoint='tcp/127.0.0.1:7447')
+
+
+def test_each_side_republishes_the_graph_s_types_and_takes_only_the_other_s_name() -> None:
+    sides = bridge_parameters('lab', 'ugv0', endpoint='tls/nc.example:7447', stamped=True,
+                              site_tls='/c/lab', nc_tls='/c/nc-1', nc_name='nc-1')
+    site, nc = sides['site'], sides['nc']
+    assert nc['incoming'].split(',') == [
+        '/clock=rosgraph_msgs/msg/Clock',
+        '/camera/image_raw/compressed=sensor_msgs/msg/CompressedImage',
+        '/ugv0/goal_pose=geometry_msgs/msg/PoseStamped']
+    assert site['incoming'] == '/ugv0/cmd_vel=geometry_msgs/msg/TwistStamped'
+    # each its own folder's one certificate, taking the far end's name only
+    assert (site['tls_dir'], site['tls_name'], site['peer_names']) == ('/c/lab', '', 'nc-1')
+    assert (nc['tls_dir'], nc['tls_name'], nc['peer_names']) == ('/c/nc-1', '', 'lab')
+    via = bridge_parameters('lab', 'ugv0', endpoint='tls/r:7447', site_tls='/c/lab',
+                            nc_tls='/c/nc', router='hub')
+    assert via['site']['peer_names'] == 'nc,hub' and via['nc']['peer_names'] == 'lab,hub'
+
+
+def test_routes_and_the_router_s_grants() -> None:
+    routes = parse_routes(['nc-a=lab/ugv0,lab/ugv1', 'nc-b=yard/ugv0'])
+    assert routes == {'nc-a': [('lab', 'ugv0'), ('lab', 'ugv1')], 'nc-b': [('yard', 'ugv0')]}
+    grants = {g.name: g for g in merge(router_grants(routes))}
+    assert set(grants) == {'nc-a', 'nc-b', 'lab', 'yard'}
+    assert 'ispace/lab/ugv1/cmd_vel' in grants['lab'].send
+    assert 'ispace/lab/ugv1/cmd_vel' in grants['nc-a'].receive
+    assert 'ispace/lab/ugv0/camera/image_raw/compressed' in grants['lab'].receive
+    assert 'ispace/lab/ugv0/camera/image_raw' in grants['nc-a'].send  # either transport
+    assert not any(k.startswith('ispace/lab/') for k in (*grants['nc-b'].receive,
+                                                          *grants['yard'].send))
+    assert not any('cmd_vel' in k for k in grants['lab'].receive)  # a site never commands
+    for bad in (['nc'], ['nc=lab'], ['nc=lab/ugv0', 'other=lab/ugv0'], ['n/c=lab/ugv0']):
+        with pytest.raises(ValueError):
+            parse_routes(bad)
 
 
 def test_lists_and_sessions() -> None:

@@ -110,8 +110,8 @@ def _capture(scheme: str, tmp_path: Path) -> bytes:
         site, nc = pair.host('site'), pair.host('nc')
         settings: dict[str, dict[str, object]] = {SITE: {}, NC: {}}
         if scheme == 'tls':  # the NC listens: its certificate must name its veth address
-            certs.write_set(tmp_path / 'c', certs.make_set(SITE, NC, [nc.address]))
-            settings = {n: tls.tls_settings(TlsFiles.in_dir(tmp_path / 'c', n))
+            certs.write_deployment(tmp_path / 'c', certs.make_set(SITE, NC, [nc.address]))
+            settings = {n: tls.tls_settings(TlsFiles.in_dir(tmp_path / 'c' / n))
                         for n in (SITE, NC)}
         out = tmp_path / f'{scheme}.raw'
         pipe = {'stdout': subprocess.PIPE, 'stderr': subprocess.DEVNULL}
