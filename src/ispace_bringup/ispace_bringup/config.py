@@ -8,6 +8,7 @@ node's parameters except those the run itself must set.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from importlib import import_module
 from pathlib import Path
@@ -17,22 +18,14 @@ import numpy as np
 import yaml
 from ispace_sim.world import World, WorldError, load_world, parse_world, world_path
 
+from ispace_bringup import timing
 from ispace_bringup.camera_array import CameraSpecError, array_parameters
 from ispace_bringup.graph import NodeSetup, expand, place
 from ispace_bringup.nc import nc_profile
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
 from ispace_bringup.params_file import checked_params
+from ispace_bringup.timing import Commanding, Link, Links, derived_parameters
 
-# Slack of the playout buffer beyond the links' worst delay [s]: a clock tick and the
-# processing time of a paced run.
-PLAYOUT_MARGIN = 0.05
-# The robot's max_command_age beyond a command's due time [s] (diff_drive_controller's
-# cmd_vel_timeout).
-MAX_COMMAND_AGE = 0.5
-# Control's pose and field timeouts: the uplink's worst age plus this many camera frames
-# (lost frames tolerated in a row, minus one) plus a processing margin [s].
-STALE_FRAMES = 3
-STALE_MARGIN = 0.25
 # Keeps the start jitter's random stream apart from any other use of the run's seed.
 _JITTER_STREAM = 0x5741
 # Parameters the run itself must set: a parameter file cannot change them.
@@ -130,34 +123,32 @@ class RunConfig:
             return self.stamped_commands
         return nc_profile(self.nc).stamped_commands
 
+    def links(self) -> Links:
+        """Each robot's links as the options set them (one impairment for every robot)."""
+        return Links(Link(self.uplink_delay, self.jitter, self.loss),
+                     Link(self.downlink_delay, self.jitter, self.loss))
+
+    def commanding(self) -> Commanding:
+        """How the run commands its robots (:class:`ispace_bringup.timing.Commanding`)."""
+        return Commanding(self.commands_stamped, self.camera_rate, self.command_latency)
+
     def playout(self) -> float:
-        """The command latency the run uses [s]."""
-        if self.command_latency is not None:
-            return self.command_latency
-        worst = self.uplink_delay + self.downlink_delay + 2 * self.jitter
-        return worst + PLAYOUT_MARGIN if worst > 0 and self.commands_stamped else 0.0
+        """The command latency the run uses [s] (:func:`ispace_bringup.timing.playout`)."""
+        return timing.playout([self.links()], self.commanding())
 
     def max_command_age(self) -> float:
-        """The robot's ``max_command_age`` [s]: lateness past the due time it tolerates.
-
-        With a playout buffer a command is due at stamp + command latency, so a command
-        that comes later than ``MAX_COMMAND_AGE`` after that is dropped; without one it is
-        due at its stamp, so the loop's worst delay is added.
-        """
-        if self.playout() > 0:
-            return MAX_COMMAND_AGE
-        return MAX_COMMAND_AGE + self.uplink_delay + self.downlink_delay + 2 * self.jitter
+        """The robot's ``max_command_age`` [s] (:func:`ispace_bringup.timing.max_command_age`)."""
+        return timing.max_command_age([self.links()], self.commanding())
 
     def pose_timeout(self) -> float:
-        """Control's ``pose_timeout`` [s]: the uplink's worst age plus a few frames."""
+        """Control's ``pose_timeout`` [s] (:func:`ispace_bringup.timing.pose_timeout`)."""
         if not self.camera_rate > 0:
             raise RunError(f'--camera-rate must be above 0, got {self.camera_rate}')
-        return (self.uplink_delay + self.jitter + STALE_FRAMES / self.camera_rate
-                + STALE_MARGIN)
+        return timing.pose_timeout(self.links(), self.commanding())
 
     def field_timeout(self) -> float:
-        """Control's ``field_timeout`` [s]: a pose's timeout plus the planner's margin."""
-        return self.pose_timeout() + STALE_MARGIN
+        """Control's ``field_timeout`` [s] (:func:`ispace_bringup.timing.field_timeout`)."""
+        return self.pose_timeout() + timing.STALE_MARGIN
 
 
 def start_offset(seed: int, radius: float, robot: int = 0) -> tuple[float, float]:
@@ -286,8 +277,28 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
             for n in nodes:
                 if n.entry.name == 'control' and 'cmd_timeout' not in from_file[n.fqn]:
                     params[n.fqn]['cmd_timeout'] = from_file[sim]['cmd_timeout']
+        # the links as the file left them: what follows from them follows (the one rule),
+        # unless the file sets it itself
+        robots = [r.id for r in world.robots]
+        for fqn, values in derived_parameters(
+                run_links(params, robots),
+                config.commanding(), sim=sim).items():
+            params[fqn].update({k: v for k, v in values.items()
+                                if k not in from_file[fqn] or k in _RUN_OWNED})
     check_goal_spacing(world, params)
     return params
+
+
+def run_links(params: Mapping[str, Mapping[str, Any]],
+              robots: Sequence[str]) -> dict[str, Links]:
+    """Each robot's links as its relays' parameters set them (``uplink``, ``downlink``)."""
+    out: dict[str, Links] = {}
+    for rid in robots:
+        def link(name: str, rid: str = rid) -> Link:
+            relay = place(name, robot=rid)
+            return Link(*(float(relay.value(params, k)) for k in ('delay', 'jitter', 'loss')))
+        out[rid] = Links(link('uplink'), link('downlink'))
+    return out
 
 
 def grid_resolution(world: World, params: dict[str, dict[str, Any]]) -> float:

@@ -23,6 +23,8 @@ from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 from ispace_sim.world import RobotSpec, World
 
+from ispace_bringup.timing import COMMAND_COPIES
+
 if TYPE_CHECKING:
     from ispace_bringup.config import RunConfig
 
@@ -32,9 +34,6 @@ Parameters = dict[str, Any]
 # /clock every 10 ms of sim time: timers and link releases are exact to 10 ms, and the
 # executor has half the clock callbacks to run as with one every 5 ms physics step.
 CLOCK_PERIOD = 0.01  # [s]
-# Copies of each command sent over a lossy downlink (the robot keeps one per stamp): at 10 %
-# loss one command in a thousand is lost, which the predictor takes as having acted.
-COMMAND_COPIES = 3
 # The relays' diagnostics period in processes mode [s].
 DIAGNOSTICS_PERIOD = 0.5
 # Width of the camera image [px]; its height follows the workspace's aspect ratio.

@@ -35,6 +35,7 @@ from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor
 from ispace_bringup.graph import expand, place
 from ispace_bringup.runners import QUIET, _build, make_recorder
+from ispace_bringup.timing import Link, Links, derived_parameters
 
 # [s] the loop's thread waits for a ready callback before it looks at its stop flag again
 _WAIT = 0.05
@@ -243,46 +244,21 @@ class LiveLoop(LiveGraph):
                        values: dict[str, float]) -> dict[str, dict[str, Any]]:
         """Control's delays and timeouts and the robot's playout buffer for a link's change.
 
-        They follow from the links as in ``ispace run`` (:class:`RunConfig`): the playout is
-        the worst loop over every robot (one simulator applies all commands), each control
-        is told its own downlink delay and timeouts from its own uplink.
+        They follow from the links by the run's one rule
+        (:func:`ispace_bringup.timing.derived_parameters`): the playout is the worst loop
+        over every robot (one simulator applies all commands), each control is told its
+        own downlink delay and timeouts from its own uplink.
         """
         if robot not in self.links or link not in LINKS:
             return {}
         self.links[robot][link].update({k: float(v) for k, v in values.items()
                                         if k in LINK_VALUES})
-        out: dict[str, dict[str, Any]] = {}
-        worst = max(self.links.values(), key=lambda ls: _loop_delay(ls))
-        shared = self._as_config(worst)
-        for rid, ls in self.links.items():
-            own = self._as_config(ls)
-            values_c: dict[str, Any] = {
-                'downlink_delay': ls['downlink']['delay'],
-                'pose_timeout': round(own.pose_timeout(), 3),
-                'field_timeout': round(own.field_timeout(), 3),
-            }
-            if own.commands_stamped:
-                values_c['command_latency'] = shared.playout()
-                lossy = max(ls['uplink']['loss'], ls['downlink']['loss']) > 0
-                values_c['command_copies'] = 3 if lossy else 1
-            out[place('control', robot=rid).fqn] = values_c
-        if shared.commands_stamped:
-            out[place('sim', robot=robot).fqn] = {'command_latency': shared.playout(),
-                                                  'max_command_age': shared.max_command_age()}
+        links = {rid: Links(*(Link(**ls[k]) for k in LINKS)) for rid, ls in self.links.items()}
+        out = derived_parameters(links, self.config.commanding(),
+                                 sim=place('sim', robot=robot).fqn)
+        if not self.config.commands_stamped:  # no playout buffer on the robot to follow
+            out.pop(place('sim', robot=robot).fqn)
         return out
-
-    def _as_config(self, ls: dict[str, dict[str, float]]) -> RunConfig:
-        """The run options that give these link settings (jitter: the links' mean)."""
-        up, down = ls['uplink'], ls['downlink']
-        return dataclasses.replace(self.config, uplink_delay=up['delay'],
-                                   downlink_delay=down['delay'],
-                                   jitter=(up['jitter'] + down['jitter']) / 2,
-                                   loss=max(up['loss'], down['loss']))
-
-
-def _loop_delay(ls: dict[str, dict[str, float]]) -> float:
-    """A robot's worst loop delay [s]: both links' delays and jitters."""
-    return sum(ls[k]['delay'] + ls[k]['jitter'] for k in LINKS)
 
 
 class Attached(LiveGraph):
