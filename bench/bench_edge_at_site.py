@@ -21,8 +21,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from ispace_bringup.run_pool import default_workers
 from ispace_bringup.system import RunConfig
+from ispace_experiments.run_pool import default_workers
 
 MODES = {'raw': {'transport': 'raw'}, 'jpeg': {}, 'edges': {'edge_at_site': True}}
 NOISE = 4.0  # [grey levels] the camera's sensor noise

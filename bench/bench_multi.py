@@ -63,7 +63,7 @@ def _alone(world: str, robot_id: str, folder: Path) -> Path:
 
 
 def _runs(configs: list[Any], jobs: int) -> list[dict[str, Any]]:
-    from ispace_bringup.run_pool import run_many
+    from ispace_experiments.run_pool import run_many
 
     def progress(done: int, total: int, s: dict[str, Any]) -> None:
         print(f'  run {done}/{total} {Path(s["out"]).name}: {s["reason"]}', file=sys.stderr,
@@ -89,8 +89,8 @@ def _count(pairs: list[Any], key: str) -> int:
 
 def _radius(world: str, summaries: list[dict[str, Any]], configs: list[Any]) -> float:
     """The nearest-only sensing radius [m] of a world from its full-awareness runs."""
-    from ispace_bringup.experiments.common import Run
-    from ispace_bringup.experiments.multi import nearest_only_radius, robot_paths
+    from ispace_experiments.common import Run
+    from ispace_experiments.multi import nearest_only_radius, robot_paths
 
     runs = [Run({'world': world}, c.seed, c, s) for c, s in zip(configs, summaries, strict=True)]
     return nearest_only_radius([robot_paths(r)[1] for r in runs])

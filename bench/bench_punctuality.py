@@ -21,8 +21,8 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
 
 import numpy as np
 from geometry_msgs.msg import Twist
-from ispace_bringup.bag_writer import BagWriter
-from ispace_bringup.replay import Player
+from ispace_bag.replay import Player
+from ispace_bag.writer import BagWriter
 from ispace_common.qos import COMMAND_QOS, SENSOR_QOS
 from ispace_common.testing import RosHarness, spin_for, spin_until
 from ispace_delay.delay_node import DelayNode

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 from ispace_bringup.cli import build_parser
-from ispace_bringup.experiments import NAMES, experiment
+
+from ispace_experiments import NAMES, experiment
 
 # [s] the bound on a quick experiment (on the 2-core machine)
 QUICK_BOUND = 120.0

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from ispace_bringup.evaluation import obstacle_distance
 from ispace_bringup.system import RunConfig, run
+from ispace_evaluation.metrics import obstacle_distance
 from ispace_sim.world import parse_world
 
 BODY_RADIUS = 0.12  # [m] of every robot in the antipodal worlds

@@ -1,15 +1,23 @@
-"""Every package.xml is well formed and declares what its package imports (colcon builds)."""
+"""The packages as colcon sees them, and what they may take from each other.
+
+Every package.xml is well formed and declares what its package imports; the packages'
+dependencies have no cycle (colcon orders them); no module imports a private (``_name``)
+name or module of another ispace package; every ``ispace.commands`` entry point loads.
+"""
 
 from __future__ import annotations
 
 import ast
+import importlib
 import sys
 import xml.etree.ElementTree as ET
+from graphlib import CycleError, TopologicalSorter
 from pathlib import Path
 
 import pytest
 
-SRC = Path(__file__).resolve().parents[1] / 'src'
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / 'src'
 PACKAGES = sorted(p.name for p in SRC.glob('ispace_*'))
 # Third-party imports -> their rosdep keys.
 ROSDEP = {
@@ -18,7 +26,7 @@ ROSDEP = {
     'skfmm': 'python3-scikit-fmm-pip', 'numba': 'python3-numba',
     'rosbags': 'python3-rosbags-pip', 'matplotlib': 'python3-matplotlib',
     'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip',
-    'pytest': 'python3-pytest',
+    'pytest': 'python3-pytest', 'hypothesis': 'python3-hypothesis',
     'websockets': 'python3-websockets', 'aiohttp': 'python3-aiohttp',
     'playwright': 'python3-playwright-pip',
     'zenoh': 'python3-eclipse-zenoh-pip', 'cryptography': 'python3-cryptography',
@@ -60,3 +68,79 @@ def test_package_xml_declares_what_the_package_imports(package: str) -> None:
     assert not missing, f'{package}/package.xml lacks exec_depend {sorted(missing)}'
     missing = _needed(_imports(SRC / package / 'test'), package) - test_deps
     assert not missing, f'{package}/package.xml lacks test_depend {sorted(missing)}'
+
+
+def _depends(package: str) -> set[str]:
+    """The ispace packages a package.xml names (exec_depend and test_depend)."""
+    root = ET.parse(SRC / package / 'package.xml').getroot()
+    return {e.text for tag in ('exec_depend', 'test_depend') for e in root.iter(tag)
+            if e.text and e.text.startswith('ispace_')}
+
+
+def test_the_package_dependencies_have_no_cycle() -> None:
+    graph = {package: _depends(package) for package in PACKAGES}
+    for package, deps in graph.items():
+        assert deps <= set(PACKAGES), f'{package}/package.xml names {sorted(deps - set(PACKAGES))}'
+    try:
+        order = list(TopologicalSorter(graph).static_order())
+    except CycleError as exc:  # colcon refuses a cycle, test_depend included
+        pytest.fail(f'the package dependencies have a cycle: {exc.args[1]}')
+    assert set(order) == set(PACKAGES)
+
+
+def _owner(file: Path) -> str | None:
+    """The ispace package a file belongs to (src/<package>/...), or None (test/, bench/, ...)."""
+    parts = file.relative_to(ROOT).parts
+    return parts[1] if parts[0] == 'src' else None
+
+
+def _private_imports(file: Path) -> list[str]:
+    """The imports in ``file`` of a private name or module of another ispace package."""
+    own = _owner(file)
+    found = []
+    for node in ast.walk(ast.parse(file.read_text(), filename=str(file))):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            modules, names = [node.module], [a.name for a in node.names]
+        elif isinstance(node, ast.Import):
+            modules, names = [a.name for a in node.names], []
+        else:
+            continue
+        for module in modules:
+            parts = module.split('.')
+            if not parts[0].startswith('ispace_') or parts[0] == own:
+                continue
+            private = [p for p in parts[1:] if p.startswith('_')]
+            private += [n for n in names if n.startswith('_')]
+            if private:
+                found.append(f'{file.relative_to(ROOT)}:{node.lineno}: {module}: '
+                             f'{", ".join(private)}')
+    return found
+
+
+def test_no_module_imports_a_private_name_of_another_package() -> None:
+    files = [ROOT / 'conftest.py', *(f for folder in ('src', 'test', 'bench', 'tools')
+                                     for f in (ROOT / folder).rglob('*.py'))]
+    found = [line for f in sorted(files) for line in _private_imports(f)]
+    assert not found, 'private names imported across packages:\n' + '\n'.join(found)
+
+
+def _entry_points(package: str) -> dict[str, list[str]]:
+    """The ``entry_points`` of a package's setup.py, as written there."""
+    tree = ast.parse((SRC / package / 'setup.py').read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == 'entry_points':
+            found: dict[str, list[str]] = ast.literal_eval(node.value)
+            return found
+    return {}
+
+
+COMMANDS = sorted((package, spec) for package in PACKAGES
+                  for spec in _entry_points(package).get('ispace.commands', []))
+
+
+@pytest.mark.parametrize(('package', 'spec'), COMMANDS)
+def test_every_ispace_command_entry_point_loads(package: str, spec: str) -> None:
+    name, target = (s.strip() for s in spec.split('='))
+    module, _, attr = target.partition(':')
+    assert module.split('.')[0] == package, f'{package} registers {name} from {module}'
+    assert callable(getattr(importlib.import_module(module), attr)), spec

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 from ispace_bringup.config import RunConfig, RunError
-from ispace_bringup.netns import namespaces, unavailable_reason
 from ispace_bringup.system import run
+from ispace_netns.hosts import namespaces, unavailable_reason
 from ispace_zenoh.split import bridge_parameters, typed
 from ispace_zenoh.split_runner import evaluation_topics, split_bridges
 

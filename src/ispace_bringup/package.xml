@@ -15,10 +15,9 @@
   <exec_depend>ispace_planner</exec_depend>
   <exec_depend>ispace_control</exec_depend>
   <exec_depend>ispace_delay</exec_depend>
+  <exec_depend>ispace_bag</exec_depend>
+  <exec_depend>ispace_evaluation</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -30,8 +29,8 @@
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>python3-mcap-pip</test_depend>
-  <test_depend>python3-mcap-ros2-support-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

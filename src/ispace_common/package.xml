@@ -20,10 +20,10 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
-  <test_depend>python3-pytest</test_depend>
+  <exec_depend>python3-pytest</exec_depend>
   <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>rosgraph_msgs</test_depend>
-  <test_depend>python3-hypothesis</test_depend>
+  <exec_depend>python3-hypothesis</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -25,6 +25,7 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-aiohttp</exec_depend>
 
+  <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-yaml</test_depend>
   <test_depend>python3-playwright-pip</test_depend>

@@ -11,11 +11,13 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ispace_common</exec_depend>
   <exec_depend>ispace_bringup</exec_depend>
+  <exec_depend>ispace_bag</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-aiohttp</exec_depend>
 
+  <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-websockets</test_depend>
   <test_depend>nav_msgs</test_depend>

@@ -18,6 +18,7 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>std_msgs</exec_depend>
 
+  <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>ispace_camera</test_depend>
   <test_depend>ispace_sim</test_depend>

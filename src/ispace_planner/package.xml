@@ -21,6 +21,7 @@
   <exec_depend>python3-scikit-fmm-pip</exec_depend>
   <exec_depend>python3-numba</exec_depend>
 
+  <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -20,6 +20,7 @@
   <exec_depend>python3-pymunk-pip</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
 
+  <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ispace_common</exec_depend>
   <exec_depend>ispace_bringup</exec_depend>
+  <exec_depend>ispace_netns</exec_depend>
   <exec_depend>ispace_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -1,7 +1,9 @@
 """The ``ispace`` command-line tool: run, snapshot, worlds, record, replay, bag, experiment.
 
-Other packages add commands (``ispace console``, ``ispace foxglove``) through the entry
-points of :data:`~ispace_bringup.live_cli.COMMANDS_GROUP`.
+``snapshot``, ``run`` and ``worlds`` are this package's; the others come from the entry
+points of :data:`~ispace_bringup.live_cli.COMMANDS_GROUP` of their own packages
+(``ispace record``, ``replay``, ``bag``: ``ispace_bag``; ``ispace experiment``,
+``gsm-tune``: ``ispace_experiments``; ``ispace console``, ``ispace foxglove``, ...).
 
 Exit status: 0 on success, 1 when the run did not reach its aim, 2 on a usage or
 configuration error (with a message on standard error).
@@ -15,17 +17,14 @@ import os
 import sys
 import time
 
+from ispace_bag.bag import BagError
 from ispace_common.image_codec import write_image_file
 from ispace_common.params import ParameterError
+from ispace_common.signals import exit_status, received_signal, stop_on_signals
 from ispace_sim.world import SCENARIO_NAMES, WORLD_NAMES, WorldError, load_world
 
-from ispace_bringup import gsm_tune
-from ispace_bringup.bag import BagError
-from ispace_bringup.bag_cli import add_commands
-from ispace_bringup.experiment_cli import add_experiment_command
 from ispace_bringup.live_cli import add_loop_arguments, add_plugin_commands, loop_config
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
-from ispace_bringup.signals import exit_status, received_signal, stop_on_signals
 
 
 def _snapshot(args: argparse.Namespace) -> int:
@@ -166,12 +165,9 @@ def build_parser() -> argparse.ArgumentParser:
     runp.set_defaults(func=_run)
     worlds = sub.add_parser('worlds', help='list the packaged worlds')
     worlds.set_defaults(func=_worlds)
-    add_commands(sub)
-    tune = sub.add_parser('gsm-tune', help="tune the GSM gain table on the paper NC's loop")
-    gsm_tune.add_arguments(tune)
-    tune.set_defaults(func=gsm_tune.run)
-    add_experiment_command(sub)
-    add_plugin_commands(sub)  # ispace console, ispace foxglove (their own packages)
+    # record, replay, bag (ispace_bag); experiment, gsm-tune (ispace_experiments); console,
+    # foxglove, certs, site, nc: each from its own package
+    add_plugin_commands(sub)
     return parser
 
 

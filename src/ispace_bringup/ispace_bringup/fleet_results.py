@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 from ispace_common.image_codec import write_image_file
+from ispace_evaluation.metrics import aligned_positions, min_pairwise_distance
+from ispace_evaluation.overlay import draw_fleet, plot_min_distance
 from ispace_sim.world import World
 
 from ispace_bringup.config import RunConfig
-from ispace_bringup.evaluation import aligned_positions, min_pairwise_distance
-from ispace_bringup.overlay import draw_fleet, plot_min_distance
 from ispace_bringup.results import fleet_keys, robot_results, run_keys
 from ispace_bringup.run_state import RunState, unreachable_held
 

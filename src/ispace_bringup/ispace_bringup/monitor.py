@@ -42,6 +42,8 @@ from ispace_common.conversions import (
 )
 from ispace_common.image_codec import decode_bgr, write_image_file
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
+from ispace_evaluation.metrics import ideal_path, solve_edges
+from ispace_evaluation.overlay import draw_overlay
 from nav_msgs.msg import OccupancyGrid, Odometry
 from nav_msgs.msg import Path as PathMsg
 from numpy.typing import NDArray
@@ -53,9 +55,7 @@ from rclpy.publisher import Publisher
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Bool, Header, UInt32
 
-from ispace_bringup.evaluation import ideal_path, solve_edges
 from ispace_bringup.graph import MONITOR_NAME, RUN_OUTPUTS, entry, topic, topic_name
-from ispace_bringup.overlay import draw_overlay
 from ispace_bringup.run_state import RunState, Sample, StampTimes, TickTimes
 
 

@@ -24,6 +24,7 @@ import rclpy
 import yaml
 from ispace_common.input_guard import DIAGNOSTICS_PERIOD as GUARD_PERIOD
 from ispace_common.processes import stop_processes
+from ispace_common.signals import stop_requested
 from ispace_sim.world import World
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -42,7 +43,6 @@ from ispace_bringup.monitor import Monitor, monitor_node
 from ispace_bringup.results import Log, conclude
 from ispace_bringup.run_state import finished_all
 from ispace_bringup.runners import Params, frame_times, make_recorder, watch_robots
-from ispace_bringup.signals import stop_requested
 
 # Times a node's process is started again at most in one run.
 RESPAWN_LIMIT = 5
@@ -63,7 +63,7 @@ def _ros_args(name: str, namespace: str, params_file: Path) -> list[str]:
     return args
 
 
-class _Fleet:
+class ProcessFleet:
     """The node processes of a run: started, watched, and started again when one dies.
 
     :param respawn: start a dead node again (never the sim, which is the robot), at most
@@ -137,7 +137,7 @@ class _Fleet:
 
 
 def _watch_processes(config: RunConfig, monitors: dict[str, Monitor], timer: CallbackTimer,
-                     fleet: _Fleet, *, listeners: int, takers: set[str],
+                     fleet: ProcessFleet, *, listeners: int, takers: set[str],
                      ready: Callable[[], None]) -> tuple[str, float]:
     """Publish the goals once ``listeners`` nodes take them, then watch until the run ends.
 
@@ -217,7 +217,7 @@ def _last_diagnostics(mon: Monitor, timer: CallbackTimer, relays: list[str],
         timer.run_one(0.05)
 
 
-def _domain(config: RunConfig) -> int:
+def run_domain(config: RunConfig) -> int:
     """The DDS domain of a processes run: the option, $ROS_DOMAIN_ID or one per process."""
     if config.domain_id is not None:
         return config.domain_id
@@ -236,7 +236,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
     :param summary: entries added to the summary (they win over the runner's own).
     """
     robot = world.robots[0].id
-    domain = _domain(config)
+    domain = run_domain(config)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     placed = expand([r.id for r in world.robots], edge_at_site=config.edge_at_site)
@@ -254,7 +254,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
     watcher = monitor_node(robot, context=context)
     executor.add_node(watcher)
     recorders: list[Any] = []
-    fleet: _Fleet | None = None
+    fleet: ProcessFleet | None = None
 
     def record() -> None:
         # Once every node is up: a relay's output QoS follows its input's publisher, so a
@@ -269,8 +269,8 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
         mon = monitors[robot]
         timer = CallbackTimer(executor)
         with tempfile.TemporaryDirectory() as tmp:
-            fleet = _Fleet(placed, params, tmp=Path(tmp), logs=logs, env=env,
-                           respawn=config.respawn, log=log, launcher=launcher)
+            fleet = ProcessFleet(placed, params, tmp=Path(tmp), logs=logs, env=env,
+                                 respawn=config.respawn, log=log, launcher=launcher)
             fleet.start_all()
             reason, wall = _watch_processes(config, monitors, timer, fleet,
                                             listeners=goal_listeners or (

@@ -18,18 +18,18 @@ from typing import Any
 
 import numpy as np
 from ispace_common.image_codec import write_image_file
-from ispace_sim.world import World
-from numpy.typing import NDArray
-
-from ispace_bringup.config import RunConfig
-from ispace_bringup.evaluation import (
+from ispace_evaluation.metrics import (
     arrival_index,
     clearance,
     discrete_curvature,
     distance_to_polyline,
     stall_spans,
 )
-from ispace_bringup.overlay import draw_overlay, plot_error
+from ispace_evaluation.overlay import draw_overlay, plot_error
+from ispace_sim.world import World
+from numpy.typing import NDArray
+
+from ispace_bringup.config import RunConfig
 from ispace_bringup.run_state import RunState
 
 Log = Callable[[str], None]

@@ -13,9 +13,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, overload
 
 import numpy as np
+from ispace_common.signals import stop_requested
 from numpy.typing import NDArray
-
-from ispace_bringup.signals import stop_requested
 
 if TYPE_CHECKING:
     from ispace_bringup.config import RunConfig
@@ -225,7 +224,7 @@ def finished_all(states: Mapping[str, RunState], config: RunConfig, *,
     it), 'unreachable' once every robot not arrived has been unreachable for
     ``unreachable_hold`` (another robot may block a goal for a while) or 'time_limit',
     checked in that order, or 'interrupted' (SIGINT or SIGTERM inside
-    :func:`~ispace_bringup.signals.stop_on_signals`).
+    :func:`~ispace_common.signals.stop_on_signals`).
     """
     if stop_requested():
         return 'interrupted'

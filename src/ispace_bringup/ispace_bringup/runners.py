@@ -151,8 +151,8 @@ def make_recorder(config: RunConfig, context: Context, *, sim_time: bool) -> Any
     """
     if config.record is None:
         return None
-    from ispace_bringup.bag import BagError
-    from ispace_bringup.record import Recorder
+    from ispace_bag.bag import BagError
+    from ispace_bag.record import Recorder
 
     try:
         return Recorder(config.record, storage='mcap', context=context,

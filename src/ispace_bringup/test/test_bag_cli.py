@@ -1,4 +1,9 @@
-"""The ``ispace record`` / ``ispace bag info`` commands in subprocesses on private domains."""
+"""The ``ispace record`` / ``ispace bag info`` commands in subprocesses on private domains.
+
+Here, not in ``ispace_bag``: they run this package's ``ispace`` (the bag commands are its
+``ispace.commands`` plugins, and ``ispace run --record``), and ``ispace_bag`` may not depend
+on this package, which depends on it.
+"""
 
 from __future__ import annotations
 
@@ -14,8 +19,8 @@ from pathlib import Path
 
 import pytest
 from geometry_msgs.msg import Twist
-from ispace_bringup.bag import typestore
-from ispace_bringup.bag_writer import BagWriter
+from ispace_bag.bag import typestore
+from ispace_bag.writer import BagWriter
 from ispace_common.qos import COMMAND_QOS, LATCHED_QOS
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 from geometry_msgs.msg import Twist
-from ispace_bringup.bag_writer import BagWriter
+from ispace_bag.writer import BagWriter
 from ispace_bringup.cli import main
 from ispace_common.qos import COMMAND_QOS
 from rclpy.serialization import serialize_message

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ispace_bringup.config import RunConfig
-from ispace_bringup.evaluation import aligned_positions, stall_spans
 from ispace_bringup.results import conclude
 from ispace_bringup.run_state import RunState, Sample, finished_all
+from ispace_evaluation.metrics import aligned_positions, stall_spans
 from ispace_sim.world import load_world
 
 

@@ -166,6 +166,6 @@ async def _serve(console: Console, graph: Any, host: str, port: int, token: str 
         watcher.cancel()
     if got and got[0] == -1:
         return 1
-    from ispace_bringup.signals import exit_status
+    from ispace_common.signals import exit_status
 
     return exit_status(got[0]) if got else 0

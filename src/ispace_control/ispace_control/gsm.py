@@ -2,7 +2,7 @@
 
 The table is a YAML file: ``delays`` [s] (total loop delay: pose age + expected downlink),
 ``abs_a`` [1/m], and under ``modes: gsm:`` a ``gain`` matrix with one row per delay and one
-column per |A|. ``ispace gsm-tune`` (``ispace_bringup.gsm_tune``) computes it on the whole
+column per |A|. ``ispace gsm-tune`` (``ispace_experiments.gsm_tune``) computes it on the whole
 loop of the paper's NC; the packaged default is ``ispace_control/data/gsm_table.yaml``.
 Reads are bilinear in (delay, |A|) and clamped to the table's edges, so the gain is always
 within the table's values, in (0, 1].

@@ -35,7 +35,7 @@ from functools import cache, partial
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped
-from ispace_bringup.bag import typestore
+from ispace_bag.bag import typestore
 from ispace_common.conversions import array_to_image, image_to_field
 from ispace_common.input_guard import InputGuard
 from ispace_common.msg_types import import_message_type

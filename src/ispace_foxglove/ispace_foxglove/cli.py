@@ -15,8 +15,8 @@ from typing import Any
 
 from ispace_bringup.config import RunError
 from ispace_bringup.live_cli import add_loop_arguments, open_graph
-from ispace_bringup.signals import exit_status, received_signal, stop_on_signals
 from ispace_common.network import is_loopback
+from ispace_common.signals import exit_status, received_signal, stop_on_signals
 from rclpy.parameter import Parameter
 
 from ispace_foxglove.bridge import BridgeError, FoxgloveBridge

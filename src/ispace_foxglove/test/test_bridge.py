@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist
-from ispace_bringup.bag import typestore
+from ispace_bag.bag import typestore
 from ispace_common.conversions import (
     array_to_occupancy_grid,
     field_to_image,

@@ -6,7 +6,7 @@ import json
 from collections.abc import Iterator
 
 import pytest
-from ispace_bringup.bag import typestore
+from ispace_bag.bag import typestore
 from ispace_bringup.config import RunConfig
 from ispace_bringup.live import LiveLoop, live_loop
 from ispace_foxglove.bridge import FoxgloveBridge

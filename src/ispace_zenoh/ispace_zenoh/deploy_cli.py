@@ -125,10 +125,10 @@ def run(args: argparse.Namespace, side: str) -> int:
     """Start one side's nodes and bridge; watch them until a stop signal; exit status."""
     from ispace_bringup.config import RunError
     from ispace_bringup.graph import expand
-    from ispace_bringup.netns import ros_env
-    from ispace_bringup.process_runner import _Fleet
-    from ispace_bringup.signals import stop_on_signals, stop_requested
+    from ispace_bringup.process_runner import ProcessFleet
     from ispace_common.processes import stop_processes
+    from ispace_common.signals import stop_on_signals, stop_requested
+    from ispace_netns.hosts import ros_env
 
     from ispace_zenoh.split_runner import bridge_command, split_bridges
     from ispace_zenoh.tls import TlsFiles
@@ -185,8 +185,8 @@ def run(args: argparse.Namespace, side: str) -> int:
             stop_processes(bridges)
             print(f'error: {exc}', file=sys.stderr)
             return 2
-        fleet = _Fleet(placed, params, tmp=Path(tmp), logs=logs, env=env, respawn=False,
-                       log=print)
+        fleet = ProcessFleet(placed, params, tmp=Path(tmp), logs=logs, env=env,
+                             respawn=False, log=print)
         print(f'ispace {side}: {len(placed)} nodes and {len(bridges)} bridge(s) on ROS domain '
               f'{args.domain_id}; logs in {logs}', flush=True)
         dead: dict[str, int | None] = {}

@@ -1,6 +1,6 @@
 """``ispace run --split netns``: the site and the NC on two hosts of one machine, over Zenoh.
 
-This process makes the two hosts (:class:`~ispace_bringup.netns.HostPair`: namespaces
+This process makes the two hosts (:class:`~ispace_netns.hosts.HostPair`: namespaces
 ``site`` and ``nc`` joined by a veth) and the deployment's certificates (a CA, the site's and
 the NC's, the NC's naming its veth address), then runs the processes run *inside the site
 namespace* (``python -m ispace_zenoh.split_runner JOB``): its watcher (monitor, goals,
@@ -98,8 +98,8 @@ def run_split(config: RunConfig, world: World, *, params: Params, out: Path,
 
     :raises RunError: namespaces cannot be made here, or the world has several robots.
     """
-    from ispace_bringup.netns import HostPair, unavailable_reason
-    from ispace_bringup.signals import stop_requested
+    from ispace_common.signals import stop_requested
+    from ispace_netns.hosts import HostPair, unavailable_reason
 
     from ispace_zenoh.certs import make_set, write_deployment
 
@@ -153,17 +153,17 @@ def run_split(config: RunConfig, world: World, *, params: Params, out: Path,
 
 def _inner(job_file: Path) -> int:
     """The run inside the site namespace (the job this module's outer part wrote)."""
-    from ispace_bringup.netns import Host, ros_env
-    from ispace_bringup.process_runner import _domain, run_processes
-    from ispace_bringup.signals import stop_on_signals
+    from ispace_bringup.process_runner import run_domain, run_processes
     from ispace_common.processes import stop_processes
+    from ispace_common.signals import stop_on_signals
+    from ispace_netns.hosts import Host, ros_env
 
     job = pickle.loads(job_file.read_bytes())
     config: RunConfig = job['config']
     site, nc = job['site'], job['nc']
     assert isinstance(site, Host) and isinstance(nc, Host)
     robot = job['world'].robots[0].id
-    domain = _domain(config)
+    domain = run_domain(config)
     nc_domain = (domain + 1) % 233  # apart in any case: another namespace
     sides = split_bridges(robot, endpoint=f'tls/{nc.address}:{PORT}',
                           site_tls=str(Path(job['certs']) / SITE),

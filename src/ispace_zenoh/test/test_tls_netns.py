@@ -1,7 +1,7 @@
 """A packet capture on the veth between two hosts sees no frame of a TLS Zenoh link.
 
 The site and the NC run as Zenoh peers in two network namespaces joined by a veth pair
-(:class:`ispace_bringup.netns.HostPair`); a raw packet socket on the site's veth records
+(:class:`ispace_netns.hosts.HostPair`); a raw packet socket on the site's veth records
 every Ethernet frame while a camera-frame sample crosses. Over TLS its marker, its key and
 the certificates' names are nowhere in the capture; over plain TCP the marker is (so the
 test can fail). Skipped, with the reason, where network namespaces cannot be made.
@@ -19,10 +19,10 @@ from pathlib import Path
 import pytest
 from ispace_zenoh.tls import TlsFiles
 
-from ispace_bringup import netns
+from ispace_netns import hosts
 from ispace_zenoh import certs, tls
 
-REASON = netns.unavailable_reason()
+REASON = hosts.unavailable_reason()
 pytestmark = pytest.mark.skipif(REASON is not None, reason=str(REASON))
 SITE, NC = 'site-alpha', 'nc-omega'
 KEY = f'ispace/{SITE}/ugv0/camera/image_raw_secret'
@@ -106,7 +106,7 @@ def _line(proc: subprocess.Popen[bytes], want: str, wait: float) -> bool:
 
 def _capture(scheme: str, tmp_path: Path) -> bytes:
     """The frames on the site's veth while one frame crosses from the site to the NC."""
-    with netns.HostPair(prefix='ispacetls', roles=('site', 'nc')) as pair:
+    with hosts.HostPair(prefix='ispacetls', roles=('site', 'nc')) as pair:
         site, nc = pair.host('site'), pair.host('nc')
         settings: dict[str, dict[str, object]] = {SITE: {}, NC: {}}
         if scheme == 'tls':  # the NC listens: its certificate must name its veth address

@@ -1,7 +1,7 @@
 description: 'GSM gain beta(delay, |A|) of the paper NC (--nc paper); rows: total
   loop delays [s] (pose age + expected downlink delay), columns: abs_a [1/m] of the
   tracked reference. Computed by ispace gsm-tune (worlds default, corridor, seeds
-  1, 2, 4 runs per candidate, 2598 s wall); see ispace_bringup/gsm_tune.py.'
+  1, 2, 4 runs per candidate, 2598 s wall); see ispace_experiments/gsm_tune.py.'
 cost: mean over runs of e_mean + 0.25 e_max [m] + 0.002 T [s] + 0.5 missed + 0.5 collisions
 delays: [0.0, 0.3, 0.6, 0.9, 1.2]
 abs_a: [0.0, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0]

@@ -1,0 +1,1 @@
+"""A run's measures and pictures (no ROS): the metrics of DESIGN.md, the overlay, plots."""

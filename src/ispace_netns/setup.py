@@ -1,0 +1,20 @@
+from setuptools import find_packages, setup
+
+package_name = 'ispace_netns'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='ispace developers',
+    maintainer_email='dev@ispace.invalid',
+    description='Two hosts on one machine: Linux network namespaces joined by a veth pair.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+)
