@@ -37,7 +37,7 @@ GRANTS = [Grant(SITE, receive=UPLINK, send=DOWNLINK)]  # the NC's: what the site
 CMD_VEL, POSE = f'ispace/{SITE}/ugv0/cmd_vel', f'ispace/{SITE}/ugv0/pose'
 OTHER_POSE = f'ispace/{OTHER_SITE}/ugv0/pose'
 INTRUDER_POSE = f'ispace/{INTRUDER}/ugv0/pose'
-README = Path(__file__).resolve().parents[3] / 'README.md'
+SECURITY_DOC = Path(__file__).resolve().parents[3] / 'docs' / 'security.md'
 
 
 def _end(root: Path, name: str, *, of: str = 'main', grants: list[Grant] | None = None,
@@ -410,13 +410,13 @@ def test_an_eavesdropper_on_plain_tcp_reads_the_frame(peers: Any, eavesdropper: 
 
 
 def _readme_openssl_block() -> str:
-    """The sh block of README's Security section that makes the certificates with openssl."""
-    text = README.read_text()
-    start = text.index('\n## Security')
+    """The sh block of docs/security.md's `ispace certs` section that makes them with openssl."""
+    text = SECURITY_DOC.read_text()
+    start = text.index('\n## `ispace certs`')
     section = text[start:text.find('\n## ', start + 1)]
     blocks = re.findall(r'```sh\n(.*?)```', section, re.DOTALL)
     found = [b for b in blocks if 'openssl req' in b]
-    assert found, 'README Security section lacks the openssl block'
+    assert found, 'docs/security.md, `ispace certs`, lacks the openssl block'
     return found[0]
 
 
