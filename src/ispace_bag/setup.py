@@ -17,7 +17,7 @@ setup(
     description='rosbag2 bags on the rosbags library: record, replay and bag info (ispace record, '
                 'ispace replay, ispace bag), the recorder and player nodes.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'ispace.commands': [
             'bag = ispace_bag.cli:add_bag_command',

@@ -12,6 +12,8 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/params', glob('params/*.yaml')),
+        # colcon.pkg names it: `source install/setup.bash` puts `ispace` on PATH
+        ('share/' + package_name + '/hook', ['hook/path.dsv']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -19,7 +21,7 @@ setup(
     maintainer_email='dev@ispace.invalid',
     description='System launcher, parameter files and the ispace command-line tool.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'ispace = ispace_bringup.cli:main',

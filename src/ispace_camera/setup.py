@@ -17,7 +17,7 @@ setup(
     maintainer_email='dev@ispace.invalid',
     description='Overhead camera of the iSpace: simulated render or a real camera.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'ispace-camera = ispace_camera.camera_node:main',

@@ -21,7 +21,6 @@
   <exec_depend>python3-yaml</exec_depend>
 
   <exec_depend>python3-pytest</exec_depend>
-  <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>rosgraph_msgs</test_depend>
   <exec_depend>python3-hypothesis</exec_depend>
 

@@ -17,10 +17,9 @@ setup(
     maintainer_email='dev@ispace.invalid',
     description='Shared iSpace conventions: conversions, QoS, parameters, markers.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
-        'console_scripts': [
-
-        ],
+        # the project's fixtures and test isolation, in every pytest run (make test, colcon test)
+        'pytest11': ['ispace = ispace_common.pytest_plugin'],
     },
 )

@@ -28,7 +28,6 @@
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-yaml</test_depend>
-  <test_depend>python3-playwright-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

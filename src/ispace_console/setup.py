@@ -18,7 +18,7 @@ setup(
     maintainer_email='dev@ispace.invalid',
     description="The operator's console in the browser: view, goals, link controls, stop-all.",
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'ispace.commands': [
             'console = ispace_console.cli:add_command',

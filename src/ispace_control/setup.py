@@ -18,7 +18,7 @@ setup(
     maintainer_email='dev@ispace.invalid',
     description='Quadratic-curve tracker on the HPF guidance field.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'ispace-control = ispace_control.control_node:main',

@@ -17,7 +17,7 @@ setup(
     maintainer_email='dev@ispace.invalid',
     description='Topic-level network impairment relay with netem semantics.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'ispace-delay = ispace_delay.delay_node:main',

@@ -17,5 +17,5 @@ setup(
     description='The measures and pictures of a run (no ROS): ideal path, path error, curvature, '
                 'clearance, stalls; the overlay and error plots.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
 )

@@ -17,7 +17,7 @@ setup(
     description="The paper's comparisons (ispace experiment), the GSM table's tuner "
                 '(ispace gsm-tune) and many runs of the loop at once.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'ispace.commands': [
             'experiment = ispace_experiments.cli:add_experiment_command',

@@ -17,7 +17,7 @@ setup(
     description='A Foxglove WebSocket server on the loop: its topics as ros2msg/cdr channels, '
                 'the guidance field as an image, and goals published from Foxglove.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'ispace.commands': [
             'foxglove = ispace_foxglove.cli:add_command',

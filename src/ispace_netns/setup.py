@@ -16,5 +16,5 @@ setup(
     maintainer_email='dev@ispace.invalid',
     description='Two hosts on one machine: Linux network namespaces joined by a veth pair.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
 )

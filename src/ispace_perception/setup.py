@@ -17,7 +17,7 @@ setup(
     maintainer_email='dev@ispace.invalid',
     description='LoG edge map and UGV pose from the overhead image.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'ispace-perception = ispace_perception.perception_node:main',

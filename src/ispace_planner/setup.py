@@ -17,7 +17,7 @@ setup(
     maintainer_email='dev@ispace.invalid',
     description='Harmonic potential field planner and the fast marching baseline.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'ispace-planner = ispace_planner.planner_node:main',

@@ -17,7 +17,6 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-pymunk-pip</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
 
   <test_depend>python3-hypothesis</test_depend>

@@ -19,7 +19,7 @@ setup(
     maintainer_email='dev@ispace.invalid',
     description='pymunk simulator of the iSpace floor with differential-drive UGVs.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'ispace-sim = ispace_sim.sim_node:main',

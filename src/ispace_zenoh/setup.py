@@ -18,7 +18,7 @@ setup(
                 'ispace/<site>/<ugv>/<topic> keys and republishing them on the far side, '
                 'with TLS and its certificates.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'ispace-bridge = ispace_zenoh.bridge_node:main',

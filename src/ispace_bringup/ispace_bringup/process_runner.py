@@ -12,7 +12,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from collections import Counter
@@ -24,6 +23,7 @@ import rclpy
 import yaml
 from ispace_common.input_guard import DIAGNOSTICS_PERIOD as GUARD_PERIOD
 from ispace_common.processes import stop_processes
+from ispace_common.scripts import script_path
 from ispace_common.signals import stop_requested
 from ispace_sim.world import World
 from rclpy.context import Context
@@ -89,7 +89,7 @@ class ProcessFleet:
         stem = fqn.strip('/').replace('/', '.')
         file = self.tmp / f'{stem}.yaml'
         file.write_text(yaml.safe_dump({fqn: {'ros__parameters': self.params[fqn]}}))
-        exe = Path(sys.executable).parent / placed.entry.script
+        exe = script_path(placed.entry.module.split('.')[0], placed.entry.script)
         cmd, env = [str(exe), *_ros_args(placed.entry.name, placed.namespace, file)], self.env
         if self.launcher is not None:
             cmd, env = self.launcher(placed, cmd, dict(env))

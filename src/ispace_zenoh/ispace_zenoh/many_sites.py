@@ -25,7 +25,6 @@ import select
 import signal
 import socket
 import subprocess
-import sys
 import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -37,6 +36,7 @@ import yaml
 from ispace_bringup.config import RunConfig, node_parameters
 from ispace_bringup.graph import GRAPH
 from ispace_common.processes import stop_processes
+from ispace_common.scripts import script_path
 from ispace_sim.world import world_path
 
 from ispace_zenoh.certs import make_deployment, write_deployment
@@ -138,9 +138,9 @@ def site_parameters(site: Site, world_file: Path, endpoint: str, rate: float,
     return params
 
 
-def _command(script: str, name: str, namespace: str, params_file: Path,
+def _command(package: str, script: str, name: str, namespace: str, params_file: Path,
              remaps: Mapping[str, str]) -> list[str]:
-    cmd = [str(Path(sys.executable).parent / script), '--ros-args', '-r', f'__node:={name}',
+    cmd = [str(script_path(package, script)), '--ros-args', '-r', f'__node:={name}',
            '--params-file', str(params_file)]
     if namespace:
         cmd += ['-r', f'__ns:=/{namespace}']
@@ -199,7 +199,7 @@ class Fleet:
         return self.work / 'certs'
 
     def _router(self) -> None:
-        exe = str(Path(sys.executable).parent / ROUTER_SCRIPT)
+        exe = str(script_path('ispace_zenoh', ROUTER_SCRIPT))
         cmd = [exe, '--listen', self.endpoint]
         if self.tls:
             routes = ','.join(f'{s.name}/{s.robot}' for s in self.sites)
@@ -220,8 +220,8 @@ class Fleet:
                                  self.rate, self.certs if self.tls else None)
         if self.clock_period is not None:
             params['/sim']['clock_period'] = self.clock_period
-        script = {e.name: e.script for e in GRAPH}
-        script['bridge_site'] = script['bridge_nc'] = BRIDGE_SCRIPT
+        script = {e.name: (e.module.split('.')[0], e.script) for e in GRAPH}
+        script['bridge_site'] = script['bridge_nc'] = ('ispace_zenoh', BRIDGE_SCRIPT)
         for fqn, values in params.items():
             parts = fqn.strip('/').split('/')
             name, namespace = parts[-1], '/'.join(parts[:-1])
@@ -231,7 +231,7 @@ class Fleet:
             remaps = {} if at_site else {CLOCK: f'/{rid}{CLOCK}'}
             kind = 'bridge' if name.startswith('bridge') else name
             self._spawn(kind, 'site' if at_site else 'nc', rid,
-                        _command(script[name], name, namespace, file, remaps),
+                        _command(*script[name], name, namespace, file, remaps),
                         site.domain if at_site else self.nc_domain, f'{site.name}_{name}')
 
     def exited(self) -> list[str]:

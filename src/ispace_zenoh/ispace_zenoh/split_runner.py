@@ -88,7 +88,9 @@ def bridge_command(robot: str, values: dict[str, Any], params_file: Path) -> lis
 
     fqn = f'/{robot}/{BRIDGE_NODE}'
     params_file.write_text(yaml.safe_dump({fqn: {'ros__parameters': values}}))
-    return [str(Path(sys.executable).parent / BRIDGE), '--ros-args', '-r',
+    from ispace_common.scripts import script_path
+
+    return [str(script_path('ispace_zenoh', BRIDGE)), '--ros-args', '-r',
             f'__node:={BRIDGE_NODE}', '-r', f'__ns:=/{robot}', '--params-file', str(params_file)]
 
 

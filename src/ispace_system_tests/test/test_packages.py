@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import re
 import sys
 import xml.etree.ElementTree as ET
 from graphlib import CycleError, TopologicalSorter
@@ -16,20 +17,22 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 SRC = ROOT / 'src'
 PACKAGES = sorted(p.name for p in SRC.glob('ispace_*'))
 # Third-party imports -> their rosdep keys.
 ROSDEP = {
     'numpy': 'python3-numpy', 'cv2': 'python3-opencv', 'yaml': 'python3-yaml',
-    'scipy': 'python3-scipy', 'pymunk': 'python3-pymunk-pip',
-    'skfmm': 'python3-scikit-fmm-pip', 'numba': 'python3-numba',
-    'rosbags': 'python3-rosbags-pip', 'matplotlib': 'python3-matplotlib',
-    'mcap': 'python3-mcap-pip', 'mcap_ros2': 'python3-mcap-ros2-support-pip',
+    'scipy': 'python3-scipy', 'numba': 'python3-numba', 'matplotlib': 'python3-matplotlib',
     'pytest': 'python3-pytest', 'hypothesis': 'python3-hypothesis',
     'websockets': 'python3-websockets', 'aiohttp': 'python3-aiohttp',
-    'playwright': 'python3-playwright-pip',
-    'zenoh': 'python3-eclipse-zenoh-pip', 'cryptography': 'python3-cryptography',
+    'cryptography': 'python3-cryptography',
+}
+# Third-party imports that rosdep has no key for -> their PyPI distribution: pinned in
+# requirements.txt and listed in docs/testing.md, never an invented key in a package.xml.
+PIP_ONLY = {
+    'pymunk': 'pymunk', 'skfmm': 'scikit-fmm', 'rosbags': 'rosbags', 'mcap': 'mcap',
+    'mcap_ros2': 'mcap-ros2-support', 'playwright': 'playwright', 'zenoh': 'eclipse-zenoh',
 }
 ROS = ('rclpy', 'builtin_interfaces', 'rcl_interfaces', 'rosgraph_msgs', 'ament_index_python')
 
@@ -50,6 +53,8 @@ def _needed(names: set[str], own: str) -> set[str]:
     for n in names - {own} - set(sys.stdlib_module_names):
         if n in ROSDEP:
             out.add(ROSDEP[n])
+        elif n in PIP_ONLY:
+            continue
         elif n.endswith('_msgs') or n in ROS or n.startswith('ispace_'):
             out.add(n)
     return out - {'ament_index_python'}  # optional: looked up only in a colcon install
@@ -118,8 +123,7 @@ def _private_imports(file: Path) -> list[str]:
 
 
 def test_no_module_imports_a_private_name_of_another_package() -> None:
-    files = [ROOT / 'conftest.py', *(f for folder in ('src', 'test', 'bench', 'tools')
-                                     for f in (ROOT / folder).rglob('*.py'))]
+    files = [f for folder in ('src', 'bench', 'tools') for f in (ROOT / folder).rglob('*.py')]
     found = [line for f in sorted(files) for line in _private_imports(f)]
     assert not found, 'private names imported across packages:\n' + '\n'.join(found)
 
@@ -144,3 +148,17 @@ def test_every_ispace_command_entry_point_loads(package: str, spec: str) -> None
     module, _, attr = target.partition(':')
     assert module.split('.')[0] == package, f'{package} registers {name} from {module}'
     assert callable(getattr(importlib.import_module(module), attr)), spec
+
+
+def test_pip_only_dependencies_are_pinned_documented_and_never_invented_keys() -> None:
+    requirements = (ROOT / 'requirements.txt').read_text()
+    listed = (ROOT / 'docs' / 'testing.md').read_text()
+    used = set().union(*(_imports(SRC / p) for p in PACKAGES)) & set(PIP_ONLY)
+    assert used == set(PIP_ONLY), set(PIP_ONLY) - used  # the table names what is used
+    for dist in PIP_ONLY.values():
+        assert re.search(rf'^{re.escape(dist)}==', requirements, re.MULTILINE), dist
+        assert f'`{dist}`' in listed, f'docs/testing.md does not list {dist}'
+    for package in PACKAGES:
+        keys = {e.text for e in ET.parse(SRC / package / 'package.xml').getroot().iter()
+                if e.tag.endswith('depend')}
+        assert not {k for k in keys if k and k.endswith('-pip')}, package

@@ -1,0 +1,21 @@
+from setuptools import find_packages, setup
+
+package_name = 'ispace_system_tests'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='ispace developers',
+    maintainer_email='dev@ispace.invalid',
+    description='The system tests of ispace: the whole loop in every mode, the commands as '
+                'processes, the package manifests and the docs.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+)
