@@ -106,9 +106,6 @@ class RunConfig:
         if self.split is not None and self.realtime:
             raise RunError('--split runs every node in a process of its own (paced to the '
                            'wall clock): not with --realtime, the in-process run')
-        if self.split is not None and self.edge_at_site:
-            # the split's bridges place the NC's nodes by scope; a site perception is not yet
-            raise RunError('--edge-at-site does not run with --split yet')
         if not (math.isfinite(self.sensing_radius) and self.sensing_radius >= 0):
             raise RunError(f'--sensing-radius must be at least 0, got {self.sensing_radius}')
         try:

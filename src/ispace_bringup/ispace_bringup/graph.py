@@ -105,6 +105,8 @@ class Entry:
     :param command_path: whether its stage lies between a frame and the command it gives.
     :param in_process: extra parameters when the node runs in the run's own process.
     :param takes_name: the class is generic and takes its node name as first argument.
+    :param host: the host it runs on when the site and the NC are apart: ``site`` or ``nc``
+        (None: by its scope, a site node at the site, a UGV's node at the NC).
     """
 
     name: str
@@ -118,6 +120,12 @@ class Entry:
     command_path: bool = True
     in_process: Mapping[str, Any] = field(default_factory=dict)
     takes_name: bool = False
+    host: Literal['site', 'nc'] | None = None
+
+    @property
+    def at_site(self) -> bool:
+        """Whether it runs at the site (beside the simulator or robot and the camera)."""
+        return self.host == 'site' if self.host is not None else self.scope == 'site'
 
     @property
     def module(self) -> str:
@@ -348,7 +356,7 @@ _EDGE_AT_SITE: tuple[Entry, ...] = (
           inputs={'image': '/camera/image_raw'},
           outputs={'edge_map/compressed': '{ns}/site/edge_map/compressed',
                    'ugv_pose': '{ns}/site/ugv_pose', 'other_robots': '{ns}/site/other_robots'},
-          work=('image_raw',)),
+          work=('image_raw',), host='site'),
     _relay('uplink', 'sensor_msgs/msg/CompressedImage', '{ns}/site/edge_map/compressed',
            '{ns}/nc/edge_map/compressed', work=('compressed', 'timer')),
     _relay('uplink_pose', 'geometry_msgs/msg/PoseStamped', '{ns}/site/ugv_pose',

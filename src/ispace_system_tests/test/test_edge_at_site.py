@@ -11,9 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 from ispace_bringup.graph import expand
-from ispace_bringup.system import RunConfig, RunError, run
+from ispace_bringup.system import RunConfig, run
 
 
 def test_the_variant_relays_no_frame_and_every_nc_input_has_a_producer() -> None:
@@ -50,8 +49,3 @@ def test_edge_at_site_with_a_delay_arrives_on_default(tmp_path: Path) -> None:
     assert s['max_error_cm'] < 5.0, s
     # the wall-clock accounting follows a frame through the encoded edge map's uplink
     assert s['frame_latency_ms']['n'] >= s['frames'] - 2, s['frame_latency_ms']
-
-
-def test_edge_at_site_with_split_is_refused_before_anything_runs(tmp_path: Path) -> None:
-    with pytest.raises(RunError, match='--split'):
-        RunConfig(out=tmp_path / 'x', edge_at_site=True, split='netns', processes=True)

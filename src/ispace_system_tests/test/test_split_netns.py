@@ -64,8 +64,20 @@ def test_split_run_arrives_as_the_paced_run_in_one_process(tmp_path: Path) -> No
     assert split['mode'] == 'split'
     site, nc = split['split']['site'], split['split']['nc']
     assert site['namespace'] != nc['namespace'] and site['address'] != nc['address']
-    assert split['split']['link'].startswith('tls/' + nc['address'])
+    assert split['split']['links'] == {'ugv0': f'tls/{nc["address"]}:7447'}
     assert abs(split['max_error_cm'] - paced['max_error_cm']) <= 1.0, (
         split['max_error_cm'], paced['max_error_cm'])
     assert split['frames_processed'] > 0 and split['latency_ms']['perception'] is not None
     assert not {site['namespace'], nc['namespace']} & set(namespaces())  # removed
+
+
+@needs_netns
+def test_split_run_drives_every_robot_with_perception_at_the_site(tmp_path: Path) -> None:
+    # two UGVs, each with its pair of bridges; the uplink carries each one's encoded edge
+    # map, pose and other robots, not frames
+    split = run(RunConfig(world='antipodal2', out=tmp_path / 'split', split='netns',
+                          edge_at_site=True, uplink_delay=0.1, downlink_delay=0.1,
+                          time_limit=90.0), log=lambda s: None)
+    assert split['mode'] == 'split' and set(split['split']['links']) == {'ugv0', 'ugv1'}
+    assert split['reached'], {k: r.get('reason') for k, r in split['robots'].items()}
+    assert split['collisions'] == 0

@@ -40,7 +40,7 @@ from ispace_common.scripts import script_path
 from ispace_sim.world import world_path
 
 from ispace_zenoh.certs import make_deployment, write_deployment
-from ispace_zenoh.split import CLOCK, bridge_parameters
+from ispace_zenoh.split import CLOCK, bridge_parameters, in_ugv_namespace
 
 ROUTER_SCRIPT = 'ispace-zenoh-router'
 BRIDGE_SCRIPT = 'ispace-bridge'
@@ -121,8 +121,6 @@ def site_parameters(site: Site, world_file: Path, endpoint: str, rate: float,
                        stamped_commands=True)
     params = node_parameters(config, world_file)
     rid = site.robot
-    uplink = params[f'/{rid}/uplink']
-    uplink['input_topic'] = f'/{rid}{uplink["input_topic"]}'
     bridges = bridge_parameters(
         site.name, rid, endpoint=endpoint, nc_name=NC_NAME, stamped=config.commands_stamped,
         site_tls='' if certs is None else str(certs / site.name),
@@ -130,9 +128,9 @@ def site_parameters(site: Site, world_file: Path, endpoint: str, rate: float,
         router='' if certs is None else ROUTER_NAME)
     for side in bridges.values():
         side.update(mode='client', listen='', connect=endpoint)
-    up = [t.lstrip('/') if not t.startswith(f'/{rid}/') else t
-          for t in bridges['nc']['incoming'].split(',')]
-    bridges['nc']['incoming'] = ','.join(up)  # one per site: in the UGV's namespace
+    moved = in_ugv_namespace(rid, bridges)  # one per site: in the UGV's namespace
+    uplink = params[f'/{rid}/uplink']
+    uplink['input_topic'] = moved.get(uplink['input_topic'], uplink['input_topic'])
     params[f'/{rid}/bridge_site'] = bridges['site']
     params[f'/{rid}/bridge_nc'] = bridges['nc']
     return params

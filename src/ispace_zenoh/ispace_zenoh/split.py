@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
-from ispace_bringup.graph import GRAPH, IMAGE_SUFFIX, RUN_OUTPUTS, Placed, topic_name, topic_types
+from ispace_bringup.graph import IMAGE_SUFFIX, RUN_OUTPUTS, Placed, graph, topic_name, topic_types
 
 from ispace_zenoh.certs import check_name
 from ispace_zenoh.keys import check_site, check_ugv, key_expr, key_topic
@@ -33,22 +33,27 @@ class Crossing(NamedTuple):
     downlink: tuple[str, ...]  # NC -> site
 
 
-def crossing(robot: str, *, transport: str = 'compressed', clock: bool = True) -> Crossing:
+def crossing(robot: str, *, transport: str = 'compressed', clock: bool = True,
+             edge_at_site: bool = False) -> Crossing:
     """The topics of ``robot`` that cross the link (``transport``: what the uplink carries).
 
     :param clock: ``/clock`` goes up (the NC follows the simulator's time).
+    :param edge_at_site: the table's ``--edge-at-site`` variant: perception runs at the site,
+        so its encoded edge map, pose and other robots go up instead of the frames.
     """
     check_ugv(robot)
-    site = [Placed(e, None) for e in GRAPH if e.scope == 'site']
-    nc = [Placed(e, robot) for e in GRAPH if e.scope == 'ugv']
+    entries = graph(edge_at_site=edge_at_site)
+    site = [Placed(e, None if e.scope == 'site' else robot) for e in entries if e.at_site]
+    nc = [Placed(e, robot) for e in entries if not e.at_site]
 
     def topics(placed: list[Placed], side: Any) -> set[str]:
         return {t for p in placed for t in p.topics(side, robots=[robot], transport=transport)}
 
-    site_out = topics(site, 'outputs') | {topic_name(RUN_OUTPUTS['goal_pose'], robot=robot)}
-    nc_in = topics(nc, 'inputs') | {topic_name(RUN_OUTPUTS['goal_pose'], robot=robot)}
+    goal = topic_name(RUN_OUTPUTS['goal_pose'], robot=robot)
+    site_out = topics(site, 'outputs') | {goal}
+    nc_in = topics(nc, 'inputs') | {goal}
     up = (site_out & nc_in) - {CLOCK}
-    down = topics(nc, 'outputs') & topics(site, 'inputs')
+    down = (topics(nc, 'outputs') & topics(site, 'inputs')) - {goal}
     return Crossing(((CLOCK,) if clock else ()) + tuple(sorted(up)), tuple(sorted(down)))
 
 
@@ -65,7 +70,7 @@ def typed(topics: Iterable[str], robot: str, *, transport: str = 'compressed',
 def bridge_parameters(site: str, robot: str, *, endpoint: str, transport: str = 'compressed',
                       clock: bool = True, stamped: bool = False, site_tls: str = '',
                       nc_tls: str = '', nc_name: str = 'nc', router: str = '',
-                      ) -> dict[str, dict[str, Any]]:
+                      edge_at_site: bool = False) -> dict[str, dict[str, Any]]:
     """The ``zenoh_bridge`` parameters of the site side and the NC side of one UGV.
 
     :param endpoint: where the NC listens and the site connects (``tcp/HOST:PORT`` on
@@ -75,12 +80,13 @@ def bridge_parameters(site: str, robot: str, *, endpoint: str, transport: str = 
     :param nc_name: the NC's certificate name: the one the site's bridge takes.
     :param router: a router's certificate name both sides also take ('' none).
     :param stamped: commands are TwistStamped.
+    :param edge_at_site: perception at the site (:func:`crossing`).
     :returns: ``{'site': {...}, 'nc': {...}}``.
     """
     check_site(site)
     check_endpoint(endpoint)
     check_name(nc_name)
-    link = crossing(robot, transport=transport, clock=clock)
+    link = crossing(robot, transport=transport, clock=clock, edge_at_site=edge_at_site)
     up = typed(link.uplink, robot, transport=transport, stamped=stamped)
     down = typed(link.downlink, robot, transport=transport, stamped=stamped)
     via = [router] if router else []
@@ -142,3 +148,29 @@ def router_grants(routes: Mapping[str, Sequence[tuple[str, str]]]) -> list[Grant
             grants += [Grant(site, receive=tuple(up), send=tuple(down)),
                        Grant(nc, receive=tuple(down), send=tuple(up))]
     return grants
+
+
+def in_ugv_namespace(robot: str, sides: dict[str, dict[str, Any]]) -> dict[str, str]:
+    """Take the site's root topics into ``robot``'s namespace at the NC; what moved where.
+
+    Several UGVs' bridges at one NC host each bring the site's one ``/clock`` and camera
+    stream; republished on the root topic they would reach every UGV's nodes once per UGV.
+    So the NC bridge of UGV ``ugv<k>`` republishes them in the UGV's namespace
+    (``/ugv<k>/clock``, ``/ugv<k>/camera/image_raw/compressed``; the keys stay the site's:
+    :func:`ispace_zenoh.keys.key_topic` drops the UGV's namespace). ``sides`` (of
+    :func:`bridge_parameters`) is changed in place.
+
+    :returns: root topic -> the topic it is taken on at the NC: the NC nodes of the UGV are
+        remapped (``/clock``) or told (the uplink relay's ``input_topic``) accordingly.
+    """
+    own = f'/{robot}/'
+    moved: dict[str, str] = {}
+    items = []
+    for item in sides['nc']['incoming'].split(','):
+        topic, sep, msgtype = item.partition('=')
+        if topic.startswith('/') and not topic.startswith(own):
+            moved[topic] = f'/{robot}{topic}'
+            topic = topic.lstrip('/')  # relative: in the bridge's (the UGV's) namespace
+        items.append(f'{topic}{sep}{msgtype}')
+    sides['nc']['incoming'] = ','.join(items)
+    return moved

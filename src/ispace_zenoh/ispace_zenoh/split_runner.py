@@ -36,10 +36,12 @@ from pathlib import Path
 from typing import Any
 
 from ispace_bringup.config import RunConfig, RunError
-from ispace_bringup.graph import Placed, topic, topic_name
+from ispace_bringup.graph import Placed, entry, topic_name
 from ispace_bringup.results import Log
 from ispace_bringup.runners import Params
 from ispace_sim.world import World
+
+from ispace_zenoh.split import CLOCK, in_ugv_namespace
 
 SITE = 'site'  # the site's name (its keys' second part and its certificate's name)
 NC = 'nc'  # the NC's certificate name
@@ -50,33 +52,39 @@ PORT = 7447  # where the NC listens on its veth address
 EVALUATION = (('uplink', 'output'), ('perception', 'edge_map'), ('perception', 'ugv_pose'),
               ('planner', 'guidance_field'), ('planner', 'plan'),
               ('planner', 'goal_reachable'), ('control', 'cmd_vel'))
+# The same with --edge-at-site: the relayed edge map, the decoded grid, the relayed pose.
+EVALUATION_EDGE = (('uplink', 'output'), ('edge_decoder', 'edge_map'),
+                   ('uplink_pose', 'output'), *EVALUATION[3:])
 BRIDGE = 'ispace-bridge'
 BRIDGE_NODE = 'zenoh_bridge'
 
 
-def evaluation_topics(robot: str, transport: str = 'compressed') -> tuple[str, ...]:
+def evaluation_topics(robot: str, transport: str = 'compressed', *,
+                      edge_at_site: bool = False) -> tuple[str, ...]:
     """The NC topics of ``robot`` that come down for the watcher only (not in a deployment)."""
-    return (*(topic(node, role, robot=robot, transport=transport)
-              for node, role in EVALUATION),
+    roles = EVALUATION_EDGE if edge_at_site else EVALUATION
+    return (*(topic_name(entry(node, edge_at_site=edge_at_site).template(role), robot=robot,
+                         transport=transport) for node, role in roles),
             topic_name('{ns}/diagnostics', robot=robot))
 
 
 def split_bridges(robot: str, *, endpoint: str, site_tls: str, nc_tls: str, transport: str,
-                  stamped: bool, evaluation: bool, site: str = SITE,
-                  nc_name: str = NC) -> dict[str, dict[str, Any]]:
+                  stamped: bool, evaluation: bool, site: str = SITE, nc_name: str = NC,
+                  edge_at_site: bool = False) -> dict[str, dict[str, Any]]:
     """Both bridges' parameters of one UGV; with ``evaluation``, the watcher's topics too.
 
     :param site_tls: the site's folder of ``ispace certs`` ('' on the NC's host).
     :param nc_tls: the NC's folder ('' on the site's host).
+    :param edge_at_site: perception at the site: its outputs cross instead of the frames.
     """
     from ispace_zenoh.split import bridge_parameters, typed
 
     sides = bridge_parameters(site, robot, endpoint=endpoint, transport=transport,
                               stamped=stamped, site_tls=site_tls, nc_tls=nc_tls,
-                              nc_name=nc_name)
+                              nc_name=nc_name, edge_at_site=edge_at_site)
     if evaluation:
-        extra = typed(evaluation_topics(robot, transport), robot, transport=transport,
-                      stamped=stamped)
+        extra = typed(evaluation_topics(robot, transport, edge_at_site=edge_at_site), robot,
+                      transport=transport, stamped=stamped)
         sides['nc']['outgoing'] += ',' + extra
         sides['site']['incoming'] += ',' + extra
     return sides
@@ -98,7 +106,7 @@ def run_split(config: RunConfig, world: World, *, params: Params, out: Path,
               log: Log) -> dict[str, Any]:
     """The run with the site and the NC in two network namespaces; the summary.
 
-    :raises RunError: namespaces cannot be made here, or the world has several robots.
+    :raises RunError: namespaces cannot be made here.
     """
     from ispace_common.signals import stop_requested
     from ispace_netns.hosts import HostPair, unavailable_reason
@@ -107,11 +115,6 @@ def run_split(config: RunConfig, world: World, *, params: Params, out: Path,
 
     if config.split != 'netns':
         raise RunError(f'--split {config.split}: not a way this run knows')
-    if len(world.robots) != 1:
-        raise RunError('--split drives one UGV yet; the world has '
-                       f'{len(world.robots)}')
-    if getattr(config, 'edge_at_site', False):
-        raise RunError('--split with --edge-at-site: not yet (the crossing is that of frames)')
     reason = unavailable_reason()
     if reason is not None:
         raise RunError(f'--split netns: {reason}')
@@ -164,43 +167,56 @@ def _inner(job_file: Path) -> int:
     config: RunConfig = job['config']
     site, nc = job['site'], job['nc']
     assert isinstance(site, Host) and isinstance(nc, Host)
-    robot = job['world'].robots[0].id
+    robots = [r.id for r in job['world'].robots]
     domain = run_domain(config)
     nc_domain = (domain + 1) % 233  # apart in any case: another namespace
-    sides = split_bridges(robot, endpoint=f'tls/{nc.address}:{PORT}',
-                          site_tls=str(Path(job['certs']) / SITE),
-                          nc_tls=str(Path(job['certs']) / NC), transport=config.transport,
-                          stamped=config.commands_stamped, evaluation=True)
+    params = {fqn: dict(values) for fqn, values in job['params'].items()}
+    sides: dict[str, dict[str, dict[str, Any]]] = {}
+    clocks: dict[str, str] = {}  # each UGV's bridged /clock at the NC
+    for i, rid in enumerate(robots):  # a pair of bridges per UGV, the NC's on its own port
+        sides[rid] = split_bridges(
+            rid, endpoint=f'tls/{nc.address}:{PORT + i}', site_tls=str(Path(job['certs']) / SITE),
+            nc_tls=str(Path(job['certs']) / NC), transport=config.transport,
+            stamped=config.commands_stamped, evaluation=True, edge_at_site=config.edge_at_site)
+        moved = in_ugv_namespace(rid, sides[rid])
+        uplink = params[f'/{rid}/uplink']
+        uplink['input_topic'] = moved.get(uplink['input_topic'], uplink['input_topic'])
+        clocks[rid] = moved.get(CLOCK, CLOCK)
     logs = Path(job['out']) / 'logs'
     logs.mkdir(parents=True, exist_ok=True)
     tmp = Path(job_file).parent
 
     def launcher(placed: Placed, cmd: list[str],
                  env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
-        if placed.robot is None:  # a site node: here, on the site's domain
+        if placed.entry.at_site:  # here, on the site's domain
             return cmd, env
-        return nc.wrap(cmd, ros_env(nc_domain, env))
+        assert placed.robot is not None
+        remapped = [*cmd, '-r', f'{CLOCK}:={clocks[placed.robot]}']
+        wrapped: tuple[list[str], dict[str, str]] = nc.wrap(remapped, ros_env(nc_domain, env))
+        return wrapped
 
     bridges: list[subprocess.Popen[bytes]] = []
     site_env = ros_env(domain)
     try:
-        for side, host, env in (('nc', nc, ros_env(nc_domain)), ('site', None, site_env)):
-            cmd = bridge_command(robot, sides[side], tmp / f'bridge_{side}.yaml')
-            if host is not None:
-                cmd = host.command(cmd)
-            with open(logs / f'{robot}.{BRIDGE_NODE}_{side}.log', 'w') as fh:
-                bridges.append(subprocess.Popen(cmd, env=env, stdout=fh,
-                                                stderr=subprocess.STDOUT))
+        for rid in robots:
+            for side, host, env in (('nc', nc, ros_env(nc_domain)), ('site', None, site_env)):
+                cmd = bridge_command(rid, sides[rid][side], tmp / f'bridge_{rid}_{side}.yaml')
+                if host is not None:
+                    cmd = host.command(cmd)
+                with open(logs / f'{rid}.{BRIDGE_NODE}_{side}.log', 'w') as fh:
+                    bridges.append(subprocess.Popen(cmd, env=env, stdout=fh,
+                                                    stderr=subprocess.STDOUT))
         with stop_on_signals():
             summary: Any = run_processes(
-                config, job['world'], params=job['params'], out=Path(job['out']),
+                config, job['world'], params=params, out=Path(job['out']),
                 log=lambda s: print(s, flush=True), launcher=launcher, goal_listeners=1,
                 summary={'mode': 'split', 'split': {
                     'how': 'netns', 'site': {'namespace': site.name, 'address': site.address,
                                              'domain_id': domain},
                     'nc': {'namespace': nc.name, 'address': nc.address,
                            'domain_id': nc_domain},
-                    'link': f'tls/{nc.address}:{PORT}'}})
+                    'links': {rid: f'tls/{nc.address}:{PORT + i}'
+                              for i, rid in enumerate(robots)}}})
     except Exception as exc:  # handed to the outer process, which raises it
         summary = exc
     finally:
