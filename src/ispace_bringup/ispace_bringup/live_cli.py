@@ -52,19 +52,7 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, live: bool = False) -> Non
                    "the first robot's goal at start [m] (default: none)")
     p.add_argument('--start', nargs=3, type=float, metavar=('X', 'Y', 'THETA'),
                    help="start pose [m, m, rad] (default: the world file's)")
-    p.add_argument('--delay', type=float, default=0.0,
-                   help='total loop delay [s], split evenly between uplink and downlink')
-    p.add_argument('--uplink-delay', type=float, help='camera -> NC delay [s]')
-    p.add_argument('--downlink-delay', type=float, help='NC -> robot delay [s]')
-    p.add_argument('--jitter', type=float, default=0.0, help='delay jitter on each link [s]')
-    p.add_argument('--loss', type=float, default=0.0, help='loss probability on each link')
-    p.add_argument('--nc', choices=NC_NAMES, default='ispace',
-                   help="the network controller: this project's (ispace), the paper's "
-                        '(paper) or its Sec. V baseline (baseline); a preset of node '
-                        'parameters that --params may change')
-    p.add_argument('--compensation', choices=('none', 'gsm', 'predictor'),
-                   help="delay compensation (default: the controller's)")
-    p.add_argument('--params', help='ROS 2 parameter YAML for any node')
+    add_link_options(p)
     if not live:
         p.add_argument('--realtime', action='store_true',
                        help='pace the sim to the wall clock (--processes always is)')
@@ -81,22 +69,16 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, live: bool = False) -> Non
         p.add_argument('--respawn', action='store_true',
                        help='with --processes: start a node that dies again (not the sim)')
         p.add_argument('--time-limit', type=float, default=60.0, help='[s] of sim time')
-    p.add_argument('--seed', type=int, default=0, help='seed of noise and link models')
     if not live:
         p.add_argument('--out', default='results/run', help='results folder')
         p.add_argument('--overwrite', action='store_true',
                        help='write into a results folder that is not empty')
         p.add_argument('--json', action='store_true',
                        help='print the summary as one JSON object on the last line')
-    p.add_argument('--camera-rate', type=float, default=5.0, help='camera frames per s')
+    add_model_options(p)
     p.add_argument('--goal-tolerance', type=float, default=0.10,
                    help='arrival radius of the evaluation [m]')
-    p.add_argument('--transport', choices=('compressed', 'raw'), default='compressed',
-                   help="what the uplink carries: JPEG (the paper's ~6 KB) or raw bgr8")
     p.add_argument('--record', help='also record every topic to this rosbag2 (MCAP)')
-    p.add_argument('--command-latency', type=float,
-                   help='the robot acts on each command at its frame capture time + S '
-                        "(playout buffer; default: the links' worst delay + 0.05 s)")
     p.add_argument('--camera-noise', type=float, default=0.0, metavar='STD',
                    help='camera sensor noise, Gaussian std [grey levels] (seeded by '
                         '--seed; the Case 5 noise: 4; default 0)')
@@ -109,6 +91,38 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, live: bool = False) -> Non
     p.add_argument('--cameras', metavar='KxL',
                    help="an array of K x L overhead cameras whose edge maps are OR-ed "
                         "(default: the world's cameras, else one camera)")
+
+
+def add_link_options(p: argparse.ArgumentParser) -> None:
+    """The links' options: delays, jitter, loss, the NC preset, its compensation, --params.
+
+    Shared by every way of starting the loop (``ispace run``, the live loops, ``ispace site``
+    and ``ispace nc``), so each takes the same link settings.
+    """
+    p.add_argument('--delay', type=float, default=0.0,
+                   help='total loop delay [s], split evenly between uplink and downlink')
+    p.add_argument('--uplink-delay', type=float, help='camera -> NC delay [s]')
+    p.add_argument('--downlink-delay', type=float, help='NC -> robot delay [s]')
+    p.add_argument('--jitter', type=float, default=0.0, help='delay jitter on each link [s]')
+    p.add_argument('--loss', type=float, default=0.0, help='loss probability on each link')
+    p.add_argument('--nc', choices=NC_NAMES, default='ispace',
+                   help="the network controller: this project's (ispace), the paper's "
+                        '(paper) or its Sec. V baseline (baseline); a preset of node '
+                        'parameters that --params may change')
+    p.add_argument('--compensation', choices=('none', 'gsm', 'predictor'),
+                   help="delay compensation (default: the controller's)")
+    p.add_argument('--params', help='ROS 2 parameter YAML for any node')
+
+
+def add_model_options(p: argparse.ArgumentParser) -> None:
+    """The options of the models' seed, the camera stream and the robot's playout."""
+    p.add_argument('--seed', type=int, default=0, help='seed of noise and link models')
+    p.add_argument('--camera-rate', type=float, default=5.0, help='camera frames per s')
+    p.add_argument('--transport', choices=('compressed', 'raw'), default='compressed',
+                   help="what the uplink carries: JPEG (the paper's ~6 KB) or raw bgr8")
+    p.add_argument('--command-latency', type=float,
+                   help='the robot acts on each command at its frame capture time + S '
+                        "(playout buffer; default: the links' worst delay + 0.05 s)")
 
 
 def loop_config(args: argparse.Namespace) -> RunConfig:

@@ -8,26 +8,34 @@ the NC (relays, perception, planner, control of each UGV) listens (``--listen
 tls/0.0.0.0:PORT``), both with the certificates of ``ispace certs`` (``--certs DIR``: this
 host's own folder of it). Each side's bridges take only the far end's certificate name:
 the site's only its NC's (``--nc-name``), the NC's only its site's (``--site``); any other
-certificate of the same CA may connect but exchanges no sample. The site sends the first
-robot's goal (the world's, or ``--goal``) every second until the robot has moved, so either
-side may start first. Both run until SIGINT or SIGTERM.
+certificate of the same CA may connect but exchanges no sample. Both take the link options
+of ``ispace run`` (delays, jitter, loss, ``--nc``, ``--params``, ...) and send each other
+their resulting settings: an end whose far end runs with other settings stops with the
+differences (exit status 2). The site sends the first robot's goal (the world's, or
+``--goal``) every second until the robot has moved, so either side may start first, and with
+``--out`` writes each robot's figures from its ground truth when it stops. Both run until
+SIGINT or SIGTERM.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import dataclasses
 import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
+from ispace_bringup.live_cli import add_link_options, add_model_options
+
+from ispace_zenoh.agreement import SETTINGS_TOPICS, SETTINGS_TYPE, link_settings
+
 SIDES = ('site', 'nc')
-GOAL_EVERY = 1.0  # [s] between the site's goals until the robot moves
-MOVED = 0.05  # [m] from its start: the NC has the goal
+# the loop options ispace site and ispace nc do not take, at ispace run's defaults
+_RUN_DEFAULTS = dict(start=None, camera_noise=0.0, start_jitter=0.0, sensing_radius=0.0,
+                     cameras=None, record=None, goal_tolerance=0.10)
 
 
 def add_site_command(subparsers: Any) -> None:
@@ -61,6 +69,7 @@ def _add(subparsers: Any, side: str) -> None:
                        help='where to listen for the site, e.g. tls/0.0.0.0:7447')
         p.add_argument('--robots', metavar='UGV[,UGV]',
                        help='the UGVs this NC serves (default: every robot of the world)')
+        p.set_defaults(goal=None)
     p.add_argument('--certs', required=True, metavar='DIR',
                    help="this host's folder of `ispace certs` (OUT/<name>/: ca.pem, its "
                         'certificate and key; never the CA key)')
@@ -69,9 +78,18 @@ def _add(subparsers: Any, side: str) -> None:
                         '(default site)')
     p.add_argument('--world', default='default', help='world name or YAML path (the same '
                    'on both hosts)')
-    p.add_argument('--delay', type=float, default=0.0,
-                   help='emulated loop delay on top of the real link [s] (both hosts '
-                        'the same: the NC delays, the site plays the commands out)')
+    # emulated on top of the real link, the same on both hosts (checked): the NC's relays
+    # delay, the site's robot plays the commands out
+    add_link_options(p)
+    add_model_options(p)
+    if side == 'site':
+        p.add_argument('--out', metavar='DIR', dest='figures',
+                       help="write each robot's figures (trajectory.csv, summary.json), "
+                            'measured from its ground truth, here when the site stops')
+        p.add_argument('--goal-tolerance', type=float, default=0.10,
+                       help='arrival radius of the figures [m]')
+    p.set_defaults(**{k: v for k, v in _RUN_DEFAULTS.items()
+                      if side == 'nc' or k != 'goal_tolerance'})
     p.add_argument('--domain-id', type=int,
                    default=int(os.environ.get('ROS_DOMAIN_ID', 0) or 0),
                    help="this host's ROS domain (default $ROS_DOMAIN_ID or 0)")
@@ -81,13 +99,26 @@ def _add(subparsers: Any, side: str) -> None:
 
 def _parameters(args: argparse.Namespace, tmp: Path) -> tuple[Any, Any, dict[str, Any]]:
     """The run's config, world and every node's parameters (as ``ispace run --processes``)."""
-    from ispace_bringup.config import RunConfig, node_parameters, prepare_world
+    from ispace_bringup.config import node_parameters, prepare_world
+    from ispace_bringup.live_cli import loop_config
 
-    config = RunConfig(world=args.world, processes=True, out=tmp,
-                       goal=tuple(getattr(args, 'goal', None) or ()) or None,
-                       uplink_delay=args.delay / 2, downlink_delay=args.delay / 2)
+    config = dataclasses.replace(loop_config(args), processes=True, out=tmp)
     world, world_file = prepare_world(config, tmp)
     return config, world, node_parameters(config, world_file)
+
+
+def settings(config: Any, params: dict[str, Any], robots: list[str]) -> dict[str, Any]:
+    """Each UGV's settings both ends must share (:func:`ispace_zenoh.agreement.link_settings`)."""
+    from ispace_bringup.config import run_links
+
+    links = run_links(params, robots)
+    return {rid: link_settings(
+        rid, links=[links[rid].uplink.delay, links[rid].uplink.jitter, links[rid].uplink.loss,
+                    links[rid].downlink.delay, links[rid].downlink.jitter,
+                    links[rid].downlink.loss],
+        playout=params['/sim'].get('command_latency', 0.0), nc=config.nc,
+        stamped=config.commands_stamped, transport=config.transport,
+        camera_rate=config.camera_rate, compensation=config.compensation) for rid in robots}
 
 
 def serving_ncs(items: list[str] | None, robots: list[str]) -> dict[str, str]:
@@ -177,6 +208,12 @@ def run(args: argparse.Namespace, side: str) -> int:
                                       nc_tls=folder if side == 'nc' else '',
                                       transport=config.transport,
                                       stamped=config.commands_stamped, evaluation=False)
+                for end, values in sides.items():  # each end's settings to the other
+                    other = 'nc' if end == 'site' else 'site'
+                    values['outgoing'] += \
+                        f',{SETTINGS_TOPICS[end].format(robot=robot)}={SETTINGS_TYPE}'
+                    values['incoming'] += \
+                        f',{SETTINGS_TOPICS[other].format(robot=robot)}={SETTINGS_TYPE}'
                 cmd = bridge_command(robot, sides[side], Path(tmp) / f'bridge_{robot}.yaml')
                 with open(logs / f'{robot}.zenoh_bridge.log', 'w') as fh:
                     bridges.append(subprocess.Popen(cmd, env=env, stdout=fh,
@@ -191,15 +228,21 @@ def run(args: argparse.Namespace, side: str) -> int:
               f'{args.domain_id}; logs in {logs}', flush=True)
         dead: dict[str, int | None] = {}
         stopped = False
+        refused: dict[str, list[str]] = {}
+        from ispace_zenoh.deploy_watch import DeployWatch
+
+        starts = {r.id: (r.start, r.goal) for r in world.robots if r.id in robots}
+        watch = DeployWatch(side, args.domain_id, settings(config, params, robots),
+                            starts if side == 'site' else None)
         with stop_on_signals():
             try:
                 fleet.start_all()
                 procs = [*bridges, *fleet.procs.values()]
-                if side == 'site':
-                    _send_goal(world, args.domain_id, lambda: stop_requested() or any(
-                        p.poll() is not None for p in procs))
                 while not stop_requested() and all(p.poll() is None for p in procs):
-                    time.sleep(0.2)
+                    watch.spin(0.2)
+                    if watch.mismatch:
+                        refused = watch.mismatch
+                        break
                 stopped = stop_requested()
                 dead = {fqn: p.returncode for fqn, p in fleet.procs.items()
                         if p.poll() is not None}
@@ -208,49 +251,18 @@ def run(args: argparse.Namespace, side: str) -> int:
             finally:
                 fleet.stop()
                 stop_processes(bridges)
+                if side == 'site' and args.figures:  # --out (not ispace run's own --out)
+                    summary = watch.write_figures(Path(args.figures), args.goal_tolerance)
+                    print(f'figures in {args.figures}: reached {summary["reached"]}',
+                          flush=True)
+                watch.close()
+    if refused:
+        far = 'NC' if side == 'site' else 'site'
+        for rid, found in refused.items():
+            print(f'error: {rid}: the {far} runs with other link settings than this {side} '
+                  f'(give both ends the same options): {"; ".join(found)}', file=sys.stderr)
+        return 2
     if dead and not stopped:
         print(f'error: exited: {dead}; see the logs in {logs}', file=sys.stderr)
         return 1
     return 0
-
-
-def _send_goal(world: Any, domain: int, stop: Any) -> None:
-    """Publish the first robot's goal every :data:`GOAL_EVERY` until it has moved."""
-    import rclpy
-    from geometry_msgs.msg import PoseStamped
-    from ispace_bringup.graph import RUN_OUTPUTS, topic, topic_name
-    from ispace_common.qos import EVENT_QOS
-    from nav_msgs.msg import Odometry
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-
-    robot = world.robots[0]
-    context = Context()
-    rclpy.init(args=[], context=context, domain_id=domain)
-    try:
-        node = rclpy.create_node('site_goal', context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        moved = [False]
-
-        def on_truth(msg: Odometry) -> None:
-            p = msg.pose.pose.position
-            moved[0] = moved[0] or math.dist((p.x, p.y), robot.start[:2]) > MOVED
-
-        node.create_subscription(Odometry, topic('sim', 'ground_truth', robot=robot.id),
-                                 on_truth, 10)
-        pub = node.create_publisher(
-            PoseStamped, topic_name(RUN_OUTPUTS['goal_pose'], robot=robot.id), EVENT_QOS)
-        goal = PoseStamped()
-        goal.header.frame_id = 'map'
-        goal.pose.position.x, goal.pose.position.y = robot.goal
-        goal.pose.orientation.w = 1.0
-        last = 0.0
-        while not moved[0] and not stop():
-            if time.monotonic() - last >= GOAL_EVERY:
-                pub.publish(goal)
-                last = time.monotonic()
-            executor.spin_once(timeout_sec=0.1)
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=context)

@@ -9,6 +9,7 @@ and a listener holding lab's certificate posing as the NC, move it 0 cm in 40 s.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -54,9 +55,10 @@ class Side:
     def __init__(self, tmp: Path, name: str, argv: list[str], domain: int) -> None:
         self.out = tmp / f'{name}.out'
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        link = [] if '--jitter' in argv else ['--delay', '0.2']
         with open(self.out, 'w') as fh:
             self.proc = subprocess.Popen(
-                [ISPACE, *argv, '--delay', '0.2', '--domain-id', str(domain), '--logs',
+                [ISPACE, *argv, *link, '--domain-id', str(domain), '--logs',
                  str(tmp / name)], env=env, stdout=fh, stderr=subprocess.STDOUT)
 
     def text(self) -> str:
@@ -109,8 +111,8 @@ class Watch:
 
 
 @contextmanager
-def _pair(tmp: Path, nc_args: list[str], site_args: list[str],
-          base: int) -> Iterator[tuple[Side, Side, Watch]]:
+def _pair(tmp: Path, nc_args: list[str], site_args: list[str], base: int,
+          codes: tuple[int, int] = (0, 0)) -> Iterator[tuple[Side, Side, Watch]]:
     """An NC and a site (domains ``base + 41`` and ``base``) and a watch on the site's."""
     port = _free_port()
     sides = [Side(tmp, 'nc', ['nc', '--listen', f'tls/127.0.0.1:{port}', '--site', 'lab',
@@ -122,18 +124,24 @@ def _pair(tmp: Path, nc_args: list[str], site_args: list[str],
         yield sides[0], sides[1], watch
     finally:
         watch.close()
-        codes = [s.stop() for s in sides]
-        assert codes == [0, 0], {s.out.name: s.text() for s in sides}
+        got = tuple(s.stop() for s in sides)
+        assert got == codes, {s.out.name: s.text() for s in sides}
 
 
 def _base() -> int:
     return 150 + os.getpid() % 40
 
 
+LINK = ['--uplink-delay', '0.15', '--downlink-delay', '0.1', '--jitter', '0.02', '--loss',
+        '0.05']  # the link options of ispace run, the same on both ends
+
+
 def test_the_site_s_own_certificate_moves_the_robot_toward_its_goal(
         tmp_path: Path, deployment: Path) -> None:
-    with _pair(tmp_path, ['--certs', str(deployment / 'nc')],
-               ['--certs', str(deployment / 'lab')], _base()) as (nc, site, watch):
+    figures = tmp_path / 'figures'
+    with _pair(tmp_path, ['--certs', str(deployment / 'nc'), *LINK],
+               ['--certs', str(deployment / 'lab'), *LINK, '--out', str(figures)],
+               _base()) as (nc, site, watch):
         deadline = time.monotonic() + DEADLINE
         while (watch.closest > math.dist(START, GOAL) - 0.3 and time.monotonic() < deadline
                and nc.proc.poll() is None and site.proc.poll() is None):
@@ -141,6 +149,25 @@ def test_the_site_s_own_certificate_moves_the_robot_toward_its_goal(
         assert nc.proc.poll() is None and site.proc.poll() is None, (nc.text(), site.text())
         assert watch.closest <= math.dist(START, GOAL) - 0.3, (watch.closest, nc.text(),
                                                                 site.text())
+    # the site's figures, written when it stopped, from its ground truth
+    summary = json.loads((figures / 'summary.json').read_text())
+    robot = summary['robots']['ugv0']
+    assert robot['path_length_m'] >= 0.25 and robot['samples'] > 10, robot
+    assert robot['distance_to_goal_m'] <= math.dist(START, GOAL) - 0.25, robot
+    assert (figures / 'trajectory.csv').read_text().startswith('robot,t,x,y,theta')
+
+
+def test_ends_with_other_link_settings_refuse_to_run_and_say_where_they_differ(
+        tmp_path: Path, deployment: Path) -> None:
+    with _pair(tmp_path, ['--certs', str(deployment / 'nc'), '--jitter', '0.1'],
+               ['--certs', str(deployment / 'lab'), '--jitter', '0.0'], _base() + 2,
+               codes=(2, 2)) as (nc, site, _):
+        deadline = time.monotonic() + START_WAIT
+        while (nc.proc.poll() is None or site.proc.poll() is None) and \
+                time.monotonic() < deadline:
+            time.sleep(0.2)
+    assert 'uplink jitter: here 0.0, there 0.1' in site.text(), site.text()
+    assert 'downlink jitter: here 0.1, there 0.0' in nc.text(), nc.text()
 
 
 def test_another_name_of_the_ca_and_the_site_s_certificate_as_a_listener_move_it_0_cm(
