@@ -21,5 +21,8 @@ setup(
     entry_points={
         # the project's fixtures and test isolation, in every pytest run (make test, colcon test)
         'pytest11': ['ispace = ispace_common.pytest_plugin'],
+        'console_scripts': [
+            'ispace-lifecycle-manager = ispace_common.lifecycle_manager:main',
+        ],
     },
 )

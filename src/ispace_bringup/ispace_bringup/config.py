@@ -242,6 +242,8 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
         robot = world.robot(placed.robot) if placed.robot is not None else None
         setup = NodeSetup(config, world, world_file, placed.entry, robot)
         params[placed.fqn] = placed.entry.parameters(setup)
+        if placed.entry.managed:  # the run drives it active (graph.Entry.managed)
+            params[placed.fqn]['autostart'] = False
         if placed.robot is not None:
             # the NC's preset; an option given on the command line wins over it
             preset = dict(nc_profile(config.nc).params.get(placed.entry.name, {}))

@@ -107,6 +107,11 @@ class Entry:
     :param takes_name: the class is generic and takes its node name as first argument.
     :param host: the host it runs on when the site and the NC are apart: ``site`` or ``nc``
         (None: by its scope, a site node at the site, a UGV's node at the NC).
+    :param managed: a lifecycle node (``ispace_common.lifecycle``): the run starts it
+        unconfigured and drives it active, before sim time 0 in one process, through its
+        robot's lifecycle manager in processes (and again after a restart).
+    :param manager: its robot's lifecycle manager: a process of its own wherever the nodes
+        are processes; a run in one process drives the transitions itself instead.
     """
 
     name: str
@@ -121,6 +126,8 @@ class Entry:
     in_process: Mapping[str, Any] = field(default_factory=dict)
     takes_name: bool = False
     host: Literal['site', 'nc'] | None = None
+    managed: bool = False
+    manager: bool = False
 
     @property
     def at_site(self) -> bool:
@@ -262,6 +269,12 @@ def _control(s: NodeSetup) -> Parameters:
     return params
 
 
+def _lifecycle_manager(s: NodeSetup) -> Parameters:
+    managed = [e.name for e in graph(edge_at_site=s.config.edge_at_site)
+               if e.managed and e.scope == 'ugv']
+    return {'use_sim_time': s.sim_time, 'node_names': ','.join(managed)}
+
+
 # The relays take their input in the run's executor: one thread, so lockstep runs stay
 # reproducible.
 _RELAY_IN_PROCESS = {'input_thread': False}
@@ -284,7 +297,7 @@ GRAPH: tuple[Entry, ...] = (
           outputs={'output': '{ns}/nc/camera/image_raw{image}'},
           # a relay's work is taking a message in and releasing it
           work=('compressed', 'image_raw', 'timer'), in_process=_RELAY_IN_PROCESS,
-          takes_name=True),
+          takes_name=True, managed=True),
     Entry('perception', 'ispace_perception.perception_node:PerceptionNode',
           'ispace-perception', 'ugv', _perception,
           inputs={'image': '{ns}/nc/camera/image_raw{image}'},
@@ -297,7 +310,7 @@ GRAPH: tuple[Entry, ...] = (
                   'guidance_field/info': '{ns}/guidance_field/info',
                   'goal_pose': '{ns}/goal_pose', 'plan': '{ns}/plan'},
           outputs={'cmd_vel': '{ns}/nc/cmd_vel'},
-          work=('ugv_pose',)),
+          work=('ugv_pose',), managed=True),
     Entry('planner', 'ispace_planner.planner_node:PlannerNode', 'ispace-planner', 'ugv',
           _planner,
           inputs={'edge_map': '{ns}/edge_map', 'goal_pose': '{ns}/goal_pose',
@@ -307,10 +320,14 @@ GRAPH: tuple[Entry, ...] = (
                    'goal_reachable': '{ns}/goal_reachable', 'plan': '{ns}/plan'},
           # control runs on the newest field it has, so the solve is off the command's path:
           # in one process the planner takes its turn when no other callback is ready
-          work=('edge_map',), command_path=False),
+          work=('edge_map',), command_path=False, managed=True),
     Entry('downlink', 'ispace_delay.delay_node:DelayNode', 'ispace-delay', 'ugv', _downlink,
           inputs={'input': '{ns}/nc/cmd_vel'}, outputs={'output': '{ns}/cmd_vel'},
-          work=('cmd_vel', 'timer'), in_process=_RELAY_IN_PROCESS, takes_name=True),
+          work=('cmd_vel', 'timer'), in_process=_RELAY_IN_PROCESS, takes_name=True,
+          managed=True),
+    Entry('lifecycle_manager', 'ispace_common.lifecycle_manager:LifecycleManagerNode',
+          'ispace-lifecycle-manager', 'ugv', _lifecycle_manager, command_path=False,
+          manager=True),
 )
 
 
@@ -343,7 +360,7 @@ def _relay(name: str, message_type: str, source: str, target: str, *,
     return Entry(name, 'ispace_delay.delay_node:DelayNode', 'ispace-delay', 'ugv',
                  _uplink_of(message_type), inputs={'input': source},
                  outputs={'output': target}, work=work, in_process=_RELAY_IN_PROCESS,
-                 takes_name=True)
+                 takes_name=True, managed=True)
 
 
 # --edge-at-site (the paper's Sec. VII): perception at the site on the raw frames; the

@@ -24,6 +24,7 @@ from typing import Any
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
+from ispace_common.frames import MAP_FRAME
 from ispace_common.params import ParameterError
 from ispace_common.qos import EVENT_QOS
 from rclpy.context import Context
@@ -34,7 +35,7 @@ from rclpy.parameter import Parameter
 from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_world
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor
 from ispace_bringup.graph import expand, place
-from ispace_bringup.runners import QUIET, _build, make_recorder
+from ispace_bringup.runners import QUIET, _build, bring_up, in_one_process, make_recorder
 from ispace_bringup.timing import Link, Links, derived_parameters
 
 # [s] the loop's thread waits for a ready callback before it looks at its stop flag again
@@ -168,13 +169,15 @@ class LiveLoop(LiveGraph):
         self.nodes: dict[str, Node] = {}  # by fully qualified name
         self.recorder: Any = None
         try:
-            for p in expand(self.robots):
+            placed = in_one_process(expand(self.robots))
+            for p in placed:
                 p.entry.load()
-            for p in expand(self.robots):
+            for p in placed:
                 node = _build(p, params[p.fqn], context, services=True)
                 self.nodes[p.fqn] = node
                 self._nodes.append(node)
                 (self.executor if p.entry.command_path else self.background).add_node(node)
+            bring_up(self._nodes)
             # --record: every topic of the loop to a bag, on sim time, closed at close(); in
             # the added nodes' thread, so that a busy loop does not make it miss messages
             self.recorder = make_recorder(config, context, sim_time=True)
@@ -224,7 +227,7 @@ class LiveLoop(LiveGraph):
             for rid, (x, y) in self._goals:
                 pub = sender.create_publisher(PoseStamped, f'/{rid}/goal_pose', EVENT_QOS)
                 msg = PoseStamped()
-                msg.header.frame_id = 'map'
+                msg.header.frame_id = MAP_FRAME
                 msg.pose.position.x, msg.pose.position.y = float(x), float(y)
                 msg.pose.orientation.w = 1.0
                 pub.publish(msg)

@@ -40,7 +40,9 @@ from ispace_common.conversions import (
     pose_to_xyyaw,
     stamp_to_sec,
 )
+from ispace_common.frames import MAP_FRAME
 from ispace_common.image_codec import decode_bgr, write_image_file
+from ispace_common.input_guard import DIAGNOSTICS_TOPIC
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from ispace_evaluation.metrics import ideal_path, solve_edges
 from ispace_evaluation.overlay import draw_overlay
@@ -156,7 +158,7 @@ class Monitor:
                 lambda msg: self._arrived('image', msg.header.stamp, always=True), SENSOR_QOS)
         if diagnostics:  # the relays of this robot publish in its namespace
             node.create_subscription(DiagnosticArray,
-                                     topic_name('{ns}/diagnostics', robot=robot),
+                                     DIAGNOSTICS_TOPIC,
                                      self._on_diagnostics, 10)
         self.overlay_pub: Publisher = node.create_publisher(
             Image, topic_name(RUN_OUTPUTS['overlay'], robot=robot),
@@ -164,7 +166,7 @@ class Monitor:
         self.goal_pub: Publisher = node.create_publisher(
             PoseStamped, topic_name(RUN_OUTPUTS['goal_pose'], robot=robot), EVENT_QOS)
         self._goal_msg = make_pose_stamped(state.goal[0], state.goal[1], 0.0,
-                                           Header(frame_id='map'))
+                                           Header(frame_id=MAP_FRAME))
 
     def _decode(self, jpeg: Any) -> NDArray[np.uint8]:
         """A camera frame as the picture of the edge map's grid (see ``picture``)."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,6 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 import rclpy
+from ispace_common.lifecycle import ManagedNode
 from ispace_common.rclpy_shim import share_time_source
 from ispace_sim.world import World
 from numpy.typing import NDArray
@@ -127,16 +128,34 @@ QUIET = {'start_type_description_service': False}
 LATCHED_TIMEOUT = 10.0
 
 
+def in_one_process(placed: tuple[Placed, ...]) -> tuple[Placed, ...]:
+    """The nodes a run in one process builds: all but the lifecycle managers.
+
+    It drives its managed nodes' transitions itself (:func:`bring_up`), so that they are
+    active before sim time 0 and no manager's calls interleave with the loop's callbacks.
+    """
+    return tuple(p for p in placed if not p.entry.manager)
+
+
+def bring_up(nodes: Iterable[Node]) -> None:
+    """Configure and activate every managed node: a lifecycle manager's work, done here."""
+    for node in nodes:
+        if isinstance(node, ManagedNode):
+            node.bring_up()
+
+
 def _build(placed: Placed, values: dict[str, Any], context: Context, *,
            services: bool = False) -> Node:
     """One node of the graph, in this process, without type services.
 
-    :param services: with its parameter services (a live loop's console sets parameters
-        through them); without, a run's executor has fewer entities to visit.
+    :param services: with its parameter (and lifecycle) services (a live loop's console sets
+        parameters through them); without, a run's executor has fewer entities to visit.
     """
     e = placed.entry
     args = (e.name,) if e.takes_name else ()
     kwargs: dict[str, Any] = {'context': context, 'start_parameter_services': services}
+    if e.managed:
+        kwargs['lifecycle_services'] = services
     if placed.namespace:
         kwargs['namespace'] = placed.namespace
     node: Node = e.load()(*args, **kwargs, parameter_overrides=_overrides(
@@ -261,7 +280,8 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         return node
 
     try:
-        placed = expand([r.id for r in world.robots], edge_at_site=config.edge_at_site)
+        placed = in_one_process(expand([r.id for r in world.robots],
+                                       edge_at_site=config.edge_at_site))
         for p in placed:  # import every class first: no import between two constructions
             p.entry.load()
         # The monitor's node exists first (it joins the executor after the loop's nodes).
@@ -282,6 +302,7 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         except ParameterError as exc:
             watcher.destroy_node()
             raise RunError(str(exc)) from exc
+        bring_up(nodes)  # before sim time 0
         fleet = {r.id: {p.entry.name: built[p.fqn] for p in placed if p.robot in (None, r.id)}
                  for r in world.robots}
         by_name = fleet[robot]

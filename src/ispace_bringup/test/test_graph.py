@@ -49,9 +49,14 @@ def test_one_robot_gives_the_loop_in_executor_order() -> None:
     placed = expand(['ugv0'])
     assert [p.fqn for p in placed] == [
         '/sim', '/camera', '/ugv0/uplink', '/ugv0/perception', '/ugv0/control',
-        '/ugv0/planner', '/ugv0/downlink']
+        '/ugv0/planner', '/ugv0/downlink', '/ugv0/lifecycle_manager']
     assert STAGES == ('camera', 'uplink', 'perception', 'control', 'planner', 'downlink')
-    assert [p.fqn for p in expand(['a', 'b'])][2::5] == ['/a/uplink', '/b/uplink']
+    assert [p.fqn for p in expand(['a', 'b'])][2::6] == ['/a/uplink', '/b/uplink']
+    # the managed nodes, and the manager that keeps them active
+    assert [p.entry.name for p in placed if p.entry.managed] == [
+        'uplink', 'control', 'planner', 'downlink']
+    manager = placed[-1]
+    assert manager.entry.manager and not manager.entry.managed
 
 
 @pytest.mark.parametrize('entry', GRAPH, ids=lambda e: e.name)

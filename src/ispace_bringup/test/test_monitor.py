@@ -97,7 +97,7 @@ def test_relay_drops_add_up_over_a_restart(ros: Any) -> None:
     nodes.append(watcher)
     mon = Monitor(watcher, RunState(goal=(1.0, 1.0), start=(0.2, 0.2), resolution=0.0125),
                   robot='ugv0', stamped=True, occupied_threshold=50, diagnostics=True)
-    pub = watcher.create_publisher(DiagnosticArray, '/ugv0/diagnostics', 10)
+    pub = watcher.create_publisher(DiagnosticArray, '/diagnostics', 10)
     assert mon.dropped('/ugv0/uplink') is None
 
     def status(n_in: int, dropped: int) -> DiagnosticArray:

@@ -14,11 +14,12 @@ import cv2
 import numpy as np
 from ispace_common.camera_array import CalibrationError, CameraArray, load_calibration
 from ispace_common.conversions import array_to_image, pose_to_xyyaw, stamp_to_sec
+from ispace_common.frames import CAMERA_FRAME
 from ispace_common.image_codec import encode_jpeg
 from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, Param, ParameterError, declare_params
-from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
+from ispace_common.qos import LATCHED_QOS, SENSOR_RELIABILITIES, sensor_publisher_qos
 from ispace_common.validation import (
     MAX_COORDINATE,
     InvalidInputError,
@@ -57,7 +58,10 @@ PARAMS = (
     Param('publish_raw', True, 'Publish camera/image_raw (bgr8)', read_only=True),
     Param('publish_compressed', True, 'Publish camera/image_raw/compressed (jpeg)',
           read_only=True),
-    Param('frame_id', 'overhead_camera', 'header.frame_id of the images', read_only=True),
+    Param('reliability', 'reliable', 'QoS reliability of the image topics (REP-2003: '
+          'reliable; best-effort readers match either)', choices=SENSOR_RELIABILITIES,
+          read_only=True),
+    Param('frame_id', CAMERA_FRAME, 'header.frame_id of the images', read_only=True),
     Param('seed', 0, 'Seed of the sensor noise', low=0, high=2**31 - 1, read_only=True),
     Param('source', '', 'Empty: render the simulated world. Else a V4L2 device index, a video '
           'file, an image folder or a stream URL read with cv2.VideoCapture', read_only=True),
@@ -107,10 +111,11 @@ class CameraNode(Node):
         else:
             # World markers are latched by the sim: a camera started later still gets them.
             self.create_subscription(MarkerArray, 'world_markers', self._on_markers, LATCHED_QOS)
-        self._raw_pub = (self.create_publisher(Image, 'camera/image_raw', SENSOR_QOS)
+        qos = sensor_publisher_qos(p['reliability'])
+        self._raw_pub = (self.create_publisher(Image, 'camera/image_raw', qos)
                          if p['publish_raw'] else None)
         self._jpeg_pub = (
-            self.create_publisher(CompressedImage, 'camera/image_raw/compressed', SENSOR_QOS)
+            self.create_publisher(CompressedImage, 'camera/image_raw/compressed', qos)
             if p['publish_compressed'] else None)
         self._timer = self.create_timer(1.0 / p['rate'], self.capture)
 

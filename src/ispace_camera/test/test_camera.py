@@ -141,3 +141,22 @@ def test_lighting_changes_while_running_and_the_frame_size_does_not(ros) -> None
     assert camera.render_config.gamma == 1.0
     assert not camera.set_parameters([Parameter('width_px', value=640)])[0].successful
     assert camera.render_config.width_px == 320
+
+
+@pytest.mark.parametrize('reliability, delivered', [('reliable', True), ('best_effort', False)])
+def test_a_reliable_reader_gets_frames_unless_the_camera_is_told_best_effort(
+        ros, tmp_path: Path, reliability: str, delivered: bool) -> None:
+    from ispace_common.qos import COMMAND_QOS
+
+    cv2.imwrite(str(tmp_path / 'frame.png'), np.full((240, 320, 3), 90, np.uint8))
+    ros.add(CameraNode(context=ros.context, parameter_overrides=[
+        Parameter('source', value=str(tmp_path)), Parameter('rate', value=50.0),
+        Parameter('reliability', value=reliability)]))
+    viewer = ros.node('viewer')
+    # a reliable reader (RViz's default) and a best-effort one (SENSOR_QOS) side by side
+    reliable: list[Image] = []
+    best_effort: list[Image] = []
+    viewer.create_subscription(Image, 'camera/image_raw', reliable.append, COMMAND_QOS)
+    viewer.create_subscription(Image, 'camera/image_raw', best_effort.append, SENSOR_QOS)
+    assert spin_until(ros.executor, lambda: len(best_effort) >= 5, timeout=20.0)
+    assert (len(reliable) > 0) == delivered

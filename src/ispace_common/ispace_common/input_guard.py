@@ -19,10 +19,23 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from ispace_common.frames import robot_of
 from ispace_common.validation import InvalidInputError
 
 DIAGNOSTICS_PERIOD = 1.0  # [s] of steady time between diagnostics
 LOG_INTERVAL = 1.0  # [s] between two log lines of one reason at least
+
+
+
+# Every node's diagnostics go on the one absolute topic an aggregator (diagnostic_aggregator,
+# rqt_robot_monitor, Foxglove) reads, whatever its namespace; the status names the node and
+# its hardware_id the robot it serves.
+DIAGNOSTICS_TOPIC = '/diagnostics'
+
+
+def hardware_id(node: Node) -> str:
+    """The robot a node serves: its namespace's last part (``ugv0``), or ``site``."""
+    return robot_of(node.get_namespace()) or 'site'
 
 
 class InputGuard:
@@ -44,7 +57,7 @@ class InputGuard:
         self._reported = 0  # total at the last report
         self._pub = None
         if publish:
-            self._pub = node.create_publisher(DiagnosticArray, 'diagnostics', 10)
+            self._pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
             node.create_timer(period, self.publish_diagnostics,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -99,7 +112,7 @@ class InputGuard:
         fresh = total - self._reported
         self._reported = total
         status = DiagnosticStatus(name=self._node.get_fully_qualified_name(),
-                                  values=self.key_values())
+                                  hardware_id=hardware_id(self._node), values=self.key_values())
         if fresh:
             status.level = DiagnosticStatus.WARN
             status.message = f'{fresh} input messages refused since the last report'

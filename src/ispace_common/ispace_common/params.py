@@ -96,6 +96,11 @@ class Param:
             raise ParameterError(f'parameter {self.name!r}: {value!r}: {self.check_text}')
 
 
+# The parameter of every managed node (ispace_common.lifecycle.ManagedNode).
+AUTOSTART = Param('autostart', True, 'Configure and activate at start-up (false: stay '
+                  'unconfigured until a lifecycle manager drives the transitions)',
+                  read_only=True)
+
 OnChange = Callable[['NodeParams', frozenset[str]], None]
 ExtraCheck = Callable[[Mapping[str, Any]], 'str | None']
 

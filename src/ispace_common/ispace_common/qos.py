@@ -17,8 +17,19 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
-# Images and poses: a late frame is worthless, so best effort and keep only the newest few.
+# Reading images and poses: a late frame is worthless, so best effort and the newest few.
 SENSOR_QOS: QoSProfile = qos_profile_sensor_data
+
+# Publishing them (REP-2003: a driver offers reliable): a best-effort reader still matches and
+# gets best effort, a reliable one (RViz's default) gets the frames at all.
+SENSOR_PUBLISHER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+# The values of a sensor publisher's ``reliability`` parameter.
+SENSOR_RELIABILITIES = ('reliable', 'best_effort')
 
 # The NC's camera input: the newest frame only, never stale ones queued behind a slow callback.
 NEWEST_FRAME_QOS = QoSProfile(
@@ -51,6 +62,14 @@ EVENT_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+def sensor_publisher_qos(reliability: str) -> QoSProfile:
+    """The profile a sensor topic is published with: ``reliable`` or ``best_effort``."""
+    if reliability not in SENSOR_RELIABILITIES:
+        raise ValueError(f'reliability {reliability!r} is not one of '
+                         f'{", ".join(SENSOR_RELIABILITIES)}')
+    return SENSOR_PUBLISHER_QOS if reliability == 'reliable' else SENSOR_QOS
 
 
 def _policy_value(policy: Any) -> int:

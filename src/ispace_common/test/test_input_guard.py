@@ -71,3 +71,24 @@ def test_byte_cases_are_seeded_and_mostly_small_changes() -> None:
     for raw in flips:
         bits = sum(bin(a ^ b).count('1') for a, b in zip(raw, base, strict=True))
         assert 1 <= bits <= 4
+
+
+def test_every_node_reports_on_the_one_diagnostics_topic_naming_its_robot(ros) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    heard: list[DiagnosticArray] = []
+    ros.node('aggregator').create_subscription(DiagnosticArray, '/diagnostics', heard.append,
+                                               10)
+    InputGuard(ros.node('planner', namespace='ugv3'))  # an NC node
+    InputGuard(ros.node('sim'))  # a site node
+    ids = {}
+    assert spin_until(ros.executor, lambda: len(ids.update(
+        {s.name: s.hardware_id for m in heard for s in m.status}) or ids) >= 2, 5.0)
+    assert ids == {'/ugv3/planner': 'ugv3', '/sim': 'site'}
+
+
+def test_the_frame_names() -> None:
+    from ispace_common.frames import base_link, robot_of
+
+    assert base_link('ugv0') == 'ugv0/base_link' and base_link('') == 'base_link'
+    assert robot_of('/ugv3') == 'ugv3' and robot_of('/') == '' and robot_of('/a/b/') == 'b'

@@ -34,7 +34,9 @@ from ispace_common.conversions import (
     pose_to_xyyaw,
     stamp_to_sec,
 )
+from ispace_common.frames import MAP_FRAME
 from ispace_common.image_codec import decode_bgr
+from ispace_common.input_guard import DIAGNOSTICS_TOPIC
 from ispace_common.qos import EVENT_QOS, LATCHED_QOS, NEWEST_FRAME_QOS, SENSOR_QOS
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
 from rclpy.clock import Clock, ClockType
@@ -144,7 +146,7 @@ class ConsoleNode(Node):
         sub(MapMetaData, t('planner', 'guidance_field/info'), partial(self._on_info, rid),
             LATCHED_QOS)
         # the relays publish their statistics in the robot's namespace
-        sub(DiagnosticArray, f'/{rid}/diagnostics', partial(self._on_diagnostics, rid), 10)
+        sub(DiagnosticArray, DIAGNOSTICS_TOPIC, partial(self._on_diagnostics, rid), 10)
         # an operator's goal: delivered reliably, never replayed to a late joiner
         self.goal_pubs[rid] = self.create_publisher(PoseStamped, t('planner', 'goal_pose'),
                                                     EVENT_QOS)
@@ -330,7 +332,7 @@ class ConsoleNode(Node):
         if not check.ok:
             return Refusal('goal', check.message).as_json()
         msg = PoseStamped()
-        msg.header.frame_id = 'map'
+        msg.header.frame_id = MAP_FRAME
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.pose.position.x, msg.pose.position.y = float(x), float(y)
         msg.pose.orientation.w = 1.0

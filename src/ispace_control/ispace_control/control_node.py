@@ -16,8 +16,10 @@ import numpy as np
 import yaml
 from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
 from ispace_common.conversions import image_to_field, sec_to_stamp, stamp_to_sec
+from ispace_common.frames import MAP_FRAME, base_link, robot_of
 from ispace_common.geometry import quaternion_to_yaw
 from ispace_common.input_guard import InputGuard
+from ispace_common.lifecycle import ManagedNode
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, ParameterError, declare_params
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, LATCHED_QOS, SENSOR_QOS
@@ -31,7 +33,6 @@ from ispace_common.validation import (
     unit_quaternion,
 )
 from nav_msgs.msg import MapMetaData
-from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64, Header
 
@@ -46,7 +47,7 @@ WATCHDOG_PERIOD = 0.1
 
 
 
-class ControlNode(Node):
+class ControlNode(ManagedNode):
     """The tracker node: one ``nc/cmd_vel`` per ``ugv_pose``, on the latest guidance field.
 
     Subscribes ``ugv_pose``, ``guidance_field``, ``guidance_field/info`` and ``goal_pose``;
@@ -91,6 +92,14 @@ class ControlNode(Node):
         # is subscribed in either mode, as the graph table says)
         plan = PlanInput(self)
         self.plan = plan if self._values['mode'] == 'path_tracking' else None
+        self.start_lifecycle(self._values['autostart'])
+
+    def deactivated(self) -> None:
+        """One zero command as it stops (the robot stands), then nothing until active."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        self.controller.hold(now, now)
+        self._publish(PoseStamped(header=Header(stamp=sec_to_stamp(now), frame_id=MAP_FRAME)),
+                      0.0, 0.0)
 
     # -- parameters -------------------------------------------------------------------
     def _load_tables(self, v: Mapping[str, Any]) -> dict[str, GainTable]:
@@ -185,7 +194,7 @@ class ControlNode(Node):
 
     def _on_watchdog(self) -> None:
         """Send a zero command while the newest pose is older than ``pose_timeout``."""
-        if self._newest_pose is None:
+        if self._newest_pose is None or not self.active:
             return
         now = self.get_clock().now().nanoseconds * 1e-9
         received, capture = self._newest_pose
@@ -197,7 +206,7 @@ class ControlNode(Node):
         # robot as the commands were, and older than the first pose after the link returns.
         stamp = now - max(0.0, received - capture)
         self.controller.hold(now, stamp)
-        zero = PoseStamped(header=Header(stamp=sec_to_stamp(stamp), frame_id='map'))
+        zero = PoseStamped(header=Header(stamp=sec_to_stamp(stamp), frame_id=MAP_FRAME))
         self._publish(zero, 0.0, 0.0)
         self.watchdog_stops += 1
 
@@ -237,6 +246,8 @@ class ControlNode(Node):
         self.controller.prev_abs_a = None
 
     def _on_pose(self, msg: PoseStamped) -> None:
+        if not self.active:
+            return  # inactive: no command (it sent its zero as it stopped)
         now = self.get_clock().now().nanoseconds * 1e-9
         capture = stamp_to_sec(msg.header.stamp)
         try:
@@ -279,7 +290,7 @@ class ControlNode(Node):
             out = step.tracker
             ref = PointStamped()
             ref.header.stamp = msg.header.stamp
-            ref.header.frame_id = msg.header.frame_id or 'map'
+            ref.header.frame_id = msg.header.frame_id or MAP_FRAME
             ref.point.x, ref.point.y = float(out.ref_x), float(out.ref_y)
             self.ref_pub.publish(ref)
             self.lookahead_pub.publish(Float64(data=float(out.d0)))
@@ -325,7 +336,7 @@ class ControlNode(Node):
         if self._stamped:
             out = TwistStamped()
             out.header.stamp = pose.header.stamp
-            out.header.frame_id = 'base_link'
+            out.header.frame_id = base_link(robot_of(self.get_namespace()))
             out.twist = twist
             # Copies over a lossy link: the robot applies one and drops the others (same
             # stamp), so a command is lost only when every copy is.

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ispace_common.params import Param
+from ispace_common.params import AUTOSTART, Param
 
 from ispace_control.controller import COMPENSATIONS
 from ispace_control.plan_input import MODES
@@ -86,4 +86,5 @@ PARAMS = (
         "the operator's stop: while true every pose gives a zero command (the predictor "
         'knows the robot stands); false: track again',
     ),
+    AUTOSTART,
 )

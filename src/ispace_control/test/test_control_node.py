@@ -103,6 +103,7 @@ def test_stamped_command_carries_the_capture_stamp(ros) -> None:
     assert (cmd.header.stamp.sec, cmd.header.stamp.nanosec) == (
         header.stamp.sec, header.stamp.nanosec,
     )
+    assert cmd.header.frame_id == 'base_link'  # in the root namespace: no robot's name
 
 
 def test_stale_pose_gives_zero(ros) -> None:
@@ -228,5 +229,27 @@ def test_hold_sends_zero_commands_until_released(ros) -> None:
     assert rig.ctl.set_parameters([Parameter('command_latency', value=0.6)])[0].successful
     assert rig.ctl.controller.cfg.command_latency == pytest.approx(0.6)
     assert rig.ctl.set_parameters([Parameter('hold', value=False)])[0].successful
+    cmd, _ = rig.send_pose(0.3, 0.3, 0.0)
+    assert cmd.twist.linear.x > 0.0
+
+
+def test_deactivated_it_sends_one_zero_then_nothing_until_active_again(ros) -> None:
+    from ispace_common.testing import spin_for
+
+    rig = Rig(ros, use_stamped_cmd_vel=True)
+    rig.send_field(*uniform())
+    cmd, _ = rig.send_pose(0.3, 0.3, 0.0)
+    assert cmd.twist.linear.x > 0.0
+    n = len(rig.cmds)
+    rig.ctl.trigger_deactivate()
+    assert spin_until(ros.executor, lambda: len(rig.cmds) > n, 3.0)
+    assert (rig.cmds[-1].twist.linear.x, rig.cmds[-1].twist.angular.z) == (0.0, 0.0)
+    n = len(rig.cmds)
+    for _ in range(10):  # poses while inactive give no command at all
+        header = Header(frame_id='map', stamp=rig.io.get_clock().now().to_msg())
+        rig.pose_pub.publish(make_pose_stamped(0.3, 0.3, 0.0, header))
+        spin_for(ros.executor, 0.1)
+    assert len(rig.cmds) == n and rig.ctl.lifecycle_state == 'inactive'
+    rig.ctl.trigger_activate()
     cmd, _ = rig.send_pose(0.3, 0.3, 0.0)
     assert cmd.twist.linear.x > 0.0

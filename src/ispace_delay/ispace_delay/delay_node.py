@@ -24,7 +24,8 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from ispace_common.input_guard import InputGuard
+from ispace_common.input_guard import DIAGNOSTICS_TOPIC, InputGuard, hardware_id
+from ispace_common.lifecycle import ManagedNode
 from ispace_common.msg_types import import_message_type
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, ParameterError, declare_params
@@ -32,7 +33,6 @@ from ispace_common.qos import mirrored_policies
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from rclpy.node import Node
 
 from ispace_delay.link import DROP_CAUSES, Link
 from ispace_delay.parameters import PARAMS, RELOAD, check_combination, link_config
@@ -59,8 +59,12 @@ def _message_type(name: str) -> type:
         raise ParameterError(f"parameter 'message_type': {exc}") from exc
 
 
-class DelayNode(Node):
-    """Relays ``input_topic`` to ``output_topic`` through the impairment model."""
+class DelayNode(ManagedNode):
+    """Relays ``input_topic`` to ``output_topic`` through the impairment model.
+
+    Managed: inactive, it forwards nothing; what it takes then, and what it held as it
+    stopped, is discarded (counted as ``inactive_discarded``, not as a link drop).
+    """
 
     def __init__(self, node_name: str = 'delay', **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
@@ -89,6 +93,7 @@ class DelayNode(Node):
         self._count_out = 0
         self.bytes_out = 0  # serialised bytes released (what the link carried)
         self._dropped: Counter[str] = Counter({c: 0 for c in (*DROP_CAUSES, 'clock_reset')})
+        self._inactive_discarded = 0  # taken while inactive, or held as it stopped
         self._delays: deque[float] = deque(maxlen=_DELAY_WINDOW)  # [s] measured
         # the last RECENT_WINDOW: (taken in [ns], lost) and (released [ns], delay [s])
         self._recent_in: deque[tuple[int, bool]] = deque()
@@ -103,6 +108,7 @@ class DelayNode(Node):
         self._make_callbacks(values['diagnostics_period'])
         self._check_graph()
         self._transport.start()
+        self.start_lifecycle(values['autostart'])
         self.get_logger().info(
             f'relaying {self._input_topic} (domain {in_domain}) -> {self._output_topic} '
             f'(domain {out_domain}): {config}'
@@ -122,9 +128,9 @@ class DelayNode(Node):
                           on_clock_change=False),
             post_callback=self._on_time_jump)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        # Diagnostics go on the relative 'diagnostics' (= /diagnostics in the root namespace,
-        # what rqt_robot_monitor reads); the status name is this node's full name.
-        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        # Diagnostics go on /diagnostics, what an aggregator reads: the status name is this
+        # node's full name, its hardware_id the robot whose link it is.
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._diag_timer = self.create_timer(
             diagnostics_period, self._publish_diagnostics, clock=steady)
         self._graph_timer = self.create_timer(_GRAPH_PERIOD, self._check_graph, clock=steady)
@@ -201,6 +207,10 @@ class DelayNode(Node):
 
     def _accept(self, batch: Batch) -> None:
         """Ask the model about each message, queue its copies, publish what is due now."""
+        if not self.active:
+            with self._lock:
+                self._inactive_discarded += len(batch)
+            return
         now = self.get_clock().now().nanoseconds
         queue = self._queue
         with self._lock:
@@ -284,6 +294,14 @@ class DelayNode(Node):
             self._release_due(self.get_clock().now().nanoseconds)
         self._arm()
 
+    def deactivated(self) -> None:
+        """Stop forwarding: the copies held are discarded, the link model starts afresh."""
+        with self._lock:
+            self._inactive_discarded += self._queue.reset()
+            self._link.forget()
+            self._timer.cancel()
+            self._armed_ns = None
+
     # --- parameters and statistics ----------------------------------------------------------
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
@@ -320,6 +338,7 @@ class DelayNode(Node):
                 'dropped': sum(self._dropped.values()),
                 **{f'dropped_{c}': n for c, n in self._dropped.items()},
                 'queued': len(self._queue),
+                'inactive_discarded': self._inactive_discarded,
                 'release_late_max': self._late_max,
             }
             self._late_max = 0.0
@@ -335,8 +354,7 @@ class DelayNode(Node):
     def _publish_diagnostics(self) -> None:
         stats = self.stats()
         status = DiagnosticStatus(
-            name=self.get_fully_qualified_name(),
-            hardware_id=f'{self._input_topic} -> {self._output_topic}',
+            name=self.get_fully_qualified_name(), hardware_id=hardware_id(self),
         )
         if self._transport.sub is None:
             status.level = DiagnosticStatus.WARN
@@ -350,6 +368,8 @@ class DelayNode(Node):
             for k, v in stats.items()
         ]
         status.values.append(KeyValue(key='message_type', value=self._type_name))
+        status.values.append(KeyValue(key='link', value=f'{self._input_topic} -> '
+                                                        f'{self._output_topic}'))
         status.values += self.guard.key_values()
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -11,7 +11,7 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-from ispace_common.params import Param, ParameterError, refusal_of
+from ispace_common.params import AUTOSTART, Param, ParameterError, refusal_of
 
 from ispace_delay.link import (
     DISTRIBUTIONS,
@@ -81,6 +81,7 @@ PARAMS = (
     Param('input_thread', True, 'take input_topic on a thread of its own that waits on that '
           "subscription alone; false: in the node's executor, ordered with its other "
           'callbacks (lockstep runs)', read_only=True),
+    AUTOSTART,
 )
 # LinkConfig fields that are parameters of the same name
 _MODEL_FIELDS = tuple(f for f in LinkConfig.__dataclass_fields__ if f != 'trace')

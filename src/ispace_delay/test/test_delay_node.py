@@ -275,3 +275,24 @@ def test_recent_figures_follow_a_live_change_of_the_link(ros) -> None:
     assert spin_until(ros.executor, lambda: len(probe.received) == 60, timeout=5.0)
     # the median of the window is now a delayed copy's: at least the new delay, at once
     assert relay.stats()['recent_delay_p50'] >= 0.2
+
+
+@pytest.mark.parametrize('threaded', [True, False])
+def test_deactivated_it_forwards_nothing_and_discards_what_it_held(ros, threaded) -> None:
+    relay = make_relay(ros, delay=0.5, input_thread=threaded, autostart=False)
+    probe = Probe(ros, Twist)
+    probe.connect(relay)
+    probe.send([twist(i) for i in range(5)], 0.01)  # before activation: discarded
+    assert spin_until(ros.executor, lambda: relay.stats()['inactive_discarded'] == 5, 5.0)
+    relay.bring_up()
+    probe.send([twist(i) for i in range(3)], 0.01)  # held for 0.5 s
+    assert spin_until(ros.executor, lambda: relay.stats()['queued'] == 3, 5.0)
+    relay.trigger_deactivate()
+    stats = relay.stats()
+    assert (stats['queued'], stats['inactive_discarded'], stats['dropped']) == (0, 8, 0)
+    spin_until(ros.executor, lambda: bool(probe.received), timeout=1.0)
+    assert probe.received == []  # never released, though their delay passed
+    relay.trigger_activate()
+    probe.send([twist(9)], 0.0)
+    assert spin_until(ros.executor, lambda: len(probe.received) == 1, 5.0)
+    assert deserialize_message(probe.received[0][1], Twist) == twist(9)

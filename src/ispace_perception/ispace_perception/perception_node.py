@@ -41,11 +41,17 @@ from ispace_common.conversions import (
     xyyaw_to_pose,
 )
 from ispace_common.edge_msg import grid_to_compressed
+from ispace_common.frames import MAP_FRAME
 from ispace_common.image_codec import decode_bgr, peek_size
 from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
 from ispace_common.params import NodeParams, Param, ParameterError, declare_params, refusal_of
-from ispace_common.qos import LATCHED_QOS, NEWEST_FRAME_QOS, SENSOR_QOS
+from ispace_common.qos import (
+    LATCHED_QOS,
+    NEWEST_FRAME_QOS,
+    SENSOR_RELIABILITIES,
+    sensor_publisher_qos,
+)
 from ispace_common.validation import (
     BAD_SIZE,
     UNDECODABLE,
@@ -110,6 +116,9 @@ PARAMS = (
           check=lambda k: k == 0 or (k >= 3 and k % 2 == 1), check_text='0 or odd >= 3'),
     Param('channels', 'max', 'Edges on each of B, G, R (max) or on luminance only (gray).',
           choices=CHANNEL_MODES),
+    Param('reliability', 'reliable', 'QoS reliability of ugv_pose and ~/robots (REP-2003: '
+          'reliable; best-effort readers match either)', choices=SENSOR_RELIABILITIES,
+          read_only=True),
     Param('publish_robots', True, 'Also publish every robot seen on ~/robots '
           '(geometry_msgs/PoseArray, sorted by marker id).', read_only=True),
     Param('sensing_radius', 0.0, 'Nearest-neighbour awareness: the other robots farther '
@@ -194,12 +203,13 @@ class PerceptionNode(Node):
         self.edge_pub = (self.create_publisher(CompressedImage, f'{out}edge_map/compressed',
                                                LATCHED_QOS) if self.encoding else
                          self.create_publisher(OccupancyGrid, f'{out}edge_map', LATCHED_QOS))
-        # Poses: only the newest matters to the controller (sensor data).
-        self.pose_pub = self.create_publisher(PoseStamped, f'{out}ugv_pose', SENSOR_QOS)
+        # Poses: sensor data, offered reliably; the controller reads best effort (the newest).
+        sensor = sensor_publisher_qos(str(self.values['reliability']))
+        self.pose_pub = self.create_publisher(PoseStamped, f'{out}ugv_pose', sensor)
         # The other robots sensed, with their marker ids (the planner's traffic rules, and
         # viewers); latched like the edge map they go with, sent just before it.
         self.others_pub = self.create_publisher(MarkerArray, f'{out}other_robots', LATCHED_QOS)
-        self.robots_pub = (self.create_publisher(PoseArray, '~/robots', SENSOR_QOS)
+        self.robots_pub = (self.create_publisher(PoseArray, '~/robots', sensor)
                            if self.values['publish_robots'] else None)
         # Camera frames: a late frame is worthless (best effort, and only the newest waits).
         self.image_topic = str(self.values['image_topic'])
@@ -324,7 +334,7 @@ class PerceptionNode(Node):
                                    last_seen=last)
         if result.own is not None:
             self._last_own, self._last_own_t = result.own, now
-        out_header = Header(frame_id='map', stamp=header.stamp)
+        out_header = Header(frame_id=MAP_FRAME, stamp=header.stamp)
         self.others_pub.publish(robots_to_markers(
             [(r.marker_id, r.x, r.y, r.theta) for r in result.others],
             radius=float(self.values['body_radius']), header=out_header))

@@ -122,3 +122,15 @@ def test_detector_parameters_change_while_running_and_read_only_ones_do_not(ros)
     assert node.config.edges.ksize == 0
     assert not node.set_parameters([Parameter('transport', value='compressed')])[0].successful
     assert node.values['transport'] == 'raw'
+
+
+def test_poses_reach_a_reliable_reader_as_well_as_a_best_effort_one(ros):
+    from ispace_common.qos import COMMAND_QOS
+
+    node, pub, _, best_effort = _setup(ros, 'raw')
+    reliable: list[PoseStamped] = []
+    ros.node('viewer').create_subscription(PoseStamped, 'ugv_pose', reliable.append,
+                                           COMMAND_QOS)
+    assert spin_until(ros.executor, lambda: node.pose_pub.get_subscription_count() >= 2, 5.0)
+    assert _publish_until(ros, pub, _raw(_frame(), 7), lambda: reliable and best_effort)
+    assert reliable[-1].header.stamp.sec == 7

@@ -50,14 +50,15 @@ from ispace_common.conversions import (
     same_grid,
     stamp_to_sec,
 )
+from ispace_common.frames import MAP_FRAME
 from ispace_common.geometry import cell_to_map, map_to_cell
 from ispace_common.input_guard import InputGuard
+from ispace_common.lifecycle import ManagedNode
 from ispace_common.node_main import run_node
-from ispace_common.params import NodeParams, Param, declare_params, refusal_of
+from ispace_common.params import AUTOSTART, NodeParams, Param, declare_params, refusal_of
 from ispace_common.qos import EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from ispace_common.validation import InvalidInputError, check_frame, check_point, check_stamp
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
-from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, Header
 
@@ -95,6 +96,7 @@ PARAMS = (
     Param('clearance_margin', 0.01, 'Grown beyond the body radius: the least clearance a '
           'followed path keeps from an edge [m].', low=0.0, high=1.0),
     *TRAFFIC_PARAMS,
+    AUTOSTART,
 )
 
 
@@ -109,8 +111,12 @@ def solver_config(values: Mapping[str, Any]) -> SolverConfig:
     )
 
 
-class PlannerNode(Node):
-    """Solves the harmonic field when the goal or the edge map changes."""
+class PlannerNode(ManagedNode):
+    """Solves the harmonic field when the goal or the edge map changes.
+
+    Managed: inactive, it keeps taking maps, goals and poses but publishes nothing; on
+    activation it solves for what it has.
+    """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('planner', **kwargs)
@@ -151,6 +157,14 @@ class PlannerNode(Node):
         self.map_solves: Counter[str] = Counter({kind: 0 for kind in KINDS})
         self.solve_seconds = array('d')
         self.guard = InputGuard(self, extra=self.solve_stats)  # refused input, solve figures
+        self.start_lifecycle(self.values['autostart'])
+
+    def activated(self) -> None:
+        """Active again: publish a field (or plan) for the map and goal taken meanwhile."""
+        self.reachable = None
+        if self.fm:
+            self.plan_msg = None
+        self.replan('goal_pose')
 
     @property
     def fm(self) -> bool:
@@ -209,7 +223,7 @@ class PlannerNode(Node):
             self.guard.refuse('edge_map', exc)
             return
         data = bytes(msg.data)
-        if self.map_msg is not None and data == self.map_bytes and same_grid(
+        if self.active and self.map_msg is not None and data == self.map_bytes and same_grid(
                 msg.info, self.map_msg.info) and self.others.unchanged():
             self.skipped_maps += 1
             if self.field is not None:  # the field is this map's: say so (control's freshness)
@@ -317,7 +331,7 @@ class PlannerNode(Node):
 
     def _say_unreachable(self) -> None:
         """Publish ``goal_reachable`` false (once) for a goal the map cannot take."""
-        if self.reachable is not False:
+        if self.reachable is not False and self.active:
             self.reachable = False
             self.reach_pub.publish(Bool(data=False))
 
@@ -326,7 +340,7 @@ class PlannerNode(Node):
 
         :param topic: the input that asked for it (a refused goal is counted on it).
         """
-        if self.map_msg is None or self.goal_xy is None:
+        if self.map_msg is None or self.goal_xy is None or not self.active:
             return
         if not self._goal_ok(*self.goal_xy, topic):
             return
@@ -343,7 +357,7 @@ class PlannerNode(Node):
         self.solve_seconds.append(hf.seconds)
         if topic == 'edge_map':
             self.map_solves[hf.kind] += 1
-        header = Header(stamp=self.map_msg.header.stamp, frame_id='map')
+        header = Header(stamp=self.map_msg.header.stamp, frame_id=MAP_FRAME)
         self.field_pub.publish(field_to_image(hf.vx.astype(np.float32),
                                               hf.vy.astype(np.float32), header=header))
         self.info_pub.publish(self.map_msg.info)
@@ -365,7 +379,7 @@ class PlannerNode(Node):
             info = self.map_msg.info
             xs, ys = cell_to_map(path_rc[:, 0], path_rc[:, 1], info.resolution,
                                  origin=(info.origin.position.x, info.origin.position.y))
-            header = Header(stamp=self.map_msg.header.stamp, frame_id='map')
+            header = Header(stamp=self.map_msg.header.stamp, frame_id=MAP_FRAME)
             self.plan_msg = points_to_path(np.column_stack([xs, ys]), header)
             self.plan_pub.publish(self.plan_msg)
             self.plans += 1
@@ -373,7 +387,7 @@ class PlannerNode(Node):
 
     def publish_reachable(self, force: bool = False) -> None:
         """Publish whether the robot's cell reaches the goal, when it changed or ``force``."""
-        if (self.travel if self.fm else self.field) is None:
+        if (self.travel if self.fm else self.field) is None or not self.active:
             return  # nothing planned by the method in use yet (it was changed)
         if self.fm:
             reach = np.isfinite(self.travel)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from builtin_interfaces.msg import Time
 from ispace_common.conversions import field_to_image, markers_to_robots, stamp_to_sec
+from ispace_common.frames import MAP_FRAME
 from ispace_common.geometry import map_to_cell
 from ispace_common.markers import MAX_ROBOTS
 from ispace_common.params import Param
@@ -146,7 +147,7 @@ class OthersInput:
         self.waits += 1
         if not n.fm:  # no field: the robot waits where it is
             n.field = None
-            header = Header(stamp=n.map_msg.header.stamp, frame_id='map')
+            header = Header(stamp=n.map_msg.header.stamp, frame_id=MAP_FRAME)
             zero = np.zeros(n.edges.shape, np.float32)
             n.field_pub.publish(field_to_image(zero, zero, header=header))
             n.info_pub.publish(n.map_msg.info)

@@ -234,3 +234,25 @@ def test_fm_method_publishes_a_path_around_the_obstacle_and_replans(ros):
     new = path_to_points(plans[-1])
     assert plans[-1].header.stamp.sec == 4 and (new[:, 1] / RES - 0.5).max() < 12
     assert len(new) < len(pts)
+
+
+def test_inactive_it_takes_maps_and_goals_publishes_nothing_and_solves_on_activation(ros):
+    from ispace_common.testing import spin_for
+
+    planner, probe = setup(ros, {**POINT_ROBOT, 'autostart': False})
+    assert planner.lifecycle_state == 'unconfigured'
+    probe.send_map(edge_map(), t=3.0)
+    probe.send_goal(0.6, 0.3)
+    assert spin_until(ros.executor, lambda: planner.goal_xy is not None
+                      and planner.map_msg is not None, 10.0)
+    spin_for(ros.executor, 0.3)
+    assert (probe.fields, probe.infos, probe.reach, planner.solves) == ([], [], [], 0)
+    planner.bring_up()  # what the lifecycle manager does
+    assert spin_until(ros.executor, lambda: probe.fields and probe.reach, 10.0)
+    assert planner.solves == 1 and probe.fields[-1].header.stamp.sec == 3
+    planner.trigger_deactivate()
+    n = len(probe.fields)
+    probe.send_map(edge_map(barrier=True), t=4.0)
+    assert spin_until(ros.executor, lambda: planner.map_msg.header.stamp.sec == 4, 5.0)
+    spin_for(ros.executor, 0.3)
+    assert len(probe.fields) == n and planner.solves == 1

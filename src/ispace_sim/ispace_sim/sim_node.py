@@ -10,6 +10,7 @@ from typing import Any
 
 from geometry_msgs.msg import PointStamped, Twist, TwistStamped
 from ispace_common.conversions import sec_to_stamp, xyyaw_to_pose
+from ispace_common.frames import MAP_FRAME, base_link
 from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
 from ispace_common.params import Param, ParameterError, declare_params
@@ -274,8 +275,8 @@ class SimNode(Node):
             v, v_lat, omega = self.sim.twist(rid)
             odom = Odometry()
             odom.header.stamp = stamp
-            odom.header.frame_id = 'map'
-            odom.child_frame_id = f'{rid}/base_link'
+            odom.header.frame_id = MAP_FRAME
+            odom.child_frame_id = base_link(rid)
             odom.pose.pose = xyyaw_to_pose(x, y, theta)
             odom.twist.twist.linear.x = v
             odom.twist.twist.linear.y = v_lat
@@ -290,7 +291,7 @@ class SimNode(Node):
         for ev in events:
             msg = PointStamped()
             msg.header.stamp = sec_to_stamp(ev.time)
-            msg.header.frame_id = 'map'
+            msg.header.frame_id = MAP_FRAME
             msg.point.x, msg.point.y = ev.point
             self._collision_pubs[ev.robot_id].publish(msg)
             self.get_logger().info(f'{ev.robot_id} hit {ev.other} at t={ev.time:.2f} s')

@@ -19,6 +19,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from ispace_common.conversions import pose_to_xyyaw, xyyaw_to_pose
+from ispace_common.frames import MAP_FRAME
 from ispace_common.markers import MARKER_PALETTE_BGR, MAX_ROBOTS
 from ispace_common.validation import (
     MAX_COORDINATE,
@@ -82,7 +83,7 @@ def world_to_markers(world: World, stamp: Time) -> MarkerArray:
 
     def marker(ns: str, mid: int, mtype: int) -> Marker:
         m = Marker(ns=ns, id=mid, type=mtype, action=Marker.ADD)
-        m.header.frame_id = 'map'
+        m.header.frame_id = MAP_FRAME
         m.header.stamp = stamp
         m.frame_locked = True
         out.markers.append(m)

@@ -196,8 +196,8 @@ def test_every_process_survives_garbage_on_its_topics(tmp_path: Path, monkeypatc
                     if kv.key == 'rejected':
                         rejected[status.name] = int(kv.value)
 
-        for ns in ('', '/p', '/q', '/c'):
-            node.create_subscription(DiagnosticArray, f'{ns}/diagnostics', on_diagnostics, 10)
+        # every node's, whatever its namespace, on the one topic
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
         bad_image = array_to_image(_frame(), 'bgr8', header=_header(100, 'camera'))
         bad_image.step = 7  # step * height != len(data)
         bad_grid = _grid(100)

@@ -22,9 +22,11 @@ NODES = {'sim': 'ispace_sim.sim_node', 'camera': 'ispace_camera.camera_node',
          'perception': 'ispace_perception.perception_node',
          'planner': 'ispace_planner.planner_node', 'control': 'ispace_control.control_node',
          'delay': 'ispace_delay.delay_node', 'zenoh_bridge': 'ispace_zenoh.bridge_node',
-         'edge_decoder': 'ispace_perception.edge_decoder'}
+         'edge_decoder': 'ispace_perception.edge_decoder',
+         'lifecycle_manager': 'ispace_common.lifecycle_manager'}
 # A node whose console script is not ispace-<node name>.
-SCRIPTS = {'zenoh_bridge': 'ispace-bridge', 'edge_decoder': 'ispace-edge-decoder'}
+SCRIPTS = {'zenoh_bridge': 'ispace-bridge', 'edge_decoder': 'ispace-edge-decoder',
+           'lifecycle_manager': 'ispace-lifecycle-manager'}
 HEADING = re.compile(r'^(#{1,6}) (.+?)\s*$')
 LINK = re.compile(r'\]\(([^()\s]+)\)')
 PARAM_ROW = re.compile(r'^\| `([^`]+)` \| `([^`]*)` \|', re.MULTILINE)

@@ -58,6 +58,10 @@ UNKNOWN_TYPE = 'unknown_type'
 WRONG_TYPE = 'wrong_type'
 TOO_LARGE = 'too_large'
 UNPUBLISHABLE = 'unpublishable'
+# Frames never block the link: a reliable ROS publisher's samples go out reliable, and block
+# the session when it is congested (zenoh-bridge-ros2dds's rule), except frames, which are
+# dropped (a late frame is worthless; a command or a latched grid is not).
+FRAME_TYPES = frozenset({'sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage'})
 GRAPH_PERIOD = 0.25  # [s] of steady time between looks at the outgoing topics' publishers
 # Samples waiting for the executor; beyond this many, or MAX_PENDING_SAMPLES_BYTES times the
 # sample cap in bytes, the oldest are dropped (counted).
@@ -196,7 +200,8 @@ class ZenohBridge(Node):
             encoding=zenoh.Encoding.APPLICATION_CDR, express=True,
             reliability=(zenoh.Reliability.RELIABLE if meta.reliable
                          else zenoh.Reliability.BEST_EFFORT),
-            congestion_control=(zenoh.CongestionControl.BLOCK if meta.reliable
+            congestion_control=(zenoh.CongestionControl.BLOCK
+                                if meta.reliable and meta.msgtype not in FRAME_TYPES
                                 else zenoh.CongestionControl.DROP))
         if meta.latched:
             out.pub = ext.declare_advanced_publisher(

@@ -19,6 +19,7 @@ from typing import Any
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
+from ispace_common.frames import MAP_FRAME
 from ispace_common.qos import EVENT_QOS, LATCHED_QOS
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
@@ -103,7 +104,7 @@ class DeployWatch:
                 goal = self.robots[self._first][1]
                 if goal is not None:
                     msg = PoseStamped()
-                    msg.header.frame_id = 'map'
+                    msg.header.frame_id = MAP_FRAME
                     msg.pose.position.x, msg.pose.position.y = float(goal[0]), float(goal[1])
                     msg.pose.orientation.w = 1.0
                     self._goal_pub.publish(msg)

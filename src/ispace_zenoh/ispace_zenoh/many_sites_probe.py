@@ -19,6 +19,7 @@ from typing import Any
 
 import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from ispace_common.frames import MAP_FRAME
 from ispace_common.qos import COMMAND_QOS, EVENT_QOS, SENSOR_QOS
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -69,7 +70,7 @@ class SiteProbe:
 
     def _send_goal(self) -> None:
         msg = PoseStamped()
-        msg.header.frame_id = 'map'
+        msg.header.frame_id = MAP_FRAME
         if self._clock is not None:
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(self._clock[0],
                                                                     1_000_000_000)

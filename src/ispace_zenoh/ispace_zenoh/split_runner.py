@@ -39,6 +39,7 @@ from ispace_bringup.config import RunConfig, RunError
 from ispace_bringup.graph import Placed, entry, topic_name
 from ispace_bringup.results import Log
 from ispace_bringup.runners import Params
+from ispace_common.input_guard import DIAGNOSTICS_TOPIC
 from ispace_sim.world import World
 
 from ispace_zenoh.split import CLOCK, in_ugv_namespace
@@ -59,18 +60,23 @@ BRIDGE = 'ispace-bridge'
 BRIDGE_NODE = 'zenoh_bridge'
 
 
-def evaluation_topics(robot: str, transport: str = 'compressed', *,
-                      edge_at_site: bool = False) -> tuple[str, ...]:
-    """The NC topics of ``robot`` that come down for the watcher only (not in a deployment)."""
+def evaluation_topics(robot: str, transport: str = 'compressed', *, edge_at_site: bool = False,
+                      diagnostics: bool = True) -> tuple[str, ...]:
+    """The NC topics of ``robot`` that come down for the watcher only (not in a deployment).
+
+    :param diagnostics: with the NC's ``/diagnostics`` (every UGV's nodes: one UGV's bridges
+        carry it).
+    """
     roles = EVALUATION_EDGE if edge_at_site else EVALUATION
     return (*(topic_name(entry(node, edge_at_site=edge_at_site).template(role), robot=robot,
                          transport=transport) for node, role in roles),
-            topic_name('{ns}/diagnostics', robot=robot))
+            *((DIAGNOSTICS_TOPIC,) if diagnostics else ()))
 
 
 def split_bridges(robot: str, *, endpoint: str, site_tls: str, nc_tls: str, transport: str,
                   stamped: bool, evaluation: bool, site: str = SITE, nc_name: str = NC,
-                  edge_at_site: bool = False) -> dict[str, dict[str, Any]]:
+                  edge_at_site: bool = False,
+                  diagnostics: bool = True) -> dict[str, dict[str, Any]]:
     """Both bridges' parameters of one UGV; with ``evaluation``, the watcher's topics too.
 
     :param site_tls: the site's folder of ``ispace certs`` ('' on the NC's host).
@@ -83,7 +89,8 @@ def split_bridges(robot: str, *, endpoint: str, site_tls: str, nc_tls: str, tran
                               stamped=stamped, site_tls=site_tls, nc_tls=nc_tls,
                               nc_name=nc_name, edge_at_site=edge_at_site)
     if evaluation:
-        extra = typed(evaluation_topics(robot, transport, edge_at_site=edge_at_site), robot,
+        extra = typed(evaluation_topics(robot, transport, edge_at_site=edge_at_site,
+                                        diagnostics=diagnostics), robot,
                       transport=transport, stamped=stamped)
         sides['nc']['outgoing'] += ',' + extra
         sides['site']['incoming'] += ',' + extra
@@ -177,7 +184,8 @@ def _inner(job_file: Path) -> int:
         sides[rid] = split_bridges(
             rid, endpoint=f'tls/{nc.address}:{PORT + i}', site_tls=str(Path(job['certs']) / SITE),
             nc_tls=str(Path(job['certs']) / NC), transport=config.transport,
-            stamped=config.commands_stamped, evaluation=True, edge_at_site=config.edge_at_site)
+            stamped=config.commands_stamped, evaluation=True, edge_at_site=config.edge_at_site,
+            diagnostics=i == 0)
         moved = in_ugv_namespace(rid, sides[rid])
         uplink = params[f'/{rid}/uplink']
         uplink['input_topic'] = moved.get(uplink['input_topic'], uplink['input_topic'])
