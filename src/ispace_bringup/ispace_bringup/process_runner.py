@@ -15,7 +15,7 @@ import subprocess
 import tempfile
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -217,6 +217,29 @@ def _last_diagnostics(mon: Monitor, timer: CallbackTimer, relays: list[str],
         timer.run_one(0.05)
 
 
+def robot_figures(config: RunConfig, mon: Monitor, *, robot: str,
+                  heard: Monitor) -> dict[str, Any]:
+    """One robot's own figures of a processes run (its summary entry).
+
+    :param mon: the robot's monitor (its frames' arrivals).
+    :param heard: the monitor whose diagnostics are read (every monitor hears them all).
+    """
+    seen = heard.statuses.get(place('perception', robot=robot).fqn, {}).get('frames_processed')
+    return {
+        'dropped_uplink': heard.dropped(place('uplink', robot=robot).fqn),
+        'dropped_downlink': heard.dropped(place('downlink', robot=robot).fqn),
+        'frame_latency_ms': frame_latency_figures(frame_times(config, mon)),
+        'frames_processed': int(seen) if seen is not None else None,
+        **planner_figures(heard.statuses.get(place('planner', robot=robot).fqn)),
+    }
+
+
+def _total(counts: Iterable[int | None]) -> int | None:
+    """The sum of the robots' counts; None when a robot's was not heard."""
+    values = list(counts)
+    return None if any(v is None for v in values) else sum(v for v in values if v is not None)
+
+
 def run_domain(config: RunConfig) -> int:
     """The DDS domain of a processes run: the option, $ROS_DOMAIN_ID or one per process."""
     if config.domain_id is not None:
@@ -290,11 +313,13 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
         frames = frame_times(config, mon)
         seen = mon.statuses.get(perception, {}).get('frames_processed')
         processed = int(seen) if seen is not None else None
-        for m in monitors.values():
+        for rid, m in monitors.items():
             m.settle()
             m.state.figures['capture_to_command_ms'] = capture_to_command(m.arrivals)
-        extra = {'dropped_uplink': mon.dropped(relays[0]),
-                 'dropped_downlink': mon.dropped(relays[1]),
+            m.state.figures.update(robot_figures(config, m, robot=rid, heard=mon))
+        robots = [m.state.figures for m in monitors.values()]
+        extra = {'dropped_uplink': _total(f['dropped_uplink'] for f in robots),
+                 'dropped_downlink': _total(f['dropped_downlink'] for f in robots),
                  **stamp_latency(mon.arrivals, uplink_delay=config.uplink_delay,
                                  downlink_delay=config.downlink_delay, frames=frames),
                  'frame_latency_ms': frame_latency_figures(frames),

@@ -222,15 +222,33 @@ def frame_times(config: RunConfig, mon: Monitor) -> list[float]:
                          stepping=mon.stepping if lockstep else None)
 
 
+def robot_figures(config: RunConfig, nodes: dict[str, Any], mon: Monitor) -> dict[str, Any]:
+    """One robot's own figures of an in-process run, from its nodes (its summary entry)."""
+    frames = frame_times(config, mon)
+    return {
+        'dropped_uplink': int(nodes['uplink'].stats()['dropped']),
+        'dropped_downlink': int(nodes['downlink'].stats()['dropped']),
+        'frame_latency_ms': frame_latency_figures(frames),
+        'frames_processed': nodes['perception'].frames_processed,
+        **planner_figures(nodes['planner'].solve_stats()),
+        'watchdog_stops': nodes['control'].watchdog_stops,
+    }
+
+
 def _figures(config: RunConfig, nodes: dict[str, Any], timer: CallbackTimer, mon: Monitor, *,
-             stages: list[Placed], wall: float) -> dict[str, Any]:
-    """The in-process runner's figures of the summary, from the driven robot's nodes."""
-    u, d = nodes['uplink'].stats(), nodes['downlink'].stats()
+             stages: list[Placed], wall: float, fleet: list[dict[str, Any]]) -> dict[str, Any]:
+    """The in-process runner's figures of the summary.
+
+    The drops are the fleet's; the rest the driven robot's (each robot's own figures are in
+    its entry of the summary, :func:`robot_figures`).
+
+    :param fleet: every robot's :func:`robot_figures`.
+    """
     frames = frame_times(config, mon)
     processed = nodes['perception'].frames_processed
     return {
-        'dropped_uplink': int(u['dropped']),
-        'dropped_downlink': int(d['dropped']),
+        'dropped_uplink': sum(f['dropped_uplink'] for f in fleet),
+        'dropped_downlink': sum(f['dropped_downlink'] for f in fleet),
         **latency_figures(timer.times, stages, frames),
         'frame_latency_ms': frame_latency_figures(frames),
         'wall_time_s': round(wall, 3),
@@ -329,8 +347,11 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         states = {rid: m.state for rid, m in monitors.items()}
         reason = _drive(config, Live(by_name, mon.state, states, fleet), timer, on_step, mon)
         stages = [p for p in placed if p.entry.work and p.robot in (None, robot)]
-        extra = _figures(config, by_name, timer, mon, stages=stages,
-                         wall=time.monotonic() - wall0)
+        wall = time.monotonic() - wall0
+        for rid, m in monitors.items():
+            m.state.figures.update(robot_figures(config, fleet[rid], m))
+        extra = _figures(config, by_name, timer, mon, stages=stages, wall=wall,
+                         fleet=[m.state.figures for m in monitors.values()])
         extra['capture_to_command_ms'] = capture_to_command(mon.arrivals)
         for m in monitors.values():  # each NC's own, in its robot's entry
             m.state.figures['capture_to_command_ms'] = capture_to_command(m.arrivals)

@@ -4,8 +4,8 @@ Like Nav2's ``lifecycle_manager`` with ``autostart``: every ``check_period`` it 
 node of ``node_names`` its state (``~/get_state``) and drives ``configure`` then
 ``activate`` (``~/change_state``) on one that is not active, so a node started again by
 its supervisor (unconfigured, ``autostart: false``) is active again within a period. A
-node that does not answer is asked again next period. The states it last heard are on
-``/diagnostics``.
+call that has no answer after ``call_timeout`` (the node died while it was asked) is dropped
+and the node asked again. The states it last heard are on ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ PARAMS = (
           'namespace (or absolute)', read_only=True),
     Param('check_period', 0.5, 'Between two looks at every node [s of steady time]',
           low=0.05, high=60.0, read_only=True),
+    Param('call_timeout', 2.0, 'A service call unanswered this long is dropped and made '
+          'again [s of steady time]', low=0.1, high=600.0, read_only=True),
 )
 
 _TRANSITIONS = {UNCONFIGURED: Transition.TRANSITION_CONFIGURE,
@@ -45,7 +47,21 @@ class _Managed:
         self.change: Client = node.create_client(ChangeState, f'{name}/change_state')
         self.state = 'unknown'
         self.pending: Future | None = None
+        self.client: Client | None = None  # the client of the call in flight
+        self.since = 0.0  # [s of steady time] the call in flight was made
         self.activations = 0
+        self.timeouts = 0
+
+    def call(self, client: Client, request: Any, now: float) -> Future:
+        """Make a call (the one in flight)."""
+        self.pending, self.client, self.since = client.call_async(request), client, now
+        return self.pending
+
+    def drop_call(self) -> None:
+        """Forget the call in flight (its node died, or it was answered)."""
+        if self.pending is not None and self.client is not None and not self.pending.done():
+            self.client.remove_pending_request(self.pending)
+        self.pending = self.client = None
 
 
 class LifecycleManagerNode(Node):
@@ -56,9 +72,13 @@ class LifecycleManagerNode(Node):
         values = declare_params(self, PARAMS)
         names = [n.strip() for n in values['node_names'].split(',') if n.strip()]
         self.managed = {n: _Managed(self, n) for n in names}
+        self.call_timeout = float(values['call_timeout'])
         self.guard = InputGuard(self, extra=self.states)
-        self.create_timer(values['check_period'], self.check,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(values['check_period'], self.check, clock=self._steady)
+
+    def _now(self) -> float:
+        return float(self._steady.now().nanoseconds * 1e-9)
 
     def states(self) -> dict[str, object]:
         """Each node's last state and the activations driven (the diagnostics' values)."""
@@ -66,6 +86,7 @@ class LifecycleManagerNode(Node):
         for name, m in self.managed.items():
             out[f'{name}.state'] = m.state
             out[f'{name}.activations'] = m.activations
+            out[f'{name}.timeouts'] = m.timeouts
         return out
 
     @property
@@ -74,14 +95,21 @@ class LifecycleManagerNode(Node):
         return all(m.state == ACTIVE for m in self.managed.values())
 
     def check(self) -> None:
-        """Ask every node without a call in flight its state."""
+        """Ask every node without a call in flight its state; drop a call gone unanswered."""
+        now = self._now()
         for m in self.managed.values():
+            if m.pending is not None and now - m.since > self.call_timeout:
+                m.drop_call()
+                m.timeouts += 1
+                m.state = 'unknown'
             if m.pending is None and m.get.service_is_ready():
-                m.pending = m.get.call_async(GetState.Request())
-                m.pending.add_done_callback(lambda f, m=m: self._on_state(m, f))
+                future = m.call(m.get, GetState.Request(), now)
+                future.add_done_callback(lambda f, m=m: self._on_state(m, f))
 
     def _on_state(self, m: _Managed, future: Future) -> None:
-        m.pending = None
+        if future is not m.pending:
+            return  # a call that was dropped
+        m.pending = m.client = None
         result = future.result()
         if result is None:
             return
@@ -90,11 +118,13 @@ class LifecycleManagerNode(Node):
         if transition is not None and m.change.service_is_ready():
             request = ChangeState.Request()
             request.transition.id = transition
-            m.pending = m.change.call_async(request)
-            m.pending.add_done_callback(lambda f, m=m, t=transition: self._on_change(m, t, f))
+            change = m.call(m.change, request, self._now())
+            change.add_done_callback(lambda f, m=m, t=transition: self._on_change(m, t, f))
 
     def _on_change(self, m: _Managed, transition: int, future: Future) -> None:
-        m.pending = None
+        if future is not m.pending:
+            return  # a call that was dropped
+        m.pending = m.client = None
         result = future.result()
         if result is None or not result.success:
             self.get_logger().warning(f'{m.name}: transition {transition} failed',

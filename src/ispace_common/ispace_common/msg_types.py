@@ -16,8 +16,8 @@ import re
 
 # The interface packages the project's package.xml files declare, and rcl_interfaces.
 MESSAGE_PACKAGES = frozenset({
-    'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs', 'nav_msgs', 'rcl_interfaces',
-    'rosgraph_msgs', 'sensor_msgs', 'std_msgs', 'visualization_msgs'})
+    'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs', 'lifecycle_msgs', 'nav_msgs',
+    'rcl_interfaces', 'rosgraph_msgs', 'sensor_msgs', 'std_msgs', 'visualization_msgs'})
 EXTRA_PACKAGES_ENV = 'ISPACE_MESSAGE_PACKAGES'
 _PACKAGE = re.compile(r'[a-z][a-z0-9_]{0,99}')
 _TYPE = re.compile(r'[A-Z][A-Za-z0-9]{0,99}')

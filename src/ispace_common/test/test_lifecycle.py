@@ -61,3 +61,21 @@ def test_the_manager_activates_its_nodes_and_a_restarted_one_again(ros) -> None:
     assert spin_until(ros.executor, lambda: manager.managed['a'].activations == 2, 20.0)
     assert again.active and manager.managed['b'].activations == 1
     assert manager.states()['a.state'] == 'active'
+
+
+def test_a_call_the_node_never_answers_is_dropped_and_made_again(ros) -> None:
+    from lifecycle_msgs.srv import GetState
+    from rclpy.node import Node
+
+    # a node that offers get_state but never answers (no executor spins it): one that died
+    # while it was asked
+    ghost = Node('ghost', context=ros.context)
+    ghost.create_service(GetState, 'ghost/get_state', lambda req, res: res)
+    manager = ros.add(LifecycleManagerNode(context=ros.context, parameter_overrides=[
+        Parameter('node_names', value='ghost'), Parameter('check_period', value=0.05),
+        Parameter('call_timeout', value=0.3)]))
+    assert spin_until(ros.executor, lambda: manager.managed['ghost'].timeouts >= 1, 20.0)
+    ghost.destroy_node()
+    again = _worker(ros, 'ghost', False)  # started again: answers now
+    assert spin_until(ros.executor, lambda: manager.managed['ghost'].activations == 1, 20.0)
+    assert again.active

@@ -59,6 +59,11 @@ def test_antipodal5_arrives_without_contact_and_keeps_its_distance(
     for r in s['robots'].values():  # every NC's own commands, each through its own links
         latency = r['capture_to_command_ms']
         assert latency['n'] > 0 and latency['p50'] >= 1000 * uplink_delay, latency
+        # and its own nodes' figures: frames, solves, the links' drops
+        assert r['frames_processed'] > 0 and r['planner_skipped_maps'] is not None, r
+        assert r['dropped_downlink'] == 0 and 'n' in r['frame_latency_ms'], r
+    assert s['robots']['ugv0']['frame_latency_ms'] == s['frame_latency_ms']  # the driven one's
+    assert s['dropped_uplink'] == sum(r['dropped_uplink'] for r in s['robots'].values())
 
 
 def _random_world(seed: int, robots: int) -> dict:

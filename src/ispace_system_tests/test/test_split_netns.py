@@ -81,3 +81,9 @@ def test_split_run_drives_every_robot_with_perception_at_the_site(tmp_path: Path
     assert split['mode'] == 'split' and set(split['split']['links']) == {'ugv0', 'ugv1'}
     assert split['reached'], {k: r.get('reason') for k, r in split['robots'].items()}
     assert split['collisions'] == 0
+    # every robot's own figures, heard from its NC's nodes over the link, and the fleet's
+    robots = split['robots']
+    for r in robots.values():
+        assert r['dropped_uplink'] == 0 and r['frames_processed'] > 0, r
+        assert r['planner_skipped_maps'] is not None and r['frame_latency_ms']['n'] > 0, r
+    assert split['dropped_uplink'] == sum(r['dropped_uplink'] for r in robots.values())
