@@ -217,18 +217,17 @@ def _last_diagnostics(mon: Monitor, timer: CallbackTimer, relays: list[str],
         timer.run_one(0.05)
 
 
-def robot_figures(config: RunConfig, mon: Monitor, *, robot: str,
-                  heard: Monitor) -> dict[str, Any]:
+def robot_figures(heard: Monitor, *, robot: str, frames: list[float]) -> dict[str, Any]:
     """One robot's own figures of a processes run (its summary entry).
 
-    :param mon: the robot's monitor (its frames' arrivals).
     :param heard: the monitor whose diagnostics are read (every monitor hears them all).
+    :param frames: the robot's frame times (``runners.frame_times`` of its monitor).
     """
     seen = heard.statuses.get(place('perception', robot=robot).fqn, {}).get('frames_processed')
     return {
         'dropped_uplink': heard.dropped(place('uplink', robot=robot).fqn),
         'dropped_downlink': heard.dropped(place('downlink', robot=robot).fqn),
-        'frame_latency_ms': frame_latency_figures(frame_times(config, mon)),
+        'frame_latency_ms': frame_latency_figures(frames),
         'frames_processed': int(seen) if seen is not None else None,
         **planner_figures(heard.statuses.get(place('planner', robot=robot).fqn)),
     }
@@ -236,8 +235,12 @@ def robot_figures(config: RunConfig, mon: Monitor, *, robot: str,
 
 def _total(counts: Iterable[int | None]) -> int | None:
     """The sum of the robots' counts; None when a robot's was not heard."""
-    values = list(counts)
-    return None if any(v is None for v in values) else sum(v for v in values if v is not None)
+    total = 0
+    for count in counts:
+        if count is None:
+            return None
+        total += count
+    return total
 
 
 def run_domain(config: RunConfig) -> int:
@@ -310,25 +313,24 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
         for recorder in recorders:
             recorder.destroy_node()
     try:
-        frames = frame_times(config, mon)
-        seen = mon.statuses.get(perception, {}).get('frames_processed')
-        processed = int(seen) if seen is not None else None
+        frames = {rid: frame_times(config, m) for rid, m in monitors.items()}
         for rid, m in monitors.items():
             m.settle()
             m.state.figures['capture_to_command_ms'] = capture_to_command(m.arrivals)
-            m.state.figures.update(robot_figures(config, m, robot=rid, heard=mon))
+            m.state.figures.update(robot_figures(mon, robot=rid, frames=frames[rid]))
+        own = mon.state.figures
         robots = [m.state.figures for m in monitors.values()]
         extra = {'dropped_uplink': _total(f['dropped_uplink'] for f in robots),
                  'dropped_downlink': _total(f['dropped_downlink'] for f in robots),
                  **stamp_latency(mon.arrivals, uplink_delay=config.uplink_delay,
-                                 downlink_delay=config.downlink_delay, frames=frames),
-                 'frame_latency_ms': frame_latency_figures(frames),
-                 'capture_to_command_ms': capture_to_command(mon.arrivals),
+                                 downlink_delay=config.downlink_delay, frames=frames[robot]),
+                 'frame_latency_ms': own['frame_latency_ms'],
+                 'capture_to_command_ms': own['capture_to_command_ms'],
                  # of the perception and planner processes' last lives (a respawned one
                  # counts from its restart)
-                 'frames_processed': processed,
+                 'frames_processed': own['frames_processed'],
                  'frames_keep_up': stamp_keep_up(mon.arrivals['edges'], config.camera_rate),
-                 **planner_figures(mon.statuses.get(planner)),
+                 **{k: v for k, v in own.items() if k.startswith('planner_')},
                  'wall_time_s': round(wall, 3), 'mode': 'processes', 'domain_id': domain,
                  'respawns': dict(fleet.respawns),
                  'faults': [{k: v for k, v in f.items() if k != 'pid'} for f in fleet.faults],

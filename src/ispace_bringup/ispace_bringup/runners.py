@@ -222,9 +222,11 @@ def frame_times(config: RunConfig, mon: Monitor) -> list[float]:
                          stepping=mon.stepping if lockstep else None)
 
 
-def robot_figures(config: RunConfig, nodes: dict[str, Any], mon: Monitor) -> dict[str, Any]:
-    """One robot's own figures of an in-process run, from its nodes (its summary entry)."""
-    frames = frame_times(config, mon)
+def robot_figures(nodes: dict[str, Any], frames: list[float]) -> dict[str, Any]:
+    """One robot's own figures of an in-process run, from its nodes (its summary entry).
+
+    :param frames: its commanded frames' capture-to-command times (:func:`frame_times`).
+    """
     return {
         'dropped_uplink': int(nodes['uplink'].stats()['dropped']),
         'dropped_downlink': int(nodes['downlink'].stats()['dropped']),
@@ -235,35 +237,36 @@ def robot_figures(config: RunConfig, nodes: dict[str, Any], mon: Monitor) -> dic
     }
 
 
-def _figures(config: RunConfig, nodes: dict[str, Any], timer: CallbackTimer, mon: Monitor, *,
-             stages: list[Placed], wall: float, fleet: list[dict[str, Any]]) -> dict[str, Any]:
+def _figures(config: RunConfig, nodes: dict[str, Any], timer: CallbackTimer, *,
+             stages: list[Placed], frames: list[float], wall: float, own: dict[str, Any],
+             fleet: list[dict[str, Any]]) -> dict[str, Any]:
     """The in-process runner's figures of the summary.
 
     The drops are the fleet's; the rest the driven robot's (each robot's own figures are in
     its entry of the summary, :func:`robot_figures`).
 
+    :param frames: the driven robot's frame times (:func:`frame_times`).
+    :param own: the driven robot's :func:`robot_figures`.
     :param fleet: every robot's :func:`robot_figures`.
     """
-    frames = frame_times(config, mon)
-    processed = nodes['perception'].frames_processed
     return {
         'dropped_uplink': sum(f['dropped_uplink'] for f in fleet),
         'dropped_downlink': sum(f['dropped_downlink'] for f in fleet),
         **latency_figures(timer.times, stages, frames),
-        'frame_latency_ms': frame_latency_figures(frames),
+        'frame_latency_ms': own['frame_latency_ms'],
         'wall_time_s': round(wall, 3),
         'mode': 'realtime' if config.realtime else 'lockstep',
         # frames the NC's perception processed (fewer than `frames` when the uplink
         # lost some, or when a paced run fell behind the camera: only the newest frame
         # waits for perception, so a backlog cannot grow)
-        'frames_processed': processed,
-        'frames_keep_up': keep_up(nodes['camera'].frames, processed),
-        **planner_figures(nodes['planner'].solve_stats()),
+        'frames_processed': own['frames_processed'],
+        'frames_keep_up': keep_up(nodes['camera'].frames, own['frames_processed']),
+        **{k: v for k, v in own.items() if k.startswith('planner_')},
         'compensation': nodes['control'].get_parameter('compensation').value,
         # commands the robot dropped as max_command_age late, and the zero commands
         # control sent for want of a pose
         'expired_commands': nodes['sim'].expired_commands,
-        'watchdog_stops': nodes['control'].watchdog_stops,
+        'watchdog_stops': own['watchdog_stops'],
     }
 
 
@@ -348,13 +351,14 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         reason = _drive(config, Live(by_name, mon.state, states, fleet), timer, on_step, mon)
         stages = [p for p in placed if p.entry.work and p.robot in (None, robot)]
         wall = time.monotonic() - wall0
-        for rid, m in monitors.items():
-            m.state.figures.update(robot_figures(config, fleet[rid], m))
-        extra = _figures(config, by_name, timer, mon, stages=stages, wall=wall,
-                         fleet=[m.state.figures for m in monitors.values()])
-        extra['capture_to_command_ms'] = capture_to_command(mon.arrivals)
-        for m in monitors.values():  # each NC's own, in its robot's entry
+        frames = {rid: frame_times(config, m) for rid, m in monitors.items()}
+        for rid, m in monitors.items():  # each NC's own, in its robot's entry
+            m.state.figures.update(robot_figures(fleet[rid], frames[rid]))
             m.state.figures['capture_to_command_ms'] = capture_to_command(m.arrivals)
+        extra = _figures(config, by_name, timer, stages=stages, frames=frames[robot], wall=wall,
+                         own=mon.state.figures,
+                         fleet=[m.state.figures for m in monitors.values()])
+        extra['capture_to_command_ms'] = mon.state.figures['capture_to_command_ms']
         if recorder is not None:
             recorder.drain(executor)
         for m in monitors.values():

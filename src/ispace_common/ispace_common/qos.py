@@ -28,8 +28,9 @@ SENSOR_PUBLISHER_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-# The values of a sensor publisher's ``reliability`` parameter.
-SENSOR_RELIABILITIES = ('reliable', 'best_effort')
+# A sensor publisher's profile by the value of its ``reliability`` parameter.
+_SENSOR_PUBLISHERS = {'reliable': SENSOR_PUBLISHER_QOS, 'best_effort': SENSOR_QOS}
+SENSOR_RELIABILITIES = tuple(_SENSOR_PUBLISHERS)
 
 # The NC's camera input: the newest frame only, never stale ones queued behind a slow callback.
 NEWEST_FRAME_QOS = QoSProfile(
@@ -65,11 +66,11 @@ EVENT_QOS = QoSProfile(
 
 
 def sensor_publisher_qos(reliability: str) -> QoSProfile:
-    """The profile a sensor topic is published with: ``reliable`` or ``best_effort``."""
-    if reliability not in SENSOR_RELIABILITIES:
-        raise ValueError(f'reliability {reliability!r} is not one of '
-                         f'{", ".join(SENSOR_RELIABILITIES)}')
-    return SENSOR_PUBLISHER_QOS if reliability == 'reliable' else SENSOR_QOS
+    """The profile a sensor topic is published with: ``reliable`` or ``best_effort``.
+
+    :raises KeyError: another value (the nodes' parameters allow only these).
+    """
+    return _SENSOR_PUBLISHERS[reliability]
 
 
 def _policy_value(policy: Any) -> int:

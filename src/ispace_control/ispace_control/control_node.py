@@ -97,8 +97,12 @@ class ControlNode(ManagedNode):
     def deactivated(self) -> None:
         """One zero command as it stops (the robot stands), then nothing until active."""
         now = self.get_clock().now().nanoseconds * 1e-9
-        self.controller.hold(now, now)
-        self._publish(PoseStamped(header=Header(stamp=sec_to_stamp(now), frame_id=MAP_FRAME)),
+        self._stop(now, now)
+
+    def _stop(self, now: float, stamp: float) -> None:
+        """A zero command stamped ``stamp`` [s], the predictor told the robot stands."""
+        self.controller.hold(now, stamp)
+        self._publish(PoseStamped(header=Header(stamp=sec_to_stamp(stamp), frame_id=MAP_FRAME)),
                       0.0, 0.0)
 
     # -- parameters -------------------------------------------------------------------
@@ -204,10 +208,7 @@ class ControlNode(ManagedNode):
         self._reject('pose_lost', f'no ugv_pose for {now - capture:.2f} s (> {timeout} s)')
         # Stamped as a pose arriving now would be (now - the uplink's last age): due at the
         # robot as the commands were, and older than the first pose after the link returns.
-        stamp = now - max(0.0, received - capture)
-        self.controller.hold(now, stamp)
-        zero = PoseStamped(header=Header(stamp=sec_to_stamp(stamp), frame_id=MAP_FRAME))
-        self._publish(zero, 0.0, 0.0)
+        self._stop(now, now - max(0.0, received - capture))
         self.watchdog_stops += 1
 
     def _rebuild_field(self) -> None:

@@ -299,8 +299,7 @@ class DelayNode(ManagedNode):
         with self._lock:
             self._inactive_discarded += self._queue.reset()
             self._link.forget()
-            self._timer.cancel()
-            self._armed_ns = None
+        self._arm()  # an empty queue: the release timer is cancelled
 
     # --- parameters and statistics ----------------------------------------------------------
 
