@@ -20,7 +20,8 @@ from ispace_sim.world import World, WorldError, load_world, parse_world, world_p
 
 from ispace_bringup import timing
 from ispace_bringup.camera_array import CameraSpecError, array_parameters
-from ispace_bringup.graph import NodeSetup, expand, place
+from ispace_bringup.entries import NodeSetup
+from ispace_bringup.graph import expand, place
 from ispace_bringup.nc import nc_profile
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
 from ispace_bringup.params_file import checked_params
@@ -242,7 +243,7 @@ def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, 
         robot = world.robot(placed.robot) if placed.robot is not None else None
         setup = NodeSetup(config, world, world_file, placed.entry, robot)
         params[placed.fqn] = placed.entry.parameters(setup)
-        if placed.entry.managed:  # the run drives it active (graph.Entry.managed)
+        if placed.entry.managed:  # the run drives it active (entries.Entry.managed)
             params[placed.fqn]['autostart'] = False
         if placed.robot is not None:
             # the NC's preset; an option given on the command line wins over it

@@ -10,26 +10,24 @@ entry here.
 
 Topic names are templates: ``{ns}`` is a robot's namespace (``/ugv0``) and ``{image}`` the
 uplink's transport suffix (``/compressed`` or nothing). A site node's ``{ns}`` topic exists
-once for every robot (the simulator takes each robot's ``cmd_vel``).
+once for every robot (the simulator takes each robot's ``cmd_vel``). The entries' own
+types are :mod:`ispace_bringup.entries` (also importable from here).
 """
 
 from __future__ import annotations
 
-import importlib
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, NamedTuple
+from collections.abc import Mapping, Sequence
 
-from ispace_sim.world import RobotSpec, World
-
+from ispace_bringup.entries import (
+    IMAGE_SUFFIX,
+    Builder,
+    Entry,
+    NodeSetup,
+    Parameters,
+    Placed,
+    topic_name,
+)
 from ispace_bringup.timing import COMMAND_COPIES
-
-if TYPE_CHECKING:
-    from ispace_bringup.config import RunConfig
-
-Scope = Literal['site', 'ugv']
-Parameters = dict[str, Any]
 
 # /clock every 10 ms of sim time: timers and link releases are exact to 10 ms, and the
 # executor has half the clock callbacks to run as with one every 5 ms physics step.
@@ -38,157 +36,10 @@ CLOCK_PERIOD = 0.01  # [s]
 DIAGNOSTICS_PERIOD = 0.5
 # Width of the camera image [px]; its height follows the workspace's aspect ratio.
 CAMERA_WIDTH_PX = 320
-# What the uplink carries, as the suffix of the camera topic it relays.
-IMAGE_SUFFIX = {'compressed': '/compressed', 'raw': ''}
 # The evaluation node of the run (never part of the NC), in the driven robot's namespace.
 MONITOR_NAME = 'run_monitor'
 # Topics the run itself publishes for each robot (the monitor is their only writer).
 RUN_OUTPUTS = {'goal_pose': '{ns}/goal_pose', 'overlay': '{ns}/overlay'}
-
-
-def topic_name(template: str, *, robot: str | None, transport: str = 'compressed') -> str:
-    """The topic name of a template for one robot (None: a topic without ``{ns}``).
-
-    :param transport: what the uplink carries, ``compressed`` or ``raw``; only the names of
-        the relayed image topics depend on it.
-    """
-    return template.format(ns=f'/{robot}' if robot is not None else '',
-                           image=IMAGE_SUFFIX[transport])
-
-
-@dataclass(frozen=True)
-class NodeSetup:
-    """What a parameter builder sees: the run's options, its world and the node's place."""
-
-    config: RunConfig
-    world: World
-    world_file: Path
-    entry: Entry
-    robot: RobotSpec | None  # None for a site node
-
-    @property
-    def sim_time(self) -> bool:
-        """Whether the node follows /clock itself (paced runs and processes)."""
-        # In lockstep the runner hands every node's clock to one shared time source instead.
-        return self.config.realtime or self.config.processes
-
-    @property
-    def ugv(self) -> RobotSpec:
-        """The robot of an NC node."""
-        if self.robot is None:
-            raise ValueError(f'{self.entry.name} is a site node: it has no robot')
-        return self.robot
-
-    def topic(self, role: str) -> str:
-        """The resolved name of this node's input or output ``role``."""
-        rid = self.robot.id if self.robot is not None else None
-        return topic_name(self.entry.template(role), robot=rid, transport=self.config.transport)
-
-
-Builder = Callable[[NodeSetup], Parameters]
-
-
-@dataclass(frozen=True)
-class Entry:
-    """One node of the loop.
-
-    :param name: the node's name (``/name`` or ``/<robot>/name``); also its stage's name.
-    :param cls: ``module:Class``; the module holds the node's ``PARAMS`` specs.
-    :param script: the console script that runs the node in a process of its own.
-    :param scope: ``site`` (once) or ``ugv`` (once per robot, in its namespace).
-    :param parameters: the node's parameters for a run (before any parameter file).
-    :param inputs: role -> topic template of what the node subscribes.
-    :param outputs: role -> topic template of what the node publishes (roles are unique
-        across an entry's inputs and outputs).
-    :param work: the callbacks of its stage's work, by the last part of the topic they take
-        (or ``timer``); empty: not a stage of the latency accounting.
-    :param command_path: whether its stage lies between a frame and the command it gives.
-    :param in_process: extra parameters when the node runs in the run's own process.
-    :param takes_name: the class is generic and takes its node name as first argument.
-    :param host: the host it runs on when the site and the NC are apart: ``site`` or ``nc``
-        (None: by its scope, a site node at the site, a UGV's node at the NC).
-    :param managed: a lifecycle node (``ispace_common.lifecycle``): the run starts it
-        unconfigured and drives it active, before sim time 0 in one process, through its
-        robot's lifecycle manager in processes (and again after a restart).
-    :param manager: its robot's lifecycle manager: a process of its own wherever the nodes
-        are processes; a run in one process drives the transitions itself instead.
-    """
-
-    name: str
-    cls: str
-    script: str
-    scope: Scope
-    parameters: Builder
-    inputs: Mapping[str, str] = field(default_factory=dict)
-    outputs: Mapping[str, str] = field(default_factory=dict)
-    work: tuple[str, ...] = ()
-    command_path: bool = True
-    in_process: Mapping[str, Any] = field(default_factory=dict)
-    takes_name: bool = False
-    host: Literal['site', 'nc'] | None = None
-    managed: bool = False
-    manager: bool = False
-
-    @property
-    def at_site(self) -> bool:
-        """Whether it runs at the site (beside the simulator or robot and the camera)."""
-        return self.host == 'site' if self.host is not None else self.scope == 'site'
-
-    @property
-    def module(self) -> str:
-        """The module of the node's class (and of its ``PARAMS``)."""
-        return self.cls.split(':', 1)[0]
-
-    def template(self, role: str) -> str:
-        """The topic template of one of the node's input or output roles."""
-        return {**self.inputs, **self.outputs}[role]
-
-    def load(self) -> type[Any]:
-        """The node's class, imported now."""
-        cls: type[Any] = getattr(importlib.import_module(self.module), self.cls.split(':', 1)[1])
-        return cls
-
-    def default(self, parameter: str) -> Any:
-        """The default of one of the node's declared parameters (its ``PARAMS`` spec)."""
-        for spec in importlib.import_module(self.module).PARAMS:
-            if spec.name == parameter:
-                return spec.default
-        raise KeyError(f'{self.cls} declares no parameter {parameter!r}')
-
-
-class Placed(NamedTuple):
-    """An entry placed in the graph: a site node, or an NC node of one robot."""
-
-    entry: Entry
-    robot: str | None
-
-    @property
-    def namespace(self) -> str:
-        """The node's namespace without its leading slash ('' for a site node)."""
-        return self.robot or ''
-
-    @property
-    def fqn(self) -> str:
-        """The fully qualified node name, the key of its parameters."""
-        return f'/{self.robot}/{self.entry.name}' if self.robot else f'/{self.entry.name}'
-
-    def value(self, params: Mapping[str, Mapping[str, Any]], name: str) -> Any:
-        """The node's parameter ``name`` in a run: the run's value, else its declared default."""
-        values = params.get(self.fqn, {})
-        return values[name] if name in values else self.entry.default(name)
-
-    def topics(self, side: Literal['inputs', 'outputs'], *, robots: Sequence[str],
-               transport: str) -> list[str]:
-        """The node's input or output topic names (a site node's for every robot)."""
-        templates = self.entry.inputs if side == 'inputs' else self.entry.outputs
-        out = []
-        for template in templates.values():
-            if '{ns}' not in template:
-                out.append(topic_name(template, robot=None, transport=transport))
-            else:
-                for rid in [self.robot] if self.robot is not None else robots:
-                    out.append(topic_name(template, robot=rid, transport=transport))
-        return out
 
 
 def _sim(s: NodeSetup) -> Parameters:

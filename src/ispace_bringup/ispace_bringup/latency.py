@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ispace_bringup.graph import Placed
+from ispace_bringup.entries import Placed
 
 # (fully qualified node name, last part of the topic name or 'timer') -> durations [s]
 CallbackTimes = Mapping[tuple[str, str], Sequence[float]]

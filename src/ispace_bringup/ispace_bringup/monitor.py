@@ -57,7 +57,8 @@ from rclpy.publisher import Publisher
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Bool, Header, UInt32
 
-from ispace_bringup.graph import MONITOR_NAME, RUN_OUTPUTS, entry, topic, topic_name
+from ispace_bringup.entries import topic_name
+from ispace_bringup.graph import MONITOR_NAME, RUN_OUTPUTS, entry, topic
 from ispace_bringup.run_state import RunState, Sample, StampTimes, TickTimes
 
 

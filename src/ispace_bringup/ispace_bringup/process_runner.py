@@ -30,8 +30,9 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from ispace_bringup.config import RunConfig
+from ispace_bringup.entries import Placed, topic_name
 from ispace_bringup.executors import CallbackTimer
-from ispace_bringup.graph import DIAGNOSTICS_PERIOD, RUN_OUTPUTS, Placed, expand, place, topic_name
+from ispace_bringup.graph import DIAGNOSTICS_PERIOD, RUN_OUTPUTS, expand, place
 from ispace_bringup.latency import (
     capture_to_command,
     frame_latency_figures,

@@ -32,12 +32,9 @@ from rclpy.parameter import Parameter
 
 from ispace_bringup.camera_array import workspace_picture
 from ispace_bringup.config import RunConfig, RunError, grid_resolution
+from ispace_bringup.entries import Placed
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor, deliver_latched
-from ispace_bringup.graph import (
-    Placed,
-    expand,
-    place,
-)
+from ispace_bringup.graph import expand, place
 from ispace_bringup.latency import (
     capture_to_command,
     frame_latency,

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 from ispace_bringup.config import RunConfig, node_parameters, prepare_world
+from ispace_bringup.entries import topic_name
 from ispace_bringup.graph import (
     GRAPH,
     RUN_OUTPUTS,
@@ -18,7 +19,6 @@ from ispace_bringup.graph import (
     graph,
     place,
     topic,
-    topic_name,
     topic_types,
 )
 from ispace_sim.world import world_path

@@ -11,13 +11,9 @@ channel is sent its last message again. Each ``.../guidance_field`` (``32FC2``) 
 channel ``.../guidance_field/image``: an ``rgb8`` sensor_msgs/Image rendered by
 :func:`ispace_foxglove.field_image.field_rgb`.
 
-A client may publish goals (capability ``clientPublish``, encodings ``cdr`` and ``json``) on
-a ``goal_pose`` topic the graph has; :mod:`ispace_foxglove.goals` decides what is taken.
-A refused channel or message is counted on the node's diagnostics, logged and reported to
-its client as a warning status; so is a message that fails in any other way
-(``internal_error``): no input stops the node. Counter keys stay bounded: a client's topic
-name is a key only for the graph's goal topics and the first :data:`MAX_TOPIC_KEYS` other
-names, later ones count under ``other``. The server (:mod:`ispace_foxglove.server`) runs on
+A client may publish goals (capability ``clientPublish``, encodings ``cdr`` and ``json``):
+:class:`~ispace_foxglove.goal_input.GoalInput` takes them; no input stops the node.
+The server (:mod:`ispace_foxglove.server`) runs on
 its own thread: its callbacks only queue events and wake the executor, which does all ROS
 work; client messages wait in a bounded queue (the oldest dropped, counted as ``backlog``),
 the server's own refusals in counts per reason.
@@ -25,54 +21,42 @@ the server's own refusals in counts per reason.
 
 from __future__ import annotations
 
-import re
-import threading
-import time
-from collections import Counter, deque
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cache, partial
 from typing import Any
 
-from geometry_msgs.msg import PoseStamped
 from ispace_bag.bag import typestore
 from ispace_common.conversions import array_to_image, image_to_field
 from ispace_common.input_guard import InputGuard
 from ispace_common.msg_types import import_message_type
-from ispace_common.qos import EVENT_QOS, keep_last, mirrored_policies
-from ispace_common.validation import UNDECODABLE, InvalidInputError
+from ispace_common.qos import keep_last, mirrored_policies
+from ispace_common.validation import InvalidInputError
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import Image
 
 from ispace_foxglove import protocol as fp
+from ispace_foxglove.connection import Limits
 from ispace_foxglove.field_image import field_rgb
-from ispace_foxglove.goals import GOAL_SUFFIX, Goal, channel_refusal, checked_goal, goal_from_json
-from ispace_foxglove.server import INTERNAL_ERROR, Channel, FoxgloveServer, Limits
+from ispace_foxglove.goal_input import WEBSOCKET, GoalInput, clean, goal_topics
+from ispace_foxglove.handoff import Inbox, ServerEvents, Tally
+from ispace_foxglove.server import FoxgloveServer
 
 FIELD_TYPE = 'sensor_msgs/msg/Image'
 FIELD_SUFFIX = '/guidance_field'
 FIELD_IMAGE_SUFFIX = '/image'
-GOAL_TYPE = 'geometry_msgs/msg/PoseStamped'
 # Client messages waiting for the executor; beyond this the oldest are dropped (a flood).
 MAX_PENDING_MESSAGES = 1024
 # History kept per forwarded topic: latched ones need their last message only.
 VOLATILE_DEPTH = 10
-# [s] between two looks at the graph for a goal topic a client names and the last scan
-# lacks (a flood of such messages costs no graph query each).
-GOAL_LOOKUP_PERIOD = 0.1
-# Client-named topics counted under their own name (beside the graph's goal topics).
-MAX_TOPIC_KEYS = 32
-OTHER = 'other'  # the counter key of the client-named topics beyond those
-WEBSOCKET = 'websocket'  # the counter key of the server's refusals (handshakes, messages)
 BACKLOG = 'backlog'  # the reason of client messages dropped from a full queue
-_KEY_RE = re.compile(r'/[A-Za-z0-9_/~]{0,255}')  # a client topic that may be a counter key
 
 
 class BridgeError(RuntimeError):
@@ -90,11 +74,6 @@ def _hidden(topic: str) -> bool:
     return any(part.startswith('_') for part in topic.split('/'))
 
 
-def _clean(text: str) -> str:
-    """``text`` with anything UTF-8 cannot carry (a client's lone surrogates) escaped."""
-    return text.encode('utf-8', 'backslashreplace').decode('utf-8')
-
-
 @dataclass
 class _Forward:
     """One server channel fed from one ROS topic (raw bytes, or the rendered field)."""
@@ -108,77 +87,6 @@ class _Forward:
     last: bytes | None = None  # of a latched source, for a client that subscribes later
 
 
-class _Inbox:
-    """Client messages (and server refusals) for the executor: the newest ``size`` kept."""
-
-    def __init__(self, size: int) -> None:
-        self._size = size
-        self._items: deque[tuple[Any, ...]] = deque()
-        self._dropped = 0
-        self._lock = threading.Lock()
-
-    def put(self, item: tuple[Any, ...]) -> None:
-        with self._lock:
-            if len(self._items) >= self._size:
-                self._items.popleft()
-                self._dropped += 1
-            self._items.append(item)
-
-    def take(self) -> tuple[list[tuple[Any, ...]], int]:
-        """Everything queued, and how many were dropped since the last take."""
-        with self._lock:
-            items, self._items = list(self._items), deque()
-            dropped, self._dropped = self._dropped, 0
-        return items, dropped
-
-
-class _Tally:
-    """The server's refusals, counted on its thread per reason (a fixed set): never lost."""
-
-    def __init__(self) -> None:
-        self._counts: Counter[str] = Counter()
-        self._texts: dict[str, str] = {}  # the latest sentence of each reason
-        self._lock = threading.Lock()
-
-    def add(self, reason: str, text: str) -> None:
-        with self._lock:
-            self._counts[reason] += 1
-            self._texts[reason] = text
-
-    def take(self) -> list[tuple[str, int, str]]:
-        """(reason, count, latest sentence) of the refusals since the last take."""
-        with self._lock:
-            out = [(r, n, self._texts[r]) for r, n in self._counts.items()]
-            self._counts.clear()
-            self._texts.clear()
-        return out
-
-
-class _Listener:
-    """The server's callbacks (its thread): queue the event, wake the executor."""
-
-    def __init__(self, bridge: FoxgloveBridge) -> None:
-        self._bridge = bridge
-
-    def pending(self) -> int:
-        return len(self._bridge._events)
-
-    def on_subscribe(self, client: int, topic: str) -> None:
-        self._bridge.post(('subscribe', client, topic))
-
-    def on_unsubscribe(self, client: int, topic: str) -> None:
-        self._bridge.post(('unsubscribe', client, topic))
-
-    def on_client_advertise(self, client: int, channel: fp.ClientChannel) -> None:
-        self._bridge.post(('advertise', client, channel))
-
-    def on_message_data(self, client: int, channel: fp.ClientChannel, payload: bytes) -> None:
-        self._bridge.post(('data', client, channel, payload))
-
-    def on_refused(self, client: int | None, reason: str, text: str) -> None:
-        self._bridge.tally(reason, text)
-
-
 class FoxgloveBridge(Node):
     """A Foxglove WebSocket server on ``host``:``port`` (0: any free port, see :attr:`port`).
 
@@ -187,7 +95,7 @@ class FoxgloveBridge(Node):
         ``https://app.foxglove.dev``.
     :param scan_period: seconds of wall time between graph scans for new topics.
     :param name: the server's name shown by Foxglove.
-    :param limits: what one client may cost (:class:`ispace_foxglove.server.Limits`).
+    :param limits: what one client may cost (:class:`ispace_foxglove.connection.Limits`).
     :param node_kwargs: for ``Node`` (``context=``, ``parameter_overrides=``).
     :raises BridgeError: the server cannot listen there, or an allowed origin is bad.
     """
@@ -199,21 +107,20 @@ class FoxgloveBridge(Node):
         super().__init__(node_name, **node_kwargs)
         self.guard = InputGuard(self)
         self._events: deque[tuple[Any, ...]] = deque()  # subscriptions and client channels
-        self._inbox = _Inbox(MAX_PENDING_MESSAGES)
-        self._refusals = _Tally()
+        self._inbox = Inbox(MAX_PENDING_MESSAGES)
+        self._refusals = Tally()
         self._closing = False
         self._forwards: dict[str, _Forward] = {}  # by channel topic
         self._skipped: set[str] = set()  # topics of a type that cannot be served
-        self._goal_topics: set[str] = set()
-        self._keys: set[str] = set()  # client-named topics counted under their own name
-        self._goals_looked_up = -GOAL_LOOKUP_PERIOD  # time.monotonic() of the last look-up
-        self._goal_pubs: dict[str, Publisher] = {}
-        self.goals_sent = 0
+        self.goals = GoalInput(self, self.guard,
+                               lambda client, level, text: self.server.send_status(
+                                   client, level, text))
         origins = self._allowed_origins(allowed_origins)
         self._wake = self.create_guard_condition(self._drain)
         self.create_timer(scan_period, self.scan, clock=Clock(clock_type=ClockType.STEADY_TIME))
         try:
-            self.server = FoxgloveServer(_Listener(self), name=name, host=host, port=port,
+            events = ServerEvents(self.post, self.tally, lambda: len(self._events))
+            self.server = FoxgloveServer(events, name=name, host=host, port=port,
                                          allowed_origins=origins, limits=limits)
         except (OSError, ValueError) as exc:
             super().destroy_node()
@@ -227,6 +134,11 @@ class FoxgloveBridge(Node):
         param = self.declare_parameter('allowed_origins', list(default) if default
                                        else Parameter.Type.STRING_ARRAY, desc)
         return list(param.value or [])
+
+    @property
+    def goals_sent(self) -> int:
+        """Goals published from clients' messages so far."""
+        return self.goals.sent
 
     @property
     def port(self) -> int:
@@ -263,7 +175,7 @@ class FoxgloveBridge(Node):
             self._handle(self._events.popleft())
         for reason, count, text in self._refusals.take():
             for _ in range(count):
-                self.guard.reject(WEBSOCKET, reason, _clean(text))
+                self.guard.reject(WEBSOCKET, reason, clean(text))
         items, dropped = self._inbox.take()
         for _ in range(dropped):
             self.guard.reject(WEBSOCKET, BACKLOG, 'a client message was dropped: more came '
@@ -278,14 +190,13 @@ class FoxgloveBridge(Node):
             getattr(self, f'_on_{kind}')(*args)
         except Exception as exc:
             client = args[0] if args and isinstance(args[0], int) else None
-            self._refuse(client, WEBSOCKET, INTERNAL_ERROR,
+            self.goals.refuse(client, WEBSOCKET, fp.INTERNAL_ERROR,
                          f'{kind} failed: {type(exc).__name__}: {exc}')
 
     def scan(self) -> None:
         """Advertise the topics that appeared since the last scan; drop the vanished ones."""
         names = dict(self.get_topic_names_and_types())
-        self._goal_topics = {t for t, types in names.items()
-                             if t.endswith(GOAL_SUFFIX) and GOAL_TYPE in types}
+        self.goals.topics = goal_topics(names.items())
         for topic in [t for t, f in self._forwards.items() if f.source not in names]:
             self._unadvertise(topic)
         for topic in names:
@@ -317,7 +228,7 @@ class FoxgloveBridge(Node):
 
     def _channel(self, topic: str, msgtype: str, schema: str,
                  metadata: dict[str, str] | None = None) -> int:
-        return self.server.add_channel(Channel(topic, 'cdr', msgtype, schema, 'ros2msg',
+        return self.server.add_channel(fp.Channel(topic, 'cdr', msgtype, schema, 'ros2msg',
                                                metadata))
 
     def _unadvertise(self, topic: str) -> None:
@@ -397,88 +308,17 @@ class FoxgloveBridge(Node):
             self.guard.refuse(forward.source, exc)
             return
         except Exception as exc:  # a field that validates but does not render: skipped
-            self.guard.reject(forward.source, INTERNAL_ERROR, f'not rendered: {exc!r}')
+            self.guard.reject(forward.source, fp.INTERNAL_ERROR, f'not rendered: {exc!r}')
             return
         self._keep(forward, serialize_message(picture))
 
-    # Client channels and goals -----------------------------------------------------------
+    # Client channels and goals (:class:`~ispace_foxglove.goal_input.GoalInput`) ------------
 
     def _on_advertise(self, client: int, channel: fp.ClientChannel) -> None:
-        topic = _client_topic(channel)
-        refusal = self._refusal(channel)
-        if refusal is not None:
-            self._refuse(client, topic, *refusal)
-        else:
-            self.get_logger().info(f'client {client} publishes goals on {topic} '
-                                   f'({channel.encoding})', throttle_duration_sec=1.0)
-
-    def _refusal(self, channel: fp.ClientChannel) -> tuple[str, str] | None:
-        """Why goals of ``channel`` are refused now (the graph may have grown since)."""
-        topic = _client_topic(channel)
-        now = time.monotonic()
-        if (topic.endswith(GOAL_SUFFIX) and topic not in self._goal_topics
-                and now - self._goals_looked_up >= GOAL_LOOKUP_PERIOD):
-            self._goals_looked_up = now
-            self._goal_topics = self._find_goal_topics()
-        return channel_refusal(topic, channel.schema_name, channel.encoding, self._goal_topics)
-
-    def _find_goal_topics(self) -> set[str]:
-        return {t for t, types in self.get_topic_names_and_types()
-                if t.endswith(GOAL_SUFFIX) and GOAL_TYPE in types}
+        self.goals.on_advertise(client, channel)
 
     def _on_data(self, client: int, channel: fp.ClientChannel, data: bytes) -> None:
-        topic = _client_topic(channel)
-        try:
-            self._take_goal(client, channel, topic, data)
-        except Exception as exc:  # a bug on one message: that message is dropped
-            self._refuse(client, topic, INTERNAL_ERROR,
-                         f'a message failed: {type(exc).__name__}: {exc}')
-
-    def _take_goal(self, client: int, channel: fp.ClientChannel, topic: str,
-                   data: bytes) -> None:
-        refusal = self._refusal(channel)
-        if refusal is not None:
-            self._refuse(client, topic, refusal[0], f'a message is dropped: {refusal[1]}')
-            return
-        try:
-            goal = (goal_from_json(data) if channel.encoding == 'json'
-                    else _goal_from_cdr(data))
-        except InvalidInputError as exc:
-            self._refuse(client, topic, exc.reason, str(exc))
-            return
-        msg = PoseStamped()
-        msg.header.frame_id = goal.frame_id
-        if goal.sec or goal.nanosec:
-            msg.header.stamp.sec, msg.header.stamp.nanosec = goal.sec, goal.nanosec
-        else:
-            msg.header.stamp = self.get_clock().now().to_msg()
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = goal.x, goal.y, goal.z
-        o = msg.pose.orientation
-        o.x, o.y, o.z, o.w = goal.orientation
-        if topic not in self._goal_pubs:
-            # Goals are events: reliable, and nobody wants an old goal on joining.
-            self._goal_pubs[topic] = self.create_publisher(PoseStamped, topic, EVENT_QOS)
-        self._goal_pubs[topic].publish(msg)
-        self.goals_sent += 1
-        self.get_logger().info(f'goal ({goal.x:.3f}, {goal.y:.3f}) m from client {client} '
-                               f'on {topic}', throttle_duration_sec=1.0)
-
-    def _key(self, topic: str) -> str:
-        """The counter key of a client-named topic: bounded in number and in what it holds."""
-        if topic in self._goal_topics or topic in self._keys:
-            return topic
-        if len(self._keys) < MAX_TOPIC_KEYS and _KEY_RE.fullmatch(topic):
-            self._keys.add(topic)
-            return topic
-        return OTHER
-
-    def _refuse(self, client: int | None, topic: str, reason: str, text: str) -> None:
-        """Count and log a refusal, and show it to its client as a warning status."""
-        text = _clean(text)
-        key = topic if topic == WEBSOCKET else self._key(topic)
-        self.guard.reject(key, reason, text)
-        if client is not None:
-            self.server.send_status(client, fp.WARNING, f'refused: {text}')
+        self.goals.on_data(client, channel, data)
 
     # Shutdown ---------------------------------------------------------------------------
 
@@ -492,20 +332,3 @@ class FoxgloveBridge(Node):
         """Stop the server, then destroy the node."""
         self.stop_server()
         super().destroy_node()
-
-
-def _client_topic(channel: fp.ClientChannel) -> str:
-    """The absolute topic of a client channel, safe to log (lone surrogates escaped)."""
-    return _clean('/' + channel.topic.lstrip('/'))
-
-
-def _goal_from_cdr(data: bytes) -> Goal:
-    """The checked goal of a CDR-encoded PoseStamped."""
-    try:
-        msg = deserialize_message(data, PoseStamped)
-    except Exception as exc:  # rclpy raises its RMWError (or a TypeError) on garbage
-        raise InvalidInputError(UNDECODABLE, f'goal_pose is not a CDR PoseStamped: '
-                                             f'{type(exc).__name__}') from exc
-    p, o, stamp = msg.pose.position, msg.pose.orientation, msg.header.stamp
-    return checked_goal(x=p.x, y=p.y, z=p.z, orientation=(o.x, o.y, o.z, o.w),
-                        frame_id=msg.header.frame_id, sec=stamp.sec, nanosec=stamp.nanosec)

@@ -36,9 +36,19 @@ UNSERVED_OPS = ('getParameters', 'setParameters', 'subscribeParameterUpdates',
                 'unsubscribeParameterUpdates', 'subscribeConnectionGraph',
                 'unsubscribeConnectionGraph', 'fetchAsset')
 
-# Refusal reasons (counted on diagnostics).
+# Refusal reasons (counted on diagnostics): of a message, and of the server's own bounds.
 BAD_MESSAGE = 'bad_message'
 UNSUPPORTED = 'unsupported'
+TOO_MANY_CLIENTS = 'too_many_clients'
+TOO_MANY_CHANNELS = 'too_many_channels'
+TOO_LARGE = 'too_large'
+BAD_FRAME = 'bad_frame'
+TOO_SLOW = 'too_slow'
+BUSY = 'busy'
+UNKNOWN_CHANNEL = 'unknown_channel'
+BAD_SUBSCRIPTION = 'bad_subscription'
+INTERNAL_ERROR = 'internal_error'
+NO_SUBPROTOCOL = 'no_subprotocol'
 
 
 class ProtocolError(ValueError):
@@ -226,6 +236,18 @@ def server_info(name: str, capabilities: list[str], encodings: list[str],
     if metadata:
         msg['metadata'] = metadata
     return _json(msg)
+
+
+@dataclass(frozen=True)
+class Channel:
+    """A channel the server advertises (schema text as the ``schema`` field carries it)."""
+
+    topic: str
+    encoding: str
+    schema_name: str
+    schema: str
+    schema_encoding: str
+    metadata: dict[str, str] | None = None
 
 
 def channel_json(channel_id: int, topic: str, encoding: str, schema_name: str, schema: str,

@@ -19,7 +19,8 @@ from ispace_common.conversions import (
 )
 from ispace_common.qos import EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from ispace_common.testing import RosHarness, spin_until
-from ispace_foxglove.bridge import MAX_TOPIC_KEYS, BridgeError, FoxgloveBridge
+from ispace_foxglove.bridge import BridgeError, FoxgloveBridge
+from ispace_foxglove.goal_input import MAX_TOPIC_KEYS
 from nav_msgs.msg import OccupancyGrid
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
@@ -255,20 +256,20 @@ def test_counter_keys_stay_bounded(graph: Graph, foxglove_client):
     assert len(topics) <= MAX_TOPIC_KEYS + 1 and 'other' in topics
     assert guard.counts[('other', 'not_goal_pose')] == 5000 - MAX_TOPIC_KEYS + 1
     assert len(guard.key_values()) <= MAX_TOPIC_KEYS + 3
-    assert len(graph.bridge._keys) == MAX_TOPIC_KEYS
+    assert len(graph.bridge.goals.keys) == MAX_TOPIC_KEYS
     assert graph.thread.is_alive()  # the lone surrogate in a name was logged safely
 
 
 def test_a_message_that_fails_is_counted_and_dropped(graph: Graph, foxglove_client,
                                                      monkeypatch):
-    from ispace_foxglove import bridge as bridge_module
+    from ispace_foxglove import goal_input
 
     def broken(data: bytes):
         raise RuntimeError('a parser bug')
 
     client = foxglove_client(graph.bridge.port)
     chan = client.advertise('/r7/goal_pose', 'geometry_msgs/msg/PoseStamped', 'json')
-    monkeypatch.setattr(bridge_module, 'goal_from_json', broken)
+    monkeypatch.setattr(goal_input, 'goal_from_json', broken)
     client.publish(chan, _pose_json(1.0, 1.0))
     assert client.wait(lambda: client.refusals(), WAIT)
     assert 'a message failed: RuntimeError: a parser bug' in client.refusals()[0]

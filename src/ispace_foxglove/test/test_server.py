@@ -13,7 +13,8 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from ispace_foxglove.server import Channel, FoxgloveServer
+from ispace_foxglove.protocol import Channel
+from ispace_foxglove.server import FoxgloveServer
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
 from ispace_foxglove import protocol as fp

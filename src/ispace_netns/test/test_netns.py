@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 
 import pytest
-from ispace_bringup.graph import Placed, place
+from ispace_bringup.entries import Placed
+from ispace_bringup.graph import place
 from ispace_bringup.process_runner import ProcessFleet
 from ispace_netns.hosts import HostPair, free_network, ros_env
 

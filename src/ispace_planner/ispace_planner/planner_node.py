@@ -38,7 +38,6 @@ import sys
 import time
 from array import array
 from collections import Counter
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -55,7 +54,7 @@ from ispace_common.geometry import cell_to_map, map_to_cell
 from ispace_common.input_guard import InputGuard
 from ispace_common.lifecycle import ManagedNode
 from ispace_common.node_main import run_node
-from ispace_common.params import AUTOSTART, NodeParams, Param, declare_params, refusal_of
+from ispace_common.params import NodeParams, declare_params, refusal_of
 from ispace_common.qos import EVENT_QOS, LATCHED_QOS, SENSOR_QOS
 from ispace_common.validation import InvalidInputError, check_frame, check_point, check_stamp
 from nav_msgs.msg import MapMetaData, OccupancyGrid, Path
@@ -65,50 +64,10 @@ from std_msgs.msg import Bool, Header
 from ispace_planner.configuration_space import configuration_space
 from ispace_planner.fast_marching import plan_on
 from ispace_planner.field import KINDS
-from ispace_planner.harmonic import METHODS, HarmonicField, SolverConfig, solve, warm_up
+from ispace_planner.harmonic import HarmonicField, solve, warm_up
+from ispace_planner.planner_params import FM, PARAMS, solver_config
 from ispace_planner.right_of_way import OtherRobot, without_others
-from ispace_planner.traffic_input import TRAFFIC_PARAMS, OthersInput, traffic_config
-
-# The baseline planner (paper Sec. V.C): a fast marching path on ``plan``, no field.
-FM = 'fm'
-
-PARAMS = (
-    Param('method', 'mg', "Field solver: multigrid CG on 1 - phi, or the paper's SOR; fm: "
-          'the baseline, a fast marching path (nav_msgs/Path on plan) and no field.',
-          choices=(*METHODS, FM)),
-    Param('tolerance', 1e-13, 'CG stopping rule: relative residual of the linear system.',
-          low=1e-16, high=1e-4),
-    Param('laplace_tolerance', 1e-6,
-          'Relative discrete-Laplacian residual guaranteed on resolved free cells.',
-          low=1e-12, high=1e-2),
-    Param('max_rescales', 12, 'Most rescaled re-solves of the region where 1 - phi is tiny.',
-          low=0, high=256),
-    Param('sor_iterations', 500, 'Sweeps of the sor method (fixed count, as in the paper).',
-          low=1, high=100000),
-    Param('sor_omega', 1.9, 'Over-relaxation factor of the sor method.', low=0.05, high=1.99),
-    Param('warm_fraction', 0.02,
-          'Largest fraction of changed cells for which the last field is reused or corrected.',
-          low=0.0, high=1.0),
-    Param('occupied_threshold', 50, 'Edge map cells at or above this value are obstacles.',
-          low=1, high=100),
-    Param('body_radius', 0.12, 'UGV body radius [m]: edges are grown by it plus '
-          'clearance_margin, and a disc of it around the UGV stays free.', low=0.0, high=2.0),
-    Param('clearance_margin', 0.01, 'Grown beyond the body radius: the least clearance a '
-          'followed path keeps from an edge [m].', low=0.0, high=1.0),
-    *TRAFFIC_PARAMS,
-    AUTOSTART,
-)
-
-
-def solver_config(values: Mapping[str, Any]) -> SolverConfig:
-    """The solver's configuration from the node's parameter values."""
-    return SolverConfig(
-        method='mg' if values['method'] == FM else values['method'],
-        tolerance=values['tolerance'],
-        laplace_tolerance=values['laplace_tolerance'], max_rescales=values['max_rescales'],
-        sor_iterations=values['sor_iterations'], sor_omega=values['sor_omega'],
-        warm_fraction=values['warm_fraction'],
-    )
+from ispace_planner.traffic_input import OthersInput, traffic_config
 
 
 class PlannerNode(ManagedNode):
@@ -410,3 +369,6 @@ class PlannerNode(ManagedNode):
 def main(args: list[str] | None = None) -> None:
     """Console script ``ispace-planner``."""
     sys.exit(run_node(lambda: PlannerNode(), args))
+
+
+__all__ = ['FM', 'PARAMS', 'PlannerNode', 'main', 'solver_config']

@@ -16,7 +16,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
-from ispace_bringup.graph import IMAGE_SUFFIX, RUN_OUTPUTS, Placed, graph, topic_name, topic_types
+from ispace_bringup.entries import IMAGE_SUFFIX, Placed, topic_name
+from ispace_bringup.graph import RUN_OUTPUTS, graph, topic_types
 
 from ispace_zenoh.certs import check_name
 from ispace_zenoh.keys import check_site, check_ugv, key_expr, key_topic

@@ -36,7 +36,8 @@ from pathlib import Path
 from typing import Any
 
 from ispace_bringup.config import RunConfig, RunError
-from ispace_bringup.graph import Placed, entry, topic_name
+from ispace_bringup.entries import Placed, topic_name
+from ispace_bringup.graph import entry
 from ispace_bringup.results import Log
 from ispace_bringup.runners import Params
 from ispace_common.input_guard import DIAGNOSTICS_TOPIC

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import pytest
-from ispace_bringup.graph import GRAPH, Placed
+from ispace_bringup.entries import Placed
+from ispace_bringup.graph import GRAPH
 from ispace_common.params import ParameterError
 from ispace_zenoh.parameters import PARAMS, bridge_settings, split_list
 from ispace_zenoh.session import session_settings
