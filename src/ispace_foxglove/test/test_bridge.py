@@ -242,15 +242,18 @@ def test_a_client_state_goes_when_it_leaves(graph: Graph, foxglove_client):
 def test_counter_keys_stay_bounded(graph: Graph, foxglove_client):
     """5000 refused topics: at most MAX_TOPIC_KEYS of them as keys, the rest as 'other'."""
     client = foxglove_client(graph.bridge.port, max_queue=None)
+    guard = graph.bridge.guard
     for batch in range(100):
         ids = list(range(batch * 50, batch * 50 + 50))
         client.send({'op': 'advertise', 'channels': [
             {'id': i, 'topic': f'/refused{i}/cmd_vel', 'encoding': 'json',
              'schemaName': 'geometry_msgs/msg/Twist'} for i in ids]})
         client.send({'op': 'unadvertise', 'channelIds': ids})
+        # one batch at a time: a client that outruns the bridge by thousands of requests is
+        # closed as busy (tested on its own), which is not what this test is about
+        assert client.wait(lambda n=50 * (batch + 1): guard.total >= n, WAIT), guard.total
     client.send({'op': 'advertise', 'channels': [
         {'id': 9000, 'topic': '/r7/goal_pose\ud800', 'encoding': 'json', 'schemaName': 'x'}]})
-    guard = graph.bridge.guard
     assert client.wait(lambda: guard.total >= 5001, WAIT), guard.total
     topics = {topic for topic, _ in guard.counts}
     assert len(topics) <= MAX_TOPIC_KEYS + 1 and 'other' in topics

@@ -29,6 +29,7 @@ class Recorder:
         self.events: list[tuple[Any, ...]] = []
         self.lock = threading.Lock()
         self.fail_next_subscribe = False
+        self.waiting = 0  # what pending() reports: the owner's backlog
 
     def _add(self, *event: Any) -> None:
         with self.lock:
@@ -39,7 +40,7 @@ class Recorder:
             return [e for e in self.events if e[0] == kind]
 
     def pending(self) -> int:
-        return 0
+        return self.waiting
 
     def on_subscribe(self, client: int, topic: str) -> None:
         if self.fail_next_subscribe:
@@ -154,6 +155,24 @@ def test_at_most_32_clients(served, foxglove_client):
     clients[0].ws.close()
     assert _until(lambda: len(server.client_states()) == 31)
     again = foxglove_client(server.port)  # the slot is free again
+    assert again.wait(lambda: again.server_info is not None, WAIT)
+
+
+def test_a_client_that_outruns_the_owner_is_closed_as_busy(served, foxglove_client):
+    server, recorder = served
+    client = foxglove_client(server.port)
+    client.send({'op': 'advertise', 'channels': [
+        {'id': 1, 'topic': '/t1', 'encoding': 'json', 'schemaName': 's'}]})
+    assert _until(lambda: len(recorder.of('advertise')) == 1)
+    recorder.waiting = server.limits.max_pending_events + 1  # the owner fell behind
+    client.send({'op': 'advertise', 'channels': [
+        {'id': 2, 'topic': '/t2', 'encoding': 'json', 'schemaName': 's'}]})
+    closed = _closed(client)
+    assert closed.rcvd.code == 1013 and 'busy' in closed.rcvd.reason
+    assert [e[2] for e in recorder.of('refused')] == ['busy']
+    assert len(recorder.of('advertise')) == 1  # the request was not handed on
+    recorder.waiting = 0
+    again = foxglove_client(server.port)  # the server serves on
     assert again.wait(lambda: again.server_info is not None, WAIT)
 
 
