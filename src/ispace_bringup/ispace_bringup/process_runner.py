@@ -15,13 +15,14 @@ import subprocess
 import tempfile
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import rclpy
 import yaml
 from ispace_common.input_guard import DIAGNOSTICS_PERIOD as GUARD_PERIOD
+from ispace_common.lifecycle import ACTIVE
 from ispace_common.processes import stop_processes
 from ispace_common.scripts import script_path
 from ispace_common.signals import stop_requested
@@ -45,6 +46,9 @@ from ispace_bringup.results import Log, conclude
 from ispace_bringup.run_state import finished_all
 from ispace_bringup.runners import Params, frame_times, make_recorder, watch_robots
 
+# [s] of wall time for every robot's NC to be up (listening, its nodes active) before the
+# goals go out anyway: a planner's start (its compiled kernels) takes ~20 s on a busy machine.
+START_TIMEOUT = 60.0
 # Times a node's process is started again at most in one run.
 RESPAWN_LIMIT = 5
 # [s] of wall time the goal is sent again (every GOAL_RESEND) after a goal listener restarted.
@@ -137,20 +141,36 @@ class ProcessFleet:
         stop_processes(list(self.procs.values()), sig=signal.SIGINT, timeout=10.0)
 
 
+def managed_active(statuses: Mapping[str, Mapping[str, str]], managers: Iterable[str]) -> bool:
+    """Whether every lifecycle manager's last diagnostics say all its nodes are active.
+
+    :param statuses: the newest diagnostics values by node name (``Monitor.statuses``).
+    :param managers: their full node names (each robot's ``lifecycle_manager``).
+    """
+    for name in managers:
+        states = [v for k, v in statuses.get(name, {}).items() if k.endswith('.state')]
+        if not states or any(state != ACTIVE for state in states):
+            return False
+    return True
+
+
 def _watch_processes(config: RunConfig, monitors: dict[str, Monitor], timer: CallbackTimer,
                      fleet: ProcessFleet, *, listeners: int, takers: set[str],
-                     ready: Callable[[], None]) -> tuple[str, float]:
-    """Publish the goals once ``listeners`` nodes take them, then watch until the run ends.
+                     managers: list[str], ready: Callable[[], None]) -> tuple[str, float]:
+    """Publish the goals once every robot's NC is up, then watch until the run ends.
 
     :param listeners: the goal's takers of each robot (planner and control).
     :param takers: the nodes that take a goal: one started again is sent the goals again.
+    :param managers: the lifecycle managers whose nodes are active before the goals go out,
+        so that every robot starts at once however long its NC took to start.
     :param ready: called once every node listens, before the goals go out.
     :returns: why the run ended, and the wall time [s] from the goals to the end.
     """
-    deadline = time.monotonic() + 30.0
+    deadline = time.monotonic() + START_TIMEOUT
     mons = list(monitors.values())
     # The goal is volatile: publish it once planner and control listen.
-    while (any(m.goal_pub.get_subscription_count() < listeners for m in mons)
+    while ((any(m.goal_pub.get_subscription_count() < listeners for m in mons)
+            or not managed_active(mons[0].statuses, managers))
            and time.monotonic() < deadline and not stop_requested()):
         timer.run_one(0.05)
     ready()
@@ -302,7 +322,9 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
             reason, wall = _watch_processes(config, monitors, timer, fleet,
                                             listeners=goal_listeners or (
                                                 len(takers) // len(world.robots)),
-                                            takers=takers, ready=record)
+                                            takers=takers, ready=record,
+                                            managers=[p.fqn for p in placed
+                                                      if p.entry.manager])
             _last_diagnostics(mon, timer, relays, [perception, planner])
         for recorder in recorders:
             recorder.drain(executor)

@@ -174,3 +174,16 @@ def test_every_topic_of_the_table_has_a_message_type(edge_at_site: bool) -> None
     assert raw['/ugv1/cmd_vel'] == 'geometry_msgs/msg/TwistStamped'
     assert topic_types('ugv1')['/ugv1/nc/camera/image_raw/compressed'] == \
         'sensor_msgs/msg/CompressedImage'
+
+
+def test_goals_wait_for_every_manager_to_report_its_nodes_active() -> None:
+    from ispace_bringup.process_runner import managed_active
+
+    managers = ['/a/lifecycle_manager', '/b/lifecycle_manager']
+    up = {'planner.state': 'active', 'planner.activations': '1', 'control.state': 'active'}
+    assert managed_active({m: up for m in managers}, managers)
+    assert not managed_active({managers[0]: up}, managers)  # b not heard yet
+    late = {**up, 'planner.state': 'unknown'}  # b's planner still starting
+    assert not managed_active({managers[0]: up, managers[1]: late}, managers)
+    assert not managed_active({m: {'planner.activations': '0'} for m in managers}, managers)
+    assert managed_active({}, [])
