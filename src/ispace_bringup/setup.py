@@ -25,6 +25,7 @@ setup(
     entry_points={
         'console_scripts': [
             'ispace = ispace_bringup.cli:main',
+            'ispace-group = ispace_bringup.group:main',
         ],
     },
 )

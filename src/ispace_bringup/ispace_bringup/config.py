@@ -25,6 +25,7 @@ from ispace_bringup.graph import expand, place
 from ispace_bringup.nc import nc_profile
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
 from ispace_bringup.params_file import checked_params
+from ispace_bringup.placement import GROUPINGS
 from ispace_bringup.timing import Commanding, Link, Links, derived_parameters
 
 # Keeps the start jitter's random stream apart from any other use of the run's seed.
@@ -100,8 +101,17 @@ class RunConfig:
     # Perception at the site; the uplink carries the encoded edge map and the pose, not
     # frames (the paper's Sec. VII; the graph's variant, :func:`ispace_bringup.graph.graph`).
     edge_at_site: bool = False
+    # How the nodes of a run with processes share them (``ispace_bringup.placement``):
+    # 'node' one process each, 'robot' each robot's NC nodes in one, 'host' one per host.
+    grouping: str = 'node'
 
     def __post_init__(self) -> None:
+        if self.grouping not in GROUPINGS:
+            raise RunError(f'--groups must be one of {", ".join(GROUPINGS)}, '
+                           f'got {self.grouping!r}')
+        if self.grouping != 'node' and not (self.processes or self.split):
+            raise RunError(f'--groups {self.grouping} places node processes: it needs '
+                           '--processes or --split')
         if self.split not in (None, *SPLITS):
             raise RunError(f'--split must be one of {", ".join(SPLITS)}, got {self.split!r}')
         if self.split is not None and self.realtime:

@@ -20,7 +20,9 @@ from ispace_sim.world import RobotSpec, World
 if TYPE_CHECKING:
     from ispace_bringup.config import RunConfig
 
-Scope = Literal['site', 'ugv']
+# 'site': once, at the site (the simulator or robot, the camera); 'ugv': once per robot of
+# the site, in its namespace; 'shared': once per site at the NC, shared by its robots' NCs.
+Scope = Literal['site', 'ugv', 'shared']
 Parameters = dict[str, Any]
 
 # What the uplink carries, as the suffix of the camera topic it relays.
@@ -76,7 +78,8 @@ class Entry:
     :param name: the node's name (``/name`` or ``/<robot>/name``); also its stage's name.
     :param cls: ``module:Class``; the module holds the node's ``PARAMS`` specs.
     :param script: the console script that runs the node in a process of its own.
-    :param scope: ``site`` (once) or ``ugv`` (once per robot, in its namespace).
+    :param scope: ``site`` (once, at the site), ``ugv`` (once per robot, in its namespace)
+        or ``shared`` (once, at the NC, for every robot of the site).
     :param parameters: the node's parameters for a run (before any parameter file).
     :param inputs: role -> topic template of what the node subscribes.
     :param outputs: role -> topic template of what the node publishes (roles are unique
@@ -114,6 +117,11 @@ class Entry:
     def at_site(self) -> bool:
         """Whether it runs at the site (beside the simulator or robot and the camera)."""
         return self.host == 'site' if self.host is not None else self.scope == 'site'
+
+    @property
+    def per_robot(self) -> bool:
+        """Whether it is placed once per robot (else once per site, without a robot)."""
+        return self.scope == 'ugv'
 
     @property
     def module(self) -> str:

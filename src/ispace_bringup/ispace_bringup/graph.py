@@ -257,20 +257,21 @@ def topic(node: str, role: str, *, robot: str, transport: str = 'compressed') ->
 
 
 def expand(robots: Sequence[str], *, edge_at_site: bool = False) -> tuple[Placed, ...]:
-    """Every node of a run: the site nodes, then each robot's NC nodes, in table order.
+    """Every node of a run: the site's, the shared ones, then each robot's, in table order.
 
     :param edge_at_site: the ``--edge-at-site`` variant of the table (:func:`graph`).
     """
     entries = graph(edge_at_site=edge_at_site)
     site = [Placed(e, None) for e in entries if e.scope == 'site']
-    ugv = [Placed(e, rid) for rid in robots for e in entries if e.scope == 'ugv']
-    return (*site, *ugv)
+    shared = [Placed(e, None) for e in entries if e.scope == 'shared']
+    ugv = [Placed(e, rid) for rid in robots for e in entries if e.per_robot]
+    return (*site, *shared, *ugv)
 
 
 def place(name: str, *, robot: str) -> Placed:
     """The node ``name`` of the graph as placed for ``robot`` (site nodes have no robot)."""
     e = entry(name)
-    return Placed(e, robot if e.scope == 'ugv' else None)
+    return Placed(e, robot if e.per_robot else None)
 
 
 # The message type of every topic template of the table, of the run's own topics and of the

@@ -33,9 +33,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_world
+from ispace_bringup.core import QUIET, RunCore, bring_up
+from ispace_bringup.entries import Placed
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor
 from ispace_bringup.graph import expand, place
-from ispace_bringup.runners import QUIET, _build, bring_up, in_one_process, make_recorder
+from ispace_bringup.placement import placement
+from ispace_bringup.runners import make_recorder
 from ispace_bringup.timing import Link, Links, derived_parameters
 
 # [s] the loop's thread waits for a ready callback before it looks at its stop flag again
@@ -169,14 +172,17 @@ class LiveLoop(LiveGraph):
         self.nodes: dict[str, Node] = {}  # by fully qualified name
         self.recorder: Any = None
         try:
-            placed = in_one_process(expand(self.robots))
-            for p in placed:
-                p.entry.load()
-            for p in placed:
-                node = _build(p, params[p.fqn], context, services=True)
+            where = placement(expand(self.robots, edge_at_site=config.edge_at_site),
+                              mode='live')
+
+            def built(p: Placed, node: Node) -> None:
                 self.nodes[p.fqn] = node
                 self._nodes.append(node)
                 (self.executor if p.entry.command_path else self.background).add_node(node)
+
+            core = RunCore(where, params, tmp=Path(self._tmp.name), logs=Path(self._tmp.name),
+                           env=os.environ)
+            core.build_here(context, services=True, built=built)
             bring_up(self._nodes)
             # --record: every topic of the loop to a bag, on sim time, closed at close(); in
             # the added nodes' thread, so that a busy loop does not make it miss messages

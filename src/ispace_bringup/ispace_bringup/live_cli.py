@@ -19,6 +19,7 @@ from typing import Any
 
 from ispace_bringup.config import SPLITS, RunConfig, RunError
 from ispace_bringup.nc import NC_NAMES
+from ispace_bringup.placement import GROUPINGS
 
 # The entry-point group of the ``ispace`` subcommands other packages add.
 COMMANDS_GROUP = 'ispace.commands'
@@ -68,6 +69,7 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, live: bool = False) -> Non
                             'PNG) and the pose instead of frames (Sec. VII)')
         p.add_argument('--respawn', action='store_true',
                        help='with --processes: start a node that dies again (not the sim)')
+        add_group_option(p)
         p.add_argument('--time-limit', type=float, default=60.0, help='[s] of sim time')
     if not live:
         p.add_argument('--out', default='results/run', help='results folder')
@@ -114,6 +116,14 @@ def add_link_options(p: argparse.ArgumentParser) -> None:
     p.add_argument('--params', help='ROS 2 parameter YAML for any node')
 
 
+def add_group_option(p: argparse.ArgumentParser) -> None:
+    """``--groups``: how the nodes of a run with processes share them."""
+    p.add_argument('--groups', choices=GROUPINGS, default='node', dest='grouping',
+                   help='with processes: node, a process per node (default); robot, each '
+                        "robot's NC nodes in one process and the site's in another; host, "
+                        "one process per host")
+
+
 def add_model_options(p: argparse.ArgumentParser) -> None:
     """The options of the models' seed, the camera stream and the robot's playout."""
     p.add_argument('--seed', type=int, default=0, help='seed of noise and link models')
@@ -147,6 +157,7 @@ def loop_config(args: argparse.Namespace) -> RunConfig:
         extra = dict(realtime=args.realtime, processes=args.processes,
                      time_limit=args.time_limit, out=Path(args.out),
                      overwrite=args.overwrite, respawn=args.respawn, split=args.split,
+                     grouping=args.grouping,
                      edge_at_site=args.edge_at_site)
     return RunConfig(
         world=args.world or 'default', goal=tuple(args.goal) if args.goal else None,

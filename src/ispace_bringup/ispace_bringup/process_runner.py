@@ -1,37 +1,34 @@
-"""Running the graph with one process per node, over DDS on a private domain.
+"""Running the graph in processes, over DDS on a private domain.
 
-Every node runs its console script with a parameter file; this process watches every
-robot with the shared monitors (:func:`~ispace_bringup.runners.watch_robots`), hears the
-relays' diagnostics and, with ``respawn``, starts a dead node again (not the sim: it is the
-robot) and sends a restarted planner or control the goals once more.
+The run core (:class:`~ispace_bringup.core.RunCore`) starts the placement's processes (a
+process per node, or groups: ``--groups``); this process watches every robot with the shared
+monitors (:func:`~ispace_bringup.runners.watch_robots`), hears the relays' diagnostics and,
+with ``respawn``, has the core start a dead process again (not the sim's: it is the robot)
+and sends a restarted planner or control the goals once more. A split run is this run with
+the NC host's processes started in a network namespace of their own
+(:mod:`ispace_zenoh.split_runner`).
 """
 
 from __future__ import annotations
 
-import json
 import os
-import signal
-import subprocess
 import tempfile
 import time
-from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import rclpy
-import yaml
 from ispace_common.input_guard import DIAGNOSTICS_PERIOD as GUARD_PERIOD
 from ispace_common.lifecycle import ACTIVE
-from ispace_common.processes import stop_processes
-from ispace_common.scripts import script_path
 from ispace_common.signals import stop_requested
 from ispace_sim.world import World
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from ispace_bringup.config import RunConfig
-from ispace_bringup.entries import Placed, topic_name
+from ispace_bringup.core import Launcher, Params, Remaps, RunCore
+from ispace_bringup.entries import topic_name
 from ispace_bringup.executors import CallbackTimer
 from ispace_bringup.graph import DIAGNOSTICS_PERIOD, RUN_OUTPUTS, expand, place
 from ispace_bringup.latency import (
@@ -42,103 +39,17 @@ from ispace_bringup.latency import (
     stamp_latency,
 )
 from ispace_bringup.monitor import Monitor, monitor_node
+from ispace_bringup.placement import Grouping, Where, placement
 from ispace_bringup.results import Log, conclude
 from ispace_bringup.run_state import finished_all
-from ispace_bringup.runners import Params, frame_times, make_recorder, watch_robots
+from ispace_bringup.runners import frame_times, make_recorder, watch_robots
 
 # [s] of wall time for every robot's NC to be up (listening, its nodes active) before the
 # goals go out anyway: a planner's start (its compiled kernels) takes ~20 s on a busy machine.
 START_TIMEOUT = 60.0
-# Times a node's process is started again at most in one run.
-RESPAWN_LIMIT = 5
 # [s] of wall time the goal is sent again (every GOAL_RESEND) after a goal listener restarted.
 GOAL_RESEND = 0.5
 GOAL_RESEND_FOR = 2.0
-
-# How a node's process is started: (node, command, environment) -> the command and
-# environment to run, e.g. inside a network namespace on a domain of its own (netns.Host.wrap).
-Launcher = Callable[[Placed, list[str], dict[str, str]], tuple[list[str], dict[str, str]]]
-
-
-def _ros_args(name: str, namespace: str, params_file: Path) -> list[str]:
-    """The ROS arguments that start a node as ``/namespace/name`` with a parameter file."""
-    args = ['--ros-args', '-r', f'__node:={name}', '--params-file', str(params_file)]
-    if namespace:
-        args += ['-r', f'__ns:=/{namespace}']
-    return args
-
-
-class ProcessFleet:
-    """The node processes of a run: started, watched, and started again when one dies.
-
-    :param respawn: start a dead node again (never the sim, which is the robot), at most
-        ``RESPAWN_LIMIT`` times each.
-    :param launcher: turns each node's command and environment into the ones started
-        (default: as they are).
-    """
-
-    def __init__(self, placed: tuple[Placed, ...], params: Params, *, tmp: Path, logs: Path,
-                 env: dict[str, str], respawn: bool, log: Log,
-                 launcher: Launcher | None = None) -> None:
-        self.placed = {p.fqn: p for p in placed}
-        self.params, self.tmp, self.logs, self.env = params, tmp, logs, env
-        self.respawn, self.log, self.launcher = respawn, log, launcher
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        self.respawns: Counter[str] = Counter()
-        self.faults: list[dict[str, Any]] = []  # every exit seen while the run went on
-        self.pids_file = logs / 'pids.json'  # node -> pid of its current process
-
-    def start(self, fqn: str) -> None:
-        """Start (or start again) the node ``fqn`` in a process of its own (its script)."""
-        placed = self.placed[fqn]
-        stem = fqn.strip('/').replace('/', '.')
-        file = self.tmp / f'{stem}.yaml'
-        file.write_text(yaml.safe_dump({fqn: {'ros__parameters': self.params[fqn]}}))
-        exe = script_path(placed.entry.module.split('.')[0], placed.entry.script)
-        cmd, env = [str(exe), *_ros_args(placed.entry.name, placed.namespace, file)], self.env
-        if self.launcher is not None:
-            cmd, env = self.launcher(placed, cmd, dict(env))
-        # A node started again appends to its log: the life that ended stays readable.
-        with open(self.logs / f'{stem}.log', 'a' if fqn in self.procs else 'w') as fh:
-            self.procs[fqn] = subprocess.Popen(cmd, env=env, stdout=fh,
-                                               stderr=subprocess.STDOUT)
-        self.pids_file.write_text(json.dumps(self.pids()))
-
-    def start_all(self) -> None:
-        """Start every node, in table order."""
-        for fqn in self.placed:
-            self.start(fqn)
-
-    def check(self, now: float) -> tuple[list[str], bool]:
-        """Look for dead nodes at sim time ``now`` [s]; restart them if ``respawn``.
-
-        :returns: the nodes started again, and whether the sim is alive.
-        """
-        restarted = []
-        for fqn, proc in list(self.procs.items()):
-            code = proc.poll()
-            if code is None or any(f['pid'] == proc.pid for f in self.faults):
-                continue
-            again = (self.respawn and self.placed[fqn].entry.name != 'sim'
-                     and self.respawns[fqn] < RESPAWN_LIMIT)
-            self.faults.append({'node': fqn, 'pid': proc.pid, 'exit_code': code,
-                                'sim_time_s': round(now, 3), 'respawned': again})
-            self.log(f'{fqn} (pid {proc.pid}) exited with status {code} at {now:.2f} s sim'
-                     + ('; starting it again' if again else ''))
-            if again:
-                self.respawns[fqn] += 1
-                self.start(fqn)
-                restarted.append(fqn)
-        sim = next(f for f, p in self.placed.items() if p.entry.name == 'sim')
-        return restarted, self.procs[sim].poll() is None
-
-    def pids(self) -> dict[str, int]:
-        """The pid of each node's current process."""
-        return {fqn: proc.pid for fqn, proc in self.procs.items()}
-
-    def stop(self) -> None:
-        """SIGINT to every node, a bounded wait, SIGKILL for any that lingers."""
-        stop_processes(list(self.procs.values()), sig=signal.SIGINT, timeout=10.0)
 
 
 def managed_active(statuses: Mapping[str, Mapping[str, str]], managers: Iterable[str]) -> bool:
@@ -155,7 +66,7 @@ def managed_active(statuses: Mapping[str, Mapping[str, str]], managers: Iterable
 
 
 def _watch_processes(config: RunConfig, monitors: dict[str, Monitor], timer: CallbackTimer,
-                     fleet: ProcessFleet, *, listeners: int, takers: set[str],
+                     fleet: RunCore, *, listeners: int, takers: set[str],
                      managers: list[str], ready: Callable[[], None]) -> tuple[str, float]:
     """Publish the goals once every robot's NC is up, then watch until the run ends.
 
@@ -273,13 +184,19 @@ def run_domain(config: RunConfig) -> int:
 
 
 def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
-                  log: Log, launcher: Launcher | None = None, goal_listeners: int | None = None,
+                  log: Log, launcher: Launcher | None = None, remaps: Remaps | None = None,
+                  links: Mapping[str, tuple[Where, list[str]]] | None = None,
+                  goal_listeners: int | None = None, mode: str = 'processes',
                   summary: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Every node in its own process, over DDS on a private domain; this one watches.
+    """The nodes in processes (``config.grouping``), over DDS on a private domain; this watches.
 
-    :param launcher: how each node is started (default: on this domain, as it is).
+    :param launcher: how each process is started on its host (default: on this domain).
+    :param remaps: each node's own remappings (default: none).
+    :param links: the processes that join the hosts (a split run's bridges), by name: where
+        each runs and its command; started first, watched and stopped with the nodes.
     :param goal_listeners: the goal's subscribers awaited before it goes out (default: each
         robot's planner and control; a split run's: the site bridge).
+    :param mode: the placement's mode (:data:`ispace_bringup.placement.MODES`).
     :param summary: entries added to the summary (they win over the runner's own).
     """
     robot = world.robots[0].id
@@ -287,6 +204,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     placed = expand([r.id for r in world.robots], edge_at_site=config.edge_at_site)
+    where = placement(placed, mode=mode, grouping=cast(Grouping, config.grouping))
     # each robot's goal takers (its planner and control)
     takers = {p.fqn for r in world.robots for p in placed
               if topic_name(RUN_OUTPUTS['goal_pose'], robot=r.id)
@@ -301,7 +219,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
     watcher = monitor_node(robot, context=context)
     executor.add_node(watcher)
     recorders: list[Any] = []
-    fleet: ProcessFleet | None = None
+    fleet: RunCore | None = None
 
     def record() -> None:
         # Once every node is up: a relay's output QoS follows its input's publisher, so a
@@ -316,14 +234,17 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
         mon = monitors[robot]
         timer = CallbackTimer(executor)
         with tempfile.TemporaryDirectory() as tmp:
-            fleet = ProcessFleet(placed, params, tmp=Path(tmp), logs=logs, env=env,
-                                 respawn=config.respawn, log=log, launcher=launcher)
+            fleet = RunCore(where, params, tmp=Path(tmp), logs=logs, env=env,
+                            respawn=config.respawn, log=log, launcher=launcher, remaps=remaps,
+                            edge_at_site=config.edge_at_site)
+            for name, (host, cmd) in (links or {}).items():
+                fleet.add_link(name, host, cmd)
             fleet.start_all()
             reason, wall = _watch_processes(config, monitors, timer, fleet,
                                             listeners=goal_listeners or (
                                                 len(takers) // len(world.robots)),
                                             takers=takers, ready=record,
-                                            managers=[p.fqn for p in placed
+                                            managers=[p.fqn for p in where.placed
                                                       if p.entry.manager])
             _last_diagnostics(mon, timer, relays, [perception, planner])
         for recorder in recorders:
@@ -355,6 +276,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
                  'frames_keep_up': stamp_keep_up(mon.arrivals['edges'], config.camera_rate),
                  **{k: v for k, v in own.items() if k.startswith('planner_')},
                  'wall_time_s': round(wall, 3), 'mode': 'processes', 'domain_id': domain,
+                 'placement': where.rows(),
                  'respawns': dict(fleet.respawns),
                  'faults': [{k: v for k, v in f.items() if k != 'pid'} for f in fleet.faults],
                  **(summary or {})}

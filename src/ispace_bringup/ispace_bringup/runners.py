@@ -1,20 +1,19 @@
-"""Running the graph in this process, and the pieces both runners share.
+"""Running the graph in this process, and the pieces every run shares.
 
-Both runners build the nodes of the graph table (:mod:`ispace_bringup.graph`) in table
-order, watch every robot with a :class:`~ispace_bringup.monitor.Monitor` of its own
-(:func:`watch_robots`; the latency figures are the first robot's), publish the goals and
-end with
-:func:`~ispace_bringup.results.conclude`; ``--record`` is a
-:class:`~ispace_bringup.record.Recorder` beside the monitor in both (:func:`make_recorder`).
-This module runs every node on one executor here (:func:`run_in_process`); one process per
-node is :mod:`ispace_bringup.process_runner`.
+Every run places the nodes of the graph table (:mod:`ispace_bringup.placement`) and has the
+run core (:class:`~ispace_bringup.core.RunCore`) start them, watches every robot with a
+:class:`~ispace_bringup.monitor.Monitor` of its own (:func:`watch_robots`), publishes the
+goals and ends with :func:`~ispace_bringup.results.conclude`; ``--record`` is a
+:class:`~ispace_bringup.record.Recorder` beside the monitor (:func:`make_recorder`). This
+module's run has every node here, on one executor (:func:`run_in_process`); the runs with
+processes are :mod:`ispace_bringup.process_runner`.
 """
 
 from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +21,6 @@ from typing import Any
 import cv2
 import numpy as np
 import rclpy
-from ispace_common.lifecycle import ManagedNode
 from ispace_common.rclpy_shim import share_time_source
 from ispace_sim.world import World
 from numpy.typing import NDArray
@@ -32,6 +30,7 @@ from rclpy.parameter import Parameter
 
 from ispace_bringup.camera_array import workspace_picture
 from ispace_bringup.config import RunConfig, RunError, grid_resolution
+from ispace_bringup.core import Params, RunCore, bring_up
 from ispace_bringup.entries import Placed
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor, deliver_latched
 from ispace_bringup.graph import expand, place
@@ -44,10 +43,12 @@ from ispace_bringup.latency import (
     planner_figures,
 )
 from ispace_bringup.monitor import Monitor, monitor_node
+from ispace_bringup.placement import placement
 from ispace_bringup.results import Log, conclude
 from ispace_bringup.run_state import RunState, finished_all
 
-Params = dict[str, dict[str, Any]]
+__all__ = ['Live', 'Params', 'StepHook', 'frame_times', 'make_recorder', 'robot_figures',
+           'run_in_process', 'watch_robots']
 
 
 @dataclass
@@ -73,10 +74,6 @@ class Live:
 
 
 StepHook = Callable[[Live], None]
-
-
-def _overrides(values: dict[str, Any]) -> list[Parameter]:
-    return [Parameter(k, value=v) for k, v in values.items()]
 
 
 def watch_robots(config: RunConfig, world: World, params: Params, node: Node, *,
@@ -118,46 +115,8 @@ def watch_robots(config: RunConfig, world: World, params: Params, node: Node, *,
     return monitors
 
 
-# The services no one can call in one process (its Context does not discover others):
-# each is one more entity that every wait of the executor visits, 7 per node.
-QUIET = {'start_type_description_service': False}
 # [s] for the readers of a latched sample to acknowledge it before the run starts
 LATCHED_TIMEOUT = 10.0
-
-
-def in_one_process(placed: tuple[Placed, ...]) -> tuple[Placed, ...]:
-    """The nodes a run in one process builds: all but the lifecycle managers.
-
-    It drives its managed nodes' transitions itself (:func:`bring_up`), so that they are
-    active before sim time 0 and no manager's calls interleave with the loop's callbacks.
-    """
-    return tuple(p for p in placed if not p.entry.manager)
-
-
-def bring_up(nodes: Iterable[Node]) -> None:
-    """Configure and activate every managed node: a lifecycle manager's work, done here."""
-    for node in nodes:
-        if isinstance(node, ManagedNode):
-            node.bring_up()
-
-
-def _build(placed: Placed, values: dict[str, Any], context: Context, *,
-           services: bool = False) -> Node:
-    """One node of the graph, in this process, without type services.
-
-    :param services: with its parameter (and lifecycle) services (a live loop's console sets
-        parameters through them); without, a run's executor has fewer entities to visit.
-    """
-    e = placed.entry
-    args = (e.name,) if e.takes_name else ()
-    kwargs: dict[str, Any] = {'context': context, 'start_parameter_services': services}
-    if e.managed:
-        kwargs['lifecycle_services'] = services
-    if placed.namespace:
-        kwargs['namespace'] = placed.namespace
-    node: Node = e.load()(*args, **kwargs, parameter_overrides=_overrides(
-        {**values, **e.in_process, **QUIET}))
-    return node
 
 
 def make_recorder(config: RunConfig, context: Context, *, sim_time: bool) -> Any:
@@ -298,29 +257,32 @@ def run_in_process(config: RunConfig, world: World, *, params: Params, out: Path
         return node
 
     try:
-        placed = in_one_process(expand([r.id for r in world.robots],
-                                       edge_at_site=config.edge_at_site))
-        for p in placed:  # import every class first: no import between two constructions
-            p.entry.load()
+        where = placement(expand([r.id for r in world.robots], edge_at_site=config.edge_at_site),
+                          mode='realtime' if config.realtime else 'lockstep')
+        placed = where.here()
         # The monitor's node exists first (it joins the executor after the loop's nodes).
         watcher = monitor_node(robot, context=context, start_parameter_services=False,
                                quiet=True)
-        built: dict[str, Node] = {}
+
+        def built_one(p: Placed, node: Node) -> None:
+            add(node, on_path=p.entry.command_path)
+            if not config.realtime and p.entry.name != 'sim':
+                # One /clock subscription for the whole process instead of one per node:
+                # each node's clock follows the monitor's time source (their use_sim_time
+                # stays off, their clocks run on sim time all the same), which halves the
+                # executor's work. Shared at once, so no timer runs a wall-clock period
+                # before its clock turns to sim time.
+                share_time_source(watcher, node.get_clock())
+
+        core = RunCore(where, params, tmp=out, logs=out, env=os.environ)
         try:
-            for p in placed:
-                node = add(_build(p, params[p.fqn], context), on_path=p.entry.command_path)
-                built[p.fqn] = node
-                if not config.realtime and p.entry.name != 'sim':
-                    # One /clock subscription for the whole process instead of one per node:
-                    # each node's clock follows the monitor's time source (their use_sim_time
-                    # stays off, their clocks run on sim time all the same), which halves the
-                    # executor's work. Shared at once, so no timer runs a wall-clock period
-                    # before its clock turns to sim time.
-                    share_time_source(watcher, node.get_clock())
+            built = core.build_here(context, built=built_one)
         except ParameterError as exc:
             watcher.destroy_node()
             raise RunError(str(exc)) from exc
-        bring_up(nodes)  # before sim time 0
+        # no lifecycle manager in one process: it drives the transitions itself, before sim
+        # time 0, so no manager's calls interleave with the loop's callbacks
+        bring_up(nodes)
         fleet = {r.id: {p.entry.name: built[p.fqn] for p in placed if p.robot in (None, r.id)}
                  for r in world.robots}
         by_name = fleet[robot]

@@ -131,7 +131,7 @@ def test_raw_transport_relays_the_raw_image() -> None:
 
 def test_the_table_names_what_the_nodes_really_subscribe_and_publish(tmp_path: Path) -> None:
     import rclpy
-    from ispace_bringup.runners import _build
+    from ispace_bringup.core import build_node
     from rclpy.context import Context
 
     config = RunConfig()
@@ -143,7 +143,7 @@ def test_the_table_names_what_the_nodes_really_subscribe_and_publish(tmp_path: P
     nodes = []
     try:
         for p in expand(['ugv0']):
-            node = _build(p, params[p.fqn], context)
+            node = build_node(p, params[p.fqn], context)
             nodes.append(node)
             subs = {s.topic_name for s in node.subscriptions} - {'/clock', '/parameter_events'}
             pubs = {q.topic_name for q in node.publishers}

@@ -16,9 +16,9 @@ import time
 from pathlib import Path
 
 import pytest
-from ispace_bringup.entries import Placed
+from ispace_bringup.core import RunCore
 from ispace_bringup.graph import place
-from ispace_bringup.process_runner import ProcessFleet
+from ispace_bringup.placement import Where, placement
 from ispace_netns.hosts import HostPair, free_network, ros_env
 
 from ispace_netns import hosts
@@ -217,14 +217,14 @@ def test_a_fleet_node_starts_inside_a_namespace_through_its_launcher(tmp_path: P
     env = ros_env(150 + os.getpid() % 50, dict(os.environ, RCUTILS_LOGGING_BUFFERED_STREAM='0'))
     sim = place('sim', robot='ugv0')
     with HostPair(PREFIX) as pair:
-        def launcher(node: Placed, cmd: list[str],
+        def launcher(where: Where, cmd: list[str],
                      base: dict[str, str]) -> tuple[list[str], dict[str, str]]:
-            assert node == sim and base['ROS_DOMAIN_ID'] == env['ROS_DOMAIN_ID']
+            assert where == Where('site', 'sim') and base['ROS_DOMAIN_ID'] == env['ROS_DOMAIN_ID']
             return pair.a.wrap(cmd, base)
 
-        fleet = ProcessFleet((sim,), {sim.fqn: {'world': 'default'}}, tmp=tmp_path,
-                             logs=tmp_path, env=env, respawn=False, log=lambda line: None,
-                             launcher=launcher)
+        fleet = RunCore(placement((sim,), mode='processes'), {sim.fqn: {'world': 'default'}},
+                        tmp=tmp_path, logs=tmp_path, env=env, log=lambda line: None,
+                        launcher=launcher)
         near = _listen(pair.a, 'near', env)
         try:
             fleet.start_all()
@@ -237,4 +237,4 @@ def test_a_fleet_node_starts_inside_a_namespace_through_its_launcher(tmp_path: P
             assert _summary(near)['messages'] > 0
         finally:
             fleet.stop()
-        assert fleet.procs[sim.fqn].returncode is not None
+        assert fleet.procs['sim'].returncode is not None

@@ -272,3 +272,57 @@ def test_killed_processes_stop_the_robot_and_respawn_arrives(tmp_path: Path) -> 
     assert n == sum(counts.values())
     assert counts[f'/{ROBOT}/ground_truth'] >= 40 * summary['sim_time_s'] * 0.5, counts
     assert counts[f'/{ROBOT}/cmd_vel'] > 0 and counts['/camera/image_raw/compressed'] > 0
+
+
+def _stop(proc: subprocess.Popen[str]) -> None:
+    """SIGINT to a run still going (a failed test), so that it stops its nodes."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def test_a_killed_process_group_stops_the_robot_and_comes_back_whole(tmp_path: Path) -> None:
+    # Each robot's NC nodes in one process (--groups robot): killing it stops the robot; the
+    # core starts the group again, its lifecycle manager brings its nodes up, and it arrives.
+    domain = 73
+    out = tmp_path / 'procs'
+    cmd = [str(Path(sys.executable).parent / 'ispace'), 'run', '--processes', '--groups',
+           'robot', '--respawn', '--json', '--delay', '0.2', '--goal', '2.0', '0.3',
+           '--start', '0.45', '0.45', '0', '--time-limit', '90', '--out', str(out)]
+    stdout_file, stderr_file = tmp_path / 'stdout', tmp_path / 'stderr'
+    with open(stdout_file, 'w') as so, open(stderr_file, 'w') as se:
+        proc = subprocess.Popen(cmd, stdout=so, stderr=se, text=True,
+                                env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+    watch = Watch(domain)
+    try:
+        pids_file = out / 'logs' / 'pids.json'
+        assert watch.until(lambda: watch.moving, 90.0), 'not driving'
+        pids = json.loads(pids_file.read_text())
+        group = {fqn: pid for fqn, pid in pids.items() if fqn.startswith(f'/{ROBOT}/')}
+        assert len(set(group.values())) == 1 and f'/{ROBOT}/planner' in group, pids
+        assert pids['/sim'] == pids['/camera'] != pids[f'/{ROBOT}/planner']
+        pid = pids[f'/{ROBOT}/planner']
+        os.kill(pid, signal.SIGKILL)
+        t_kill = watch.t
+        assert watch.until(lambda: watch.resting, 20.0), 'no stop after killing the group'
+        rest = watch.t - t_kill
+        assert watch.until(lambda: json.loads(pids_file.read_text())[f'/{ROBOT}/control'] != pid,
+                           20.0), 'the group was not started again'
+        assert watch.until(lambda: watch.moving, 60.0), 'no recovery after the group'
+        proc.wait(timeout=180)
+    finally:
+        watch.close()
+        _stop(proc)
+    stdout, stderr = stdout_file.read_text(), stderr_file.read_text()
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    assert proc.returncode == 0 and summary['reached'], (summary, stderr[-3000:])
+    assert summary['respawns'] == dict.fromkeys(group, 1), summary['faults']
+    (fault,) = summary['faults']
+    assert fault['node'] == f'{ROBOT}.nc' and set(fault['nodes']) == set(group)
+    assert ['/sim', 'site', 'site'] in summary['placement']
+    config = RunConfig(uplink_delay=0.1, downlink_delay=0.1)
+    assert rest <= CMD_TIMEOUT + config.playout() + BRAKING + 1.0, rest

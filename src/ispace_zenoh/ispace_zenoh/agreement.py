@@ -22,15 +22,17 @@ _TOLERANCE = 1e-9  # [s] or share: the same float read back from text
 
 def link_settings(robot: str, *, links: Sequence[float], playout: float,
                   nc: str, stamped: bool, transport: str, camera_rate: float,
-                  compensation: str | None) -> dict[str, Any]:
+                  compensation: str | None, edge_at_site: bool = False) -> dict[str, Any]:
     """One UGV's settings both ends must share.
 
     :param links: uplink delay, jitter, loss, downlink delay, jitter, loss.
     :param playout: the robot's command latency [s].
+    :param edge_at_site: perception at the site (the uplink carries edge maps and poses).
     """
     return {'robot': robot, 'links': [float(v) for v in links], 'playout': float(playout),
             'nc': nc, 'stamped': bool(stamped), 'transport': transport,
-            'camera_rate': float(camera_rate), 'compensation': compensation}
+            'camera_rate': float(camera_rate), 'compensation': compensation,
+            'edge_at_site': bool(edge_at_site)}
 
 
 def encode(settings: Mapping[str, Any]) -> str:
@@ -42,7 +44,8 @@ _NAMES = {'links': ('--uplink-delay', '--jitter', '--loss', '--downlink-delay', 
                     '--loss'),
           'playout': '--command-latency (or the delays)', 'nc': '--nc',
           'stamped': 'the commands (stamped or not: --nc)', 'transport': '--transport',
-          'camera_rate': '--camera-rate', 'compensation': '--compensation'}
+          'camera_rate': '--camera-rate', 'compensation': '--compensation',
+          'edge_at_site': '--edge-at-site'}
 
 
 def differences(own: Mapping[str, Any], far_text: str) -> list[str]:

@@ -11,9 +11,11 @@ the site's only its NC's (``--nc-name``), the NC's only its site's (``--site``);
 certificate of the same CA may connect but exchanges no sample. Both take the link options
 of ``ispace run`` (delays, jitter, loss, ``--nc``, ``--params``, ...) and send each other
 their resulting settings: an end whose far end runs with other settings stops with the
-differences (exit status 2). The site sends the first robot's goal (the world's, or
-``--goal``) every second until the robot has moved, so either side may start first, and with
-``--out`` writes each robot's figures from its ground truth when it stops. Both run until
+differences (exit status 2). The site sends each robot its goal (the world's; ``--goal`` sets
+the first robot's) every second until that robot has moved, so either side may start first;
+``--groups`` puts each side's nodes in fewer processes as in ``ispace run``. With ``--out``
+the site writes each robot's figures from its ground truth when it stops. The nodes are the
+``site`` or ``nc`` placement of the run core (:mod:`ispace_bringup.core`). Both run until
 SIGINT or SIGTERM.
 """
 
@@ -22,13 +24,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 from typing import Any
 
-from ispace_bringup.live_cli import add_link_options, add_model_options
+from ispace_bringup.live_cli import add_group_option, add_link_options, add_model_options
 
 from ispace_zenoh.agreement import SETTINGS_TOPICS, SETTINGS_TYPE, link_settings
 
@@ -57,7 +58,8 @@ def _add(subparsers: Any, side: str) -> None:
         'listening for the site'))
     if side == 'site':
         p.add_argument('--connect', required=True, metavar='tls/HOST:PORT',
-                       help="the NC's Zenoh endpoint (its certificate names HOST)")
+                       help="the NC's Zenoh endpoint (its certificate names HOST); the k-th "
+                            'robot of the world (from 0) meets its NC on PORT + k')
         p.add_argument('--goal', nargs=2, type=float, metavar=('X', 'Y'),
                        help="the first robot's goal [m] (default: the world file's)")
         p.add_argument('--nc-name', action='append', metavar='NAME[=UGV,...]',
@@ -66,7 +68,8 @@ def _add(subparsers: Any, side: str) -> None:
                             'NCs serves (repeatable; a plain NAME serves the others)')
     else:
         p.add_argument('--listen', required=True, metavar='tls/ADDRESS:PORT',
-                       help='where to listen for the site, e.g. tls/0.0.0.0:7447')
+                       help='where to listen for the site, e.g. tls/0.0.0.0:7447; the k-th '
+                            'robot of the world (from 0) on PORT + k')
         p.add_argument('--robots', metavar='UGV[,UGV]',
                        help='the UGVs this NC serves (default: every robot of the world)')
         p.set_defaults(goal=None)
@@ -82,6 +85,10 @@ def _add(subparsers: Any, side: str) -> None:
     # delay, the site's robot plays the commands out
     add_link_options(p)
     add_model_options(p)
+    p.add_argument('--edge-at-site', action='store_true',
+                   help='perception at the site: the uplink carries the edge map and the pose '
+                        'instead of frames (the same on both hosts: checked)')
+    add_group_option(p)
     if side == 'site':
         p.add_argument('--out', metavar='DIR', dest='figures',
                        help="write each robot's figures (trajectory.csv, summary.json), "
@@ -102,7 +109,8 @@ def _parameters(args: argparse.Namespace, tmp: Path) -> tuple[Any, Any, dict[str
     from ispace_bringup.config import node_parameters, prepare_world
     from ispace_bringup.live_cli import loop_config
 
-    config = dataclasses.replace(loop_config(args), processes=True, out=tmp)
+    config = dataclasses.replace(loop_config(args), processes=True, out=tmp,
+                                 edge_at_site=args.edge_at_site, grouping=args.grouping)
     world, world_file = prepare_world(config, tmp)
     return config, world, node_parameters(config, world_file)
 
@@ -118,7 +126,8 @@ def settings(config: Any, params: dict[str, Any], robots: list[str]) -> dict[str
                     links[rid].downlink.loss],
         playout=params['/sim'].get('command_latency', 0.0), nc=config.nc,
         stamped=config.commands_stamped, transport=config.transport,
-        camera_rate=config.camera_rate, compensation=config.compensation) for rid in robots}
+        camera_rate=config.camera_rate, compensation=config.compensation,
+        edge_at_site=config.edge_at_site) for rid in robots}
 
 
 def serving_ncs(items: list[str] | None, robots: list[str]) -> dict[str, str]:
@@ -155,13 +164,19 @@ def serving_ncs(items: list[str] | None, robots: list[str]) -> dict[str, str]:
 def run(args: argparse.Namespace, side: str) -> int:
     """Start one side's nodes and bridge; watch them until a stop signal; exit status."""
     from ispace_bringup.config import RunError
+    from ispace_bringup.core import RunCore
     from ispace_bringup.graph import expand
-    from ispace_bringup.process_runner import ProcessFleet
-    from ispace_common.processes import stop_processes
+    from ispace_bringup.placement import Host, Where, placement
     from ispace_common.signals import stop_on_signals, stop_requested
     from ispace_netns.hosts import ros_env
 
-    from ispace_zenoh.split_runner import bridge_command, split_bridges
+    from ispace_zenoh.session import robot_endpoint
+    from ispace_zenoh.split_runner import (
+        bridge_command,
+        nc_remaps,
+        split_bridges,
+        take_in_namespace,
+    )
     from ispace_zenoh.tls import TlsFiles
 
     try:
@@ -197,36 +212,42 @@ def run(args: argparse.Namespace, side: str) -> int:
         except ValueError as exc:
             print(f'error: {exc}', file=sys.stderr)
             return 2
-        placed = tuple(p for p in expand(robots) if (p.robot is None) == (side == 'site'))
-        bridges = []
+        host: Host = 'site' if side == 'site' else 'nc'
+        where = placement(expand(robots, edge_at_site=config.edge_at_site), mode=side,
+                          grouping=args.grouping, hosts=[host])
+        clocks: dict[str, str] = {}  # each robot's bridged /clock at the NC
+        core = RunCore(where, params, tmp=Path(tmp), logs=logs, env=env, log=print,
+                       remaps=nc_remaps(clocks), edge_at_site=config.edge_at_site)
         folder = str(Path(args.certs).resolve())
         try:
+            index = {r.id: k for k, r in enumerate(world.robots)}  # the world's, both ends
             for robot in robots:
+                endpoint = robot_endpoint(getattr(args, 'connect', None) or args.listen,
+                                          index[robot])
                 sides = split_bridges(robot, site=args.site, nc_name=ncs[robot],
-                                      endpoint=getattr(args, 'connect', None) or args.listen,
+                                      endpoint=endpoint,
                                       site_tls=folder if side == 'site' else '',
                                       nc_tls=folder if side == 'nc' else '',
                                       transport=config.transport,
-                                      stamped=config.commands_stamped, evaluation=False)
+                                      stamped=config.commands_stamped, evaluation=False,
+                                      edge_at_site=config.edge_at_site)
+                clocks[robot] = take_in_namespace(robot, sides, params)
                 for end, values in sides.items():  # each end's settings to the other
                     other = 'nc' if end == 'site' else 'site'
                     values['outgoing'] += \
                         f',{SETTINGS_TOPICS[end].format(robot=robot)}={SETTINGS_TYPE}'
                     values['incoming'] += \
                         f',{SETTINGS_TOPICS[other].format(robot=robot)}={SETTINGS_TYPE}'
-                cmd = bridge_command(robot, sides[side], Path(tmp) / f'bridge_{robot}.yaml')
-                with open(logs / f'{robot}.zenoh_bridge.log', 'w') as fh:
-                    bridges.append(subprocess.Popen(cmd, env=env, stdout=fh,
-                                                    stderr=subprocess.STDOUT))
+                name = f'{robot}.zenoh_bridge'
+                core.add_link(name, Where(host, name), bridge_command(
+                    robot, sides[side], Path(tmp) / f'bridge_{robot}.yaml'))
         except ValueError as exc:  # a bad endpoint or site name
-            stop_processes(bridges)
             print(f'error: {exc}', file=sys.stderr)
             return 2
-        fleet = ProcessFleet(placed, params, tmp=Path(tmp), logs=logs, env=env,
-                             respawn=False, log=print)
-        print(f'ispace {side}: {len(placed)} nodes and {len(bridges)} bridge(s) on ROS domain '
-              f'{args.domain_id}; logs in {logs}', flush=True)
-        dead: dict[str, int | None] = {}
+        print(f'ispace {side}: {len(where.placed)} nodes in {len(core.groups)} process(es) and '
+              f'{len(core.links)} bridge(s) on ROS domain {args.domain_id}; logs in {logs}',
+              flush=True)
+        dead: dict[str, int] = {}
         stopped = False
         refused: dict[str, list[str]] = {}
         from ispace_zenoh.deploy_watch import DeployWatch
@@ -236,21 +257,16 @@ def run(args: argparse.Namespace, side: str) -> int:
                             starts if side == 'site' else None)
         with stop_on_signals():
             try:
-                fleet.start_all()
-                procs = [*bridges, *fleet.procs.values()]
-                while not stop_requested() and all(p.poll() is None for p in procs):
+                core.start_all()
+                while not stop_requested() and not core.exited():
                     watch.spin(0.2)
                     if watch.mismatch:
                         refused = watch.mismatch
                         break
                 stopped = stop_requested()
-                dead = {fqn: p.returncode for fqn, p in fleet.procs.items()
-                        if p.poll() is not None}
-                dead.update({f'bridge {i}': p.returncode for i, p in enumerate(bridges)
-                             if p.poll() is not None})
+                dead = core.exited()
             finally:
-                fleet.stop()
-                stop_processes(bridges)
+                core.stop()
                 if side == 'site' and args.figures:  # --out (not ispace run's own --out)
                     summary = watch.write_figures(Path(args.figures), args.goal_tolerance)
                     print(f'figures in {args.figures}: reached {summary["reached"]}',

@@ -2,7 +2,7 @@
 
 Each end sends its link settings to the other (:mod:`ispace_zenoh.agreement`, latched, over
 the bridges) and reads the far end's: settings that differ are a refusal. The site also
-sends the first robot's goal until the robot has moved (either end may start first), and
+sends each robot its goal until that robot has moved (either end may start first), and
 keeps every robot's ground truth for the figures it writes with ``--out``.
 """
 
@@ -37,7 +37,7 @@ class DeployWatch:
     """One end's node on its host's ROS domain: settings out and in; the site's goal, truth.
 
     :param settings: each served UGV's settings (:func:`ispace_zenoh.agreement.link_settings`).
-    :param robots: at the site, each robot's (start, goal) [m], the first one's goal sent.
+    :param robots: at the site, each robot's (start, goal) [m]; each goal is sent.
     """
 
     def __init__(self, side: str, domain: int, settings: Mapping[str, Mapping[str, Any]],
@@ -65,8 +65,10 @@ class DeployWatch:
         self.track: dict[str, list[tuple[float, float, float, float]]] = {r: [] for r in
                                                                           self.robots}
         self.collisions: dict[str, int] = {}
-        self._moved = not self.robots
-        self._goal_pub = None
+        # the robots whose goal is still sent: those with one that have not moved yet
+        self._waiting = {rid for rid, (_, goal) in self.robots.items() if goal is not None}
+        self._goal_pubs = {rid: self.node.create_publisher(PoseStamped, f'/{rid}/goal_pose',
+                                                           EVENT_QOS) for rid in self._waiting}
         self._last_goal = 0.0
         for rid in self.robots:
             self.node.create_subscription(Odometry, f'/{rid}/ground_truth',
@@ -74,11 +76,6 @@ class DeployWatch:
             self.node.create_subscription(
                 UInt32, f'/{rid}/collision_count',
                 lambda m, rid=rid: self.collisions.__setitem__(rid, int(m.data)), LATCHED_QOS)
-        if self.robots:
-            first = next(iter(self.robots))
-            self._first = first
-            self._goal_pub = self.node.create_publisher(PoseStamped, f'/{first}/goal_pose',
-                                                        EVENT_QOS)
 
     def _on_far(self, robot: str, msg: String) -> None:
         found = differences(self.settings[robot], msg.data)
@@ -92,22 +89,22 @@ class DeployWatch:
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         theta = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
         self.track[robot].append((t, p.x, p.y, theta))
-        if robot == getattr(self, '_first', None) and not self._moved:
-            self._moved = math.dist((p.x, p.y), self.robots[robot][0][:2]) > MOVED
+        if robot in self._waiting and math.dist((p.x, p.y), self.robots[robot][0][:2]) > MOVED:
+            self._waiting.discard(robot)
 
     def spin(self, seconds: float) -> None:
-        """Spin for ``seconds`` of wall time; at the site, send the goal until it is taken."""
+        """Spin for ``seconds`` of wall time; at the site, send the goals until they are taken."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            if self._goal_pub is not None and not self._moved and \
-                    time.monotonic() - self._last_goal >= GOAL_EVERY:
-                goal = self.robots[self._first][1]
-                if goal is not None:
+            if self._waiting and time.monotonic() - self._last_goal >= GOAL_EVERY:
+                for rid in sorted(self._waiting):
+                    goal = self.robots[rid][1]
+                    assert goal is not None  # only robots with a goal wait
                     msg = PoseStamped()
                     msg.header.frame_id = MAP_FRAME
                     msg.pose.position.x, msg.pose.position.y = float(goal[0]), float(goal[1])
                     msg.pose.orientation.w = 1.0
-                    self._goal_pub.publish(msg)
+                    self._goal_pubs[rid].publish(msg)
                 self._last_goal = time.monotonic()
             self.executor.spin_once(timeout_sec=0.05)
 

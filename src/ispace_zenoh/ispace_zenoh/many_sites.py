@@ -34,21 +34,21 @@ from typing import Any
 import numpy as np
 import yaml
 from ispace_bringup.config import RunConfig, node_parameters
-from ispace_bringup.graph import GRAPH
+from ispace_bringup.core import RunCore
+from ispace_bringup.graph import expand
+from ispace_bringup.placement import HOSTS, Grouping, Where, placement
 from ispace_common.processes import stop_processes
 from ispace_common.scripts import script_path
 from ispace_sim.world import world_path
 
 from ispace_zenoh.certs import make_deployment, write_deployment
 from ispace_zenoh.split import CLOCK, bridge_parameters, in_ugv_namespace
+from ispace_zenoh.split_runner import bridge_command, nc_remaps
 
 ROUTER_SCRIPT = 'ispace-zenoh-router'
-BRIDGE_SCRIPT = 'ispace-bridge'
 ROUTER_WAIT = 10.0  # [s] for the router's ``ready`` line
 NC_NAME = 'nc'  # the NC host's certificate name
 ROUTER_NAME = 'router'  # the router's
-SITE_NODES = tuple(e.name for e in GRAPH if e.scope == 'site')
-NC_NODES = tuple(e.name for e in GRAPH if e.scope == 'ugv')
 _CLK_TCK = os.sysconf('SC_CLK_TCK')
 
 
@@ -136,17 +136,6 @@ def site_parameters(site: Site, world_file: Path, endpoint: str, rate: float,
     return params
 
 
-def _command(package: str, script: str, name: str, namespace: str, params_file: Path,
-             remaps: Mapping[str, str]) -> list[str]:
-    cmd = [str(script_path(package, script)), '--ros-args', '-r', f'__node:={name}',
-           '--params-file', str(params_file)]
-    if namespace:
-        cmd += ['-r', f'__ns:=/{namespace}']
-    for old, new in remaps.items():
-        cmd += ['-r', f'{old}:={new}']
-    return cmd
-
-
 @dataclass
 class Fleet:
     """The router, every site's processes and the NC host's; started and stopped together.
@@ -161,7 +150,9 @@ class Fleet:
     world: str = 'default'
     base_domain: int | None = None
     clock_period: float | None = None  # [s] of the sims' /clock; None: the run's
-    procs: list[Proc] = field(default_factory=list)
+    grouping: Grouping = 'node'  # how each site's and each NC's nodes share processes
+    router: Proc | None = None
+    cores: list[RunCore] = field(default_factory=list)  # one per site (and its UGV's NC)
     sites: list[Site] = field(default_factory=list)
     nc_domain: int = 0
     endpoint: str = ''
@@ -183,13 +174,19 @@ class Fleet:
         for site in self.sites:
             self._site(site)
 
-    def _spawn(self, kind: str, side: str, robot: str, cmd: list[str], domain: int,
-               stem: str) -> None:
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
-                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
-        with open(self.work / f'{stem}.log', 'w') as log:
-            popen = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
-        self.procs.append(Proc(kind, side, robot, popen))
+    @property
+    def procs(self) -> list[Proc]:
+        """Every process started: the router, then each site's and its NC's (bridges too)."""
+        out = [self.router] if self.router is not None else []
+        for site, core in zip(self.sites, self.cores, strict=False):
+            for name, popen in core.link_procs.items():
+                out.append(Proc('bridge', core.links[name][0].host, site.robot, popen))
+            for name, popen in core.procs.items():
+                nodes = core.groups[name]
+                kind = nodes[0].entry.name if len(nodes) == 1 else name.split('.')[-1]
+                out.append(Proc(kind, core.placement.where(nodes[0].fqn).host, site.robot,
+                                popen))
+        return out
 
     @property
     def certs(self) -> Path:
@@ -203,7 +200,7 @@ class Fleet:
             routes = ','.join(f'{s.name}/{s.robot}' for s in self.sites)
             cmd += ['--tls-dir', str(self.certs / ROUTER_NAME), '--serve', f'{NC_NAME}={routes}']
         popen = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        self.procs.append(Proc('router', 'router', '', popen))
+        self.router = Proc('router', 'router', '', popen)
         assert popen.stdout is not None
         ready, _, _ = select.select([popen.stdout], [], [], ROUTER_WAIT)
         line = popen.stdout.readline().decode(errors='replace') if ready else ''
@@ -218,19 +215,23 @@ class Fleet:
                                  self.rate, self.certs if self.tls else None)
         if self.clock_period is not None:
             params['/sim']['clock_period'] = self.clock_period
-        script = {e.name: (e.module.split('.')[0], e.script) for e in GRAPH}
-        script['bridge_site'] = script['bridge_nc'] = ('ispace_zenoh', BRIDGE_SCRIPT)
-        for fqn, values in params.items():
-            parts = fqn.strip('/').split('/')
-            name, namespace = parts[-1], '/'.join(parts[:-1])
-            file = folder / f'{"_".join(parts)}.yaml'
-            file.write_text(yaml.safe_dump({fqn: {'ros__parameters': values}}))
-            at_site = name in SITE_NODES or name == 'bridge_site'
-            remaps = {} if at_site else {CLOCK: f'/{rid}{CLOCK}'}
-            kind = 'bridge' if name.startswith('bridge') else name
-            self._spawn(kind, 'site' if at_site else 'nc', rid,
-                        _command(*script[name], name, namespace, file, remaps),
-                        site.domain if at_site else self.nc_domain, f'{site.name}_{name}')
+        bridges = {side: params.pop(f'/{rid}/bridge_{side}') for side in ('site', 'nc')}
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+
+        def launcher(where: Where, cmd: list[str],
+                     base: dict[str, str]) -> tuple[list[str], dict[str, str]]:
+            domain = site.domain if where.host == 'site' else self.nc_domain
+            return cmd, dict(base, ROS_DOMAIN_ID=str(domain))
+
+        core = RunCore(placement(expand([rid]), mode='many sites', grouping=self.grouping),
+                       params, tmp=folder, logs=folder, env=env, launcher=launcher,
+                       remaps=nc_remaps({rid: f'/{rid}{CLOCK}'}))
+        for side in HOSTS:
+            name = f'{rid}.bridge_{side}'
+            core.add_link(name, Where(side, name),
+                          bridge_command(rid, bridges[side], folder / f'bridge_{side}.yaml'))
+        self.cores.append(core)
+        core.start_all()
 
     def exited(self) -> list[str]:
         """The processes that have exited (``side/robot/kind: status``); empty when all run."""
@@ -239,10 +240,10 @@ class Fleet:
 
     def stop(self) -> None:
         """SIGINT to every process (the router last), a bounded wait, SIGKILL if it lingers."""
-        nodes = [p.popen for p in self.procs if p.kind != 'router']
-        stop_processes(nodes, sig=signal.SIGINT, timeout=10.0)
-        stop_processes([p.popen for p in self.procs if p.kind == 'router'],
-                       sig=signal.SIGINT, timeout=5.0)
+        for core in self.cores:
+            core.stop()
+        if self.router is not None:
+            stop_processes([self.router.popen], sig=signal.SIGINT, timeout=5.0)
 
     def __enter__(self) -> Fleet:
         try:

@@ -37,6 +37,23 @@ def check_endpoint(endpoint: str) -> str:
     return endpoint
 
 
+def robot_endpoint(endpoint: str, index: int) -> str:
+    """The endpoint of the ``index``-th robot's link: the port of ``endpoint`` plus ``index``.
+
+    Each UGV of a site has a pair of bridges of its own, so the k-th robot of the world
+    (the same k at both ends) meets on port ``PORT + k``.
+
+    :raises ValueError: not ``proto/HOST:PORT``, or a port out of 1..65535.
+    """
+    head, sep, port = check_endpoint(endpoint).rpartition(':')
+    if not sep or not port.isdigit() or '/' not in head:
+        raise ValueError(f'endpoint {endpoint!r} is not proto/HOST:PORT')
+    value = int(port) + index
+    if not (0 < int(port) and value <= 65535):
+        raise ValueError(f'endpoint {endpoint!r}: port {port} + {index} is not in 1..65535')
+    return f'{head}:{value}'
+
+
 def session_settings(mode: str, listen: Sequence[str],
                      connect: Sequence[str]) -> dict[str, object]:
     """The plain settings (``{'a/b/c': value}``) of a session of ``mode`` at these endpoints.

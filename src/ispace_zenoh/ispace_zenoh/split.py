@@ -44,8 +44,8 @@ def crossing(robot: str, *, transport: str = 'compressed', clock: bool = True,
     """
     check_ugv(robot)
     entries = graph(edge_at_site=edge_at_site)
-    site = [Placed(e, None if e.scope == 'site' else robot) for e in entries if e.at_site]
-    nc = [Placed(e, robot) for e in entries if not e.at_site]
+    site = [Placed(e, robot if e.per_robot else None) for e in entries if e.at_site]
+    nc = [Placed(e, robot if e.per_robot else None) for e in entries if not e.at_site]
 
     def topics(placed: list[Placed], side: Any) -> set[str]:
         return {t for p in placed for t in p.topics(side, robots=[robot], transport=transport)}

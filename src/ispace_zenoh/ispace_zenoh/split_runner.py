@@ -32,17 +32,20 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 from ispace_bringup.config import RunConfig, RunError
 from ispace_bringup.entries import Placed, topic_name
 from ispace_bringup.graph import entry
+from ispace_bringup.placement import Where
 from ispace_bringup.results import Log
 from ispace_bringup.runners import Params
 from ispace_common.input_guard import DIAGNOSTICS_TOPIC
 from ispace_sim.world import World
 
+from ispace_zenoh.session import robot_endpoint
 from ispace_zenoh.split import CLOCK, in_ugv_namespace
 
 SITE = 'site'  # the site's name (its keys' second part and its certificate's name)
@@ -96,6 +99,35 @@ def split_bridges(robot: str, *, endpoint: str, site_tls: str, nc_tls: str, tran
         sides['nc']['outgoing'] += ',' + extra
         sides['site']['incoming'] += ',' + extra
     return sides
+
+
+def take_in_namespace(robot: str, sides: dict[str, dict[str, Any]], params: Params) -> str:
+    """At the NC, take the site's root topics in ``robot``'s namespace; its /clock topic there.
+
+    :func:`ispace_zenoh.split.in_ugv_namespace` on both bridges' parameters (``sides``), and
+    the robot's uplink relay pointed at its moved input (``params`` changed in place), so
+    that several UGVs' bridges at one NC host do not each bring every robot the site's
+    clock and frames.
+    """
+    moved = in_ugv_namespace(robot, sides)
+    uplink = params.get(f'/{robot}/uplink')
+    if uplink is not None:
+        uplink['input_topic'] = moved.get(uplink['input_topic'], uplink['input_topic'])
+    return moved.get(CLOCK, CLOCK)
+
+
+def nc_remaps(clocks: Mapping[str, str]) -> Callable[[Placed], dict[str, str]]:
+    """Each node's remappings at the NC: its robot's bridged /clock; none at the site.
+
+    :param clocks: each robot's /clock topic at the NC (read when a node starts); a site-wide
+        node at the NC follows the first robot's.
+    """
+
+    def remaps(placed: Placed) -> dict[str, str]:
+        if placed.entry.at_site:
+            return {}
+        return {CLOCK: clocks[placed.robot or next(iter(clocks))]}
+    return remaps
 
 
 def bridge_command(robot: str, values: dict[str, Any], params_file: Path) -> list[str]:
@@ -167,7 +199,6 @@ def run_split(config: RunConfig, world: World, *, params: Params, out: Path,
 def _inner(job_file: Path) -> int:
     """The run inside the site namespace (the job this module's outer part wrote)."""
     from ispace_bringup.process_runner import run_domain, run_processes
-    from ispace_common.processes import stop_processes
     from ispace_common.signals import stop_on_signals
     from ispace_netns.hosts import Host, ros_env
 
@@ -183,53 +214,43 @@ def _inner(job_file: Path) -> int:
     clocks: dict[str, str] = {}  # each UGV's bridged /clock at the NC
     for i, rid in enumerate(robots):  # a pair of bridges per UGV, the NC's on its own port
         sides[rid] = split_bridges(
-            rid, endpoint=f'tls/{nc.address}:{PORT + i}', site_tls=str(Path(job['certs']) / SITE),
-            nc_tls=str(Path(job['certs']) / NC), transport=config.transport,
-            stamped=config.commands_stamped, evaluation=True, edge_at_site=config.edge_at_site,
-            diagnostics=i == 0)
-        moved = in_ugv_namespace(rid, sides[rid])
-        uplink = params[f'/{rid}/uplink']
-        uplink['input_topic'] = moved.get(uplink['input_topic'], uplink['input_topic'])
-        clocks[rid] = moved.get(CLOCK, CLOCK)
+            rid, endpoint=robot_endpoint(f'tls/{nc.address}:{PORT}', i),
+            site_tls=str(Path(job['certs']) / SITE), nc_tls=str(Path(job['certs']) / NC),
+            transport=config.transport, stamped=config.commands_stamped, evaluation=True,
+            edge_at_site=config.edge_at_site, diagnostics=i == 0)
+        clocks[rid] = take_in_namespace(rid, sides[rid], params)
     logs = Path(job['out']) / 'logs'
     logs.mkdir(parents=True, exist_ok=True)
     tmp = Path(job_file).parent
 
-    def launcher(placed: Placed, cmd: list[str],
+    def launcher(where: Where, cmd: list[str],
                  env: dict[str, str]) -> tuple[list[str], dict[str, str]]:
-        if placed.entry.at_site:  # here, on the site's domain
+        if where.host == 'site':  # here, on the site's domain
             return cmd, env
-        assert placed.robot is not None
-        remapped = [*cmd, '-r', f'{CLOCK}:={clocks[placed.robot]}']
-        wrapped: tuple[list[str], dict[str, str]] = nc.wrap(remapped, ros_env(nc_domain, env))
+        wrapped: tuple[list[str], dict[str, str]] = nc.wrap(cmd, ros_env(nc_domain, env))
         return wrapped
 
-    bridges: list[subprocess.Popen[bytes]] = []
-    site_env = ros_env(domain)
+    links: dict[str, tuple[Where, list[str]]] = {}
+    for rid in robots:
+        for side in ('nc', 'site'):
+            name = f'{rid}.{BRIDGE_NODE}_{side}'
+            links[name] = (Where(side, name), bridge_command(
+                rid, sides[rid][side], tmp / f'bridge_{rid}_{side}.yaml'))
     try:
-        for rid in robots:
-            for side, host, env in (('nc', nc, ros_env(nc_domain)), ('site', None, site_env)):
-                cmd = bridge_command(rid, sides[rid][side], tmp / f'bridge_{rid}_{side}.yaml')
-                if host is not None:
-                    cmd = host.command(cmd)
-                with open(logs / f'{rid}.{BRIDGE_NODE}_{side}.log', 'w') as fh:
-                    bridges.append(subprocess.Popen(cmd, env=env, stdout=fh,
-                                                    stderr=subprocess.STDOUT))
         with stop_on_signals():
             summary: Any = run_processes(
                 config, job['world'], params=params, out=Path(job['out']),
-                log=lambda s: print(s, flush=True), launcher=launcher, goal_listeners=1,
+                log=lambda s: print(s, flush=True), launcher=launcher, remaps=nc_remaps(clocks),
+                links=links, goal_listeners=1, mode='split',
                 summary={'mode': 'split', 'split': {
                     'how': 'netns', 'site': {'namespace': site.name, 'address': site.address,
                                              'domain_id': domain},
                     'nc': {'namespace': nc.name, 'address': nc.address,
                            'domain_id': nc_domain},
-                    'links': {rid: f'tls/{nc.address}:{PORT + i}'
+                    'links': {rid: robot_endpoint(f'tls/{nc.address}:{PORT}', i)
                               for i, rid in enumerate(robots)}}})
     except Exception as exc:  # handed to the outer process, which raises it
         summary = exc
-    finally:
-        stop_processes(bridges, timeout=5.0)
     Path(job['result']).write_bytes(pickle.dumps(summary))
     return 0
 

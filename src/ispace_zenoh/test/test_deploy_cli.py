@@ -2,9 +2,10 @@
 
 Each side is the shipped command on a ROS domain of its own, TLS on 127.0.0.1 between their
 bridges, with the certificates of one ``ispace certs`` deployment (sites ``lab`` and
-``intruder``, NC ``nc``). The site's own certificate moves the robot toward its goal (the
-positive control); a site presenting another certificate of the same CA under lab's keys,
-and a listener holding lab's certificate posing as the NC, move it 0 cm in 40 s.
+``intruder``, NC ``nc``). The site's own certificate moves both robots of a two-robot world
+toward their goals, each side's nodes in process groups (the positive control); a site
+presenting another certificate of the same CA under lab's keys, and a listener holding lab's
+certificate posing as the NC, move it 0 cm in 40 s.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from ispace_sim.world import load_world
 from ispace_zenoh.certs import make_deployment, write_deployment
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
@@ -81,24 +83,39 @@ def _localhost_discovery(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 class Watch:
-    """The robot's ground truth on a site's domain: how far it came toward its goal."""
+    """The robots' ground truth on a site's domain: how far each came toward its goal.
 
-    def __init__(self, domain: int) -> None:
+    :param goals: each robot's goal [m] (default: the default world's one robot).
+    """
+
+    def __init__(self, domain: int, goals: dict[str, tuple[float, float]] | None = None
+                 ) -> None:
         self.context = Context()
         rclpy.init(args=[], context=self.context, domain_id=domain)
         self.node = rclpy.create_node('watch', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.first: tuple[float, float] | None = None
-        self.farthest = 0.0  # [m] from its first seen position
-        self.closest = math.dist(START, GOAL)  # [m] to the goal
-        self.node.create_subscription(Odometry, '/ugv0/ground_truth', self._on_truth, 10)
+        self.goals = goals or {'ugv0': GOAL}
+        self.starts: dict[str, tuple[float, float]] = {}
+        self.gained = dict.fromkeys(self.goals, 0.0)  # [m] closer to its goal than at first
+        self.farthest = 0.0  # [m] from its first seen position (the first robot)
+        for rid in self.goals:
+            self.node.create_subscription(Odometry, f'/{rid}/ground_truth',
+                                          lambda m, rid=rid: self._on_truth(rid, m), 10)
 
-    def _on_truth(self, msg: Odometry) -> None:
+    @property
+    def first(self) -> tuple[float, float] | None:
+        """Where the first robot was first seen."""
+        return self.starts.get(next(iter(self.goals)))
+
+    def _on_truth(self, robot: str, msg: Odometry) -> None:
         p = (msg.pose.pose.position.x, msg.pose.pose.position.y)
-        self.first = self.first or p
-        self.farthest = max(self.farthest, math.dist(p, self.first))
-        self.closest = min(self.closest, math.dist(p, GOAL))
+        first = self.starts.setdefault(robot, p)
+        goal = self.goals[robot]
+        self.gained[robot] = max(self.gained[robot],
+                                 math.dist(first, goal) - math.dist(p, goal))
+        if robot == next(iter(self.goals)):
+            self.farthest = max(self.farthest, math.dist(p, first))
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -112,14 +129,16 @@ class Watch:
 
 @contextmanager
 def _pair(tmp: Path, nc_args: list[str], site_args: list[str], base: int,
-          codes: tuple[int, int] = (0, 0)) -> Iterator[tuple[Side, Side, Watch]]:
+          codes: tuple[int, int] = (0, 0),
+          goals: dict[str, tuple[float, float]] | None = None
+          ) -> Iterator[tuple[Side, Side, Watch]]:
     """An NC and a site (domains ``base + 41`` and ``base``) and a watch on the site's."""
     port = _free_port()
     sides = [Side(tmp, 'nc', ['nc', '--listen', f'tls/127.0.0.1:{port}', '--site', 'lab',
                               *nc_args], base + 41),
              Side(tmp, 'site', ['site', '--connect', f'tls/127.0.0.1:{port}', '--site', 'lab',
                                 *site_args], base)]
-    watch = Watch(base)
+    watch = Watch(base, goals)
     try:
         yield sides[0], sides[1], watch
     finally:
@@ -136,24 +155,31 @@ LINK = ['--uplink-delay', '0.15', '--downlink-delay', '0.1', '--jitter', '0.02',
         '0.05']  # the link options of ispace run, the same on both ends
 
 
-def test_the_site_s_own_certificate_moves_the_robot_toward_its_goal(
+def test_the_site_s_own_certificate_moves_every_robot_toward_its_goal(
         tmp_path: Path, deployment: Path) -> None:
+    world = load_world('crossing')
+    goals = {r.id: (r.goal[0], r.goal[1]) for r in world.robots if r.goal is not None}
+    assert len(goals) == 2
     figures = tmp_path / 'figures'
-    with _pair(tmp_path, ['--certs', str(deployment / 'nc'), *LINK],
-               ['--certs', str(deployment / 'lab'), *LINK, '--out', str(figures)],
-               _base()) as (nc, site, watch):
+    common = [*LINK, '--world', 'crossing', '--groups', 'robot']
+    with _pair(tmp_path, ['--certs', str(deployment / 'nc'), *common],
+               ['--certs', str(deployment / 'lab'), *common, '--out', str(figures)],
+               _base(), goals=goals) as (nc, site, watch):
         deadline = time.monotonic() + DEADLINE
-        while (watch.closest > math.dist(START, GOAL) - 0.3 and time.monotonic() < deadline
+        while (min(watch.gained.values()) < 0.3 and time.monotonic() < deadline
                and nc.proc.poll() is None and site.proc.poll() is None):
             watch.spin(0.2)
         assert nc.proc.poll() is None and site.proc.poll() is None, (nc.text(), site.text())
-        assert watch.closest <= math.dist(START, GOAL) - 0.3, (watch.closest, nc.text(),
-                                                                site.text())
+        assert min(watch.gained.values()) >= 0.3, (watch.gained, nc.text(), site.text())
+    # the NC's nodes of each robot in one process, the site's in another
+    assert 'nodes in 2 process(es)' in nc.text() and 'nodes in 1 process(es)' in site.text()
     # the site's figures, written when it stopped, from its ground truth
     summary = json.loads((figures / 'summary.json').read_text())
-    robot = summary['robots']['ugv0']
-    assert robot['path_length_m'] >= 0.25 and robot['samples'] > 10, robot
-    assert robot['distance_to_goal_m'] <= math.dist(START, GOAL) - 0.25, robot
+    for rid, goal in goals.items():
+        robot = summary['robots'][rid]
+        assert robot['path_length_m'] >= 0.25 and robot['samples'] > 10, robot
+        start = watch.starts[rid]
+        assert robot['distance_to_goal_m'] <= math.dist(start, goal) - 0.25, robot
     assert (figures / 'trajectory.csv').read_text().startswith('robot,t,x,y,theta')
 
 

@@ -73,7 +73,7 @@ def test_two_sites_through_one_router_both_get_commands(tmp_path: Path) -> None:
     assert goal is not None
     with Fleet(2, tmp_path, clock_period=0.05) as fleet:  # 50 ms ticks: less CPU
         r = measure(fleet, goal, window=1.0, settle=0.0, start_timeout=START_TIMEOUT)
-    logs = {p.name: p.read_text()[-400:] for p in tmp_path.glob('*.log')}
+    logs = {p.name: p.read_text()[-400:] for p in tmp_path.rglob('*.log')}
     assert r['ok'], f'{r.get("reason")}; logs: {yaml.safe_dump(logs)}'
     assert [s['site'] for s in r['sites']] == ['site0', 'site1']
     for s in r['sites']:

@@ -96,3 +96,14 @@ def test_an_empty_ugv_in_the_root_namespace_is_refused() -> None:
     with pytest.raises(ParameterError, match='ugv'):
         bridge_settings(values, namespace='/', resolve=lambda t: t)
     assert bridge_settings(values, namespace='/ugv2', resolve=lambda t: t).ugv == 'ugv2'
+
+
+def test_each_robot_of_a_site_meets_its_nc_on_a_port_of_its_own() -> None:
+    from ispace_zenoh.session import robot_endpoint
+
+    assert robot_endpoint('tls/0.0.0.0:7447', 0) == 'tls/0.0.0.0:7447'
+    assert robot_endpoint('tls/nc.example.org:7447', 3) == 'tls/nc.example.org:7450'
+    assert robot_endpoint('tcp/[::1]:9000', 1) == 'tcp/[::1]:9001'
+    for bad in ('tls/host', 'tls/host:port', 'host:7447', 'tls/host:65535'):
+        with pytest.raises(ValueError):
+            robot_endpoint(bad, 1)
