@@ -64,9 +64,6 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, live: bool = False) -> Non
                        help='the site and the NC on two hosts joined only by Zenoh over TLS, '
                             'each on a ROS domain of its own (netns: two network namespaces '
                             'of this machine; needs root); a processes run')
-        p.add_argument('--edge-at-site', action='store_true',
-                       help='perception at the site: the uplink carries the edge map (1-bit '
-                            'PNG) and the pose instead of frames (Sec. VII)')
         p.add_argument('--respawn', action='store_true',
                        help='with --processes: start a node that dies again (not the sim)')
         add_group_option(p)
@@ -96,7 +93,7 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, live: bool = False) -> Non
 
 
 def add_link_options(p: argparse.ArgumentParser) -> None:
-    """The links' options: delays, jitter, loss, the NC preset, its compensation, --params.
+    """The links' options: delays, jitter, loss, the NC, --params, what the uplink carries.
 
     Shared by every way of starting the loop (``ispace run``, the live loops, ``ispace site``
     and ``ispace nc``), so each takes the same link settings.
@@ -114,6 +111,9 @@ def add_link_options(p: argparse.ArgumentParser) -> None:
     p.add_argument('--compensation', choices=('none', 'gsm', 'predictor'),
                    help="delay compensation (default: the controller's)")
     p.add_argument('--params', help='ROS 2 parameter YAML for any node')
+    p.add_argument('--edge-at-site', action='store_true',
+                   help='perception at the site: the uplink carries the edge map (1-bit '
+                        'PNG) and the pose instead of frames (Sec. VII)')
 
 
 def add_group_option(p: argparse.ArgumentParser) -> None:
@@ -157,8 +157,7 @@ def loop_config(args: argparse.Namespace) -> RunConfig:
         extra = dict(realtime=args.realtime, processes=args.processes,
                      time_limit=args.time_limit, out=Path(args.out),
                      overwrite=args.overwrite, respawn=args.respawn, split=args.split,
-                     grouping=args.grouping,
-                     edge_at_site=args.edge_at_site)
+                     grouping=args.grouping)
     return RunConfig(
         world=args.world or 'default', goal=tuple(args.goal) if args.goal else None,
         start=tuple(args.start) if args.start else None, uplink_delay=up, downlink_delay=down,
@@ -168,7 +167,7 @@ def loop_config(args: argparse.Namespace) -> RunConfig:
         transport=args.transport, record=Path(args.record) if args.record else None,
         command_latency=args.command_latency, camera_noise=args.camera_noise,
         start_jitter=args.start_jitter, nc=args.nc, sensing_radius=args.sensing_radius,
-        cameras=args.cameras, **extra)
+        cameras=args.cameras, edge_at_site=getattr(args, 'edge_at_site', False), **extra)
 
 
 def open_graph(args: argparse.Namespace, parser: argparse.ArgumentParser | None = None) -> Any:

@@ -50,7 +50,9 @@ def test_link_followups_are_the_parameters_a_run_of_those_delays_gets(tmp_path) 
 
 
 def test_hold_through_the_parameter_service_stops_the_robot_and_release_resumes() -> None:
-    live = live_loop(RunConfig(world='default'), world_goals=True)
+    # the live loop of the --edge-at-site graph (the console's and Foxglove's tests take the
+    # other)
+    live = live_loop(RunConfig(world='default', edge_at_site=True), world_goals=True)
     track: list[tuple[float, float]] = []
     probe = Node('live_probe', context=live.context)
     probe.create_subscription(Odometry, '/ugv0/ground_truth', lambda m: track.append(
@@ -58,6 +60,7 @@ def test_hold_through_the_parameter_service_stops_the_robot_and_release_resumes(
     live.add(probe)
     live.start()
     try:
+        assert '/ugv0/edge_decoder' in live.nodes
         start = live.world.robots[0].start[:2]
         assert _wait(lambda: bool(track) and math.dist(track[-1], start) > 0.15, 30.0), \
             'the robot did not leave its start for its world goal'

@@ -85,9 +85,6 @@ def _add(subparsers: Any, side: str) -> None:
     # delay, the site's robot plays the commands out
     add_link_options(p)
     add_model_options(p)
-    p.add_argument('--edge-at-site', action='store_true',
-                   help='perception at the site: the uplink carries the edge map and the pose '
-                        'instead of frames (the same on both hosts: checked)')
     add_group_option(p)
     if side == 'site':
         p.add_argument('--out', metavar='DIR', dest='figures',
@@ -110,7 +107,7 @@ def _parameters(args: argparse.Namespace, tmp: Path) -> tuple[Any, Any, dict[str
     from ispace_bringup.live_cli import loop_config
 
     config = dataclasses.replace(loop_config(args), processes=True, out=tmp,
-                                 edge_at_site=args.edge_at_site, grouping=args.grouping)
+                                 grouping=args.grouping)
     world, world_file = prepare_world(config, tmp)
     return config, world, node_parameters(config, world_file)
 
