@@ -37,8 +37,11 @@ typecheck: $(STAMP)
 chromium:
 	@sh tools/ensure_chromium.sh
 
+# Two pytest workers (pytest-xdist): the tests marked `host` (processes, DDS domains, ports,
+# namespaces, paced runs) one at a time on one of them, the rest spread over both.
+PYTEST_WORKERS ?= 2
 test: lint typecheck chromium
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup
 
 # The whole loop on the default world with 0.3 s of delay, headless.
 demo: $(STAMP)

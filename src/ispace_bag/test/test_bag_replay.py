@@ -104,6 +104,7 @@ def test_replay_publishes_the_recorded_bytes(ros, tmp_path: Path) -> None:
     assert list(late[0].data) == [0, 100, 100, 0]
 
 
+@pytest.mark.host
 def test_rate_two_halves_the_wall_time(ros, tmp_path: Path) -> None:
     bag = make_bag(tmp_path / 'bag', span=1.0, n=21)
     sink = Sink(ros, {'/a': Twist})

@@ -27,6 +27,8 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability
 from std_msgs.msg import String
 
+pytestmark = pytest.mark.host
+
 ISPACE = Path(sys.executable).parent / 'ispace'
 
 

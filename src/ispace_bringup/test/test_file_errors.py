@@ -25,6 +25,8 @@ from ispace_bringup.cli import main
 from ispace_common.qos import COMMAND_QOS
 from rclpy.serialization import serialize_message
 
+pytestmark = pytest.mark.host
+
 ISPACE = str(Path(sys.executable).parent / 'ispace')
 DOMAIN = '62'
 GOOD_WORLD = {

@@ -15,6 +15,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
+pytestmark = pytest.mark.host
+
 # a domain of this test process only (processes runs use 100-199)
 DOMAIN = 200 + os.getpid() % 15
 

@@ -6,6 +6,10 @@ each package's tests have the same fixtures and the same isolation. On import it
 every test's rclpy Context deaf to any other (``ROS_AUTOMATIC_DISCOVERY_RANGE=OFF``, before
 rclpy is imported; a test that starts processes sets ``LOCALHOST`` and a private domain for
 them) and buffers rcutils' log stream.
+
+Tests marked ``host`` use what the whole machine shares (processes on DDS domains, ports,
+network namespaces, the wall clock's pace); under pytest-xdist (``make test`` runs two
+workers) they all go to one worker, one at a time, while the other takes the rest.
 """
 
 from __future__ import annotations
@@ -19,6 +23,24 @@ os.environ.setdefault('RCUTILS_LOGGING_BUFFERED_STREAM', '1')
 import pytest  # after the environment: rclpy reads it when imported
 
 from ispace_common.testing import RosHarness
+
+HOST_GROUP = 'host'
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Register the ``host`` marker."""
+    config.addinivalue_line(
+        'markers', 'host: uses what the machine shares (processes, DDS domains, ports, '
+        'namespaces, the wall clock): one at a time under pytest-xdist')
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Put every ``host`` test into one xdist group (``--dist loadgroup``), when xdist runs."""
+    if not config.pluginmanager.hasplugin('xdist'):
+        return
+    for item in items:
+        if item.get_closest_marker('host') is not None:
+            item.add_marker(pytest.mark.xdist_group(HOST_GROUP))
 
 
 @pytest.fixture

@@ -6,7 +6,10 @@ import signal
 import subprocess
 import sys
 
+import pytest
 from ispace_common.processes import stop_processes
+
+pytestmark = pytest.mark.host
 
 POLITE = 'import time\nwhile True: time.sleep(0.01)'
 STUBBORN = ('import signal, sys, time\nsignal.signal(signal.SIGTERM, signal.SIG_IGN)\n'

@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.host
+
 # The bounds.
 FIRST_PAINT_S = 3.0
 MIN_FPS = 4.0

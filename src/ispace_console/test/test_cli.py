@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 from ispace_console.cli import add_command, shown_host
 
+pytestmark = pytest.mark.host
+
 
 def console(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
     """(exit status, stderr) of ``ispace console ARGV`` run in this process."""

@@ -36,6 +36,8 @@ from ispace_console.protocol import unpack_binary
 from ispace_console.server import ConsoleServer, ServerThread
 from rclpy.node import Node
 
+pytestmark = pytest.mark.host
+
 WAIT = 20.0  # [s] bound on any wait for the loop (a busy machine)
 
 
@@ -85,6 +87,13 @@ def until(condition: Callable[[], bool], timeout: float = WAIT) -> bool:
     return True
 
 
+def _holds(condition: Callable[[], bool]) -> bool:
+    try:
+        return bool(condition())
+    except LookupError:
+        return False
+
+
 class Client:
     """An aiohttp WebSocket client that files what it receives by type."""
 
@@ -94,8 +103,12 @@ class Client:
         self.binaries: list[tuple[dict[str, Any], bytes]] = []
 
     async def until(self, condition: Callable[[], bool], timeout: float = WAIT) -> bool:
+        """Read messages until ``condition`` holds or ``timeout`` [s] passes.
+
+        A condition on a message not received yet (``c.of('state')[-1]``) does not hold.
+        """
         deadline = time.monotonic() + timeout
-        while not condition():
+        while not _holds(condition):
             left = deadline - time.monotonic()
             if left <= 0:
                 return False

@@ -20,6 +20,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 
+pytestmark = pytest.mark.host
+
 
 def twist(i: int) -> Twist:
     return Twist(linear=Vector3(x=float(i), y=0.5), angular=Vector3(z=-0.25 * i))

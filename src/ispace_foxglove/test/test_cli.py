@@ -13,6 +13,8 @@ import time
 import pytest
 from ispace_foxglove.cli import run
 
+pytestmark = pytest.mark.host
+
 ISPACE = os.path.join(os.path.dirname(sys.executable), 'ispace')
 WAIT = 30.0  # [s] for the loop to build and the server to listen, on a busy machine
 

@@ -16,6 +16,8 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Bool
 
+pytestmark = pytest.mark.host
+
 WAIT = 20.0  # [s] of wall time for the loop's first frames on a busy machine
 # What a Foxglove user sees of the loop: topic -> schema
 EXPOSED = {

@@ -23,6 +23,8 @@ from ispace_netns.hosts import HostPair, free_network, ros_env
 
 from ispace_netns import hosts
 
+pytestmark = pytest.mark.host
+
 REASON = hosts.unavailable_reason()
 needs_netns = pytest.mark.skipif(REASON is not None, reason=str(REASON))
 PREFIX = 'ispacetest'

@@ -96,6 +96,7 @@ def test_without_commands_the_robot_comes_to_rest(ros) -> None:
     assert sim.sim.pose('ugv0')[0] == pytest.approx(x1, abs=1e-6)
 
 
+@pytest.mark.host
 def test_real_time_factor_one_paces_to_the_wall_clock(ros) -> None:
     sim = _sim(ros, world='default', real_time_factor=1.0)
     clocks: list[float] = []

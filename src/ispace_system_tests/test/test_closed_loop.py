@@ -101,6 +101,7 @@ def test_start_facing_away_reverses_and_arrives(tmp_path: Path) -> None:
     assert s['collisions'] == 0
 
 
+@pytest.mark.host
 def test_same_seed_same_figures_and_realtime_agrees(tmp_path: Path) -> None:
     kw = dict(world='default', uplink_delay=0.15, downlink_delay=0.15, jitter=0.05, seed=7,
               time_limit=30.0, **SHORT)

@@ -8,6 +8,9 @@ import sys
 from pathlib import Path
 
 import cv2
+import pytest
+
+pytestmark = pytest.mark.host
 
 BIN = Path(sys.executable).parent
 

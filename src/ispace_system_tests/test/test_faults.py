@@ -20,12 +20,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pytest
 import rclpy
 from ispace_bringup.config import RunConfig
 from ispace_bringup.runners import Live
 from ispace_bringup.system import run
 from ispace_control.control_node import WATCHDOG_PERIOD
 from rclpy.parameter import Parameter
+
+pytestmark = pytest.mark.host
 
 CMD_TIMEOUT = 0.5  # [s] the sim's default watchdog
 # [s] wheels at their 15 rad/s limit braked at 40 rad/s^2 (the default robot), plus a step

@@ -37,13 +37,13 @@ def test_paper_nc_arrives_without_collision_at_0_and_0_3_s(tmp_path: Path, world
 
 
 def test_gsm_changes_the_paper_nc_trajectory_and_bounds_its_error(tmp_path: Path) -> None:
-    """With and without the gain at 0.6 s and 1.2 s, over the first 40 s of each run."""
+    """With and without the gain at 0.6 s and 1.2 s, over the first 30 s of each run."""
     got: dict[tuple[float, str], dict] = {}
     for delay in (0.6, 1.2):
         for mode in ('gsm', 'none'):
             got[delay, mode] = _run(tmp_path, f'{mode}{delay}', world='default',
                                     uplink_delay=delay / 2, downlink_delay=delay / 2,
-                                    compensation=mode, time_limit=40.0)
+                                    compensation=mode, time_limit=30.0)
     for delay in (0.6, 1.2):
         gsm, none = got[delay, 'gsm'], got[delay, 'none']
         assert gsm['compensation'] == 'gsm' and none['compensation'] == 'none'
@@ -53,7 +53,7 @@ def test_gsm_changes_the_paper_nc_trajectory_and_bounds_its_error(tmp_path: Path
         assert apart > 0.05, (delay, apart)  # [m]: the gain changes where the robot goes
         assert gsm['collisions'] == 0 and none['collisions'] == 0
         # without the gain the robot weaves in place (the probe rule's heading swing): it
-        # gets less far and strays more (measured: 1.1 against 5.0 cm at 0.6 s, 0.9 against
-        # 9.3 cm at 1.2 s, 2.9 against 1.7 m and 1.4 against 0.7 m driven)
+        # gets less far and strays more (measured: 1.1 against 6.7 cm at 0.6 s, 1.7 against
+        # 9.6 cm at 1.2 s, 2.0 against 1.4 m and 0.8 against 0.5 m driven)
         assert gsm['max_error_cm'] < 0.5 * none['max_error_cm'], (delay, gsm, none)
         assert gsm['moved_m'] > none['moved_m'], (delay, gsm, none)

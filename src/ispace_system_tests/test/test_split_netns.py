@@ -18,6 +18,8 @@ from ispace_netns.hosts import namespaces, unavailable_reason
 from ispace_zenoh.split import bridge_parameters, typed
 from ispace_zenoh.split_runner import evaluation_topics, split_bridges
 
+pytestmark = pytest.mark.host
+
 REASON = unavailable_reason()
 needs_netns = pytest.mark.skipif(REASON is not None, reason=str(REASON))
 
@@ -56,7 +58,9 @@ def test_split_is_a_processes_run_not_an_in_process_one(tmp_path: Path) -> None:
 
 @needs_netns
 def test_split_run_arrives_as_the_paced_run_in_one_process(tmp_path: Path) -> None:
-    kw = dict(world='default', uplink_delay=0.15, downlink_delay=0.15, time_limit=60.0)
+    # a short route around the red block (~5 s of driving): both runs are paced by the clock
+    kw = dict(world='default', goal=(2.0, 0.3), start=(0.45, 0.45, 0.0), uplink_delay=0.15,
+              downlink_delay=0.15, time_limit=30.0)
     paced = run(RunConfig(out=tmp_path / 'paced', realtime=True, **kw), log=lambda s: None)
     split = run(RunConfig(out=tmp_path / 'split', split='netns', **kw), log=lambda s: None)
     assert paced['reached'] and split['reached'], (paced['reason'], split['reason'])

@@ -27,6 +27,8 @@ from ispace_zenoh.session import open_session, session_config
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 
+pytestmark = pytest.mark.host
+
 BRIDGE = str(Path(sys.executable).parent / 'ispace-bridge')
 WAIT = 30.0  # [s] for the bridge to start and a sample to cross (a busy machine)
 BIG = 32 * 1024 * 1024  # [bytes]

@@ -26,6 +26,8 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Image
 
+pytestmark = pytest.mark.host
+
 WAIT = 10.0  # [s] bound of every wait (a busy machine)
 SITE_OUT = '/camera/image_raw,twist,edge_map'
 # what the NC republishes them as: its own configuration's types, never the sender's

@@ -30,6 +30,8 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from ispace_zenoh import certs, certs_cli
 
+pytestmark = pytest.mark.host
+
 NOW = dt.datetime(2026, 6, 1, tzinfo=dt.timezone.utc)
 SKEW = dt.timedelta(hours=1)  # certificates start this much before now
 HOSTS = ['nc.example.org', '10.0.0.2', '::1']

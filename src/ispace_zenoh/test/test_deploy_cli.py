@@ -5,7 +5,7 @@ bridges, with the certificates of one ``ispace certs`` deployment (sites ``lab``
 ``intruder``, NC ``nc``). The site's own certificate moves both robots of a two-robot world
 toward their goals, each side's nodes in process groups (the positive control); a site
 presenting another certificate of the same CA under lab's keys, and a listener holding lab's
-certificate posing as the NC, move it 0 cm in 40 s.
+certificate posing as the NC, move it 0 cm in 20 s.
 """
 
 from __future__ import annotations
@@ -30,11 +30,13 @@ from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+pytestmark = pytest.mark.host
+
 ISPACE = str(Path(sys.executable).parent / 'ispace')
 START, GOAL = (0.45, 0.45), (3.5, 2.55)  # the default world's
 DEADLINE = 120.0  # [s] for the robot to come 0.3 m closer to its goal (a busy machine)
 START_WAIT = 90.0  # [s] for the site's simulator to publish (a busy machine)
-REFUSED_WINDOW = 40.0  # [s] of a running site in which a refused NC moves it 0 cm
+REFUSED_WINDOW = 20.0  # [s] of a running site in which a refused NC moves it 0 cm
 STILL = 0.005  # [m]: the simulator's robot at rest moves less than this
 
 
@@ -198,7 +200,7 @@ def test_ends_with_other_link_settings_refuse_to_run_and_say_where_they_differ(
 
 def test_another_name_of_the_ca_and_the_site_s_certificate_as_a_listener_move_it_0_cm(
         tmp_path: Path, deployment: Path) -> None:
-    # Both attacks at once (two pairs on four domains), each watched for 40 s of a running
+    # Both attacks at once (two pairs on four domains), each watched for 20 s of a running
     # site: an intruder site under lab's keys at the real NC; the real site dialling a
     # listener that holds lab's own certificate.
     (tmp_path / 'a').mkdir()

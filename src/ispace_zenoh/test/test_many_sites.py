@@ -19,6 +19,8 @@ from ispace_zenoh.many_sites import (
 )
 from ispace_zenoh.many_sites_probe import measure
 
+pytestmark = pytest.mark.host
+
 START_TIMEOUT = 120.0  # [s]: 19 processes start on two busy cores
 
 

@@ -24,6 +24,8 @@ from ispace_zenoh.certs import make_deployment, write_deployment
 from ispace_zenoh.router import router_config
 from rclpy.parameter import Parameter
 
+pytestmark = pytest.mark.host
+
 WAIT = 15.0  # [s] bound of every wait (a busy machine)
 QUIET = 1.0  # [s] without a sample that must not come, after the one that must
 TWIST = 'geometry_msgs/msg/Twist'

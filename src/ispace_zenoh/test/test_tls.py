@@ -28,6 +28,8 @@ from ispace_zenoh.tls import Grant, TlsFiles
 
 from ispace_zenoh import certs, tls
 
+pytestmark = pytest.mark.host
+
 # The ends of the ``tls_certs`` deployments (conftest.py).
 SITE, OTHER_SITE = 'site-alpha', 'site-beta'
 NC, INTRUDER, ROUTER = 'nc-omega', 'intruder', 'router-x'

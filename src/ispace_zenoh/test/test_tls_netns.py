@@ -23,7 +23,7 @@ from ispace_netns import hosts
 from ispace_zenoh import certs, tls
 
 REASON = hosts.unavailable_reason()
-pytestmark = pytest.mark.skipif(REASON is not None, reason=str(REASON))
+pytestmark = [pytest.mark.host, pytest.mark.skipif(REASON is not None, reason=str(REASON))]
 SITE, NC = 'site-alpha', 'nc-omega'
 KEY = f'ispace/{SITE}/ugv0/camera/image_raw_secret'
 MARKER = b'ISPACE-VETH-MARKER-'
