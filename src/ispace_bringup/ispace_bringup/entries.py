@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
+from ispace_evaluation.latency import Stage
 from ispace_sim.world import RobotSpec, World
 
 if TYPE_CHECKING:
@@ -160,6 +161,10 @@ class Placed(NamedTuple):
     def fqn(self) -> str:
         """The fully qualified node name, the key of its parameters."""
         return f'/{self.robot}/{self.entry.name}' if self.robot else f'/{self.entry.name}'
+
+    def stage(self) -> Stage:
+        """The node as a stage of the latency figures (its work callbacks)."""
+        return Stage(self.entry.name, self.fqn, self.entry.work, self.entry.command_path)
 
     def value(self, params: Mapping[str, Mapping[str, Any]], name: str) -> Any:
         """The node's parameter ``name`` in a run: the run's value, else its declared default."""

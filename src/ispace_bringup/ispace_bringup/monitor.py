@@ -9,7 +9,7 @@ the overlay picture.
 For the latency figures it notes (sim and wall time) when each capture stamp reaches it on
 the site's camera stream, the NC's image (with ``nc_image``), ``nc/cmd_vel`` and the robot's
 ``cmd_vel``, and the wall time of every /clock tick it hears (a frame is captured at its
-tick): each frame's capture-to-command time (:func:`~ispace_bringup.latency.frame_latency`).
+tick): each frame's capture-to-command time (:func:`~ispace_evaluation.latency.frame_latency`).
 With ``stamps``
 it also notes the pose, edge map and field (the stages of a run with one process per node).
 With ``diagnostics`` it reads the relays' counters and the perception and planner figures
@@ -87,7 +87,7 @@ class Monitor:
     :param transport: what the uplink carries (the NC's image topic); ``edges``: the encoded
         edge maps of ``--edge-at-site``, stamped with their frame's capture.
     :param nc_image: note the NC image's arrivals without ``stamps`` (a delaying uplink's
-        release, for :func:`~ispace_bringup.latency.frame_latency`).
+        release, for :func:`~ispace_evaluation.latency.frame_latency`).
     :param picture: turns a decoded camera frame into the picture of the edge map's grid (a
         camera array's tiled views into one top-down picture); None: the frame is that.
     """

@@ -22,6 +22,13 @@ import rclpy
 from ispace_common.input_guard import DIAGNOSTICS_PERIOD as GUARD_PERIOD
 from ispace_common.lifecycle import ACTIVE
 from ispace_common.signals import stop_requested
+from ispace_evaluation.latency import (
+    capture_to_command,
+    frame_latency_figures,
+    planner_figures,
+    stamp_keep_up,
+    stamp_latency,
+)
 from ispace_sim.world import World
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -31,13 +38,6 @@ from ispace_bringup.core import Launcher, Params, Remaps, RunCore
 from ispace_bringup.entries import topic_name
 from ispace_bringup.executors import CallbackTimer
 from ispace_bringup.graph import DIAGNOSTICS_PERIOD, RUN_OUTPUTS, expand, place
-from ispace_bringup.latency import (
-    capture_to_command,
-    frame_latency_figures,
-    planner_figures,
-    stamp_keep_up,
-    stamp_latency,
-)
 from ispace_bringup.monitor import Monitor, monitor_node
 from ispace_bringup.placement import Grouping, Where, placement
 from ispace_bringup.results import Log, conclude

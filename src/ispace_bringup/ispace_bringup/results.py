@@ -4,7 +4,7 @@ The folder holds ``trajectory.csv`` (every ground-truth sample with the NC's est
 delivered command and the distance to the ideal path), ``ideal_path.csv``,
 ``summary.json`` (see README.md), ``overlay.png`` and ``error.png``; with several robots
 :mod:`ispace_bringup.fleet_results` writes them. The latency figures are
-:mod:`ispace_bringup.latency`'s.
+:mod:`ispace_evaluation.latency`'s.
 """
 
 from __future__ import annotations

@@ -22,6 +22,14 @@ import cv2
 import numpy as np
 import rclpy
 from ispace_common.rclpy_shim import share_time_source
+from ispace_evaluation.latency import (
+    capture_to_command,
+    frame_latency,
+    frame_latency_figures,
+    keep_up,
+    latency_figures,
+    planner_figures,
+)
 from ispace_sim.world import World
 from numpy.typing import NDArray
 from rclpy.context import Context
@@ -34,14 +42,6 @@ from ispace_bringup.core import Params, RunCore, bring_up
 from ispace_bringup.entries import Placed
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor, deliver_latched
 from ispace_bringup.graph import expand, place
-from ispace_bringup.latency import (
-    capture_to_command,
-    frame_latency,
-    frame_latency_figures,
-    keep_up,
-    latency_figures,
-    planner_figures,
-)
 from ispace_bringup.monitor import Monitor, monitor_node
 from ispace_bringup.placement import placement
 from ispace_bringup.results import Log, conclude
@@ -208,7 +208,7 @@ def _figures(config: RunConfig, nodes: dict[str, Any], timer: CallbackTimer, *,
     return {
         'dropped_uplink': sum(f['dropped_uplink'] for f in fleet),
         'dropped_downlink': sum(f['dropped_downlink'] for f in fleet),
-        **latency_figures(timer.times, stages, frames),
+        **latency_figures(timer.times, [p.stage() for p in stages], frames),
         'frame_latency_ms': own['frame_latency_ms'],
         'wall_time_s': round(wall, 3),
         'mode': 'realtime' if config.realtime else 'lockstep',

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from ispace_bringup.config import RunConfig
 from ispace_bringup.graph import expand
-from ispace_bringup.latency import latency_figures
 from ispace_bringup.results import conclude
 from ispace_bringup.run_state import RunState, Sample
+from ispace_evaluation.latency import latency_figures
 
 
 def _state() -> RunState:
@@ -58,7 +58,7 @@ def test_a_run_without_an_ideal_path_has_no_error_figures(tmp_path: Path) -> Non
 
 def test_latency_adds_the_work_of_each_stage_and_leaves_the_planner_off_the_command_path(
 ) -> None:
-    stages = [p for p in expand(['ugv0']) if p.entry.work]
+    stages = [p.stage() for p in expand(['ugv0']) if p.entry.work]
     times = {('/camera', 'timer'): [0.001, 0.003, 0.002],
              ('/ugv0/uplink', 'compressed'): [0.0005], ('/ugv0/uplink', 'timer'): [0.0005],
              ('/ugv0/planner', 'edge_map'): [0.010],
@@ -76,7 +76,7 @@ def test_latency_adds_the_work_of_each_stage_and_leaves_the_planner_off_the_comm
 
 def test_each_frame_counts_from_its_capture_tick_to_its_command_less_the_links_holds(
 ) -> None:
-    from ispace_bringup.latency import frame_latency, frame_latency_figures
+    from ispace_evaluation.latency import frame_latency, frame_latency_figures
 
     # frames captured at 1, 2, 3 s (their ticks heard at wall 101, 102, 103 s); 0.1 s links
     ticks, arrivals = {}, {e: {} for e in ('frame', 'image', 'sent', 'delivered')}
@@ -100,7 +100,7 @@ def test_each_frame_counts_from_its_capture_tick_to_its_command_less_the_links_h
 
 
 def test_the_planner_keys_from_its_solve_figures() -> None:
-    from ispace_bringup.latency import keep_up, planner_figures
+    from ispace_evaluation.latency import keep_up, planner_figures
 
     stats = {'maps_skipped': 4, 'solves': 11, 'maps_unchanged': 2, 'maps_corrected': 7,
              'maps_full': 1, 'maps_sor': 0, 'solve_ms_p50': '3.500', 'solve_ms_p90': '9.250'}
@@ -111,7 +111,7 @@ def test_the_planner_keys_from_its_solve_figures() -> None:
     none = planner_figures(None)
     assert none['planner_incremental_share'] is None and none['planner_ms']['p50'] is None
     assert keep_up(200, 199) == 0.995 and keep_up(0, 0) is None and keep_up(5, None) is None
-    from ispace_bringup.latency import stamp_keep_up
+    from ispace_evaluation.latency import stamp_keep_up
 
     # 30 Hz: stamps on 10 ms ticks 30 or 40 ms apart; 2 of 31 frames not processed
     stamps = [round(k * 1e9 / 30, -7) for k in range(31) if k not in (7, 20)]
@@ -120,7 +120,7 @@ def test_the_planner_keys_from_its_solve_figures() -> None:
 
 
 def test_stage_figures_and_capture_to_command_from_the_stamps() -> None:
-    from ispace_bringup.latency import capture_to_command, stamp_latency
+    from ispace_evaluation.latency import capture_to_command, stamp_latency
 
     # three frames captured at 1, 2, 3 s; 0.1 s links, 10 ms perception, 2 ms control
     arrivals: dict[str, dict[int, tuple[float, float]]] = {

@@ -2,7 +2,9 @@
 
 Every package.xml is well formed and declares what its package imports; the packages'
 dependencies have no cycle (colcon orders them); no module imports a private (``_name``)
-name or module of another ispace package; every ``ispace.commands`` entry point loads.
+name or module of another ispace package; every ``ispace.commands`` entry point loads; no
+package holds more than a fifth of the source lines, and bringup (the graph, configuration,
+runners and CLI) no more than 15 %.
 """
 
 from __future__ import annotations
@@ -126,6 +128,20 @@ def test_no_module_imports_a_private_name_of_another_package() -> None:
     files = [f for folder in ('src', 'bench', 'tools') for f in (ROOT / folder).rglob('*.py')]
     found = [line for f in sorted(files) for line in _private_imports(f)]
     assert not found, 'private names imported across packages:\n' + '\n'.join(found)
+
+
+def _source_lines(package: str) -> int:
+    """The lines of a package's modules (its Python package folder; not tests, not setup.py)."""
+    return sum(len(f.read_text().splitlines())
+               for f in (SRC / package / package).rglob('*.py'))
+
+
+def test_no_package_holds_more_than_its_share_of_the_source() -> None:
+    lines = {p: _source_lines(p) for p in PACKAGES}
+    total = sum(lines.values())
+    share = {p: n / total for p, n in lines.items()}
+    assert share['ispace_bringup'] <= 0.15, (lines['ispace_bringup'], total)
+    assert max(share.values()) <= 0.20, sorted(share.items(), key=lambda kv: -kv[1])[:3]
 
 
 def _entry_points(package: str) -> dict[str, list[str]]:

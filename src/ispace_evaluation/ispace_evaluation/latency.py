@@ -9,11 +9,26 @@ or the monitor's arrivals of each capture stamp at each stage; the summary's
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ispace_bringup.entries import Placed
+
+@dataclass(frozen=True)
+class Stage:
+    """A node on a frame's way from the camera to the command.
+
+    :param name: the stage's name in the figures (the graph entry's, e.g. ``planner``).
+    :param fqn: the node's fully qualified name (its callbacks' key in :data:`CallbackTimes`).
+    :param work: the last parts of the topic names (or ``timer``) of its work callbacks.
+    :param command_path: whether the command waits for it (the planner's field does not).
+    """
+
+    name: str
+    fqn: str
+    work: tuple[str, ...]
+    command_path: bool
 
 # (fully qualified node name, last part of the topic name or 'timer') -> durations [s]
 CallbackTimes = Mapping[tuple[str, str], Sequence[float]]
@@ -25,19 +40,19 @@ def _quantile_ms(values: Sequence[float], q: float) -> float:
     return round(float(np.quantile(values, q)) * 1e3, 3) if values else 0.0
 
 
-def stage_latency(times: CallbackTimes, stages: Sequence[Placed], *,
+def stage_latency(times: CallbackTimes, stages: Sequence[Stage], *,
                   q: float) -> dict[str, float]:
     """The ``q`` quantile [ms] of each stage's work, their total, by stage name.
 
     A stage's figure is the sum over its work callbacks (see the graph's ``work``).
     """
-    out = {p.entry.name: round(sum(_quantile_ms(times.get((p.fqn, key), []), q)
-                                   for key in p.entry.work), 3) for p in stages}
+    out = {s.name: round(sum(_quantile_ms(times.get((s.fqn, key), []), q) for key in s.work), 3)
+           for s in stages}
     out['total'] = round(sum(out.values()), 3)
     return out
 
 
-def latency_figures(times: CallbackTimes, stages: Sequence[Placed],
+def latency_figures(times: CallbackTimes, stages: Sequence[Stage],
                     frames: Sequence[float]) -> dict[str, Any]:
     """The summary's ``latency_ms`` (medians) and ``latency_p90_ms`` of one process.
 
@@ -46,7 +61,7 @@ def latency_figures(times: CallbackTimes, stages: Sequence[Placed],
     frame's own capture-to-command time (``frames``, :func:`frame_latency`).
     """
     latency = stage_latency(times, stages, q=0.5)
-    off_path = [latency[p.entry.name] for p in stages if not p.entry.command_path]
+    off_path = [latency[s.name] for s in stages if not s.command_path]
     latency['command_path'] = round(latency['total'] - sum(off_path), 3)
     # The tail: frames whose edge map changed make the planner re-solve.
     p90 = stage_latency(times, stages, q=0.9)
