@@ -6,8 +6,8 @@ PACKAGES := $(sort $(wildcard src/ispace_*))
 SETUPS := $(foreach p,$(PACKAGES),$(p)/setup.py)
 STAMP := $(VENV)/.installed
 
-.PHONY: all install test test-under-load lint typecheck chromium demo bench soak experiments \
-  clean
+.PHONY: all install test test-under-load lint typecheck chromium kernels demo bench soak \
+  experiments clean
 
 all: test
 
@@ -40,8 +40,14 @@ chromium:
 # Two pytest workers (pytest-xdist): the tests marked `host` (processes, DDS domains, ports,
 # namespaces, paced runs) one at a time on one of them, the rest spread over both.
 PYTEST_WORKERS ?= 2
-test: lint typecheck chromium
+test: lint typecheck chromium kernels
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup
+
+# Compile (or load from numba's cache in __pycache__) the planner's and perception's kernels
+# once, before the test workers and the processes they start would each compile them.
+kernels: $(STAMP)
+	$(BIN)/python -c 'from ispace_planner import harmonic; from ispace_perception import \
+	  kernels; harmonic.warm_up(); kernels.warm_up()'
 
 # The whole loop on the default world with 0.3 s of delay, headless.
 demo: $(STAMP)

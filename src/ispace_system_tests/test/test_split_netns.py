@@ -78,9 +78,9 @@ def test_split_run_arrives_as_the_paced_run_in_one_process(tmp_path: Path) -> No
 @needs_netns
 def test_split_run_drives_every_robot_with_perception_at_the_site(tmp_path: Path) -> None:
     # two UGVs, each with its pair of bridges; the uplink carries each one's encoded edge
-    # map, pose and other robots, not frames
+    # map, pose and other robots, not frames; each robot's NC nodes in one process
     split = run(RunConfig(world='antipodal2', out=tmp_path / 'split', split='netns',
-                          edge_at_site=True, uplink_delay=0.1, downlink_delay=0.1,
+                          edge_at_site=True, grouping='robot', uplink_delay=0.1, downlink_delay=0.1,
                           time_limit=90.0), log=lambda s: None)
     assert split['mode'] == 'split' and set(split['split']['links']) == {'ugv0', 'ugv1'}
     assert split['reached'], {k: r.get('reason') for k, r in split['robots'].items()}

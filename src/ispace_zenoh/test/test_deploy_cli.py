@@ -205,10 +205,13 @@ def test_another_name_of_the_ca_and_the_site_s_certificate_as_a_listener_move_it
     # listener that holds lab's own certificate.
     (tmp_path / 'a').mkdir()
     (tmp_path / 'b').mkdir()
-    with _pair(tmp_path / 'a', ['--certs', str(deployment / 'nc')],
-               ['--certs', str(deployment / 'intruder')], _base()) as (nc_a, site_a, watch_a), \
-            _pair(tmp_path / 'b', ['--certs', str(deployment / 'lab')],
-                  ['--certs', str(deployment / 'lab')], _base() + 1) as (nc_b, site_b, watch_b):
+    one = ['--groups', 'host']  # each side's nodes in one process: what is attacked is the link
+    with _pair(tmp_path / 'a', ['--certs', str(deployment / 'nc'), *one],
+               ['--certs', str(deployment / 'intruder'), *one],
+               _base()) as (nc_a, site_a, watch_a), \
+            _pair(tmp_path / 'b', ['--certs', str(deployment / 'lab'), *one],
+                  ['--certs', str(deployment / 'lab'), *one],
+                  _base() + 1) as (nc_b, site_b, watch_b):
         deadline = time.monotonic() + START_WAIT
         while (watch_a.first is None or watch_b.first is None) and time.monotonic() < deadline:
             watch_a.spin(0.1)
