@@ -80,8 +80,8 @@ def test_split_run_drives_every_robot_with_perception_at_the_site(tmp_path: Path
     # two UGVs, each with its pair of bridges; the uplink carries each one's encoded edge
     # map, pose and other robots, not frames; each robot's NC nodes in one process
     split = run(RunConfig(world='antipodal2', out=tmp_path / 'split', split='netns',
-                          edge_at_site=True, grouping='robot', uplink_delay=0.1, downlink_delay=0.1,
-                          time_limit=90.0), log=lambda s: None)
+                          edge_at_site=True, grouping='robot', uplink_delay=0.1,
+                          downlink_delay=0.1, time_limit=90.0), log=lambda s: None)
     assert split['mode'] == 'split' and set(split['split']['links']) == {'ugv0', 'ugv1'}
     assert split['reached'], {k: r.get('reason') for k, r in split['robots'].items()}
     assert split['collisions'] == 0
