@@ -231,6 +231,15 @@ def prepare_world(config: RunConfig, out: Path) -> tuple[World, Path]:
         world = load_world(path)
     except (WorldError, OSError, yaml.YAMLError) as exc:
         raise RunError(str(exc)) from exc
+    if world.camera is not None:
+        lens = world.camera.model
+        raise RunError(
+            f'world {config.world}: its camera (camera:, tilted {lens.tilt_deg:.1f} deg'
+            f'{", distorted" if lens.distorted else ""}, {lens.width_px} x {lens.height_px} '
+            'px) needs perception to map its image through a calibration of that camera, '
+            'which a run does not take yet: remove camera: for the ideal top-down camera '
+            '(ispace-camera renders the lens on its own: its position, look_at, fov_deg and '
+            'distortion parameters)')
     for spec in world.robots:
         if spec.goal is None:
             hint = 'give --goal X Y' if spec is world.robots[0] else 'give it one in the file'

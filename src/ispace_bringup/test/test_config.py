@@ -149,3 +149,14 @@ def test_two_goals_a_parked_robot_would_keep_covered_are_refused(tmp_path: Path)
     (tmp_path / 'far').mkdir()
     _, world_file = prepare_world(config, tmp_path / 'far')
     assert '/ugv1/planner' in node_parameters(config, world_file)
+
+
+def test_a_world_with_a_lens_is_refused_until_a_run_takes_its_calibration(
+        tmp_path: Path) -> None:
+    doc = yaml.safe_load(_world(tmp_path, 1).read_text())
+    doc['camera'] = {'width_px': 640, 'height_px': 480, 'position': [2.0, -0.3, 3.0],
+                     'look_at': [2.0, 1.5], 'fov_deg': 85.0, 'distortion': [-0.2, 0, 0, 0, 0]}
+    path = tmp_path / 'lens.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(RunError, match=r'camera:, tilted 31\.0 deg, distorted, 640 x 480'):
+        prepare_world(RunConfig(world=str(path)), tmp_path)

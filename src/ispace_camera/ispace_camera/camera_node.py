@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Any
+from dataclasses import replace
+from typing import Any, cast
 
 import cv2
 import numpy as np
 from ispace_common.camera_array import CalibrationError, CameraArray, load_calibration
+from ispace_common.camera_model import CameraModel, Distortion
 from ispace_common.conversions import array_to_image, pose_to_xyyaw, stamp_to_sec
 from ispace_common.frames import CAMERA_FRAME
 from ispace_common.image_codec import encode_jpeg
@@ -28,7 +30,7 @@ from ispace_common.validation import (
     check_stamp,
     unit_quaternion,
 )
-from ispace_sim.world import World
+from ispace_sim.world import CameraSpec, World
 from ispace_sim.world_msgs import markers_to_world
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -38,6 +40,7 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from ispace_camera.camera_array import render_array
+from ispace_camera.perspective import render_camera
 from ispace_camera.render import RenderConfig, render_overhead
 from ispace_camera.sources import open_source
 
@@ -69,7 +72,47 @@ PARAMS = (
     Param('calibration', '', "Empty: one camera. Else a camera array's calibration file "
           '(README.md, "Camera array"): every view rendered and published tiled, row-major; '
           'width_px and height_px are then unused', read_only=True),
+    Param('position', [0.0, 0.0, 0.0], 'The simulated lens: its optical centre [x, y, z] [m] '
+          'in frame map; z = 0: the ideal top-down camera (the workspace fills the image, one '
+          'pixel per cell, no lens, no parallax). The world file key camera sets it',
+          check=lambda v: _finite(v, 3) and (v[2] == 0.0 or 0.3 <= v[2] <= 50.0),
+          check_text='3 finite numbers, z 0 or in [0.3, 50]', read_only=True),
+    Param('look_at', [0.0, 0.0], 'The floor point [x, y] [m] on the optical axis',
+          check=lambda v: _finite(v, 2), check_text='2 finite numbers', read_only=True),
+    Param('fov_deg', 60.0, 'Horizontal field of view of the lens [deg]', low=5.0, high=170.0,
+          read_only=True),
+    Param('distortion', [0.0, 0.0, 0.0, 0.0, 0.0], "The lens distortion, OpenCV's "
+          '[k1, k2, p1, p2, k3]', check=lambda v: _finite(v, 5) and max(map(abs, v)) <= 10.0,
+          check_text='5 finite numbers within +-10', read_only=True),
+    Param('vignetting', 0.0, 'Brightness lost in the image corners (0-1)', low=0.0, high=1.0),
+    Param('exposure_flicker', 0.0, 'Std of a per-frame exposure gain around 1', low=0.0,
+          high=0.5),
 )
+
+
+def _finite(values: Any, n: int) -> bool:
+    return len(values) == n and all(math.isfinite(float(v)) for v in values)
+
+
+def lens_of(p: NodeParams | dict[str, Any]) -> CameraSpec | None:
+    """The simulated lens of the parameters (``position`` z above 0), else ``None``.
+
+    :raises ParameterError: a lens that looks along the map's y axis or above the floor.
+    """
+    x, y, z = (float(v) for v in p['position'])
+    if z == 0.0:
+        return None
+    try:
+        model = CameraModel(width_px=p['width_px'], height_px=p['height_px'], position=(x, y, z),
+                            look_at=(float(p['look_at'][0]), float(p['look_at'][1])),
+                            fov_deg=p['fov_deg'],
+                            distortion=cast('Distortion', tuple(float(c)
+                                                                for c in p['distortion'])))
+        _ = model.rotation
+    except ValueError as exc:
+        raise ParameterError(f"parameter 'position': {exc}") from exc
+    return CameraSpec(model=model, vignetting=p['vignetting'],
+                      exposure_flicker=p['exposure_flicker'])
 
 
 def _render_config(p: NodeParams) -> RenderConfig:
@@ -95,6 +138,10 @@ class CameraNode(Node):
         self._rng = np.random.default_rng(p['seed'])
         self._source = None
         self.array: CameraArray | None = None
+        self.lens = lens_of(p)
+        if self.lens is not None and (p['calibration'] or p['source']):
+            raise ParameterError("parameter 'position': a simulated lens renders one camera; "
+                                 "it takes neither 'calibration' nor 'source'")
         if p['calibration']:
             if p['source']:
                 raise ParameterError("parameter 'calibration': renders a simulated array; "
@@ -155,6 +202,9 @@ class CameraNode(Node):
 
     def _on_params(self, p: NodeParams, changed: frozenset[str]) -> None:
         self.render_config = _render_config(p)
+        if self.lens is not None:
+            self.lens = replace(self.lens, vignetting=p['vignetting'],
+                                exposure_flicker=p['exposure_flicker'])
 
     def poses_at(self, t: float) -> dict[str, tuple[float, float, float]]:
         """Each robot's pose extrapolated from its last ground truth to time ``t`` [s]."""
@@ -183,6 +233,9 @@ class CameraNode(Node):
                                    interpolation=cv2.INTER_AREA)
         elif self.world is None:
             return
+        elif self.lens is not None:
+            frame = render_camera(self.world, self.lens, self.poses_at(now.nanoseconds * 1e-9),
+                                  config=self.render_config, rng=self._rng)
         elif self.array is not None:  # every view from the same poses: one instant
             frame = render_array(self.world, self.poses_at(now.nanoseconds * 1e-9), self.array,
                                  config=self.render_config, rng=self._rng)

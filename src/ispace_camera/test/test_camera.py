@@ -160,3 +160,45 @@ def test_a_reliable_reader_gets_frames_unless_the_camera_is_told_best_effort(
     viewer.create_subscription(Image, 'camera/image_raw', best_effort.append, SENSOR_QOS)
     assert spin_until(ros.executor, lambda: len(best_effort) >= 5, timeout=20.0)
     assert (len(reliable) > 0) == delivered
+
+
+def test_camera_node_renders_its_lens_at_its_size_with_the_marker_where_it_projects(
+        ros) -> None:
+    from ispace_common.camera_model import CameraModel
+
+    ros.add(SimNode(context=ros.context, parameter_overrides=[
+        Parameter('world', value='empty'), Parameter('real_time_factor', value=0.0)]))
+    lens = dict(width_px=640, height_px=480, position=[2.0, -0.3, 3.0], look_at=[2.0, 1.5],
+                fov_deg=85.0, distortion=[-0.2, 0.0, 0.0, 0.0, 0.0])
+    ros.add(CameraNode(context=ros.context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('rate', value=10.0),
+        *(Parameter(k, value=v) for k, v in lens.items())]))
+    frames: list[Image] = []
+    truth: list[Odometry] = []
+    viewer = ros.node('viewer')
+    viewer.create_subscription(Image, 'camera/image_raw', frames.append, SENSOR_QOS)
+    viewer.create_subscription(Odometry, 'ugv0/ground_truth', truth.append, 10)
+    assert spin_until(ros.executor, lambda: len(frames) >= 3 and bool(truth), timeout=60.0)
+    img = image_to_array(frames[-1], 'bgr8')
+    assert img.shape == (480, 640, 3)
+    model = CameraModel(width_px=640, height_px=480, position=(2.0, -0.3, 3.0),
+                        look_at=(2.0, 1.5), fov_deg=85.0, distortion=(-0.2, 0.0, 0.0, 0.0, 0.0))
+    x, y, theta = pose_to_xyyaw(truth[-1].pose.pose)
+    r, h = 0.12, 0.10  # the empty world's robot: body radius, marker plane [m]
+    rear = model.project([[x + markers.ID_OFFSET * r * np.cos(theta),
+                           y + markers.ID_OFFSET * r * np.sin(theta), h]])[0]
+    bgr = np.array(markers.MARKER_PALETTE_BGR[0])
+    rows, cols = np.nonzero(np.abs(img.astype(int) - bgr).max(axis=2) <= 12)
+    assert rows.size > 10
+    assert np.hypot(cols.mean() - rear[0], rows.mean() - rear[1]) < 1.0
+
+
+def test_camera_refuses_a_lens_with_a_real_source_or_below_the_obstacles(ros) -> None:
+    from ispace_common.params import ParameterError
+
+    with pytest.raises(ParameterError, match='position'):
+        CameraNode(context=ros.context, parameter_overrides=[
+            Parameter('position', value=[2.0, 1.5, 3.0]), Parameter('source', value='0')])
+    with pytest.raises(ParameterError, match='position'):
+        CameraNode(context=ros.context, parameter_overrides=[
+            Parameter('position', value=[2.0, 1.5, 0.1])])

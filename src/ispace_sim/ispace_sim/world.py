@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 import yaml
 from ispace_common.camera_array import CalibrationError, CameraArray, parse_cameras
+from ispace_common.camera_model import CameraModel
 from ispace_common.markers import MAX_ROBOTS
 from numpy.typing import NDArray
 
@@ -61,6 +62,7 @@ class Obstacle:
     vertices: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
     center: tuple[float, float] = (0.0, 0.0)  # [m]
     radius: float = 0.0  # [m], circles only
+    height: float = 0.2  # [m] above the floor (the camera sees its top and sides)
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,25 @@ class RobotSpec:
     max_wheel_accel: float = 40.0  # [rad/s^2]
     mass: float = 2.0  # [kg]
     goal: tuple[float, float] | None = None  # a default goal for runs [m]
+    marker_height: float = 0.10  # [m] of the top that carries the marker, above the floor
+
+
+@dataclass(frozen=True, kw_only=True)
+class CameraSpec:
+    """A world's one camera (its ``camera:`` key): the lens and pose, and the sensor.
+
+    :param noise: sensor noise, Gaussian std [8-bit levels].
+    :param blur_px: optical blur, Gaussian sigma [px].
+    :param vignetting: brightness lost in the image corners (0-1, a cos^4-like falloff).
+    :param exposure_flicker: std of a per-frame gain around 1 (e.g. 0.05).
+    """
+
+    model: CameraModel
+    rate_hz: float = 5.0
+    noise: float = 0.0
+    blur_px: float = 0.0
+    vignetting: float = 0.0
+    exposure_flicker: float = 0.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -92,6 +113,7 @@ class World:
     obstacles: tuple[Obstacle, ...]
     robots: tuple[RobotSpec, ...]
     cameras: CameraArray | None = None  # the world's camera array; None: one camera
+    camera: CameraSpec | None = None  # the world's one camera; None: the ideal top-down one
 
     def robot(self, robot_id: str) -> RobotSpec:
         """The robot with this id; KeyError if there is none."""
@@ -169,9 +191,65 @@ def parse_world(data: Any, *, default_name: str = 'world') -> World:
             cameras = parse_cameras(doc.data['cameras'], width, height)
         except CalibrationError as exc:
             raise WorldError(str(exc)) from None
+    camera = None
+    if doc.get('camera', dict, None) is not None:
+        if cameras is not None:
+            raise WorldError('camera: a world has one camera (camera) or an array (cameras), '
+                             'not both')
+        camera = _parse_camera(doc.section('camera'), width, height)
     doc.reject_unknown()
     return World(name=name, width=width, height=height, floor_bgr=floor_bgr,
-                 floor_texture=texture, obstacles=obstacles, robots=robots, cameras=cameras)
+                 floor_texture=texture, obstacles=obstacles, robots=robots, cameras=cameras,
+                 camera=camera)
+
+
+def _parse_camera(f: _Fields, width: float, height: float) -> CameraSpec:
+    """The ``camera:`` section: a pinhole with distortion that sees the whole workspace."""
+    size = [f.get(k, int, d) for k, d in (('width_px', 320), ('height_px', 240))]
+    for key, n in zip(('width_px', 'height_px'), size, strict=True):
+        if not 16 <= n <= 4096:
+            raise WorldError(f'{f.where}.{key}: {n} is not in [16, 4096] px')
+    position = f.get('position', list)
+    if len(position) != 3:
+        raise WorldError(f'{f.where}.position: expected [x, y, z], got {_short(position)}')
+    px, py, pz = (_as_number(v, f'{f.where}.position') for v in position)
+    if not 0.3 <= pz <= 50.0:
+        raise WorldError(f'{f.where}.position: z {pz} m is not in [0.3, 50] (above the '
+                         'floor, over the obstacles)')
+    look = f.point('look_at')
+    fov = f.number('fov_deg', low=5.0, high=170.0)
+    dist = f.get('distortion', list, [0.0] * 5)
+    if len(dist) != 5:
+        raise WorldError(f'{f.where}.distortion: expected [k1, k2, p1, p2, k3], got '
+                         f'{_short(dist)}')
+    coeffs = tuple(_as_number(v, f'{f.where}.distortion') for v in dist)
+    if max(abs(c) for c in coeffs) > 10.0:
+        raise WorldError(f'{f.where}.distortion: coefficients beyond +-10 are not a lens')
+    try:
+        model = CameraModel(width_px=size[0], height_px=size[1], position=(px, py, pz),
+                            look_at=look, fov_deg=fov, distortion=coeffs)  # type: ignore[arg-type]
+        _ = model.rotation
+    except ValueError as exc:
+        raise WorldError(f'{f.where}: {exc}') from None
+    spec = CameraSpec(model=model, rate_hz=f.number('rate_hz', low=0.1, high=240.0, default=5.0),
+                      noise=f.number('noise', low=0.0, high=128.0, default=0.0),
+                      blur_px=f.number('blur_px', low=0.0, high=20.0, default=0.0),
+                      vignetting=f.number('vignetting', low=0.0, high=1.0, default=0.0),
+                      exposure_flicker=f.number('exposure_flicker', low=0.0, high=0.5,
+                                                default=0.0))
+    f.reject_unknown()
+    corners = np.array([[0.0, 0.0, 0.0], [width, 0.0, 0.0], [width, height, 0.0],
+                        [0.0, height, 0.0]])
+    in_front = model.depth(corners) > 0
+    uv = model.project(corners)
+    inside = in_front & (uv[:, 0] >= -0.5) & (uv[:, 0] <= size[0] - 0.5) & (
+        uv[:, 1] >= -0.5) & (uv[:, 1] <= size[1] - 0.5)
+    if not inside.all():
+        k = int(np.argmin(inside))
+        raise WorldError(f'{f.where}: the workspace corner ({corners[k, 0]:g}, '
+                         f'{corners[k, 1]:g}) is outside the image: widen fov_deg, raise '
+                         'the camera or move look_at')
+    return spec
 
 
 def check_placements(robots: tuple[RobotSpec, ...], obstacles: tuple[Obstacle, ...]) -> None:
@@ -218,20 +296,23 @@ def _parse_obstacle(item: Any, where: str, width: float, height: float) -> Obsta
     if kind == 'circle':
         cx, cy = f.point('center')
         radius = f.number('radius', low=1e-3)
+        tall = f.number('height', low=0.0, high=10.0, default=0.2)
         f.reject_unknown()
-        return Obstacle('circle', color, center=(cx, cy), radius=radius)
+        return Obstacle('circle', color, center=(cx, cy), radius=radius, height=tall)
     if kind == 'rectangle':
         cx, cy = f.point('center')
         size = f.point('size', low=1e-3)
         yaw = f.number('yaw', default=0.0)
+        tall = f.number('height', low=0.0, high=10.0, default=0.2)
         f.reject_unknown()
         return Obstacle('rectangle', color, vertices=rectangle_vertices((cx, cy), size, yaw=yaw),
-                        center=(cx, cy))
+                        center=(cx, cy), height=tall)
     if kind == 'polygon':
         pts = f.get('points', list)
         if len(pts) < 3:
             raise WorldError(f'{where}.points: a polygon needs at least 3 points')
         verts = np.array([_as_point(p, f'{where}.points[{i}]') for i, p in enumerate(pts)])
+        tall = f.number('height', low=0.0, high=10.0, default=0.2)
         f.reject_unknown()
         # Shoelace area: make the winding counter-clockwise, as pymunk and the docs expect.
         x, y = verts[:, 0], verts[:, 1]
@@ -242,7 +323,7 @@ def _parse_obstacle(item: Any, where: str, width: float, height: float) -> Obsta
             verts = verts[::-1].copy()
         centre = verts.mean(axis=0)
         return Obstacle('polygon', color, vertices=verts,
-                        center=(float(centre[0]), float(centre[1])))
+                        center=(float(centre[0]), float(centre[1])), height=tall)
     raise WorldError(f'{where}.type: {_short(kind)} is not one of circle, rectangle, polygon')
 
 
@@ -288,6 +369,7 @@ def _parse_robot(item: Any, where: str, index: int, width: float, height: float)
         max_wheel_accel=f.number('max_wheel_accel', low=0.01, high=1e5, default=40.0),
         mass=f.number('mass', low=0.01, high=1e3, default=2.0),
         goal=goal_xy,
+        marker_height=f.number('marker_height', low=0.0, high=2.0, default=0.10),
     )
     f.reject_unknown()
     return spec

@@ -1,14 +1,14 @@
 """World <-> visualization_msgs/MarkerArray, the form in which the sim shares its world.
 
-Encoding (frame ``map``, z up, heights only for 3-D viewers):
+Encoding (frame ``map``, z up; the heights are the camera's as well as 3-D viewers'):
 
 - ns ``floor``, id 0: CUBE covering the workspace (scale x, y = width, height [m]), colour
   the floor's; ``text`` holds the floor texture amplitude.
 - ns ``obstacles``, id = index: a circle is a CYLINDER (scale x = y = diameter), a
-  rectangle a CUBE (pose = centre and yaw, scale = size), a polygon a closed LINE_STRIP of
-  its vertices.
+  rectangle a CUBE (pose = centre and yaw, scale = size), scale z the obstacle's height; a
+  polygon a closed LINE_STRIP of its vertices at z = its height.
 - ns ``robots``, id = marker id: a CYLINDER at the start pose, scale x = y = body diameter,
-  colour the id colour, ``text`` the robot id.
+  scale z the marker plane's height, colour the id colour, ``text`` the robot id.
 """
 
 from __future__ import annotations
@@ -32,8 +32,6 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ispace_sim.world import Obstacle, RobotSpec, World, rectangle_vertices
-
-_HEIGHT = 0.3  # [m] obstacle height for 3-D viewers
 
 
 def _rgba(bgr: tuple[int, int, int]) -> ColorRGBA:
@@ -59,7 +57,9 @@ def _check_world(world: World) -> World:
     check_finite('floor texture', world.floor_texture)
     for ob in world.obstacles:
         pts = np.vstack([ob.vertices.reshape(-1, 2), [ob.center]])
-        check_finite('obstacle', *pts.ravel(), ob.radius)
+        check_finite('obstacle', *pts.ravel(), ob.radius, ob.height)
+        if not 0.0 <= ob.height <= 10.0:
+            raise InvalidInputError(OUT_OF_RANGE, f'an obstacle {ob.height} m tall')
         if not (np.all(np.abs(pts - (w / 2, h / 2)) <= (1.5 * w, 1.5 * h))
                 and 0.0 <= ob.radius <= max(w, h)):
             raise InvalidInputError(OUT_OF_RANGE, 'an obstacle lies far outside the workspace')
@@ -74,6 +74,9 @@ def _check_world(world: World) -> World:
         check_bounded('robot start', *r.start, r.body_radius, bound=MAX_COORDINATE)
         if not 0.0 < r.body_radius <= 1.0:
             raise InvalidInputError(OUT_OF_RANGE, f'robot body radius {r.body_radius} m')
+        check_finite('robot marker height', r.marker_height)
+        if not 0.0 <= r.marker_height <= 2.0:
+            raise InvalidInputError(OUT_OF_RANGE, f'robot marker height {r.marker_height} m')
     return world
 
 
@@ -111,18 +114,19 @@ def world_to_markers(world: World, stamp: Time) -> MarkerArray:
         else:
             m = marker('obstacles', i, Marker.LINE_STRIP)
             m.pose.orientation.w = 1.0
-            m.points = [Point(x=float(x), y=float(y), z=_HEIGHT) for x, y in ob.vertices]
+            m.points = [Point(x=float(x), y=float(y), z=ob.height) for x, y in ob.vertices]
             m.points.append(m.points[0])
             m.scale.x = 0.01
         if m.type != Marker.LINE_STRIP:
-            m.pose.position.z = _HEIGHT / 2
-            m.scale.z = _HEIGHT
+            m.pose.position.z = ob.height / 2
+            m.scale.z = ob.height
         m.color = _rgba(ob.color_bgr)
     for robot in world.robots:
         m = marker('robots', robot.marker_id, Marker.CYLINDER)
         m.pose = xyyaw_to_pose(*robot.start)
         m.scale.x = m.scale.y = 2 * robot.body_radius
-        m.scale.z = 0.1
+        m.pose.position.z = robot.marker_height / 2
+        m.scale.z = robot.marker_height
         m.color = _rgba(MARKER_PALETTE_BGR[robot.marker_id])
         m.text = robot.id
     return out
@@ -144,18 +148,21 @@ def markers_to_world(msg: MarkerArray, name: str = 'world') -> World:
             color = _bgr(m.color)
             x, y, yaw = pose_to_xyyaw(m.pose)
             if m.type == Marker.CYLINDER:
-                obstacles.append(Obstacle('circle', color, center=(x, y), radius=m.scale.x / 2))
+                obstacles.append(Obstacle('circle', color, center=(x, y), radius=m.scale.x / 2,
+                                          height=m.scale.z))
             elif m.type == Marker.CUBE:
                 corners = rectangle_vertices((x, y), (m.scale.x, m.scale.y), yaw=yaw)
-                obstacles.append(Obstacle('rectangle', color, vertices=corners, center=(x, y)))
+                obstacles.append(Obstacle('rectangle', color, vertices=corners, center=(x, y),
+                                          height=m.scale.z))
             elif m.type == Marker.LINE_STRIP and len(m.points) >= 4:
                 verts = np.array([[p.x, p.y] for p in m.points[:-1]])
                 centre = verts.mean(axis=0)
                 obstacles.append(Obstacle('polygon', color, vertices=verts,
-                                          center=(float(centre[0]), float(centre[1]))))
+                                          center=(float(centre[0]), float(centre[1])),
+                                          height=m.points[0].z))
         elif m.ns == 'robots':
             robots.append(RobotSpec(id=m.text, marker_id=m.id, start=pose_to_xyyaw(m.pose),
-                                    body_radius=m.scale.x / 2))
+                                    body_radius=m.scale.x / 2, marker_height=m.scale.z))
     return _check_world(World(name=name, width=floor.scale.x, height=floor.scale.y,
                               floor_bgr=_bgr(floor.color), floor_texture=float(floor.text or 0),
                               obstacles=tuple(obstacles), robots=tuple(robots)))

@@ -128,11 +128,13 @@ def test_world_markers_describe_the_world(ros) -> None:
     assert len(decoded.obstacles) == len(world.obstacles)
     for a, b in zip(world.obstacles, decoded.obstacles, strict=True):
         assert a.kind == b.kind and a.color_bgr == b.color_bgr
+        assert a.height == pytest.approx(b.height)  # the camera draws them in 3-D
         if a.kind == 'circle':
             assert a.radius == pytest.approx(b.radius)
         else:
             assert b.vertices == pytest.approx(a.vertices, abs=1e-9)
     assert decoded.robots[0].id == 'ugv0'
+    assert decoded.robots[0].marker_height == pytest.approx(world.robots[0].marker_height)
     assert pose_to_xyyaw(got[0].markers[-1].pose)[:2] == pytest.approx(world.robots[0].start[:2])
 
 

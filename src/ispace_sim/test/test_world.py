@@ -1,5 +1,6 @@
 """World files: the packaged ones load; a missing field or bad value is named."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -114,3 +115,50 @@ def test_a_start_inside_a_polygon_is_refused_and_one_beside_it_is_not() -> None:
     doc['robots'][0]['start'] = [1.5, 0.87, 0.0]  # 1 cm clear
     assert parse_world(doc).robots[0].start[1] == 0.87
     assert parse_world(_two_robots()).robots[1].id == 'ugv1'
+
+
+def _camera_doc(**camera: object) -> dict:
+    lens = {'width_px': 640, 'height_px': 480, 'position': [2.0, -0.3, 3.0],
+            'look_at': [2.0, 1.5], 'fov_deg': 85.0}
+    lens.update(camera)
+    return {'workspace': {'width': 4.0, 'height': 3.0}, 'camera': lens,
+            'obstacles': [{'type': 'circle', 'center': [1.0, 1.0], 'radius': 0.2,
+                           'color': 'red', 'height': 0.5}],
+            'robots': [{'id': 'ugv0', 'start': [0.5, 0.5, 0.0], 'marker_height': 0.15}]}
+
+
+def test_a_camera_section_gives_the_lens_and_the_sensor() -> None:
+    world = parse_world(_camera_doc(distortion=[-0.2, 0.03, 0, 0, 0], noise=3, blur_px=0.8,
+                                    vignetting=0.3, exposure_flicker=0.05, rate_hz=10))
+    cam = world.camera
+    assert cam is not None and cam.rate_hz == 10.0 and cam.noise == 3.0
+    assert (cam.blur_px, cam.vignetting, cam.exposure_flicker) == (0.8, 0.3, 0.05)
+    assert cam.model.distortion == (-0.2, 0.03, 0.0, 0.0, 0.0) and cam.model.distorted
+    assert cam.model.tilt_deg == pytest.approx(np.degrees(np.arctan2(1.8, 3.0)))
+    assert world.obstacles[0].height == 0.5 and world.robots[0].marker_height == 0.15
+    plain = parse_world({'workspace': {'width': 4.0, 'height': 3.0}, 'obstacles': [
+        {'type': 'rectangle', 'center': [1, 1], 'size': [0.2, 0.2], 'color': 'red'}],
+        'robots': [{'id': 'ugv0', 'start': [0.5, 0.5, 0.0]}]})
+    assert plain.camera is None  # the ideal top-down camera
+    assert plain.obstacles[0].height == 0.2 and plain.robots[0].marker_height == 0.10
+
+
+@pytest.mark.parametrize(('change', 'words'), [
+    ({'fov_deg': 30.0}, 'is outside the image'),
+    ({'position': [2.0, 1.5]}, 'camera.position: expected [x, y, z]'),
+    ({'position': [2.0, 1.5, 0.1]}, 'camera.position: z 0.1 m'),
+    ({'distortion': [0.1, 0.2]}, 'camera.distortion: expected [k1, k2, p1, p2, k3]'),
+    ({'width_px': 8}, 'camera.width_px: 8 is not in [16, 4096]'),
+    ({'vignetting': 1.5}, 'camera.vignetting'),
+    ({'zoom': 2}, 'camera.zoom: unknown field'),
+])
+def test_a_bad_camera_section_is_refused_naming_the_field(change: dict, words: str) -> None:
+    with pytest.raises(WorldError, match=re.escape(words)):
+        parse_world(_camera_doc(**change))
+
+
+def test_one_camera_and_a_camera_array_are_not_both_a_world_s() -> None:
+    doc = _camera_doc()
+    doc['cameras'] = {'grid': [1, 1]}
+    with pytest.raises(WorldError, match='not both'):
+        parse_world(doc)

@@ -1,0 +1,259 @@
+"""A ceiling camera's view of a world in 3D: a tilted, distorted lens, parallax, falloff.
+
+No ROS imports. The camera is an ``ispace_common.camera_model.CameraModel``; obstacles are
+prisms (a polygon or a circle extruded to its ``height``), each UGV a cylinder of its body
+radius up to its ``marker_height``, its top carrying the marker that ``ispace_common.markers``
+specifies. Every pixel takes the surface its ray meets first: the floor (its texture, through
+the ray's floor point), a face of a prism or a robot (filled by its projected outline, its
+depth the exact plane depth along the ray), a robot's top (its marker, through the ray's
+point on the marker plane). The floor and the obstacles are static: they are rendered once
+per (world, camera), with their depth, and each frame draws only the robots into a copy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any, cast
+
+import cv2
+import numpy as np
+from ispace_common.camera_model import CameraModel
+from ispace_sim.world import CameraSpec, Obstacle, World
+from numpy.typing import NDArray
+
+from ispace_camera.render import Pose2D, RenderConfig, apply_camera_effects, draw_robot
+from ispace_camera.render import _floor_image as floor_image
+
+_SHIFT = 4  # sub-pixel bits of cv2.fillPoly
+_OUTSIDE_BGR = (70, 70, 70)  # what the camera sees beyond the workspace (the lab's floor)
+_CIRCLE_SIDES = 48  # facets of a circle's prism and of a robot's cylinder
+_SIDE_SHADE = 0.72  # a vertical face's brightness against a top's (light from above)
+_EDGE_STEP = 0.01  # [m] between the points of a projected edge (the lens bends it)
+_TOP_TEXELS = 96  # texels across a robot's top (its marker drawn top-down, then mapped)
+
+
+@dataclass(frozen=True)
+class _Face:
+    """A planar face: its corners (N x 3) [m], colour, plane (n . p = c) with n to the outside."""
+
+    corners: NDArray[np.float64]
+    color_bgr: tuple[int, int, int]
+    normal: NDArray[np.float64]
+    offset: float
+
+
+def _face(corners: NDArray[np.float64], color: tuple[int, int, int],
+          normal: NDArray[np.float64]) -> _Face:
+    n = normal / np.linalg.norm(normal)
+    return _Face(corners, color, n, float(n @ corners[0]))
+
+
+def _shade(color: tuple[int, int, int], k: float) -> tuple[int, int, int]:
+    return cast('tuple[int, int, int]', tuple(round(c * k) for c in color))
+
+
+def _outline(ob: Obstacle) -> NDArray[np.float64]:
+    """The obstacle's footprint (N x 2) [m], counter-clockwise."""
+    if ob.kind == 'circle':
+        a = np.linspace(0.0, 2 * math.pi, _CIRCLE_SIDES, endpoint=False)
+        return np.stack([ob.center[0] + ob.radius * np.cos(a),
+                         ob.center[1] + ob.radius * np.sin(a)], axis=-1)
+    return np.asarray(ob.vertices, dtype=np.float64)
+
+
+def prism_faces(outline: NDArray[np.float64], height: float,
+                color: tuple[int, int, int]) -> list[_Face]:
+    """The top and the vertical sides of ``outline`` (counter-clockwise) extruded to ``height``."""
+    top = np.concatenate([outline, np.full((len(outline), 1), height)], axis=1)
+    faces = [_face(top, color, np.array([0.0, 0.0, 1.0]))]
+    if height <= 0:
+        return faces
+    side = _shade(color, _SIDE_SHADE)
+    for i in range(len(outline)):
+        a, b = outline[i], outline[(i + 1) % len(outline)]
+        quad = np.array([[a[0], a[1], 0.0], [b[0], b[1], 0.0], [b[0], b[1], height],
+                         [a[0], a[1], height]])
+        d = b - a
+        faces.append(_face(quad, side, np.array([d[1], -d[0], 0.0])))  # outward: CCW
+    return faces
+
+
+def _densify(corners: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The closed polygon with points every ``_EDGE_STEP`` along its edges."""
+    out = []
+    for i in range(len(corners)):
+        a, b = corners[i], corners[(i + 1) % len(corners)]
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / _EDGE_STEP))
+        t = np.arange(n)[:, None] / n
+        out.append(a + t * (b - a))
+    return np.concatenate(out)
+
+
+class _Canvas:
+    """An image with its depth buffer [m along the optical axis]; faces drawn by depth test."""
+
+    def __init__(self, model: CameraModel, image: NDArray[np.uint8],
+                 depth: NDArray[np.float32]) -> None:
+        self.model, self.image, self.depth = model, image, depth
+
+    def face(self, face: _Face, *, texture: Any = None) -> None:
+        """Draw a face where it is nearer than what is there (skipped when seen from behind).
+
+        :param texture: ``f(rows, cols, x, y) -> colours`` for a top face's pixels (their
+            map points on its plane), else the face's flat colour.
+        """
+        m = self.model
+        centre = np.array(m.position)
+        if face.normal @ centre - face.offset <= 0:
+            return  # the camera is behind the face's plane
+        pts = _densify(face.corners)
+        pts = pts[m.depth(pts) > 1e-3]
+        if len(pts) < 3:
+            return
+        uv = m.project(pts)
+        h, w = self.depth.shape
+        u0, v0 = np.floor(uv.min(axis=0)).astype(int) - 1
+        u1, v1 = np.ceil(uv.max(axis=0)).astype(int) + 2
+        u0, v0, u1, v1 = max(u0, 0), max(v0, 0), min(u1, w), min(v1, h)
+        if u0 >= u1 or v0 >= v1:
+            return
+        mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
+        fixed = np.rint((uv - [u0, v0]) * (1 << _SHIFT)).astype(np.int32)
+        cv2.fillPoly(mask, [fixed], 255, cv2.LINE_AA, _SHIFT)
+        rays = m.rays[v0:v1, u0:u1]
+        denom = rays @ face.normal.astype(np.float32)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            s = (face.offset - float(face.normal @ centre)) / denom
+        s = np.where(np.isfinite(s) & (s > 0), s, np.inf).astype(np.float32)
+        region = self.depth[v0:v1, u0:u1]
+        nearer = (mask > 0) & (s < region + 1e-4)
+        if not nearer.any():
+            return
+        rows, cols = np.nonzero(nearer)
+        if texture is not None:
+            ray = rays[rows, cols]
+            x = centre[0] + s[rows, cols] * ray[:, 0]
+            y = centre[1] + s[rows, cols] * ray[:, 1]
+            colour = texture(x, y)
+        else:
+            colour = np.array(face.color_bgr, np.float32)
+        alpha = (mask[rows, cols].astype(np.float32) / 255.0)[:, None]
+        img = self.image[v0:v1, u0:u1]
+        img[rows, cols] = np.clip(alpha * colour + (1 - alpha) * img[rows, cols], 0,
+                                  255).astype(np.uint8)
+        solid = mask[rows, cols] >= 128
+        region[rows[solid], cols[solid]] = s[rows[solid], cols[solid]]
+
+
+_STATIC: dict[tuple[int, CameraModel], tuple[World, NDArray[np.uint8], NDArray[np.float32]]] = {}
+
+
+def _static(world: World, model: CameraModel) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+    """The floor and obstacles as the camera sees them, and their depth (kept per world)."""
+    kept = _STATIC.get((id(world), model))
+    if kept is not None and kept[0] is world:
+        return kept[1], kept[2]
+    if len(_STATIC) >= 4:
+        _STATIC.pop(next(iter(_STATIC)))
+    x, y, hit = model.plane_points(0.0)
+    res = min(0.005, world.width / (2 * model.width_px))  # [m] per texel of the floor
+    tw, th = max(2, round(world.width / res)), max(2, round(world.height / res))
+    floor = floor_image(world.floor_bgr, world.floor_texture, tw, th, world.width / tw)
+    map_x = x / (world.width / tw) - 0.5
+    map_y = (world.height - y) / (world.height / th) - 0.5
+    image: NDArray[np.uint8] = cv2.remap(floor, map_x, map_y, cv2.INTER_LINEAR,
+                                         borderMode=cv2.BORDER_CONSTANT,
+                                         borderValue=_OUTSIDE_BGR).astype(np.uint8)
+    image[~hit] = 0
+    dz = model.rays[..., 2]
+    depth = np.where(hit, -model.position[2] / np.where(hit, dz, -1.0), np.inf)
+    canvas = _Canvas(model, image, depth.astype(np.float32))
+    faces = [f for ob in world.obstacles for f in prism_faces(_outline(ob), ob.height,
+                                                               ob.color_bgr)]
+    centre = np.array(model.position)
+    faces.sort(key=lambda f: -float(np.linalg.norm(f.corners.mean(axis=0) - centre)))
+    for face in faces:
+        canvas.face(face)
+    _STATIC[id(world), model] = (world, canvas.image, canvas.depth)
+    return canvas.image, canvas.depth
+
+
+@lru_cache(maxsize=64)
+def _top_texture(body_radius: float, marker_id: int) -> NDArray[np.uint8]:
+    """A robot's top seen from straight above, heading along +x (``_TOP_TEXELS`` square)."""
+    side = 2 * body_radius
+    tiny = World(name='top', width=side, height=side, floor_bgr=(0, 0, 0), floor_texture=0.0,
+                 obstacles=(), robots=())
+    img = np.zeros((_TOP_TEXELS, _TOP_TEXELS, 3), np.uint8)
+    draw_robot(img, (body_radius, body_radius, 0.0), body_radius=body_radius,
+               marker_id=marker_id, world=tiny,
+               config=RenderConfig(width_px=_TOP_TEXELS, height_px=_TOP_TEXELS))
+    return img
+
+
+def _robot_top(pose: Pose2D, body_radius: float, marker_id: int) -> Any:
+    """The texture function of a robot's top: map points -> its marker's colours."""
+    texture = _top_texture(body_radius, marker_id)
+    px, py, theta = pose
+    c, s = math.cos(theta), math.sin(theta)
+    texel = 2 * body_radius / _TOP_TEXELS
+
+    def colours(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float32]:
+        dx, dy = x - px, y - py
+        lx, ly = c * dx + s * dy, -s * dx + c * dy  # in the robot's frame
+        u = ((lx + body_radius) / texel - 0.5).astype(np.float32).reshape(1, -1)
+        v = ((body_radius - ly) / texel - 0.5).astype(np.float32).reshape(1, -1)
+        out = cv2.remap(texture, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return out.reshape(-1, 3).astype(np.float32)
+
+    return colours
+
+
+def draw_scene_3d(world: World, model: CameraModel,
+                  poses: Mapping[str, Pose2D]) -> NDArray[np.uint8]:
+    """The ideal image (no sensor effects) of the world and the robots at ``poses``."""
+    static, static_depth = _static(world, model)
+    canvas = _Canvas(model, static.copy(), static_depth.copy())
+    centre = np.array(model.position)
+    robots = [r for r in world.robots if r.id in poses]
+    robots.sort(key=lambda r: -math.dist(poses[r.id][:2], centre[:2]))
+    for robot in robots:
+        pose = poses[robot.id]
+        a = np.linspace(0.0, 2 * math.pi, _CIRCLE_SIDES, endpoint=False)
+        outline = np.stack([pose[0] + robot.body_radius * np.cos(a),
+                            pose[1] + robot.body_radius * np.sin(a)], axis=-1)
+        faces = prism_faces(outline, robot.marker_height, (40, 40, 40))
+        for face in faces[1:]:
+            canvas.face(face)
+        canvas.face(faces[0], texture=_robot_top(pose, robot.body_radius, robot.marker_id))
+    return canvas.image
+
+
+@lru_cache(maxsize=8)
+def _vignette(width: int, height: int, amount: float) -> NDArray[np.float32]:
+    """The gain of each pixel: 1 at the centre, ``1 - amount`` in the corners (r^2 falloff)."""
+    u = (np.arange(width, dtype=np.float32) - (width - 1) / 2) / ((width - 1) / 2)
+    v = (np.arange(height, dtype=np.float32) - (height - 1) / 2) / ((height - 1) / 2)
+    r2 = (u[None, :] ** 2 + v[:, None] ** 2) / 2.0
+    gain: NDArray[np.float32] = (1.0 - amount * r2).astype(np.float32)
+    return gain
+
+
+def render_camera(world: World, spec: CameraSpec, poses: Mapping[str, Pose2D], *,
+                  config: RenderConfig, rng: np.random.Generator) -> NDArray[np.uint8]:
+    """One frame of the world's camera.
+
+    The scene, then vignetting and the frame's exposure, then ``apply_camera_effects``
+    (lighting, blur and noise of ``config``).
+    """
+    img = draw_scene_3d(world, spec.model, poses)
+    gain = 1.0
+    if spec.exposure_flicker > 0:
+        gain = max(0.0, 1.0 + spec.exposure_flicker * float(rng.standard_normal()))
+    if spec.vignetting > 0 or gain != 1.0:
+        g = _vignette(img.shape[1], img.shape[0], spec.vignetting) * gain
+        img = np.clip(img * g[..., None], 0, 255).astype(np.uint8)
+    return apply_camera_effects(img, config, rng=rng)
