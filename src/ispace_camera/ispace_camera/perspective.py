@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from ispace_camera.render import Pose2D, RenderConfig, apply_camera_effects, draw_robot
 from ispace_camera.render import _floor_image as floor_image
+from ispace_common import markers
 
 _SHIFT = 4  # sub-pixel bits of cv2.fillPoly
 _OUTSIDE_BGR = (70, 70, 70)  # what the camera sees beyond the workspace (the lab's floor)
@@ -212,6 +213,37 @@ def _robot_top(pose: Pose2D, body_radius: float, marker_id: int) -> Any:
     return colours
 
 
+@lru_cache(maxsize=64)
+def _plate_texture(kind: str, marker_id: int) -> NDArray[np.uint8]:
+    """A tag robot's plate (BGR), its top row toward the heading."""
+    plate = markers.tag_plate(kind, marker_id, 8 * (markers.tag_modules(kind) + 2))
+    bgr: NDArray[np.uint8] = np.asarray(cv2.cvtColor(plate, cv2.COLOR_GRAY2BGR), np.uint8)
+    return bgr
+
+
+def _plate(pose: Pose2D, side: float, height: float, kind: str,
+           marker_id: int) -> tuple[_Face, Any]:
+    """The face of a tag robot's plate and its texture function."""
+    px, py, theta = pose
+    c, s = math.cos(theta), math.sin(theta)
+    local = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], np.float64) * side / 2
+    corners = np.stack([px + c * local[:, 0] - s * local[:, 1],
+                        py + s * local[:, 0] + c * local[:, 1],
+                        np.full(4, height)], axis=-1)
+    texture = _plate_texture(kind, marker_id)
+    texel = side / texture.shape[0]
+
+    def colours(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float32]:
+        dx, dy = x - px, y - py
+        lx, ly = c * dx + s * dy, -s * dx + c * dy  # ahead, to the left [m]
+        u = ((side / 2 - ly) / texel - 0.5).astype(np.float32).reshape(1, -1)
+        v = ((side / 2 - lx) / texel - 0.5).astype(np.float32).reshape(1, -1)
+        out = cv2.remap(texture, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return out.reshape(-1, 3).astype(np.float32)
+
+    return _face(corners, (255, 255, 255), np.array([0.0, 0.0, 1.0])), colours
+
+
 def draw_scene_3d(world: World, model: CameraModel,
                   poses: Mapping[str, Pose2D]) -> NDArray[np.uint8]:
     """The ideal image (no sensor effects) of the world and the robots at ``poses``."""
@@ -225,10 +257,20 @@ def draw_scene_3d(world: World, model: CameraModel,
         a = np.linspace(0.0, 2 * math.pi, _CIRCLE_SIDES, endpoint=False)
         outline = np.stack([pose[0] + robot.body_radius * np.cos(a),
                             pose[1] + robot.body_radius * np.sin(a)], axis=-1)
-        faces = prism_faces(outline, robot.marker_height, (40, 40, 40))
+        tagged = world.markers != 'discs'
+        # a tag robot's plate is the marker plane; its body ends a millimetre below
+        faces = prism_faces(outline, robot.marker_height - (1e-3 if tagged else 0.0),
+                            (40, 40, 40))
         for face in faces[1:]:
             canvas.face(face)
-        canvas.face(faces[0], texture=_robot_top(pose, robot.body_radius, robot.marker_id))
+        if not tagged:
+            canvas.face(faces[0], texture=_robot_top(pose, robot.body_radius, robot.marker_id))
+            continue
+        canvas.face(faces[0])
+        side = markers.TAG_SIDE * 2 * robot.body_radius
+        plate, texture = _plate(pose, side, robot.marker_height, world.markers,
+                                robot.marker_id)
+        canvas.face(plate, texture=texture)
     return canvas.image
 
 

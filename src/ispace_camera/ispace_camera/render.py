@@ -105,23 +105,51 @@ def draw_scene(world: World, poses: Mapping[str, Pose2D], *,
     for robot in world.robots:
         if robot.id in poses:
             draw_robot(img, poses[robot.id], body_radius=robot.body_radius,
-                       marker_id=robot.marker_id, world=world, config=config)
+                       marker_id=robot.marker_id, world=world, config=config,
+                       kind=world.markers)
     return img
 
 
 def draw_robot(img: NDArray[np.uint8], pose: Pose2D, *, body_radius: float, marker_id: int,
-               world: World, config: RenderConfig) -> None:
-    """Draw one UGV top marker (ispace_common.markers) at ``pose`` into ``img``."""
+               world: World, config: RenderConfig, kind: str = 'discs') -> None:
+    """Draw one UGV top marker (ispace_common.markers, of family ``kind``) into ``img``."""
     x, y, theta = pose
     heading = np.array([np.cos(theta), np.sin(theta)])
     r = body_radius
     _fill_circle(img, (x, y), r, markers.BODY_BGR, world, config)
+    if kind != 'discs':
+        _draw_plate(img, pose, markers.TAG_SIDE * 2 * r, kind, marker_id, world, config)
+        return
     id_c = np.array([x, y]) + markers.ID_OFFSET * r * heading
     _fill_circle(img, (float(id_c[0]), float(id_c[1])), markers.ID_RADIUS * r,
                  markers.MARKER_PALETTE_BGR[marker_id], world, config)
     hd_c = np.array([x, y]) + markers.HEADING_OFFSET * r * heading
     _fill_circle(img, (float(hd_c[0]), float(hd_c[1])), markers.HEADING_RADIUS * r,
                  markers.HEADING_BGR, world, config)
+
+
+def _draw_plate(img: NDArray[np.uint8], pose: Pose2D, side: float, kind: str, marker_id: int,
+                world: World, config: RenderConfig) -> None:
+    """A tag robot's plate (``markers.tag_plate``), its top row toward the heading."""
+    x, y, theta = pose
+    n = 8 * (markers.tag_modules(kind) + 2)
+    plate = cv2.cvtColor(markers.tag_plate(kind, marker_id, n), cv2.COLOR_GRAY2BGR)
+    c, s = np.cos(theta), np.sin(theta)
+
+    def pixel_of(pu: float, pv: float) -> list[float]:
+        lx, ly = side / 2 - pv * side / n, side / 2 - pu * side / n  # ahead, left [m]
+        u, v = map_to_pixel(x + c * lx - s * ly, y + s * lx + c * ly,
+                            resolution_of(world, config), config.height_px)
+        return [float(u), float(v)]
+
+    src = np.array([[0.0, 0.0], [n, 0.0], [0.0, n]], np.float32)  # the plate's corners
+    dst = np.array([pixel_of(*p) for p in src], np.float32)
+    warp = cv2.getAffineTransform(src - 0.5, dst)
+    size = (img.shape[1], img.shape[0])
+    drawn = cv2.warpAffine(plate, warp, size, flags=cv2.INTER_LINEAR)
+    cover = cv2.warpAffine(np.full((n, n), 255, np.uint8), warp, size, flags=cv2.INTER_LINEAR)
+    alpha = (cover.astype(np.float32) / 255.0)[..., None]
+    img[...] = (alpha * drawn + (1 - alpha) * img).astype(np.uint8)
 
 
 @lru_cache(maxsize=16)

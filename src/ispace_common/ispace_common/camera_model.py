@@ -138,6 +138,19 @@ class CameraModel:
         world = cam @ self.rotation  # R^T applied to each row
         return world.reshape(self.height_px, self.width_px, 3).astype(np.float32)
 
+    def to_plane(self, pixels: ArrayLike, z: float) -> NDArray[np.float64]:
+        """The map points (N x 2: x, y) [m] on the plane at height ``z`` [m] seen at pixels.
+
+        NaN where a pixel's ray does not meet the plane in front of the camera.
+        """
+        ideal = self.undistort(pixels)
+        rays = np.concatenate([ideal, np.ones((len(ideal), 1))], axis=1) @ self.rotation
+        with np.errstate(divide='ignore', invalid='ignore'):
+            s = (z - self.position[2]) / rays[:, 2]
+        s = np.where(s > 0, s, np.nan)
+        out: NDArray[np.float64] = np.array(self.position[:2]) + s[:, None] * rays[:, :2]
+        return out
+
     def plane_points(self, z: float) -> tuple[NDArray[np.float32], NDArray[np.float32],
                                               NDArray[np.bool_]]:
         """Where every pixel's ray meets the horizontal plane at height ``z`` [m].

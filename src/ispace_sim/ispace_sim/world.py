@@ -18,7 +18,13 @@ import numpy as np
 import yaml
 from ispace_common.camera_array import CalibrationError, CameraArray, parse_cameras
 from ispace_common.camera_model import CameraModel
-from ispace_common.markers import MAX_ROBOTS
+from ispace_common.markers import (
+    MARKER_KINDS,
+    MIN_PX_PER_MODULE,
+    TAG_SIDE,
+    marker_ids,
+    tag_modules,
+)
 from numpy.typing import NDArray
 
 WORLDS_DIR = Path(__file__).resolve().parent.parent / 'worlds'
@@ -114,6 +120,7 @@ class World:
     robots: tuple[RobotSpec, ...]
     cameras: CameraArray | None = None  # the world's camera array; None: one camera
     camera: CameraSpec | None = None  # the world's one camera; None: the ideal top-down one
+    markers: str = 'discs'  # the robots' top markers: discs or a tag family (MARKER_KINDS)
 
     def robot(self, robot_id: str) -> RobotSpec:
         """The robot with this id; KeyError if there is none."""
@@ -178,12 +185,18 @@ def parse_world(data: Any, *, default_name: str = 'world') -> World:
         _parse_obstacle(item, f'obstacles[{i}]', width, height)
         for i, item in enumerate(doc.get('obstacles', list, []))
     )
+    kind = doc.get('markers', str, 'discs')
+    if kind not in MARKER_KINDS:
+        raise WorldError(f'markers: {_short(kind)} is not one of {", ".join(MARKER_KINDS)}')
+    ids = marker_ids(kind)
     robots_doc = doc.get('robots', list, [])
+    if len(robots_doc) > ids:
+        raise WorldError(f'robots: {len(robots_doc)} robots, but markers {kind} tell at most '
+                         f'{ids} apart')
     robots = tuple(
-        _parse_robot(item, f'robots[{i}]', i, width, height) for i, item in enumerate(robots_doc)
+        _parse_robot(item, f'robots[{i}]', i, width, height, ids)
+        for i, item in enumerate(robots_doc)
     )
-    if len(robots) > MAX_ROBOTS:
-        raise WorldError(f'robots: at most {MAX_ROBOTS} robots, got {len(robots)}')
     check_placements(robots, obstacles)
     cameras = None
     if doc.get('cameras', dict, None) is not None:
@@ -197,10 +210,47 @@ def parse_world(data: Any, *, default_name: str = 'world') -> World:
             raise WorldError('camera: a world has one camera (camera) or an array (cameras), '
                              'not both')
         camera = _parse_camera(doc.section('camera'), width, height)
+    if kind != 'discs':
+        _check_tag_pixels(kind, robots, camera, width, height)
     doc.reject_unknown()
     return World(name=name, width=width, height=height, floor_bgr=floor_bgr,
                  floor_texture=texture, obstacles=obstacles, robots=robots, cameras=cameras,
-                 camera=camera)
+                 camera=camera, markers=kind)
+
+
+IDEAL_CAMERA_WIDTH_PX = 320  # the ideal top-down camera of a world without camera:
+
+
+def _check_tag_pixels(kind: str, robots: tuple[RobotSpec, ...], camera: CameraSpec | None,
+                      width: float, height: float) -> None:
+    """Refuse tags that the camera sees with fewer than ``MIN_PX_PER_MODULE`` a module.
+
+    The pixels a metre are the fewest over the workspace's corners at each robot's marker
+    height (the farthest places from a tilted camera).
+    """
+    for r in robots:
+        modules = tag_modules(kind) + 2  # the tag and its one-module white margin
+        module = TAG_SIDE * 2 * r.body_radius / modules  # [m]
+        if camera is None:
+            px_per_m, where = IDEAL_CAMERA_WIDTH_PX / width, (
+                f'the ideal {IDEAL_CAMERA_WIDTH_PX} px wide top-down camera')
+        else:
+            m = camera.model
+            corners = np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]])
+            px_per_m = math.inf
+            for x, y in corners:
+                uv = m.project([[x, y, r.marker_height], [x + 0.01, y, r.marker_height],
+                                [x, y + 0.01, r.marker_height]])
+                px_per_m = min(px_per_m, float(np.linalg.norm(uv[1] - uv[0])) / 0.01,
+                               float(np.linalg.norm(uv[2] - uv[0])) / 0.01)
+            where = f'the camera ({m.width_px} x {m.height_px} px) at the workspace corners'
+        px = module * px_per_m
+        if px < MIN_PX_PER_MODULE:
+            side = TAG_SIDE * 2 * r.body_radius
+            raise WorldError(f'markers: the {kind} plate of {r.id} ({side:.3f} m, {modules} '
+                             f'modules with its margin) gets {px:.1f} px a module from '
+                             f'{where}; it needs {MIN_PX_PER_MODULE:g}: give the world a larger '
+                             'camera (camera: width_px, height_px) or bigger robots')
 
 
 def _parse_camera(f: _Fields, width: float, height: float) -> CameraSpec:
@@ -338,15 +388,16 @@ def rectangle_vertices(center: tuple[float, float], size: tuple[float, float], *
     return vertices
 
 
-def _parse_robot(item: Any, where: str, index: int, width: float, height: float) -> RobotSpec:
+def _parse_robot(item: Any, where: str, index: int, width: float, height: float,
+                 ids: int) -> RobotSpec:
     f = _Fields(item, where)
     robot_id = f.get('id', str)
     if not robot_id.isidentifier():
         raise WorldError(f'{where}.id: {_short(robot_id)} is not a valid ROS name '
                          '(letters, digits, _)')
     marker_id = f.get('marker_id', int, index)
-    if not 0 <= marker_id < MAX_ROBOTS:
-        raise WorldError(f'{where}.marker_id: {marker_id} is not in 0..{MAX_ROBOTS - 1}')
+    if not 0 <= marker_id < ids:
+        raise WorldError(f'{where}.marker_id: {marker_id} is not in 0..{ids - 1}')
     start = f.get('start', list)
     if len(start) != 3:
         raise WorldError(f'{where}.start: expected [x, y, theta], got {_short(start)}')

@@ -9,6 +9,8 @@ Encoding (frame ``map``, z up; the heights are the camera's as well as 3-D viewe
   polygon a closed LINE_STRIP of its vertices at z = its height.
 - ns ``robots``, id = marker id: a CYLINDER at the start pose, scale x = y = body diameter,
   scale z the marker plane's height, colour the id colour, ``text`` the robot id.
+- ns ``markers``, id 0: TEXT_VIEW_FACING above the workspace, ``text`` the robots' marker
+  family (``discs`` or a tag family).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from ispace_common.conversions import pose_to_xyyaw, xyyaw_to_pose
 from ispace_common.frames import MAP_FRAME
-from ispace_common.markers import MARKER_PALETTE_BGR, MAX_ROBOTS
+from ispace_common.markers import MARKER_KINDS, MARKER_PALETTE_BGR, marker_ids
 from ispace_common.validation import (
     MAX_COORDINATE,
     OUT_OF_RANGE,
@@ -63,12 +65,15 @@ def _check_world(world: World) -> World:
         if not (np.all(np.abs(pts - (w / 2, h / 2)) <= (1.5 * w, 1.5 * h))
                 and 0.0 <= ob.radius <= max(w, h)):
             raise InvalidInputError(OUT_OF_RANGE, 'an obstacle lies far outside the workspace')
-    if len(world.robots) > MAX_ROBOTS:
-        raise InvalidInputError(OUT_OF_RANGE, f'{len(world.robots)} robots (> {MAX_ROBOTS})')
+    if world.markers not in MARKER_KINDS:
+        raise InvalidInputError(OUT_OF_RANGE, f'marker family {world.markers[:40]!r}')
+    ids = marker_ids(world.markers)
+    if len(world.robots) > ids:
+        raise InvalidInputError(OUT_OF_RANGE, f'{len(world.robots)} robots (> {ids})')
     if len({r.id for r in world.robots}) < len(world.robots):
         raise InvalidInputError(OUT_OF_RANGE, 'robot ids are not unique')
     for r in world.robots:
-        if not (r.id.isascii() and r.id.isidentifier() and 0 <= r.marker_id < MAX_ROBOTS):
+        if not (r.id.isascii() and r.id.isidentifier() and 0 <= r.marker_id < ids):
             raise InvalidInputError(OUT_OF_RANGE, f'robot {r.id!r} marker {r.marker_id} is not '
                                                   'a valid robot')
         check_bounded('robot start', *r.start, r.body_radius, bound=MAX_COORDINATE)
@@ -127,8 +132,14 @@ def world_to_markers(world: World, stamp: Time) -> MarkerArray:
         m.scale.x = m.scale.y = 2 * robot.body_radius
         m.pose.position.z = robot.marker_height / 2
         m.scale.z = robot.marker_height
-        m.color = _rgba(MARKER_PALETTE_BGR[robot.marker_id])
+        m.color = _rgba(MARKER_PALETTE_BGR[robot.marker_id % len(MARKER_PALETTE_BGR)])
         m.text = robot.id
+    label = marker('markers', 0, Marker.TEXT_VIEW_FACING)
+    label.pose = xyyaw_to_pose(world.width / 2, world.height / 2, 0.0)
+    label.pose.position.z = 0.5
+    label.scale.z = 0.1
+    label.color = _rgba((255, 255, 255))
+    label.text = world.markers
     return out
 
 
@@ -163,6 +174,8 @@ def markers_to_world(msg: MarkerArray, name: str = 'world') -> World:
         elif m.ns == 'robots':
             robots.append(RobotSpec(id=m.text, marker_id=m.id, start=pose_to_xyyaw(m.pose),
                                     body_radius=m.scale.x / 2, marker_height=m.scale.z))
+    label = next((m for m in msg.markers if m.ns == 'markers'), None)
     return _check_world(World(name=name, width=floor.scale.x, height=floor.scale.y,
                               floor_bgr=_bgr(floor.color), floor_texture=float(floor.text or 0),
-                              obstacles=tuple(obstacles), robots=tuple(robots)))
+                              obstacles=tuple(obstacles), robots=tuple(robots),
+                              markers=label.text if label is not None else 'discs'))

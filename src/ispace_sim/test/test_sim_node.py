@@ -135,7 +135,9 @@ def test_world_markers_describe_the_world(ros) -> None:
             assert b.vertices == pytest.approx(a.vertices, abs=1e-9)
     assert decoded.robots[0].id == 'ugv0'
     assert decoded.robots[0].marker_height == pytest.approx(world.robots[0].marker_height)
-    assert pose_to_xyyaw(got[0].markers[-1].pose)[:2] == pytest.approx(world.robots[0].start[:2])
+    robot = next(m for m in got[0].markers if m.ns == 'robots')
+    assert pose_to_xyyaw(robot.pose)[:2] == pytest.approx(world.robots[0].start[:2])
+    assert decoded.markers == 'discs'
 
 
 def test_bad_world_file_refuses_to_start_and_names_the_field(ros, tmp_path: Path) -> None:

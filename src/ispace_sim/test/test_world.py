@@ -162,3 +162,42 @@ def test_one_camera_and_a_camera_array_are_not_both_a_world_s() -> None:
     doc['cameras'] = {'grid': [1, 1]}
     with pytest.raises(WorldError, match='not both'):
         parse_world(doc)
+
+
+def test_tags_tell_more_robots_apart_than_discs_and_need_the_pixels() -> None:
+    robots = [{'id': f'ugv{k}', 'start': [0.4 + 0.6 * (k % 6), 0.5 + 1.5 * (k // 6), 0.0]}
+              for k in range(12)]
+    doc = {'workspace': {'width': 4.0, 'height': 3.0}, 'robots': robots}
+    with pytest.raises(WorldError, match='12 robots, but markers discs tell at most 5 apart'):
+        parse_world(doc)
+    with pytest.raises(WorldError, match=r'gets 1\.9 px a module from the ideal 320 px wide'):
+        parse_world({**doc, 'markers': 'aruco_4x4_50'})  # 0.192 m over 8 modules at 1.25 cm
+    camera = {'width_px': 1280, 'height_px': 960, 'position': [2.0, 1.5, 3.0],
+              'look_at': [2.0, 1.5], 'fov_deg': 70.0}
+    world = parse_world({**doc, 'markers': 'aruco_4x4_50', 'camera': camera})
+    assert world.markers == 'aruco_4x4_50' and len(world.robots) == 12
+    with pytest.raises(WorldError, match=r'markers: .* is not one of discs, aruco_4x4_50'):
+        parse_world({**doc, 'markers': 'qr'})
+    with pytest.raises(WorldError, match=r'robots\[0\].marker_id: 50 is not in 0..49'):
+        parse_world({**doc, 'markers': 'aruco_4x4_50', 'camera': camera,
+                     'robots': [dict(robots[0], marker_id=50)]})
+
+
+def test_world_markers_carry_the_heights_and_the_marker_family() -> None:
+    from builtin_interfaces.msg import Time
+    from ispace_sim.world_msgs import markers_to_world, world_to_markers
+
+    camera = {'width_px': 1280, 'height_px': 960, 'position': [2.0, 1.5, 3.0],
+              'look_at': [2.0, 1.5], 'fov_deg': 70.0}
+    world = parse_world({'workspace': {'width': 4.0, 'height': 3.0}, 'markers': 'apriltag_36h11',
+                         'camera': camera, 'obstacles': [
+                             {'type': 'polygon', 'points': [[1, 1], [2, 1], [1.5, 2]],
+                              'color': 'red', 'height': 0.7},
+                             {'type': 'circle', 'center': [3, 2], 'radius': 0.2,
+                              'color': 'blue', 'height': 0.05}],
+                         'robots': [{'id': 'ugv0', 'marker_id': 40, 'start': [0.5, 0.5, 0.0],
+                                     'marker_height': 0.2}]})
+    back = markers_to_world(world_to_markers(world, Time()))
+    assert back.markers == 'apriltag_36h11' and back.robots[0].marker_id == 40
+    assert [o.height for o in back.obstacles] == pytest.approx([0.7, 0.05])
+    assert back.robots[0].marker_height == pytest.approx(0.2)
