@@ -90,6 +90,7 @@ def _watch_processes(config: RunConfig, monitors: dict[str, Monitor], timer: Cal
     wall0 = last_goal = time.monotonic()
     states = {rid: m.state for rid, m in monitors.items()}
     first, reason = mons[0].state, None
+    goals_at = first.samples[-1].t if first.samples else 0.0  # [s] of sim time
     wall_limit = config.time_limit * 3 + 30
     # A killed node's reader stays matched until its DDS lease ends: a restarted planner
     # or control is known by a reader that was not there when it was started again.
@@ -120,7 +121,7 @@ def _watch_processes(config: RunConfig, monitors: dict[str, Monitor], timer: Cal
                 m.publish_goal()
             if unanswered:
                 last_goal = now
-        reason = finished_all(states, config, now=t)
+        reason = finished_all(states, config, now=t, goals_at=goals_at)
         if reason is None and not sim_alive:
             reason = 'sim_exited'
         if reason is None and now - wall0 > wall_limit:

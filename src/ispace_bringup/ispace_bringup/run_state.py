@@ -217,8 +217,11 @@ def unreachable_held(state: RunState, config: RunConfig, *, now: float) -> bool:
 
 
 def finished_all(states: Mapping[str, RunState], config: RunConfig, *,
-                 now: float) -> str | None:
+                 now: float, goals_at: float = 0.0) -> str | None:
     """Why a run ends at sim time ``now`` [s], or None.
+
+    :param goals_at: the sim time [s] the goals went out: the time limit counts from it (a
+        run with processes sends them once every NC is up, however long that took).
 
     'arrived' once every robot has arrived (one that arrives stops there: control holds
     it), 'unreachable' once every robot not arrived has been unreachable for
@@ -233,6 +236,6 @@ def finished_all(states: Mapping[str, RunState], config: RunConfig, *,
         return 'arrived'
     if all(unreachable_held(s, config, now=now) for s in waiting):
         return 'unreachable'
-    if now >= config.time_limit:
+    if now - goals_at >= config.time_limit:
         return 'time_limit'
     return None

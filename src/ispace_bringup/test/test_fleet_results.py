@@ -71,6 +71,10 @@ def test_a_fleet_run_ends_when_every_robot_has_arrived_once() -> None:
     assert finished_all(states, config, now=3.05) == 'arrived'
     assert finished_all({'ugv0': _straight(0.5, x0=0.5, x1=3.0, t_end=1.0)}, config,
                         now=31.0) == 'time_limit'
+    # the limit counts from the goals (sent once every NC of a processes run is up)
+    slow_start = {'ugv0': _straight(0.5, x0=0.5, x1=3.0, t_end=1.0)}
+    assert finished_all(slow_start, config, now=31.0, goals_at=20.0) is None
+    assert finished_all(slow_start, config, now=50.0, goals_at=20.0) == 'time_limit'
     blocked = _straight(1.5, x0=0.5, x1=2.5, t_end=3.0)
     blocked.unreachable_since = 0.5
     states = {'ugv0': _straight(0.5, x0=0.5, x1=1.0, t_end=3.0), 'ugv1': blocked}
