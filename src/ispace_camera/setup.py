@@ -22,5 +22,8 @@ setup(
         'console_scripts': [
             'ispace-camera = ispace_camera.camera_node:main',
         ],
+        'ispace.commands': [
+            'calibrate = ispace_camera.calibrate_cli:add_command',
+        ],
     },
 )

@@ -8,11 +8,13 @@
   <license>Apache-2.0</license>
 
   <test_depend>ispace_bringup</test_depend>
+  <test_depend>ispace_camera</test_depend>
   <test_depend>ispace_common</test_depend>
   <test_depend>ispace_control</test_depend>
   <test_depend>ispace_evaluation</test_depend>
   <test_depend>ispace_experiments</test_depend>
   <test_depend>ispace_netns</test_depend>
+  <test_depend>ispace_perception</test_depend>
   <test_depend>ispace_sim</test_depend>
   <test_depend>ispace_zenoh</test_depend>
   <test_depend>rclpy</test_depend>

@@ -52,6 +52,20 @@ def _face(corners: NDArray[np.float64], color: tuple[int, int, int],
     return _Face(corners, color, n, float(n @ corners[0]))
 
 
+def _sample(picture: NDArray[np.uint8], u: NDArray[Any], v: NDArray[Any],
+            border: int = cv2.BORDER_REPLICATE) -> NDArray[np.float32]:
+    """``picture`` (BGR) at the sub-pixel points (u, v) (N each), bilinear: N x 3 colours."""
+    n = u.size
+    cols = 1024
+    rows = max(1, -(-n // cols))
+    mu = np.zeros(rows * cols, np.float32)
+    mv = np.zeros(rows * cols, np.float32)
+    mu[:n], mv[:n] = u.ravel(), v.ravel()
+    out = cv2.remap(picture, mu.reshape(rows, cols), mv.reshape(rows, cols), cv2.INTER_LINEAR,
+                    borderMode=border)
+    return out.reshape(-1, 3)[:n].astype(np.float32)
+
+
 def _shade(color: tuple[int, int, int], k: float) -> tuple[int, int, int]:
     return cast('tuple[int, int, int]', tuple(round(c * k) for c in color))
 
@@ -103,8 +117,8 @@ class _Canvas:
     def face(self, face: _Face, *, texture: Any = None) -> None:
         """Draw a face where it is nearer than what is there (skipped when seen from behind).
 
-        :param texture: ``f(rows, cols, x, y) -> colours`` for a top face's pixels (their
-            map points on its plane), else the face's flat colour.
+        :param texture: ``f(points) -> colours`` (N x 3 map points on the face's plane [m]
+            -> N x 3 BGR) for a textured face's pixels, else the face's flat colour.
         """
         m = self.model
         centre = np.array(m.position)
@@ -135,10 +149,7 @@ class _Canvas:
             return
         rows, cols = np.nonzero(nearer)
         if texture is not None:
-            ray = rays[rows, cols]
-            x = centre[0] + s[rows, cols] * ray[:, 0]
-            y = centre[1] + s[rows, cols] * ray[:, 1]
-            colour = texture(x, y)
+            colour = texture(centre + s[rows, cols, None].astype(np.float64) * rays[rows, cols])
         else:
             colour = np.array(face.color_bgr, np.float32)
         alpha = (mask[rows, cols].astype(np.float32) / 255.0)[:, None]
@@ -202,13 +213,11 @@ def _robot_top(pose: Pose2D, body_radius: float, marker_id: int) -> Any:
     c, s = math.cos(theta), math.sin(theta)
     texel = 2 * body_radius / _TOP_TEXELS
 
-    def colours(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float32]:
-        dx, dy = x - px, y - py
+    def colours(points: NDArray[np.float64]) -> NDArray[np.float32]:
+        dx, dy = points[:, 0] - px, points[:, 1] - py
         lx, ly = c * dx + s * dy, -s * dx + c * dy  # in the robot's frame
-        u = ((lx + body_radius) / texel - 0.5).astype(np.float32).reshape(1, -1)
-        v = ((body_radius - ly) / texel - 0.5).astype(np.float32).reshape(1, -1)
-        out = cv2.remap(texture, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return out.reshape(-1, 3).astype(np.float32)
+        return _sample(texture, (lx + body_radius) / texel - 0.5,
+                       (body_radius - ly) / texel - 0.5)
 
     return colours
 
@@ -233,20 +242,50 @@ def _plate(pose: Pose2D, side: float, height: float, kind: str,
     texture = _plate_texture(kind, marker_id)
     texel = side / texture.shape[0]
 
-    def colours(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float32]:
-        dx, dy = x - px, y - py
+    def colours(points: NDArray[np.float64]) -> NDArray[np.float32]:
+        dx, dy = points[:, 0] - px, points[:, 1] - py
         lx, ly = c * dx + s * dy, -s * dx + c * dy  # ahead, to the left [m]
-        u = ((side / 2 - ly) / texel - 0.5).astype(np.float32).reshape(1, -1)
-        v = ((side / 2 - lx) / texel - 0.5).astype(np.float32).reshape(1, -1)
-        out = cv2.remap(texture, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return out.reshape(-1, 3).astype(np.float32)
+        return _sample(texture, (side / 2 - ly) / texel - 0.5, (side / 2 - lx) / texel - 0.5)
 
     return _face(corners, (255, 255, 255), np.array([0.0, 0.0, 1.0])), colours
 
 
-def draw_scene_3d(world: World, model: CameraModel,
-                  poses: Mapping[str, Pose2D]) -> NDArray[np.uint8]:
-    """The ideal image (no sensor effects) of the world and the robots at ``poses``."""
+@dataclass(frozen=True)
+class Sheet:
+    """A flat printed sheet in the scene (a calibration board): its picture, where it lies.
+
+    :param corners: the picture's top-left, top-right, bottom-right and bottom-left corners
+        (4 x 3) [m] in frame map, a rectangle.
+    :param image: the picture (grey or BGR), its top row first.
+    """
+
+    corners: NDArray[np.float64]
+    image: NDArray[np.uint8]
+
+
+def _sheet(sheet: Sheet, camera_at: NDArray[np.float64]) -> tuple[_Face, Any]:
+    """The sheet's face (turned toward the camera) and its texture function."""
+    c0, c1, _, c3 = sheet.corners
+    across, down = c1 - c0, c3 - c0
+    normal = np.cross(down, across)
+    if normal @ (camera_at - c0) < 0:
+        normal = -normal
+    picture: NDArray[np.uint8] = np.asarray(
+        sheet.image if sheet.image.ndim == 3 else cv2.cvtColor(sheet.image, cv2.COLOR_GRAY2BGR),
+        np.uint8)
+    h, w = picture.shape[:2]
+
+    def colours(points: NDArray[np.float64]) -> NDArray[np.float32]:
+        a = (points - c0) @ across / float(across @ across)
+        b = (points - c0) @ down / float(down @ down)
+        return _sample(picture, a * w - 0.5, b * h - 0.5)
+
+    return _face(np.asarray(sheet.corners, np.float64), (255, 255, 255), normal), colours
+
+
+def draw_scene_3d(world: World, model: CameraModel, poses: Mapping[str, Pose2D], *,
+                  sheets: tuple[Sheet, ...] = ()) -> NDArray[np.uint8]:
+    """The ideal image (no sensor effects) of the world, the robots at ``poses``, the sheets."""
     static, static_depth = _static(world, model)
     canvas = _Canvas(model, static.copy(), static_depth.copy())
     centre = np.array(model.position)
@@ -271,6 +310,10 @@ def draw_scene_3d(world: World, model: CameraModel,
         plate, texture = _plate(pose, side, robot.marker_height, world.markers,
                                 robot.marker_id)
         canvas.face(plate, texture=texture)
+    for sheet in sorted(sheets, key=lambda q: -float(np.linalg.norm(
+            q.corners.mean(axis=0) - centre))):
+        face, texture = _sheet(sheet, centre)
+        canvas.face(face, texture=texture)
     return canvas.image
 
 
@@ -285,13 +328,14 @@ def _vignette(width: int, height: int, amount: float) -> NDArray[np.float32]:
 
 
 def render_camera(world: World, spec: CameraSpec, poses: Mapping[str, Pose2D], *,
-                  config: RenderConfig, rng: np.random.Generator) -> NDArray[np.uint8]:
+                  config: RenderConfig, rng: np.random.Generator,
+                  sheets: tuple[Sheet, ...] = ()) -> NDArray[np.uint8]:
     """One frame of the world's camera.
 
     The scene, then vignetting and the frame's exposure, then ``apply_camera_effects``
     (lighting, blur and noise of ``config``).
     """
-    img = draw_scene_3d(world, spec.model, poses)
+    img = draw_scene_3d(world, spec.model, poses, sheets=sheets)
     gain = 1.0
     if spec.exposure_flicker > 0:
         gain = max(0.0, 1.0 + spec.exposure_flicker * float(rng.standard_normal()))
