@@ -80,4 +80,7 @@ def test_two_sites_through_one_router_both_get_commands(tmp_path: Path) -> None:
     assert [s['site'] for s in r['sites']] == ['site0', 'site1']
     for s in r['sites']:
         assert s['frames'] > 0 and s['commanded'] > 0, s
-        assert s['max'] is not None and 0.0 <= s['max'] < 5000.0, s  # ages on the site's clock
+        # ages on the site's clock: within the start-up (a frame of the first seconds may be
+        # answered once the NC is up: 18.6 s seen on a loaded machine), never a clock apart
+        # (a wall-clock stamp against sim time would be decades)
+        assert s['max'] is not None and 0.0 <= s['max'] < 1000 * START_TIMEOUT, s
