@@ -240,6 +240,11 @@ def prepare_world(config: RunConfig, out: Path) -> tuple[World, Path]:
             'which a run does not take yet: remove camera: for the ideal top-down camera '
             '(ispace-camera renders the lens on its own: its position, look_at, fov_deg and '
             'distortion parameters)')
+    if world.markers != 'discs':
+        raise RunError(f'world {config.world}: markers {world.markers}: the perception of a '
+                       'run finds the robots by their disc markers only, for now (tags are found '
+                       'through a calibrated camera, which a run does not take yet): use '
+                       'markers: discs')
     for spec in world.robots:
         if spec.goal is None:
             hint = 'give --goal X Y' if spec is world.robots[0] else 'give it one in the file'

@@ -160,3 +160,16 @@ def test_a_world_with_a_lens_is_refused_until_a_run_takes_its_calibration(
     path.write_text(yaml.safe_dump(doc))
     with pytest.raises(RunError, match=r'camera:, tilted 31\.0 deg, distorted, 640 x 480'):
         prepare_world(RunConfig(world=str(path)), tmp_path)
+
+
+def test_a_world_of_tagged_robots_is_refused_until_perception_finds_tags(
+        tmp_path: Path) -> None:
+    doc = yaml.safe_load(_world(tmp_path, 1).read_text())
+    doc['markers'] = 'aruco_4x4_50'
+    doc['robots'][0]['body_radius'] = 0.5  # a plate the ideal camera resolves
+    doc['robots'][0]['start'] = [0.6, 0.6, 0.0]
+    doc['obstacles'] = []
+    path = tmp_path / 'tags.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(RunError, match=r'markers aruco_4x4_50: .* disc markers only'):
+        prepare_world(RunConfig(world=str(path)), tmp_path)
