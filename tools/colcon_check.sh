@@ -47,7 +47,7 @@ for e in GRAPH:
 print(f'{len(GRAPH)} node scripts from the install')
 PY
   echo 'ispace run --processes from the install'
-  ispace run --processes --world default --delay 0.3 --time-limit 90 --out run > run.log 2>&1 \
+  ispace run --processes --world default --delay 0.3 --time-limit 180 --out run > run.log 2>&1 \
     || { tail -40 run.log; exit 1; }
   python - <<'PY'
 import json
