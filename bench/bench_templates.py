@@ -21,7 +21,8 @@ from ispace_camera.render import RenderConfig, obstacle_mask, render_overhead, r
 from ispace_common.image_codec import jpeg_roundtrip
 from ispace_perception.obstacle_discs import DiscMapConfig, template_frame
 from ispace_perception.templates import TemplateConfig, locate_ugv
-from ispace_sim.world import COLOR_NAMES_RGB, World, load_world, parse_world
+from ispace_sim.world import World, load_world, parse_world
+from ispace_sim.world_fields import COLOR_NAMES_RGB
 
 RADII = (0.05, 0.0625, 0.075, 0.0875, 0.1)  # [m] r_safe values compared
 PACKAGED = ('default', 'cluttered', 'corridor', 'barrier')
