@@ -1,4 +1,7 @@
-"""Robots found by their tags through a tilted, distorted camera: right ids, exact poses."""
+"""Robots found by their tags: the pose of a tag, and tags drawn by the top-down renderer.
+
+Through a tilted, distorted camera (true and calibrated): ``test_calibrate.py``.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +10,6 @@ import math
 import cv2
 import numpy as np
 import pytest
-from ispace_camera.perspective import render_camera
 from ispace_camera.render import RenderConfig
 from ispace_perception.tags import tag_detector, tag_pose, tag_poses
 from ispace_sim.world import parse_world
@@ -30,32 +32,6 @@ def test_the_pose_of_a_tag_is_its_centre_and_the_way_its_top_edge_faces() -> Non
     assert tag_pose(square) == pytest.approx((0.5, 0.5, 0.0))
     turned = square @ np.array([[0.0, 1.0], [-1.0, 0.0]])  # a quarter turn to the left
     assert tag_pose(turned)[2] == pytest.approx(math.pi / 2)
-
-
-@pytest.mark.parametrize('kind', ['aruco_4x4_50', 'apriltag_36h11'])
-def test_twelve_tagged_robots_are_found_with_their_ids_and_poses(kind: str) -> None:
-    world = parse_world(_twelve(kind))
-    spec = world.camera
-    assert spec is not None and spec.model.tilt_deg == pytest.approx(20.0, abs=0.1)
-    config = RenderConfig(width_px=1280, height_px=960, noise_std=spec.noise,
-                          blur_sigma=spec.blur_px)
-    detector = tag_detector(kind)
-    rng = np.random.default_rng(28)
-    errors, headings = [], []
-    for _ in range(17):  # 204 random poses
-        poses = {r.id: (r.start[0] + rng.uniform(-0.3, 0.3), r.start[1] + rng.uniform(-0.3, 0.3),
-                        rng.uniform(-math.pi, math.pi)) for r in world.robots}
-        grey = cv2.cvtColor(render_camera(world, spec, poses, config=config, rng=rng),
-                            cv2.COLOR_BGR2GRAY)
-        found = tag_poses(grey, detector, lambda c: spec.model.to_plane(c, 0.10))
-        assert set(found) == {r.marker_id for r in world.robots}  # every one, none confused
-        for r in world.robots:
-            x, y, theta = poses[r.id]
-            gx, gy, gt = found[r.marker_id]
-            errors.append(math.hypot(gx - x, gy - y))
-            headings.append((gt - theta + math.pi) % (2 * math.pi) - math.pi)
-    assert math.sqrt(np.mean(np.square(errors))) <= 0.01  # [m] RMS
-    assert math.degrees(math.sqrt(np.mean(np.square(headings)))) <= 1.0  # RMS
 
 
 def test_the_top_down_renderer_draws_the_same_tags_where_the_robots_are() -> None:

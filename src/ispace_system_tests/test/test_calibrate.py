@@ -21,8 +21,8 @@ from ispace_camera.calibration import BoardSpec
 from ispace_camera.perspective import render_camera
 from ispace_camera.render import RenderConfig
 from ispace_common.calibration import load_calibration_file
-from ispace_perception.tags import tag_detector, tag_poses
-from ispace_sim.world import load_world, world_path
+from ispace_perception.tags import ToFloor, tag_detector, tag_poses
+from ispace_sim.world import World, load_world, world_path
 
 ISPACE = str(Path(sys.executable).parent / 'ispace')
 CAMERA = {'width_px': 1280, 'height_px': 960, 'position': [2.0, 0.41, 3.0],
@@ -80,38 +80,62 @@ def test_the_sim_camera_is_calibrated_to_a_fraction_of_a_pixel_and_a_millimetre(
     assert doc['cell_size'] == pytest.approx(4.0 / 320)
 
 
-def test_tags_through_the_calibrated_camera_give_the_poses(
-        calibrated: tuple[Path, Path], tmp_path: Path) -> None:
-    world_file, out = calibrated
-    doc = yaml.safe_load(world_file.read_text())
-    doc['markers'] = 'aruco_4x4_50'
+def _twelve_tagged(kind: str, tmp_path: Path) -> World:
+    """The tilted camera's workspace, empty but for twelve robots carrying ``kind`` tags."""
+    doc = yaml.safe_load(_world(tmp_path).read_text())
+    doc['markers'] = kind
     doc['obstacles'] = []
     doc['robots'] = [{'id': f'ugv{k}', 'marker_id': k, 'start': [0.5 + i, 0.5 + j, 0.0]}
                      for k, (j, i) in enumerate((j, i) for j in range(3) for i in range(4))]
-    path = tmp_path / 'tags.yaml'
+    path = tmp_path / f'{kind}.yaml'
     path.write_text(yaml.safe_dump(doc))
-    world = load_world(path)
+    return load_world(path)
+
+
+def _assert_tags_give_the_poses(world: World, to_floor: ToFloor, seed: int) -> None:
+    """Tags give the poses of 204 random poses (12 robots, 17 frames) through the camera.
+
+    Noise, blur and flicker on: every id found in every frame, none confused; position and
+    heading within 1 cm and 1 degree RMS.
+    """
     spec = world.camera
-    cal = load_calibration_file(out)
+    assert spec is not None
     config = RenderConfig(width_px=1280, height_px=960, noise_std=spec.noise,
                           blur_sigma=spec.blur_px)
-    detector = tag_detector('aruco_4x4_50')
-    rng = np.random.default_rng(17)
+    detector = tag_detector(world.markers)
+    rng = np.random.default_rng(seed)
     errors, headings = [], []
-    for _ in range(17):  # 204 random poses
+    for _ in range(17):
         poses = {r.id: (r.start[0] + rng.uniform(-0.3, 0.3), r.start[1] + rng.uniform(-0.3, 0.3),
                         rng.uniform(-math.pi, math.pi)) for r in world.robots}
         grey = cv2.cvtColor(render_camera(world, spec, poses, config=config, rng=rng),
                             cv2.COLOR_BGR2GRAY)
-        found = tag_poses(grey, detector, lambda c: cal.to_plane(c, cal.marker_height))
-        assert set(found) == set(range(12))
+        found = tag_poses(grey, detector, to_floor)
+        assert set(found) == {r.marker_id for r in world.robots}
         for r in world.robots:
             x, y, theta = poses[r.id]
             gx, gy, gt = found[r.marker_id]
             errors.append(math.hypot(gx - x, gy - y))
             headings.append((gt - theta + math.pi) % (2 * math.pi) - math.pi)
-    assert math.sqrt(np.mean(np.square(errors))) <= 0.01
-    assert math.degrees(math.sqrt(np.mean(np.square(headings)))) <= 1.0
+    assert math.sqrt(np.mean(np.square(errors))) <= 0.01  # [m] RMS
+    assert math.degrees(math.sqrt(np.mean(np.square(headings)))) <= 1.0  # RMS
+
+
+@pytest.mark.parametrize('kind', ['aruco_4x4_50', 'apriltag_36h11'])
+def test_twelve_tagged_robots_are_found_through_the_true_lens(kind: str,
+                                                                tmp_path: Path) -> None:
+    world = _twelve_tagged(kind, tmp_path)
+    assert world.camera is not None
+    model = world.camera.model
+    assert model.tilt_deg == pytest.approx(20.0, abs=0.1)
+    _assert_tags_give_the_poses(world, lambda c: model.to_plane(c, 0.10), seed=28)
+
+
+def test_tags_through_the_calibrated_camera_give_the_poses(
+        calibrated: tuple[Path, Path], tmp_path: Path) -> None:
+    cal = load_calibration_file(calibrated[1])
+    _assert_tags_give_the_poses(_twelve_tagged('aruco_4x4_50', tmp_path),
+                                lambda c: cal.to_plane(c, cal.marker_height), seed=17)
 
 
 def test_a_real_camera_s_images_calibrate_the_same_way(tmp_path: Path) -> None:
