@@ -25,6 +25,8 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
+from ispace_common.camera_model import undistort_points
+
 DEFAULT_CELL_SIZE = 4.0 / 320  # [m]: the ideal camera's cell on a 4 m wide workspace
 
 
@@ -57,12 +59,7 @@ class Calibration:
 
     def undistort(self, pixels: ArrayLike) -> NDArray[np.float64]:
         """Undistorted pixel coordinates (N x 2) of raw pixels (N x 2)."""
-        pix = np.asarray(pixels, np.float64).reshape(-1, 1, 2)
-        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
-        out = cv2.undistortPoints(pix, self.camera_matrix, self.distortion, None,
-                                  self.camera_matrix, None, criteria)
-        result: NDArray[np.float64] = out.reshape(-1, 2).astype(np.float64)
-        return result
+        return undistort_points(pixels, self.camera_matrix, self.distortion, to_pixels=True)
 
     def to_plane(self, pixels: ArrayLike, z: float) -> NDArray[np.float64]:
         """The map points (N x 2) [m] on the plane at height ``z`` seen at raw pixels."""

@@ -22,6 +22,29 @@ Distortion = tuple[float, float, float, float, float]
 NO_DISTORTION: Distortion = (0.0, 0.0, 0.0, 0.0, 0.0)
 
 
+# OpenCV's default five iterations leave tenths of a pixel at the corners of a wide, strongly
+# distorted lens (0.65 px at 80 deg, k1 = -0.25).
+UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
+
+
+def undistort_points(pixels: ArrayLike, matrix: NDArray[np.float64],
+                     distortion: NDArray[np.float64], *,
+                     to_pixels: bool = False) -> NDArray[np.float64]:
+    """The ideal points (N x 2) of raw pixels (N x 2), undistorted to 1e-10.
+
+    :param to_pixels: give pixels of the same camera matrix without the lens, else
+        normalised image points (x/z, y/z).
+    """
+    pix = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
+    if not np.any(distortion) and not to_pixels:
+        ideal: NDArray[np.float64] = (pix.reshape(-1, 2) - matrix[:2, 2]) / matrix[0, 0]
+        return ideal
+    out = cv2.undistortPoints(pix, matrix, distortion, None, matrix if to_pixels else None,
+                              None, UNDISTORT_CRITERIA)
+    result: NDArray[np.float64] = out.reshape(-1, 2).astype(np.float64)
+    return result
+
+
 @dataclass(frozen=True, kw_only=True)
 class CameraModel:
     """A camera's pose and lens.
@@ -109,20 +132,8 @@ class CameraModel:
         return depth
 
     def undistort(self, pixels: ArrayLike) -> NDArray[np.float64]:
-        """The ideal normalised image points (N x 2: x/z, y/z) of pixels (N x 2).
-
-        Iterated to 1e-10 (OpenCV's default five iterations leave tenths of a pixel at the
-        corners of a wide, strongly distorted lens).
-        """
-        pix = np.asarray(pixels, dtype=np.float64).reshape(-1, 1, 2)
-        if not self.distorted:
-            k = self.matrix
-            ideal: NDArray[np.float64] = (pix.reshape(-1, 2) - k[:2, 2]) / k[0, 0]
-            return ideal
-        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
-        norm = cv2.undistortPoints(pix, self.matrix, self.dist_coeffs, None, None, None, criteria)
-        out: NDArray[np.float64] = norm.reshape(-1, 2).astype(np.float64)
-        return out
+        """The ideal normalised image points (N x 2: x/z, y/z) of pixels (N x 2)."""
+        return undistort_points(pixels, self.matrix, self.dist_coeffs)
 
     @cached_property
     def rays(self) -> NDArray[np.float32]:
