@@ -15,6 +15,7 @@ import os
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
@@ -92,27 +93,23 @@ def _watch_processes(config: RunConfig, monitors: dict[str, Monitor], timer: Cal
     first, reason = mons[0].state, None
     goals_at = first.samples[-1].t if first.samples else 0.0  # [s] of sim time
     wall_limit = config.time_limit * 3 + 30
-    # A killed node's reader stays matched until its DDS lease ends: a restarted planner
-    # or control is known by a reader that was not there when it was started again.
-    readers: set[bytes] | None = None  # the goals' readers when a taker was restarted
-    resend: float | None = None  # wall time its new reader was seen
+    after: RestartResend | None = None  # the goals' resends after a taker was restarted
     while reason is None:
         timer.run_one(0.05)
         now = time.monotonic()
         t = first.samples[-1].t if first.samples else 0.0
         restarted, sim_alive = fleet.check(t)
         if set(restarted) & takers:
-            readers, resend = _goal_readers(mons), None
-        if readers is not None:
-            if resend is None and _goal_readers(mons) - readers:
-                resend = now
-            if resend is not None:
-                if now - last_goal >= GOAL_RESEND:
-                    for m in mons:
-                        m.publish_goal()
-                    last_goal = now
-                if now - resend > GOAL_RESEND_FOR:
-                    readers = None
+            after = RestartResend(now, _goal_readers(mons))
+        if after is not None:
+            due = after.due(now, last_goal, _goal_readers(mons),
+                            lambda since: _active_since(mons[0], managers, since))
+            if due:
+                for m in mons:
+                    m.publish_goal()
+                last_goal = now
+            if after.over(now):
+                after = None
         # Re-send a goal until its planner answers (a late subscriber misses it).
         elif now - last_goal >= GOAL_RESEND:
             unanswered = [m for m in mons
@@ -127,6 +124,48 @@ def _watch_processes(config: RunConfig, monitors: dict[str, Monitor], timer: Cal
         if reason is None and now - wall0 > wall_limit:
             reason = 'time_limit'
     return reason, time.monotonic() - wall0
+
+
+@dataclass
+class RestartResend:
+    """When to send the goals again after a planner or control was started again.
+
+    A killed node's reader stays matched until its DDS lease ends, so a restarted taker is
+    known by a reader that was not there at its restart; it takes a goal only once its
+    lifecycle manager reports it active again. From then the goals go out every
+    ``GOAL_RESEND`` for ``GOAL_RESEND_FOR`` [s]; after ``START_TIMEOUT`` they go out anyway.
+
+    :param at: wall time [s] of the restart.
+    :param readers: the goals' readers at the restart.
+    """
+
+    at: float
+    readers: set[bytes]
+    up: float | None = None  # wall time [s] the restarted takers were seen up
+
+    def due(self, now: float, last_goal: float, readers: set[bytes],
+            active_since: Callable[[float], bool]) -> bool:
+        """Whether to send the goals at wall time ``now`` [s].
+
+        :param last_goal: wall time [s] the goals were last sent.
+        :param readers: the goals' readers now.
+        :param active_since: whether every lifecycle manager reported all its nodes active
+            after the given wall time.
+        """
+        if self.up is None and (now - self.at > START_TIMEOUT or (
+                readers - self.readers and active_since(self.at))):
+            self.up = now
+        return self.up is not None and now - last_goal >= GOAL_RESEND
+
+    def over(self, now: float) -> bool:
+        """Whether the resends after this restart are done."""
+        return self.up is not None and now - self.up > GOAL_RESEND_FOR
+
+
+def _active_since(monitor: Monitor, managers: list[str], since: float) -> bool:
+    """Whether every lifecycle manager reported all its nodes active after wall time ``since``."""
+    return (managed_active(monitor.statuses, managers)
+            and all(monitor.status_heard.get(name, 0.0) > since for name in managers))
 
 
 def _goal_readers(monitors: list[Monitor]) -> set[bytes]:
