@@ -7,6 +7,7 @@
   <maintainer email="dev@ispace.invalid">ispace developers</maintainer>
   <license>Apache-2.0</license>
 
+  <test_depend>builtin_interfaces</test_depend>
   <test_depend>ispace_bringup</test_depend>
   <test_depend>ispace_camera</test_depend>
   <test_depend>ispace_common</test_depend>

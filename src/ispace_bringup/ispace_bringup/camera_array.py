@@ -82,16 +82,14 @@ def array_parameters(spec: str | None, world: World,
 
 def workspace_picture(frame: NDArray[np.uint8], calibration: str | Path, world: World,
                       resolution: float) -> NDArray[np.uint8]:
-    """A tiled camera frame as one top-down picture on the edge map's grid.
+    """A camera frame through perception's calibration as one top-down picture of the grid.
 
-    For ``overhead.png`` and the overlay; ``resolution`` is the perception's
-    ``grid_resolution``.
+    For ``overhead.png`` and the overlay; ``resolution`` is the edge map's cell [m].
     """
     # imported here: the run's graph imports this module, the perception kernels need not
-    from ispace_perception.mosaic import WorkspaceGrid, mosaic_image
+    from ispace_perception.top_down import top_down_picture
 
-    grid = WorkspaceGrid(width=world.width, height=world.height, resolution=resolution)
-    return mosaic_image(frame, _array(str(calibration)), grid.shape, resolution)
+    return top_down_picture(frame, str(calibration), world.width, world.height, resolution)
 
 
 @lru_cache(maxsize=4)

@@ -9,19 +9,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import import_module
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
+from ispace_common.calibration import CalibrationFileError, camera_calibration
 from ispace_sim.world import World, WorldError, load_world, parse_world, world_path
 
 from ispace_bringup import timing
 from ispace_bringup.camera_array import CameraSpecError, array_parameters
 from ispace_bringup.entries import NodeSetup
-from ispace_bringup.graph import expand, place
+from ispace_bringup.graph import CAMERA_WIDTH_PX, expand, place
 from ispace_bringup.nc import nc_profile
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
 from ispace_bringup.params_file import checked_params
@@ -38,6 +39,7 @@ _RUN_OWNED = ('world', 'lockstep', 'real_time_factor', 'use_sim_time', 'clock_pe
 
 # The ways ``--split`` puts the site and the NC on two hosts.
 SPLITS = ('netns',)
+DEFAULT_CAMERA_RATE = 5.0  # [Hz] of the camera (paper Table 1)
 
 
 class RunError(ValueError):
@@ -68,7 +70,8 @@ class RunConfig:
     time_limit: float = 60.0  # [s] of sim time
     seed: int = 0
     out: Path = Path('results/run')
-    camera_rate: float = 5.0  # [Hz]
+    # [Hz] of the camera; None: the world's camera: rate_hz, else DEFAULT_CAMERA_RATE.
+    camera_rate: float | None = None
     goal_tolerance: float = 0.10  # [m]
     transport: str = 'compressed'  # what the uplink carries: 'raw' or 'compressed'
     record: Path | None = None
@@ -85,8 +88,12 @@ class RunConfig:
     overwrite: bool = False
     # Processes mode: start a node process again when it dies (not the sim: the robot).
     respawn: bool = False
-    # The camera's sensor noise, Gaussian std [grey levels] (its seed is ``seed``); 0: none.
-    camera_noise: float = 0.0
+    # The camera's sensor noise, Gaussian std [grey levels] (its seed is ``seed``); 0: none;
+    # None: the world's camera: noise, else 0.
+    camera_noise: float | None = None
+    # A calibration of the world's camera (``ispace calibrate``): perception maps its frames
+    # onto the floor through it; None: the ideal top-down camera's pixels are the cells.
+    calibration: Path | None = None
     # The start position is moved by up to this [m], uniformly in a disc, drawn from ``seed``.
     start_jitter: float = 0.0
     # The network controller (:mod:`ispace_bringup.nc`): 'ispace', 'paper' or 'baseline'.
@@ -125,6 +132,16 @@ class RunConfig:
             raise RunError(str(exc)) from None
 
     @property
+    def camera_hz(self) -> float:
+        """The camera's frame rate [Hz] (``camera_rate``, else the default)."""
+        return DEFAULT_CAMERA_RATE if self.camera_rate is None else self.camera_rate
+
+    @property
+    def camera_noise_std(self) -> float:
+        """The camera's sensor noise std [grey levels] (``camera_noise``, else 0)."""
+        return 0.0 if self.camera_noise is None else self.camera_noise
+
+    @property
     def commands_stamped(self) -> bool:
         """Whether commands go as TwistStamped (``stamped_commands``, else the NC's choice)."""
         if self.stamped_commands is not None:
@@ -138,7 +155,7 @@ class RunConfig:
 
     def commanding(self) -> Commanding:
         """How the run commands its robots (:class:`ispace_bringup.timing.Commanding`)."""
-        return Commanding(self.commands_stamped, self.camera_rate, self.command_latency)
+        return Commanding(self.commands_stamped, self.camera_hz, self.command_latency)
 
     def playout(self) -> float:
         """The command latency the run uses [s] (:func:`ispace_bringup.timing.playout`)."""
@@ -150,8 +167,8 @@ class RunConfig:
 
     def pose_timeout(self) -> float:
         """Control's ``pose_timeout`` [s] (:func:`ispace_bringup.timing.pose_timeout`)."""
-        if not self.camera_rate > 0:
-            raise RunError(f'--camera-rate must be above 0, got {self.camera_rate}')
+        if not self.camera_hz > 0:
+            raise RunError(f'--camera-rate must be above 0, got {self.camera_hz}')
         return timing.pose_timeout(self.links(), self.commanding())
 
     def field_timeout(self) -> float:
@@ -231,20 +248,7 @@ def prepare_world(config: RunConfig, out: Path) -> tuple[World, Path]:
         world = load_world(path)
     except (WorldError, OSError, yaml.YAMLError) as exc:
         raise RunError(str(exc)) from exc
-    if world.camera is not None:
-        lens = world.camera.model
-        raise RunError(
-            f'world {config.world}: its camera (camera:, tilted {lens.tilt_deg:.1f} deg'
-            f'{", distorted" if lens.distorted else ""}, {lens.width_px} x {lens.height_px} '
-            'px) needs perception to map its image through a calibration of that camera, '
-            'which a run does not take yet: remove camera: for the ideal top-down camera '
-            '(ispace-camera renders the lens on its own: its position, look_at, fov_deg and '
-            'distortion parameters)')
-    if world.markers != 'discs':
-        raise RunError(f'world {config.world}: markers {world.markers}: the perception of a '
-                       'run finds the robots by their disc markers only, for now (tags are found '
-                       'through a calibrated camera, which a run does not take yet): use '
-                       'markers: discs')
+    check_camera(config, world)
     for spec in world.robots:
         if spec.goal is None:
             hint = 'give --goal X Y' if spec is world.robots[0] else 'give it one in the file'
@@ -254,6 +258,65 @@ def prepare_world(config: RunConfig, out: Path) -> tuple[World, Path]:
             raise RunError(f'the goal ({gx}, {gy}) of {spec.id} is outside the {world.width} '
                            f'x {world.height} m workspace')
     return world, path
+
+
+def check_camera(config: RunConfig, world: World) -> None:
+    """Refuse a camera that perception could not read: a lens without its calibration.
+
+    :raises RunError: a world with ``camera:`` and no ``--calibration``; a calibration that
+        is not a camera's or not of the frames the camera sends; ``--calibration`` or tags
+        with ``--cameras``.
+    """
+    if world.markers != 'discs' and config.cameras is not None:
+        raise RunError(f'world {config.world}: markers {world.markers}: a camera array finds '
+                       'disc markers only (not with --cameras)')
+    if world.markers == 'discs' and (world.camera is not None
+                                     or config.calibration is not None):
+        raise RunError(f'world {config.world}: markers discs: perception reads disc markers on '
+                       'the ideal top-down camera only (through a lens a robot\'s sides show '
+                       'beside its top): give the world markers: aruco_4x4_50 or apriltag_36h11'
+                       + ('' if world.camera is None else ', and run it with --calibration'))
+    if config.calibration is None:
+        if world.camera is not None:
+            lens = world.camera.model
+            raise RunError(
+                f'world {config.world}: its camera (camera:, tilted {lens.tilt_deg:.1f} deg'
+                f'{", distorted" if lens.distorted else ""}, {lens.width_px} x '
+                f'{lens.height_px} px) needs a calibration for perception to map its frames '
+                f'onto the floor: run ispace calibrate --world {config.world} --out cal.yaml, '
+                'then give --calibration cal.yaml')
+        return
+    if config.cameras is not None:
+        raise RunError("--calibration is one camera's: not with --cameras (an array of "
+                       'ideal cameras, computed from the world)')
+    try:
+        cal = camera_calibration(config.calibration)
+    except CalibrationFileError as exc:
+        raise RunError(f'--calibration: {exc}') from None
+    if cal is None:
+        raise RunError(f"--calibration {config.calibration}: not a camera's calibration (no "
+                       'camera_matrix; ispace calibrate writes one)')
+    if world.camera is not None:
+        size = (world.camera.model.width_px, world.camera.model.height_px)
+    else:
+        size = (CAMERA_WIDTH_PX, round(CAMERA_WIDTH_PX * world.height / world.width))
+    if (cal.width_px, cal.height_px) != size:
+        raise RunError(f'--calibration {config.calibration}: it is of a {cal.width_px} x '
+                       f"{cal.height_px} px camera, the world's sends {size[0]} x {size[1]}")
+
+
+def with_world_camera(config: RunConfig, world: World) -> RunConfig:
+    """The config with the camera settings it leaves open taken from the world's camera.
+
+    ``--camera-rate`` and ``--camera-noise`` win over the world's ``camera:``; without
+    either, the defaults (5 Hz, no noise).
+    """
+    spec = world.camera
+    rate = config.camera_rate if config.camera_rate is not None else (
+        spec.rate_hz if spec is not None else DEFAULT_CAMERA_RATE)
+    noise = config.camera_noise if config.camera_noise is not None else (
+        spec.noise if spec is not None else 0.0)
+    return replace(config, camera_rate=rate, camera_noise=noise)
 
 
 def node_parameters(config: RunConfig, world_file: Path) -> dict[str, dict[str, Any]]:
@@ -326,10 +389,14 @@ def run_links(params: Mapping[str, Mapping[str, Any]],
 
 
 def grid_resolution(world: World, params: dict[str, dict[str, Any]]) -> float:
-    """The cell of the edge maps [m]: a camera array's ``grid_resolution``, else a pixel."""
+    """The cell of the edge maps [m]: an array's, a calibration's, else an ideal pixel."""
+    from ispace_perception.top_down import grid_cell  # the perception kernels on demand
+
     first = world.robots[0].id
     cell = float(place('perception', robot=first).value(params, 'grid_resolution'))
-    return cell or world.width / float(params[place('camera', robot=first).fqn]['width_px'])
+    calibration = str(place('perception', robot=first).value(params, 'calibration') or '')
+    width_px = int(params[place('camera', robot=first).fqn]['width_px'])
+    return cell or grid_cell(calibration, world.width, width_px)
 
 
 def check_goal_spacing(world: World, params: dict[str, dict[str, Any]]) -> None:

@@ -17,6 +17,7 @@ types are :mod:`ispace_bringup.entries` (also importable from here).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 from ispace_bringup.entries import (
     IMAGE_SUFFIX,
@@ -52,10 +53,20 @@ def _sim(s: NodeSetup) -> Parameters:
 
 
 def _camera(s: NodeSetup) -> Parameters:
-    return {'use_sim_time': s.sim_time, 'rate': float(s.config.camera_rate),
-            'seed': s.config.seed, 'noise_std': float(s.config.camera_noise),
-            'width_px': CAMERA_WIDTH_PX,
-            'height_px': round(CAMERA_WIDTH_PX * s.world.height / s.world.width)}
+    params: Parameters = {
+        'use_sim_time': s.sim_time, 'rate': float(s.config.camera_hz), 'seed': s.config.seed,
+        'noise_std': float(s.config.camera_noise_std), 'width_px': CAMERA_WIDTH_PX,
+        'height_px': round(CAMERA_WIDTH_PX * s.world.height / s.world.width)}
+    spec = s.world.camera
+    if spec is not None:  # the world's lens and sensor; --camera-rate/--camera-noise win
+        m = spec.model
+        params.update({'width_px': m.width_px, 'height_px': m.height_px,
+                       'position': [float(v) for v in m.position],
+                       'look_at': [float(v) for v in m.look_at], 'fov_deg': float(m.fov_deg),
+                       'distortion': [float(v) for v in m.distortion],
+                       'blur_sigma': float(spec.blur_px), 'vignetting': float(spec.vignetting),
+                       'exposure_flicker': float(spec.exposure_flicker)})
+    return params
 
 
 def _link(s: NodeSetup, *, delay: float, seed: int, message_type: str) -> Parameters:
@@ -88,6 +99,10 @@ def _perception(s: NodeSetup) -> Parameters:
         'use_sim_time': s.sim_time, 'workspace_width': s.world.width,
         'workspace_height': s.world.height, 'marker_id': s.ugv.marker_id,
         'body_radius': s.ugv.body_radius, 'transport': s.config.transport}
+    if s.world.markers != 'discs':
+        params['markers'] = s.world.markers
+    if s.config.calibration is not None:
+        params['calibration'] = str(Path(s.config.calibration).resolve())
     if s.config.sensing_radius > 0:
         params['sensing_radius'] = float(s.config.sensing_radius)
     return params

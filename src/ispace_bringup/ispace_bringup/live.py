@@ -32,7 +32,13 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_world
+from ispace_bringup.config import (
+    RunConfig,
+    RunError,
+    node_parameters,
+    prepare_world,
+    with_world_camera,
+)
 from ispace_bringup.core import QUIET, RunCore, bring_up
 from ispace_bringup.entries import Placed
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor
@@ -151,6 +157,7 @@ class LiveLoop(LiveGraph):
         self._tmp = tempfile.TemporaryDirectory(prefix='ispace-live-')
         try:
             world, world_file = prepare_world(config, Path(self._tmp.name))
+            config = self.config = with_world_camera(config, world)
             params = node_parameters(config, world_file)
         except BaseException:
             self._tmp.cleanup()

@@ -27,7 +27,7 @@ COMMANDS_GROUP = 'ispace.commands'
 _LOOP_ONLY = ('goal', 'start', 'delay', 'uplink_delay', 'downlink_delay', 'jitter', 'loss',
               'nc', 'compensation', 'params', 'seed', 'camera_rate', 'goal_tolerance',
               'transport', 'record', 'command_latency', 'camera_noise', 'start_jitter',
-              'sensing_radius', 'cameras', 'world_goals', 'visible')
+              'sensing_radius', 'cameras', 'world_goals', 'visible', 'calibration')
 
 
 def add_loop_arguments(p: argparse.ArgumentParser, *, live: bool = False) -> None:
@@ -78,9 +78,9 @@ def add_loop_arguments(p: argparse.ArgumentParser, *, live: bool = False) -> Non
     p.add_argument('--goal-tolerance', type=float, default=0.10,
                    help='arrival radius of the evaluation [m]')
     p.add_argument('--record', help='also record every topic to this rosbag2 (MCAP)')
-    p.add_argument('--camera-noise', type=float, default=0.0, metavar='STD',
+    p.add_argument('--camera-noise', type=float, metavar='STD',
                    help='camera sensor noise, Gaussian std [grey levels] (seeded by '
-                        '--seed; the Case 5 noise: 4; default 0)')
+                        "--seed; the Case 5 noise: 4; default: the world's camera:, else 0)")
     p.add_argument('--start-jitter', type=float, default=0.0, metavar='M',
                    help='move the start by up to M [m], uniform in a disc drawn from '
                         '--seed (default 0); every robot by a stream of its own')
@@ -127,7 +127,11 @@ def add_group_option(p: argparse.ArgumentParser) -> None:
 def add_model_options(p: argparse.ArgumentParser) -> None:
     """The options of the models' seed, the camera stream and the robot's playout."""
     p.add_argument('--seed', type=int, default=0, help='seed of noise and link models')
-    p.add_argument('--camera-rate', type=float, default=5.0, help='camera frames per s')
+    p.add_argument('--camera-rate', type=float, metavar='HZ',
+                   help="camera frames per s (default: the world's camera:, else 5)")
+    p.add_argument('--calibration', metavar='FILE',
+                   help="the camera's calibration (ispace calibrate): perception maps its "
+                        'frames onto the floor through it; needed by a world with camera:')
     p.add_argument('--transport', choices=('compressed', 'raw'), default='compressed',
                    help="what the uplink carries: JPEG (the paper's ~6 KB) or raw bgr8")
     p.add_argument('--command-latency', type=float,
@@ -144,7 +148,8 @@ def loop_config(args: argparse.Namespace) -> RunConfig:
     down = args.downlink_delay if args.downlink_delay is not None else args.delay / 2
     checks = [('--delay', args.delay), ('--uplink-delay', up), ('--downlink-delay', down),
               ('--jitter', args.jitter), ('--command-latency', args.command_latency or 0.0),
-              ('--camera-noise', args.camera_noise), ('--start-jitter', args.start_jitter)]
+              ('--camera-noise', args.camera_noise or 0.0),
+              ('--start-jitter', args.start_jitter)]
     if hasattr(args, 'time_limit'):
         checks.append(('--time-limit', args.time_limit))
     for name, value in checks:
@@ -167,6 +172,7 @@ def loop_config(args: argparse.Namespace) -> RunConfig:
         transport=args.transport, record=Path(args.record) if args.record else None,
         command_latency=args.command_latency, camera_noise=args.camera_noise,
         start_jitter=args.start_jitter, nc=args.nc, sensing_radius=args.sensing_radius,
+        calibration=Path(args.calibration) if args.calibration else None,
         cameras=args.cameras, edge_at_site=getattr(args, 'edge_at_site', False), **extra)
 
 

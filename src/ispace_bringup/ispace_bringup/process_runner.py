@@ -313,7 +313,7 @@ def run_processes(config: RunConfig, world: World, *, params: Params, out: Path,
                  # of the perception and planner processes' last lives (a respawned one
                  # counts from its restart)
                  'frames_processed': own['frames_processed'],
-                 'frames_keep_up': stamp_keep_up(mon.arrivals['edges'], config.camera_rate),
+                 'frames_keep_up': stamp_keep_up(mon.arrivals['edges'], config.camera_hz),
                  **{k: v for k, v in own.items() if k.startswith('planner_')},
                  'wall_time_s': round(wall, 3), 'mode': 'processes', 'domain_id': domain,
                  'placement': where.rows(),

@@ -137,10 +137,11 @@ def run_keys(config: RunConfig) -> dict[str, Any]:
         'loss': config.loss,
         'nc': config.nc,
         'seed': config.seed,
-        'camera_noise': config.camera_noise,
+        'camera_noise': config.camera_noise_std,
         'start_jitter_m': config.start_jitter,
         'sensing_radius_m': config.sensing_radius,
         'cameras': config.cameras,
+        'calibration': None if config.calibration is None else str(config.calibration),
     }
 
 

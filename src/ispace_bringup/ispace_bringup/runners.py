@@ -89,7 +89,7 @@ def watch_robots(config: RunConfig, world: World, params: Params, node: Node, *,
     calibration = place('perception', robot=world.robots[0].id).value(params, 'calibration')
     resolution = grid_resolution(world, params)
     picture = None
-    if calibration:  # a camera array: its views fused onto the edge map's grid
+    if calibration:  # a calibrated camera or an array: the frame on the edge map's grid
 
         def picture(frame: NDArray[np.uint8]) -> NDArray[np.uint8]:
             return workspace_picture(frame, calibration, world, resolution)

@@ -31,7 +31,14 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
-from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_out, prepare_world
+from ispace_bringup.config import (
+    RunConfig,
+    RunError,
+    node_parameters,
+    prepare_out,
+    prepare_world,
+    with_world_camera,
+)
 
 __all__ = ['RunConfig', 'RunError', 'run']
 
@@ -83,6 +90,7 @@ def run(config: RunConfig, *, log: Callable[[str], None] = print,
     out = prepare_out(config)
     try:
         world, world_file = prepare_world(config, out)
+        config = with_world_camera(config, world)
         params = node_parameters(config, world_file)
     except Exception:
         if fresh:

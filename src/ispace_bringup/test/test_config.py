@@ -10,9 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_world
+from ispace_bringup.config import (
+    RunConfig,
+    RunError,
+    node_parameters,
+    prepare_world,
+    with_world_camera,
+)
 from ispace_bringup.system import run
-from ispace_sim.world import world_path
+from ispace_sim.world import load_world, world_path
 
 
 def _world(tmp_path: Path, robots: int) -> Path:
@@ -151,18 +157,32 @@ def test_two_goals_a_parked_robot_would_keep_covered_are_refused(tmp_path: Path)
     assert '/ugv1/planner' in node_parameters(config, world_file)
 
 
-def test_a_world_with_a_lens_is_refused_until_a_run_takes_its_calibration(
-        tmp_path: Path) -> None:
+def test_a_world_with_a_lens_needs_tags_and_a_calibration(tmp_path: Path) -> None:
     doc = yaml.safe_load(_world(tmp_path, 1).read_text())
-    doc['camera'] = {'width_px': 640, 'height_px': 480, 'position': [2.0, -0.3, 3.0],
-                     'look_at': [2.0, 1.5], 'fov_deg': 85.0, 'distortion': [-0.2, 0, 0, 0, 0]}
+    doc['camera'] = {'width_px': 1280, 'height_px': 960, 'position': [2.0, 0.4, 3.0],
+                     'look_at': [2.0, 1.5], 'fov_deg': 75.0, 'distortion': [-0.2, 0, 0, 0, 0],
+                     'rate_hz': 10.0, 'noise': 2.0}
     path = tmp_path / 'lens.yaml'
     path.write_text(yaml.safe_dump(doc))
-    with pytest.raises(RunError, match=r'camera:, tilted 31\.0 deg, distorted, 640 x 480'):
+    with pytest.raises(RunError, match=r'markers discs: .*: give the world markers: '
+                                       r'aruco_4x4_50 or apriltag_36h11, and run it with '
+                                       r'--calibration'):
         prepare_world(RunConfig(world=str(path)), tmp_path)
+    doc['markers'] = 'aruco_4x4_50'
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(RunError, match=r'camera:, tilted 20\.1 deg, distorted, 1280 x 960 px\) '
+                                       r'needs a calibration .* ispace calibrate --world'):
+        prepare_world(RunConfig(world=str(path)), tmp_path)
+    # the world's camera sets the camera node; --camera-rate and --camera-noise win
+    world = load_world(path)
+    assert with_world_camera(RunConfig(), world).camera_hz == 10.0
+    assert with_world_camera(RunConfig(), world).camera_noise_std == 2.0
+    given = with_world_camera(RunConfig(camera_rate=4.0, camera_noise=0.0), world)
+    assert (given.camera_hz, given.camera_noise_std) == (4.0, 0.0)
+    assert with_world_camera(RunConfig(), load_world('default')).camera_hz == 5.0
 
 
-def test_a_world_of_tagged_robots_is_refused_until_perception_finds_tags(
+def test_a_world_of_tagged_robots_on_the_ideal_camera_gives_perception_its_family(
         tmp_path: Path) -> None:
     doc = yaml.safe_load(_world(tmp_path, 1).read_text())
     doc['markers'] = 'aruco_4x4_50'
@@ -171,5 +191,9 @@ def test_a_world_of_tagged_robots_is_refused_until_perception_finds_tags(
     doc['obstacles'] = []
     path = tmp_path / 'tags.yaml'
     path.write_text(yaml.safe_dump(doc))
-    with pytest.raises(RunError, match=r'markers aruco_4x4_50: .* disc markers only'):
-        prepare_world(RunConfig(world=str(path)), tmp_path)
+    config = RunConfig(world=str(path))
+    _, world_file = prepare_world(config, tmp_path)
+    params = node_parameters(config, world_file)
+    assert params['/ugv0/perception']['markers'] == 'aruco_4x4_50'
+    with pytest.raises(RunError, match='a camera array finds disc markers only'):
+        prepare_world(dataclasses.replace(config, cameras='2x2'), tmp_path)

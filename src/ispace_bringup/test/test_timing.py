@@ -63,7 +63,7 @@ def test_the_run_options_give_what_the_rule_gives_bit_for_bit() -> None:
     for up, down, jitter in ((0.15, 0.15, 0.0), (0.6, 0.6, 0.2), (0.3, 0.1, 0.05)):
         config = RunConfig(uplink_delay=up, downlink_delay=down, jitter=jitter, loss=0.1)
         assert config.playout() == up + down + 2 * jitter + PLAYOUT_MARGIN
-        assert config.pose_timeout() == up + jitter + STALE_FRAMES / config.camera_rate + \
+        assert config.pose_timeout() == up + jitter + STALE_FRAMES / config.camera_hz + \
             STALE_MARGIN
         plain = RunConfig(uplink_delay=up, downlink_delay=down, jitter=jitter,
                           stamped_commands=False)
@@ -85,7 +85,7 @@ def test_a_link_given_its_own_delay_by_a_parameter_file_is_followed(tmp_path: Pa
     assert links == Links(Link(0.8, 0.1, 0.0), Link(0.3, 0.0, 0.2))
     control, sim = params['/ugv0/control'], params['/sim']
     assert control['downlink_delay'] == 0.3  # not --delay's 0.1
-    assert control['pose_timeout'] == round(0.9 + STALE_FRAMES / config.camera_rate
+    assert control['pose_timeout'] == round(0.9 + STALE_FRAMES / config.camera_hz
                                             + STALE_MARGIN, 3)
     assert control['field_timeout'] == round(control['pose_timeout'] + STALE_MARGIN, 3)
     assert sim['command_latency'] == control['command_latency'] == pytest.approx(

@@ -168,3 +168,18 @@ def load_calibration_file(path: str | Path) -> Calibration:
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise CalibrationFileError(f'calibration {path}: cannot read: {exc}') from None
     return parse_calibration(doc, f'calibration {path}')
+
+
+def camera_calibration(path: str | Path) -> Calibration | None:
+    """The camera's calibration in ``path``, or None when it is a camera array's file.
+
+    A camera's calibration has a ``camera_matrix``; a camera array's has ``views``
+    (``ispace_common.camera_array``).
+    """
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise CalibrationFileError(f'calibration {path}: cannot read: {exc}') from None
+    if isinstance(doc, dict) and 'camera_matrix' in doc:
+        return parse_calibration(doc, f'calibration {path}')
+    return None

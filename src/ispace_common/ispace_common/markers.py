@@ -54,6 +54,10 @@ def marker_ids(kind: str) -> int:
     return int(dictionary.bytesList.shape[0])
 
 
+# The largest marker id of any family: the range of a node's ``marker_id``.
+MAX_MARKER_ID = max(marker_ids(kind) for kind in MARKER_KINDS) - 1
+
+
 def tag_modules(kind: str) -> int:
     """Modules across a tag of the family: its data bits and a one-module black border."""
     return TAG_FAMILIES[kind][1] + 2

@@ -11,11 +11,9 @@ asks for the frame, off the loop's thread.
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from ispace_common.camera_array import CameraArray, load_calibration
 from ispace_common.image_codec import decode_bgr, encode_jpeg
 from numpy.typing import NDArray
 
@@ -24,18 +22,13 @@ from ispace_console.goals import GridModel
 JPEG_QUALITY = 80  # of the frames the console encodes itself
 
 
-@lru_cache(maxsize=4)
-def _calibration(path: str) -> CameraArray:
-    return load_calibration(path)
-
-
 def fused_picture(bgr: NDArray[np.uint8], calibration: str,
                   model: GridModel) -> NDArray[np.uint8]:
-    """A camera array's tiled frame as one top-down picture of ``model``'s grid."""
-    from ispace_perception.mosaic import mosaic_image  # the kernels only with an array
+    """A calibrated camera's or an array's frame as one top-down picture of ``model``'s grid."""
+    from ispace_perception.top_down import top_down_picture  # the kernels on demand
 
-    return mosaic_image(bgr, _calibration(calibration), (model.height, model.width),
-                        model.resolution)
+    return top_down_picture(bgr, calibration, model.width * model.resolution,
+                            model.height * model.resolution, model.resolution)
 
 
 def frame_converter(raw: Any, to_bgr: Callable[[Any], NDArray[np.uint8]] | None,

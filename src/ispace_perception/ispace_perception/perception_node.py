@@ -17,8 +17,11 @@ Only the newest frame waits for the callback (``NEWEST_FRAME_QOS``): one that ar
 while a frame is processed replaces the one waiting. The other robots sensed (all, or those
 within ``sensing_radius``; the farther ones are cleared from the edge map) go out on
 ``other_robots`` (visualization_msgs/MarkerArray, id = marker id) just before each edge map.
-With ``calibration`` the frame is a camera array's tiled views, fused onto the workspace
-grid by ``ispace_perception.mosaic.array_frame`` (frames of another size are refused).
+With ``calibration`` a camera's calibration (``ispace calibrate``), the frame is warped onto
+the floor grid by ``ispace_perception.floor_frame.floor_frame``; a camera array's, its
+tiled views are fused onto the workspace grid by ``ispace_perception.mosaic.array_frame``
+(frames of another size are refused either way). Robots carrying tags (``markers``) are
+found on the raw frame.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from typing import Any
 import cv2
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
+from ispace_common.calibration import CalibrationFileError, camera_calibration
 from ispace_common.camera_array import CalibrationError, CameraArray, load_calibration
 from ispace_common.conversions import (
     array_to_occupancy_grid,
@@ -74,10 +78,12 @@ from ispace_perception.edge_map import (
     process_frame,
 )
 from ispace_perception.edges import CHANNEL_MODES, DEFAULT_CONTRAST, DEFAULT_SIGMA, EdgeConfig
+from ispace_perception.floor_frame import FloorCamera, floor_camera, floor_frame, tag_frame
 from ispace_perception.kernels import warm_up
 from ispace_perception.localise import MarkerConfig, RobotDetection
 from ispace_perception.mosaic import MERGES, WorkspaceGrid, array_frame
 from ispace_perception.obstacle_discs import DEFAULT_BODY_MARGIN, DiscMapConfig, template_frame
+from ispace_perception.tags import tag_detector
 from ispace_perception.templates import TemplateConfig
 
 # The obstacle and pose detectors: the paper's LoG edges and marker centroids, or its Sec. V
@@ -89,8 +95,10 @@ PARAMS = (
           'workspace_width / image width.', low=0.1, high=1000.0, read_only=True),
     Param('workspace_height', 3.0, 'Workspace height seen by the image [m] (checked against '
           'the image aspect ratio).', low=0.1, high=1000.0, read_only=True),
-    Param('marker_id', 0, 'Marker id of this UGV (index into the marker palette).',
-          low=0, high=markers.MAX_ROBOTS - 1, read_only=True),
+    Param('marker_id', 0, "Marker id of this UGV: a disc's palette index (< 5) or a tag's id.",
+          low=0, high=markers.MAX_MARKER_ID, read_only=True),
+    Param('markers', 'discs', 'How the robots are marked: disc markers, or a tag family found '
+          'on the raw frame (cv2.aruco).', choices=markers.MARKER_KINDS, read_only=True),
     Param('transport', 'raw', 'Input: raw = image_topic (sensor_msgs/Image bgr8), '
           'compressed = image_topic/compressed (JPEG).', choices=('raw', 'compressed'),
           read_only=True),
@@ -137,11 +145,13 @@ PARAMS = (
           'radius, the own body that is never an obstacle [m].', low=0.0, high=1.0),
     Param('stats_period', 10.0, 'Period of the counters log line [s]; 0 = never.',
           low=0.0, high=3600.0, read_only=True),
-    Param('calibration', '', "Empty: one camera seeing the workspace. Else a camera array's "
-          'calibration file: the frame is its tiled views, fused into one workspace grid '
-          '(README.md, "Camera array"); detector edges only.', read_only=True),
-    Param('grid_resolution', 0.0, 'With a calibration: cell size of the fused edge map [m]; '
-          '0 = workspace_width / tiled image width. Without: must be 0 (a pixel is a cell).',
+    Param('calibration', '', "Empty: the ideal top-down camera (a pixel is a cell). Else a "
+          "camera's calibration file (ispace calibrate: the frame is warped onto its floor "
+          "grid) or a camera array's (the frame is its tiled views, fused into one grid); "
+          'detector edges only (docs/perception.md).', read_only=True),
+    Param('grid_resolution', 0.0, "With a camera array's calibration: cell size of the fused "
+          'edge map [m]; 0 = workspace_width / tiled image width. Otherwise must be 0 (a '
+          "pixel is a cell, or the camera calibration's cell_size).",
           low=0.0, high=10.0, read_only=True),
     Param('merge', 'mean', 'Camera array: a marker seen in several views is their mean '
           'weighted by how far inside each view it is (mean), or the farthest inside '
@@ -185,7 +195,10 @@ class PerceptionNode(Node):
         self.values = declare_params(self, PARAMS, on_change=self._on_params,
                                      extra_check=_config_refusal)
         self.config, self.disc_config = _configs_from(self.values)
-        self.array, self.grid = self._array_grid()
+        self.array, self.grid, self.floor = self._cameras()
+        # tags on the ideal camera's frame (a calibrated camera holds its own detector)
+        self.tags = (tag_detector(str(self.values['markers']))
+                     if self.values['markers'] != 'discs' and self.floor is None else None)
         self.frames_received = 0
         self.frames_processed = 0
         self.frames_bad = 0
@@ -223,23 +236,39 @@ class PerceptionNode(Node):
         if self.values['stats_period'] > 0:
             self.create_timer(float(self.values['stats_period']), self._log_stats)
 
-    def _array_grid(self) -> tuple[CameraArray | None, WorkspaceGrid | None]:
-        """The camera array of ``calibration`` and the workspace grid it is fused on."""
+    def _cameras(self) -> tuple[CameraArray | None, WorkspaceGrid | None, FloorCamera | None]:
+        """The camera array or the calibrated camera of ``calibration``, checked."""
         v = self.values
+        kind, marker_id = str(v['markers']), int(v['marker_id'])
+        if marker_id >= markers.marker_ids(kind):
+            raise ParameterError(f"parameter 'marker_id': {marker_id} is not an id of markers "
+                                 f'{kind} (0 to {markers.marker_ids(kind) - 1})')
+        if kind != 'discs' and v['detector'] != 'edges':
+            raise ParameterError(f"parameter 'markers': {kind} needs detector 'edges'")
         if not v['calibration']:
             if v['grid_resolution']:
-                raise ParameterError("parameter 'grid_resolution': needs a calibration (one "
-                                     'camera: the image pixel is the cell)')
-            return None, None
+                raise ParameterError("parameter 'grid_resolution': needs a camera array's "
+                                     'calibration (one camera: the image pixel is the cell)')
+            return None, None, None
         if v['detector'] != 'edges':
             raise ParameterError("parameter 'calibration': needs detector 'edges'")
+        width, height = float(v['workspace_width']), float(v['workspace_height'])
         try:
+            cal = camera_calibration(v['calibration'])
+            if cal is not None:
+                if v['grid_resolution']:
+                    raise ParameterError("parameter 'grid_resolution': a camera's calibration "
+                                         'gives the cell (its cell_size): must be 0')
+                return None, None, floor_camera(cal, width, height, markers=kind,
+                                                config=self.config)
+            if kind != 'discs':
+                raise ParameterError(f"parameter 'markers': {kind}: a camera array finds "
+                                     'disc markers only')
             array = load_calibration(v['calibration'])
-        except CalibrationError as exc:
+        except (CalibrationError, CalibrationFileError, ValueError) as exc:
             raise ParameterError(f"parameter 'calibration': {exc}") from exc
-        res = float(v['grid_resolution']) or float(v['workspace_width']) / array.tiled_size[0]
-        return array, WorkspaceGrid(width=float(v['workspace_width']),
-                                    height=float(v['workspace_height']), resolution=res)
+        res = float(v['grid_resolution']) or width / array.tiled_size[0]
+        return array, WorkspaceGrid(width=width, height=height, resolution=res), None
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
         self.config, self.disc_config = _configs_from(values)
@@ -263,6 +292,12 @@ class PerceptionNode(Node):
     def _check_frame(self, width: int, height: int, header: Header) -> None:
         """Refuse a frame size outside the range or off the workspace's aspect, a bad stamp."""
         check_stamp('camera frame', header.stamp.sec, header.stamp.nanosec)
+        if self.floor is not None:
+            cal = self.floor.calibration
+            if (width, height) != (cal.width_px, cal.height_px):
+                raise InvalidInputError(BAD_SIZE, f'image {width} x {height} is not the '
+                                                  f'calibrated {cal.width_px} x {cal.height_px}')
+            return
         if self.array is not None:
             if (width, height) != self.array.tiled_size:
                 w, h = self.array.tiled_size
@@ -317,12 +352,20 @@ class PerceptionNode(Node):
         resolution = float(self.values['workspace_width']) / width
         if self.grid is not None:
             resolution = self.grid.resolution
+        elif self.floor is not None:
+            resolution = self.floor.cell_size
         now = stamp_to_sec(header.stamp)
         hold = float(self.values['footprint_hold'])
         last = self._last_own if (self._last_own is not None
                                   and 0.0 <= now - self._last_own_t <= hold) else None
         marker_id = int(self.values['marker_id'])
-        if self.array is not None and self.grid is not None:
+        if self.floor is not None:
+            result = floor_frame(bgr, self.floor, marker_id=marker_id, config=self.config,
+                                 last_seen=last)
+        elif self.tags is not None:
+            result = tag_frame(bgr, resolution, self.tags, marker_id=marker_id,
+                               config=self.config, last_seen=last)
+        elif self.array is not None and self.grid is not None:
             result = array_frame(bgr, self.array, self.grid, marker_id=marker_id,
                                  config=self.config, last_seen=last,
                                  merge=str(self.values['merge']))

@@ -17,7 +17,7 @@ from builtin_interfaces.msg import Time
 from ispace_common.conversions import field_to_image, markers_to_robots, stamp_to_sec
 from ispace_common.frames import MAP_FRAME
 from ispace_common.geometry import map_to_cell
-from ispace_common.markers import MAX_ROBOTS
+from ispace_common.markers import MAX_MARKER_ID
 from ispace_common.params import Param
 from ispace_common.qos import LATCHED_QOS
 from ispace_common.validation import InvalidInputError, check_stamp
@@ -37,7 +37,7 @@ MAX_MAP_AGE = 2.0  # [s] the most map age the other robots' motion is extrapolat
 
 TRAFFIC_PARAMS = (
     Param('marker_id', 0, 'Marker id of this UGV: blocked by a robot of a lower id, it backs '
-          'off (the lower id goes first).', low=0, high=MAX_ROBOTS - 1, read_only=True),
+          'off (the lower id goes first).', low=0, high=MAX_MARKER_ID, read_only=True),
     Param('robot_margin', TrafficConfig.robot_margin, 'Another robot (other_robots) is an '
           'obstacle disc of its radius plus this [m], swept along its motion over robot_lead '
           'plus the age of the map.', low=0.0, high=1.0),

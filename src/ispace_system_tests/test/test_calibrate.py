@@ -16,6 +16,8 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+from ispace_bringup.config import RunConfig
+from ispace_bringup.system import run
 from ispace_camera.calibrate_cli import sim_frames
 from ispace_camera.calibration import BoardSpec
 from ispace_camera.perspective import render_camera
@@ -25,15 +27,18 @@ from ispace_perception.tags import ToFloor, tag_detector, tag_poses
 from ispace_sim.world import World, load_world, world_path
 
 ISPACE = str(Path(sys.executable).parent / 'ispace')
+# the module's tests share one calibration: one worker runs them all
+pytestmark = pytest.mark.xdist_group('calibrate')
 CAMERA = {'width_px': 1280, 'height_px': 960, 'position': [2.0, 0.41, 3.0],
           'look_at': [2.0, 1.5], 'fov_deg': 75.0, 'distortion': [-0.25, 0.05, 0.0, 0.0, 0.0],
           'noise': 3.0, 'blur_px': 0.8, 'vignetting': 0.2, 'exposure_flicker': 0.05}
 
 
 def _world(tmp_path: Path) -> Path:
-    """The default world seen by the tilted camera."""
+    """The default world seen by the tilted camera, its robot carrying a tag."""
     doc = yaml.safe_load(world_path('default').read_text())
     doc['camera'] = CAMERA
+    doc['markers'] = 'aruco_4x4_50'
     path = tmp_path / 'tilted.yaml'
     path.write_text(yaml.safe_dump(doc))
     return path
@@ -177,3 +182,45 @@ def test_bad_calibrations_exit_2_with_the_reason(tmp_path: Path) -> None:
     done = _calibrate('--world', str(world), '--board', 'chess:7x5', '--out',
                       str(tmp_path / 'y.yaml'))
     assert done.returncode == 2 and 'charuco:COLSxROWS' in done.stderr
+
+
+def test_the_loop_through_the_calibrated_camera_arrives_on_its_ideal_path(
+        calibrated: tuple[Path, Path], tmp_path: Path) -> None:
+    # default, seen by the tilted, distorted, noisy camera, at 0.3 s of delay: perception maps
+    # every frame onto the floor through the calibration ispace calibrate made of it
+    world, cal = calibrated
+    s = run(RunConfig(world=str(world), calibration=cal, uplink_delay=0.15,
+                      downlink_delay=0.15, seed=4, out=tmp_path / 'run'), log=lambda m: None)
+    assert s['reached'] and s['collisions'] == 0, s
+    assert s['max_error_cm'] <= 3.0, s
+    print('calibrated loop:', {k: s[k] for k in ('max_error_cm', 'mean_error_cm',
+                                                  'min_clearance_cm', 'total_time_s')})
+    assert s['calibration'] == str(cal)
+    # the pictures are the floor grid's, not the tilted frame
+    overhead = cv2.imread(str(tmp_path / 'run' / 'overhead.png'))
+    assert overhead.shape[:2] == (240, 320)
+
+
+def test_a_run_refuses_a_lens_it_cannot_read(calibrated: tuple[Path, Path],
+                                             tmp_path: Path) -> None:
+    world, cal = calibrated
+    larger = yaml.safe_load(world.read_text())
+    larger['camera'].update(width_px=1600, height_px=1200)
+    other = tmp_path / 'larger.yaml'
+    other.write_text(yaml.safe_dump(larger))
+    refusals = [
+        (['--world', str(world)], 'ispace calibrate --world'),
+        (['--world', str(world), '--calibration', str(cal), '--cameras', '2x2'],
+         'not with --cameras'),
+        (['--world', 'default', '--calibration', str(cal)],
+         'perception reads disc markers on the ideal top-down camera only'),
+        (['--world', str(other), '--calibration', str(cal)],
+         "it is of a 1280 x 960 px camera, the world's sends 1600 x 1200"),
+        (['--world', str(world), '--calibration', str(world)], "not a camera's calibration"),
+        (['--world', str(world), '--calibration', str(tmp_path / 'none.yaml')], 'cannot read'),
+    ]
+    for args, text in refusals:
+        done = subprocess.run([ISPACE, 'run', *args, '--out', str(tmp_path / 'o')],
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 2 and text in done.stderr, (args, done.stderr)
+        assert not (tmp_path / 'o').exists()

@@ -35,7 +35,7 @@ from ispace_zenoh.agreement import SETTINGS_TOPICS, SETTINGS_TYPE, link_settings
 
 SIDES = ('site', 'nc')
 # the loop options ispace site and ispace nc do not take, at ispace run's defaults
-_RUN_DEFAULTS = dict(start=None, camera_noise=0.0, start_jitter=0.0, sensing_radius=0.0,
+_RUN_DEFAULTS = dict(start=None, camera_noise=None, start_jitter=0.0, sensing_radius=0.0,
                      cameras=None, record=None, goal_tolerance=0.10)
 
 
@@ -103,12 +103,13 @@ def _add(subparsers: Any, side: str) -> None:
 
 def _parameters(args: argparse.Namespace, tmp: Path) -> tuple[Any, Any, dict[str, Any]]:
     """The run's config, world and every node's parameters (as ``ispace run --processes``)."""
-    from ispace_bringup.config import node_parameters, prepare_world
+    from ispace_bringup.config import node_parameters, prepare_world, with_world_camera
     from ispace_bringup.live_cli import loop_config
 
     config = dataclasses.replace(loop_config(args), processes=True, out=tmp,
                                  grouping=args.grouping)
     world, world_file = prepare_world(config, tmp)
+    config = with_world_camera(config, world)
     return config, world, node_parameters(config, world_file)
 
 
@@ -123,7 +124,7 @@ def settings(config: Any, params: dict[str, Any], robots: list[str]) -> dict[str
                     links[rid].downlink.loss],
         playout=params['/sim'].get('command_latency', 0.0), nc=config.nc,
         stamped=config.commands_stamped, transport=config.transport,
-        camera_rate=config.camera_rate, compensation=config.compensation,
+        camera_rate=config.camera_hz, compensation=config.compensation,
         edge_at_site=config.edge_at_site) for rid in robots}
 
 
