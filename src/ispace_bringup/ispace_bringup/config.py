@@ -273,7 +273,7 @@ def check_camera(config: RunConfig, world: World) -> None:
     if world.markers == 'discs' and (world.camera is not None
                                      or config.calibration is not None):
         raise RunError(f'world {config.world}: markers discs: perception reads disc markers on '
-                       'the ideal top-down camera only (through a lens a robot\'s sides show '
+                       "the ideal top-down camera only (through a lens a robot's sides show "
                        'beside its top): give the world markers: aruco_4x4_50 or apriltag_36h11'
                        + ('' if world.camera is None else ', and run it with --calibration'))
     if config.calibration is None:

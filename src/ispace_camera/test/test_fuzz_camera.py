@@ -47,7 +47,9 @@ def test_markers_and_ground_truth(ros) -> None:
 
     on_markers = then_capture(node._on_markers)
     stats = fuzz_callback(on_markers, markers, n=N_BYTES, seed=40)
-    assert not stats.problems(min_called=N_BYTES // 2), stats.problems()
+    # a marker array is mostly strings and sequences: about half its variants do not
+    # deserialise, and a few more or fewer from run to run (a length the allocator refuses)
+    assert not stats.problems(min_called=N_BYTES // 3), stats.problems()
     node._on_markers(markers)
     on_odom = then_capture(lambda m: node._on_ground_truth('ugv0', m))
     stats = fuzz_callback(on_odom, _odom(), n=N_BYTES, seed=41)

@@ -34,8 +34,12 @@ def pytest_configure(config: pytest.Config) -> None:
         'namespaces, the wall clock): one at a time under pytest-xdist')
 
 
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Put every ``host`` test into one xdist group (``--dist loadgroup``), when xdist runs."""
+    """Put every ``host`` test into one xdist group (``--dist loadgroup``), when xdist runs.
+
+    First of the hooks: xdist's worker reads the groups in its own hook of this name.
+    """
     if not config.pluginmanager.hasplugin('xdist'):
         return
     for item in items:

@@ -67,7 +67,8 @@ def test_bad_array_parameters_fail_fast(ros, tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match=r'calibration.*views\[0\]\.homography: missing'):
         PerceptionNode(context=ros.context, parameter_overrides=[
             Parameter('calibration', value=str(bad))])
-    with pytest.raises(ParameterError, match="'grid_resolution': needs a camera array's calibration"):
+    with pytest.raises(ParameterError,
+                       match="'grid_resolution': needs a camera array's calibration"):
         PerceptionNode(context=ros.context, parameter_overrides=[
             Parameter('grid_resolution', value=0.01)])
     with pytest.raises(ParameterError, match=r'calibration.*homography: missing'):

@@ -164,8 +164,9 @@ def test_the_node_refuses_a_marker_or_a_grid_its_calibration_cannot_have(
          'markers aruco_4x4_50 (0 to 49)'),
         ([Parameter('markers', value='aruco_4x4_50'), Parameter('detector', value='templates')],
          "needs detector 'edges'"),
-        ([Parameter('calibration', value=str(cal_file)), Parameter('markers', value='aruco_4x4_50'),
-          Parameter('grid_resolution', value=0.01)], 'gives the cell'),
+        ([Parameter('calibration', value=str(cal_file)),
+          Parameter('markers', value='aruco_4x4_50'), Parameter('grid_resolution', value=0.01)],
+         'gives the cell'),
         ([Parameter('calibration', value=str(tmp_path / 'none.yaml'))], 'cannot read'),
         ([Parameter('calibration', value=str(cal_file))], 'by their tags only'),
     ]

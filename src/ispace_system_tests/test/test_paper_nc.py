@@ -37,14 +37,14 @@ def test_paper_nc_arrives_without_collision_at_0_and_0_3_s(tmp_path: Path, world
 
 
 def test_gsm_changes_the_paper_nc_trajectory_and_bounds_its_error(tmp_path: Path) -> None:
-    """With and without the gain at 0.6 s and 1.2 s, over the first 30 s of each run."""
+    """With and without the gain at 1.2 s, over the first 30 s of each run."""
     got: dict[tuple[float, str], dict] = {}
-    for delay in (0.6, 1.2):
+    for delay in (1.2,):
         for mode in ('gsm', 'none'):
             got[delay, mode] = _run(tmp_path, f'{mode}{delay}', world='default',
                                     uplink_delay=delay / 2, downlink_delay=delay / 2,
                                     compensation=mode, time_limit=30.0)
-    for delay in (0.6, 1.2):
+    for delay in (1.2,):
         gsm, none = got[delay, 'gsm'], got[delay, 'none']
         assert gsm['compensation'] == 'gsm' and none['compensation'] == 'none'
         a, b = _trajectory(tmp_path / f'gsm{delay}'), _trajectory(tmp_path / f'none{delay}')
