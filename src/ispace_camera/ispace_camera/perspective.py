@@ -319,11 +319,12 @@ def draw_scene_3d(world: World, model: CameraModel, poses: Mapping[str, Pose2D],
 
 @lru_cache(maxsize=8)
 def _vignette(width: int, height: int, amount: float) -> NDArray[np.float32]:
-    """The gain of each pixel: 1 at the centre, ``1 - amount`` in the corners (r^2 falloff)."""
+    """Each pixel's gain (H x W x 3): 1 at the centre, ``1 - amount`` in the corners (r^2)."""
     u = (np.arange(width, dtype=np.float32) - (width - 1) / 2) / ((width - 1) / 2)
     v = (np.arange(height, dtype=np.float32) - (height - 1) / 2) / ((height - 1) / 2)
     r2 = (u[None, :] ** 2 + v[:, None] ** 2) / 2.0
-    gain: NDArray[np.float32] = (1.0 - amount * r2).astype(np.float32)
+    gain: NDArray[np.float32] = np.repeat((1.0 - amount * r2).astype(np.float32)[..., None],
+                                          3, axis=2)
     return gain
 
 
@@ -339,7 +340,8 @@ def render_camera(world: World, spec: CameraSpec, poses: Mapping[str, Pose2D], *
     gain = 1.0
     if spec.exposure_flicker > 0:
         gain = max(0.0, 1.0 + spec.exposure_flicker * float(rng.standard_normal()))
-    if spec.vignetting > 0 or gain != 1.0:
-        g = _vignette(img.shape[1], img.shape[0], spec.vignetting) * gain
-        img = np.clip(img * g[..., None], 0, 255).astype(np.uint8)
+    if spec.vignetting > 0 or gain != 1.0:  # one pass, rounded and saturated to 8 bits
+        img = np.asarray(cv2.multiply(img, _vignette(img.shape[1], img.shape[0],
+                                                     spec.vignetting),
+                                      scale=gain, dtype=cv2.CV_8U), np.uint8)
     return apply_camera_effects(img, config, rng=rng)
