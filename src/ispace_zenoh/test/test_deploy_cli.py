@@ -24,7 +24,9 @@ from pathlib import Path
 
 import pytest
 import rclpy
-from ispace_sim.world import load_world
+import yaml
+from ispace_common.calibration import Calibration, write_calibration_file
+from ispace_sim.world import load_world, world_path
 from ispace_zenoh.certs import make_deployment, write_deployment
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
@@ -235,3 +237,31 @@ def test_a_host_folder_holding_the_ca_key_is_refused(tmp_path: Path,
                            str(deployment / 'ca'), '--logs', str(tmp_path)],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and 'ca.key' in done.stderr, done.stderr
+
+
+def test_both_ends_refuse_a_lens_without_its_calibration(tmp_path: Path,
+                                                         deployment: Path) -> None:
+    # a world whose camera has a lens: each end refuses it before it starts, naming ispace
+    # calibrate; with a calibration of another camera, naming both sizes
+    doc = yaml.safe_load(world_path('default').read_text())
+    doc['camera'] = {'width_px': 1280, 'height_px': 960, 'position': [2.0, 0.41, 3.0],
+                     'look_at': [2.0, 1.5], 'fov_deg': 75.0}
+    doc['markers'] = 'aruco_4x4_50'
+    world = tmp_path / 'lens.yaml'
+    world.write_text(yaml.safe_dump(doc))
+    model = load_world(world).camera.model
+    other = tmp_path / 'other.yaml'
+    write_calibration_file(other, Calibration(
+        width_px=640, height_px=480, camera_matrix=model.matrix, distortion=model.dist_coeffs,
+        rotation=model.rotation, translation=model.tvec))
+    ends = {'nc': ['nc', '--listen', f'tls/127.0.0.1:{_free_port()}', '--certs',
+                   str(deployment / 'nc')],
+            'site': ['site', '--connect', f'tls/127.0.0.1:{_free_port()}', '--certs',
+                     str(deployment / 'lab')]}
+    for end, argv in ends.items():
+        for extra, text in (([], 'ispace calibrate --world'),
+                            (['--calibration', str(other)], 'it is of a 640 x 480 px camera')):
+            done = subprocess.run([ISPACE, *argv, '--world', str(world), *extra, '--logs',
+                                   str(tmp_path / end)], capture_output=True, text=True,
+                                  timeout=60)
+            assert done.returncode == 2 and text in done.stderr, (end, extra, done.stderr)
