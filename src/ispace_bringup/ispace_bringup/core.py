@@ -14,6 +14,7 @@ started (``launcher``: e.g. inside a network namespace on a ROS domain of its ow
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 from collections import Counter
@@ -169,7 +170,10 @@ class RunCore:
         with open(self.logs / f'{name}.log', 'a' if name in self.procs else 'w') as fh:
             self.procs[name] = subprocess.Popen(cmd, env=env, stdout=fh,
                                                 stderr=subprocess.STDOUT)
-        self.pids_file.write_text(json.dumps(self.pids()))
+        # whole or not at all: a reader never sees the file half written
+        partial = self.pids_file.with_name(self.pids_file.name + '.part')
+        partial.write_text(json.dumps(self.pids()))
+        os.replace(partial, self.pids_file)
 
     def _where(self, name: str) -> Where:
         return self.placement.where(self.groups[name][0].fqn)
