@@ -32,18 +32,13 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ispace_bringup.config import (
-    RunConfig,
-    RunError,
-    node_parameters,
-    prepare_world,
-    with_world_camera,
-)
+from ispace_bringup.config import RunConfig, RunError, prepare_world, with_world_camera
 from ispace_bringup.core import QUIET, RunCore, bring_up
 from ispace_bringup.entries import Placed
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor
 from ispace_bringup.graph import expand, place
 from ispace_bringup.placement import placement
+from ispace_bringup.run_parameters import node_parameters
 from ispace_bringup.runners import make_recorder
 from ispace_bringup.timing import Link, Links, derived_parameters
 

@@ -37,7 +37,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from ispace_bringup.camera_array import workspace_picture
-from ispace_bringup.config import RunConfig, RunError, grid_resolution
+from ispace_bringup.config import RunConfig, RunError
 from ispace_bringup.core import Params, RunCore, bring_up
 from ispace_bringup.entries import Placed
 from ispace_bringup.executors import CallbackTimer, OrderedExecutor, deliver_latched
@@ -45,6 +45,7 @@ from ispace_bringup.graph import expand, place
 from ispace_bringup.monitor import Monitor, monitor_node
 from ispace_bringup.placement import placement
 from ispace_bringup.results import Log, conclude
+from ispace_bringup.run_parameters import grid_resolution
 from ispace_bringup.run_state import RunState, finished_all
 
 __all__ = ['Live', 'Params', 'StepHook', 'frame_times', 'make_recorder', 'robot_figures',

@@ -34,11 +34,11 @@ from typing import Any
 from ispace_bringup.config import (
     RunConfig,
     RunError,
-    node_parameters,
     prepare_out,
     prepare_world,
     with_world_camera,
 )
+from ispace_bringup.run_parameters import node_parameters
 
 __all__ = ['RunConfig', 'RunError', 'run']
 

@@ -10,13 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from ispace_bringup.config import (
-    RunConfig,
-    RunError,
-    node_parameters,
-    prepare_world,
-    with_world_camera,
-)
+from ispace_bringup.config import RunConfig, RunError, prepare_world, with_world_camera
+from ispace_bringup.run_parameters import node_parameters
 from ispace_bringup.system import run
 from ispace_sim.world import load_world, world_path
 

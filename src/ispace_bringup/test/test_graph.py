@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from ispace_bringup.config import RunConfig, node_parameters, prepare_world
+from ispace_bringup.config import RunConfig, prepare_world
 from ispace_bringup.entries import topic_name
 from ispace_bringup.graph import (
     GRAPH,
@@ -21,6 +21,7 @@ from ispace_bringup.graph import (
     topic,
     topic_types,
 )
+from ispace_bringup.run_parameters import node_parameters
 from ispace_sim.world import world_path
 from rclpy.node import Node
 

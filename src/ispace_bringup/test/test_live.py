@@ -7,9 +7,10 @@ import os
 import time
 
 import pytest
-from ispace_bringup.config import RunConfig, RunError, node_parameters, prepare_world
+from ispace_bringup.config import RunConfig, RunError, prepare_world
 from ispace_bringup.live import attached, live_loop
 from ispace_bringup.live_cli import add_loop_arguments, open_graph
+from ispace_bringup.run_parameters import node_parameters
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter

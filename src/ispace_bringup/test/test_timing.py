@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from ispace_bringup.config import RunConfig, node_parameters, prepare_world, run_links
+from ispace_bringup.config import RunConfig, prepare_world
+from ispace_bringup.run_parameters import node_parameters, run_links
 from ispace_bringup.timing import (
     COMMAND_COPIES,
     MAX_COMMAND_AGE,

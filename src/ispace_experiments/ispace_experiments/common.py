@@ -249,8 +249,8 @@ def planner_field(config: RunConfig, world_file: Path, *, start: Sequence[float]
     the edges with the run's perception channels, its footprint cleared, grown as the run's
     planner grows them (the run's parameters: the NC's preset and the parameter file).
     """
-    from ispace_bringup.config import node_parameters
     from ispace_bringup.graph import place
+    from ispace_bringup.run_parameters import node_parameters
     from ispace_camera.render import RenderConfig, draw_scene, resolution_of
     from ispace_control.qcfpt import GuidanceField
     from ispace_evaluation.metrics import solve_edges
@@ -283,8 +283,8 @@ def run_tracker(config: RunConfig, world_file: Path) -> Any:
     """The tracker (``qcfpt.TrackerConfig``) of a run: its control node's parameters."""
     from dataclasses import fields
 
-    from ispace_bringup.config import node_parameters
     from ispace_bringup.graph import place
+    from ispace_bringup.run_parameters import node_parameters
     from ispace_control.qcfpt import TrackerConfig
     from ispace_sim.world import load_world
 

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Mapping
 from typing import Any
 
 import cv2
@@ -49,13 +48,8 @@ from ispace_common.frames import MAP_FRAME
 from ispace_common.image_codec import decode_bgr, peek_size
 from ispace_common.input_guard import InputGuard
 from ispace_common.node_main import run_node
-from ispace_common.params import NodeParams, Param, ParameterError, declare_params, refusal_of
-from ispace_common.qos import (
-    LATCHED_QOS,
-    NEWEST_FRAME_QOS,
-    SENSOR_RELIABILITIES,
-    sensor_publisher_qos,
-)
+from ispace_common.params import NodeParams, ParameterError, declare_params
+from ispace_common.qos import LATCHED_QOS, NEWEST_FRAME_QOS, sensor_publisher_qos
 from ispace_common.validation import (
     BAD_SIZE,
     UNDECODABLE,
@@ -72,116 +66,14 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from ispace_common import markers
-from ispace_perception.edge_map import (
-    DEFAULT_FOOTPRINT_MARGIN,
-    EdgeMapConfig,
-    process_frame,
-)
-from ispace_perception.edges import CHANNEL_MODES, DEFAULT_CONTRAST, DEFAULT_SIGMA, EdgeConfig
+from ispace_perception.edge_map import process_frame
 from ispace_perception.floor_frame import FloorCamera, floor_camera, floor_frame, tag_frame
 from ispace_perception.kernels import warm_up
-from ispace_perception.localise import MarkerConfig, RobotDetection
-from ispace_perception.mosaic import MERGES, WorkspaceGrid, array_frame
-from ispace_perception.obstacle_discs import DEFAULT_BODY_MARGIN, DiscMapConfig, template_frame
+from ispace_perception.localise import RobotDetection
+from ispace_perception.mosaic import WorkspaceGrid, array_frame
+from ispace_perception.obstacle_discs import template_frame
+from ispace_perception.perception_params import PARAMS, config_refusal, detector_configs
 from ispace_perception.tags import tag_detector
-from ispace_perception.templates import TemplateConfig
-
-# The obstacle and pose detectors: the paper's LoG edges and marker centroids, or its Sec. V
-# baseline's template matching (obstacles as discs of safety_radius).
-DETECTORS = ('edges', 'templates')
-
-PARAMS = (
-    Param('workspace_width', 4.0, 'Workspace width seen by the image [m]; resolution = '
-          'workspace_width / image width.', low=0.1, high=1000.0, read_only=True),
-    Param('workspace_height', 3.0, 'Workspace height seen by the image [m] (checked against '
-          'the image aspect ratio).', low=0.1, high=1000.0, read_only=True),
-    Param('marker_id', 0, "Marker id of this UGV: a disc's palette index (< 5) or a tag's id.",
-          low=0, high=markers.MAX_MARKER_ID, read_only=True),
-    Param('markers', 'discs', 'How the robots are marked: disc markers, or a tag family found '
-          'on the raw frame (cv2.aruco).', choices=markers.MARKER_KINDS, read_only=True),
-    Param('transport', 'raw', 'Input: raw = image_topic (sensor_msgs/Image bgr8), '
-          'compressed = image_topic/compressed (JPEG).', choices=('raw', 'compressed'),
-          read_only=True),
-    Param('image_topic', 'nc/camera/image_raw', 'The raw frames topic (compressed adds '
-          "'/compressed'): the NC's relayed copy, or /camera/image_raw when perception runs "
-          'at the site (--edge-at-site).', read_only=True),
-    Param('output_namespace', '', "Where edge_map, ugv_pose and other_robots go: '' = the "
-          "node's namespace, else this sub-namespace (site: the site's side of the uplink).",
-          read_only=True),
-    Param('edge_map_encoding', '', "'' = edge_map (nav_msgs/OccupancyGrid); png or rle = "
-          'edge_map/compressed instead (sensor_msgs/CompressedImage, ispace_common.edge_msg: '
-          'the lossless codec, the grid info in format).', choices=('', 'png', 'rle'),
-          read_only=True),
-    Param('body_radius', 0.12, 'UGV body (marker) radius [m].', low=0.01, high=2.0),
-    Param('footprint_margin', DEFAULT_FOOTPRINT_MARGIN, 'Cleared beyond the body radius '
-          'around the own pose in the edge map [m].', low=0.0, high=1.0),
-    Param('sigma', DEFAULT_SIGMA, 'Gaussian scale of the LoG and gradient kernels [px].',
-          low=0.3, high=5.0),
-    Param('contrast', DEFAULT_CONTRAST, 'zeta: least Gaussian-gradient magnitude of an '
-          'edge [grey levels / px].', low=0.0, high=255.0),
-    Param('kernel_size', 0, 'LoG / gradient kernel side [px], odd; 0 = 6 sigma + 1 (7 at '
-          "sigma 1, the paper's).", low=0, high=31,
-          check=lambda k: k == 0 or (k >= 3 and k % 2 == 1), check_text='0 or odd >= 3'),
-    Param('channels', 'max', 'Edges on each of B, G, R (max) or on luminance only (gray).',
-          choices=CHANNEL_MODES),
-    Param('reliability', 'reliable', 'QoS reliability of ugv_pose and ~/robots (REP-2003: '
-          'reliable; best-effort readers match either)', choices=SENSOR_RELIABILITIES,
-          read_only=True),
-    Param('publish_robots', True, 'Also publish every robot seen on ~/robots '
-          '(geometry_msgs/PoseArray, sorted by marker id).', read_only=True),
-    Param('sensing_radius', 0.0, 'Nearest-neighbour awareness: the other robots farther '
-          'than this from the own pose are cleared from the edge map and left out of '
-          'other_robots [m]; 0 = every robot.', low=0.0, high=1000.0),
-    Param('footprint_hold', 1.0, 'When the UGV is not found, its footprint is cleared at '
-          'its last seen pose for this long [s of ROS time]; 0 = never.',
-          low=0.0, high=60.0),
-    Param('detector', 'edges', 'Obstacles and pose: edges (LoG edge map, marker centroids) or '
-          'templates (the baseline: 20 x 20 disc templates, obstacles as discs of '
-          'safety_radius, the pose by marker templates).', choices=DETECTORS, read_only=True),
-    Param('safety_radius', TemplateConfig.safety_radius, 'templates: r_safe, the disc drawn '
-          'as obstacle around each matched obstacle centre [m] (the planner adds the body).',
-          low=0.0125, high=1.0),
-    Param('template_footprint_margin', DEFAULT_BODY_MARGIN, 'templates: beyond the body '
-          'radius, the own body that is never an obstacle [m].', low=0.0, high=1.0),
-    Param('stats_period', 10.0, 'Period of the counters log line [s]; 0 = never.',
-          low=0.0, high=3600.0, read_only=True),
-    Param('calibration', '', "Empty: the ideal top-down camera (a pixel is a cell). Else a "
-          "camera's calibration file (ispace calibrate: the frame is warped onto its floor "
-          "grid) or a camera array's (the frame is its tiled views, fused into one grid); "
-          'detector edges only (docs/perception.md).', read_only=True),
-    Param('grid_resolution', 0.0, "With a camera array's calibration: cell size of the fused "
-          'edge map [m]; 0 = workspace_width / tiled image width. Otherwise must be 0 (a '
-          "pixel is a cell, or the camera calibration's cell_size).",
-          low=0.0, high=10.0, read_only=True),
-    Param('merge', 'mean', 'Camera array: a marker seen in several views is their mean '
-          'weighted by how far inside each view it is (mean), or the farthest inside '
-          '(farthest).', choices=MERGES),
-)
-
-
-def _config_from(values: Mapping[str, Any]) -> EdgeMapConfig:
-    return EdgeMapConfig(
-        edges=EdgeConfig(sigma=float(values['sigma']), contrast=float(values['contrast']),
-                         ksize=int(values['kernel_size']), channels=str(values['channels'])),
-        markers=MarkerConfig(body_radius=float(values['body_radius'])),
-        footprint_margin=float(values['footprint_margin']),
-        sensing_radius=float(values['sensing_radius']),
-    )
-
-
-def _disc_config_from(values: Mapping[str, Any]) -> DiscMapConfig:
-    return DiscMapConfig(
-        templates=TemplateConfig(safety_radius=float(values['safety_radius']),
-                                 body_radius=float(values['body_radius'])),
-        footprint_margin=float(values['template_footprint_margin']))
-
-
-def _configs_from(values: Mapping[str, Any]) -> tuple[EdgeMapConfig, DiscMapConfig]:
-    return _config_from(values), _disc_config_from(values)
-
-
-# The extra_check of the node: why would-be values make no detector config, or None.
-_config_refusal = refusal_of(_configs_from)
 
 RAW_ENCODINGS = ('bgr8', 'rgb8', 'mono8')  # converted to BGR
 MIN_SIDE, MAX_SIDE = 16, 4096  # [px] the frames taken (the camera's width_px range)
@@ -193,8 +85,8 @@ class PerceptionNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('perception', **kwargs)
         self.values = declare_params(self, PARAMS, on_change=self._on_params,
-                                     extra_check=_config_refusal)
-        self.config, self.disc_config = _configs_from(self.values)
+                                     extra_check=config_refusal)
+        self.config, self.disc_config = detector_configs(self.values)
         self.array, self.grid, self.floor = self._cameras()
         # tags on the ideal camera's frame (a calibrated camera holds its own detector)
         self.tags = (tag_detector(str(self.values['markers']))
@@ -271,7 +163,7 @@ class PerceptionNode(Node):
         return array, WorkspaceGrid(width=width, height=height, resolution=res), None
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
-        self.config, self.disc_config = _configs_from(values)
+        self.config, self.disc_config = detector_configs(values)
 
     def counters(self) -> dict[str, object]:
         """The frame counters, for the node's ``diagnostics``."""

@@ -103,8 +103,9 @@ def _add(subparsers: Any, side: str) -> None:
 
 def _parameters(args: argparse.Namespace, tmp: Path) -> tuple[Any, Any, dict[str, Any]]:
     """The run's config, world and every node's parameters (as ``ispace run --processes``)."""
-    from ispace_bringup.config import node_parameters, prepare_world, with_world_camera
+    from ispace_bringup.config import prepare_world, with_world_camera
     from ispace_bringup.live_cli import loop_config
+    from ispace_bringup.run_parameters import node_parameters
 
     config = dataclasses.replace(loop_config(args), processes=True, out=tmp,
                                  grouping=args.grouping)
@@ -115,7 +116,7 @@ def _parameters(args: argparse.Namespace, tmp: Path) -> tuple[Any, Any, dict[str
 
 def settings(config: Any, params: dict[str, Any], robots: list[str]) -> dict[str, Any]:
     """Each UGV's settings both ends must share (:func:`ispace_zenoh.agreement.link_settings`)."""
-    from ispace_bringup.config import run_links
+    from ispace_bringup.run_parameters import run_links
 
     links = run_links(params, robots)
     return {rid: link_settings(

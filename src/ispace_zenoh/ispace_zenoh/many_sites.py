@@ -33,10 +33,11 @@ from typing import Any
 
 import numpy as np
 import yaml
-from ispace_bringup.config import RunConfig, node_parameters
+from ispace_bringup.config import RunConfig
 from ispace_bringup.core import RunCore
 from ispace_bringup.graph import expand
 from ispace_bringup.placement import HOSTS, Grouping, Where, placement
+from ispace_bringup.run_parameters import node_parameters
 from ispace_common.processes import stop_processes
 from ispace_common.scripts import script_path
 from ispace_sim.world import world_path
