@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
-from ispace_common.camera_model import undistort_points
+from ispace_common.camera_model import CameraModel, undistort_points
 
 DEFAULT_CELL_SIZE = 4.0 / 320  # [m]: the ideal camera's cell on a 4 m wide workspace
 
@@ -48,6 +48,14 @@ class Calibration:
     cell_size: float = DEFAULT_CELL_SIZE
     rms_px: float = 0.0
     views: int = 0
+
+    @classmethod
+    def of_model(cls, model: CameraModel, *, marker_height: float = 0.10) -> Calibration:
+        """The calibration a perfect ``ispace calibrate`` would give of a camera model."""
+        return cls(width_px=model.width_px, height_px=model.height_px,
+                   camera_matrix=model.matrix, distortion=model.dist_coeffs,
+                   rotation=model.rotation, translation=model.tvec,
+                   marker_height=marker_height)
 
     def homography(self, z: float) -> NDArray[np.float64]:
         """Plane at height ``z`` [m] (map x, y) -> undistorted pixels: K [r1 r2 z r3 + t]."""
@@ -161,13 +169,17 @@ def parse_calibration(doc: Any, where: str = 'calibration') -> Calibration:
     return cal
 
 
-def load_calibration_file(path: str | Path) -> Calibration:
-    """Read and check a calibration file."""
+def _read_document(path: str | Path) -> Any:
+    """The YAML document of a calibration file, or CalibrationFileError naming the file."""
     try:
-        doc = yaml.safe_load(Path(path).read_text())
+        return yaml.safe_load(Path(path).read_text())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise CalibrationFileError(f'calibration {path}: cannot read: {exc}') from None
-    return parse_calibration(doc, f'calibration {path}')
+
+
+def load_calibration_file(path: str | Path) -> Calibration:
+    """Read and check a calibration file."""
+    return parse_calibration(_read_document(path), f'calibration {path}')
 
 
 def camera_calibration(path: str | Path) -> Calibration | None:
@@ -176,10 +188,7 @@ def camera_calibration(path: str | Path) -> Calibration | None:
     A camera's calibration has a ``camera_matrix``; a camera array's has ``views``
     (``ispace_common.camera_array``).
     """
-    try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise CalibrationFileError(f'calibration {path}: cannot read: {exc}') from None
+    doc = _read_document(path)
     if isinstance(doc, dict) and 'camera_matrix' in doc:
         return parse_calibration(doc, f'calibration {path}')
     return None

@@ -45,15 +45,14 @@ from ispace_perception.tags import ToFloor, find_tags, tag_detector, tag_pose
 class FloorCamera:
     """A calibrated camera over a workspace: its floor maps and where it stands.
 
-    :param markers: a tag family of ``ispace_common.markers.TAG_FAMILIES``.
     :param usable: the floor cells whose edges count (seen, and away from the unseen).
     :param nadir: the floor point below the camera's centre (x, y) [m].
     :param height: the camera centre's height above the floor [m].
+    :param detector: the robots' tag family's detector.
     """
 
     calibration: Calibration
     maps: FloorMaps
-    markers: str
     usable: NDArray[np.bool_]
     nadir: tuple[float, float]
     height: float
@@ -89,7 +88,7 @@ def floor_camera(cal: Calibration, width_m: float, height_m: float, *, markers: 
     side = 2 * margin + 1
     usable = cv2.erode(maps.seen.view(np.uint8), np.ones((side, side), np.uint8),
                        borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(np.bool_)
-    return FloorCamera(cal, maps, markers, usable, (float(centre[0]), float(centre[1])),
+    return FloorCamera(cal, maps, usable, (float(centre[0]), float(centre[1])),
                        float(centre[2]), tag_detector(markers))
 
 

@@ -42,7 +42,7 @@ def grid_cell(calibration: str, width_m: float, width_px: int) -> float:
     cal = _read(calibration)
     if isinstance(cal, Calibration):
         return cal.cell_size
-    return max(v.resolution() for v in cal.views)
+    return width_m / cal.tiled_size[0]  # an array without grid_resolution: perception's rule
 
 
 def top_down_picture(frame: NDArray[np.uint8], calibration: str, width_m: float,

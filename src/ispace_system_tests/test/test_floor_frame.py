@@ -53,10 +53,7 @@ def _world(tmp_path: Path, markers: str = 'aruco_4x4_50') -> World:
 def true_calibration(world: World) -> Calibration:
     """The calibration a perfect ``ispace calibrate`` would give of the world's camera."""
     assert world.camera is not None
-    m = world.camera.model
-    return Calibration(width_px=m.width_px, height_px=m.height_px, camera_matrix=m.matrix,
-                       distortion=m.dist_coeffs, rotation=m.rotation, translation=m.tvec,
-                       marker_height=world.robots[0].marker_height)
+    return Calibration.of_model(world.camera.model, marker_height=world.robots[0].marker_height)
 
 
 @pytest.mark.parametrize('markers', ['aruco_4x4_50', 'apriltag_36h11'])

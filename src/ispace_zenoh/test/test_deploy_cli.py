@@ -20,6 +20,7 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -251,9 +252,8 @@ def test_both_ends_refuse_a_lens_without_its_calibration(tmp_path: Path,
     world.write_text(yaml.safe_dump(doc))
     model = load_world(world).camera.model
     other = tmp_path / 'other.yaml'
-    write_calibration_file(other, Calibration(
-        width_px=640, height_px=480, camera_matrix=model.matrix, distortion=model.dist_coeffs,
-        rotation=model.rotation, translation=model.tvec))
+    write_calibration_file(other, replace(Calibration.of_model(model), width_px=640,
+                                          height_px=480))
     ends = {'nc': ['nc', '--listen', f'tls/127.0.0.1:{_free_port()}', '--certs',
                    str(deployment / 'nc')],
             'site': ['site', '--connect', f'tls/127.0.0.1:{_free_port()}', '--certs',
