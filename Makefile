@@ -37,10 +37,10 @@ typecheck: $(STAMP)
 chromium:
 	@sh tools/ensure_chromium.sh
 
-# Three pytest workers (pytest-xdist) on the two cores: the tests marked `host` (processes, DDS
-# domains, ports, namespaces, paced runs) one at a time on one of them, whose runs mostly wait
-# for the wall clock; the CPU-bound rest spread over all three.
-PYTEST_WORKERS ?= 3
+# Two pytest workers (pytest-xdist): the tests marked `host` (processes, DDS domains, ports,
+# namespaces, paced runs) one at a time on one of them, the rest spread over both. (Three were
+# faster, but with two busy loops beside them a paced run starved and failed.)
+PYTEST_WORKERS ?= 2
 test: lint typecheck chromium kernels
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup
 
