@@ -111,8 +111,11 @@ class OrderedExecutor(SingleThreadedExecutor):
 
     def _entities_of(self, nodes: list[Node]) -> _WaitPlan:
         """The wait plan of ``nodes``: the kept one while no entity was created or destroyed."""
+        # rclpy 7.1's own lists (its properties are generators: hundreds of QoS event
+        # handlers a wait); the kept-wait test fails if they are renamed
         key = tuple((n, tuple(n._subscriptions), tuple(n._timers), tuple(n._clients),
-                     tuple(n._services), tuple(n._guards), tuple(n.waitables)) for n in nodes)
+                     tuple(n._services), tuple(n._guards), tuple(n._Node__waitables))
+                    for n in nodes)
         plan = self._plan
         if plan is not None and plan.key == key:
             return plan

@@ -1,7 +1,9 @@
 """``ispace experiment``: each experiment's quick version writes its files and its verdict.
 
 Every experiment of the registry runs here in its ``--quick`` form, through the command
-line's own code (its runs in the run pool's worker processes), into a folder of the test.
+line's own code, into a folder of the test: one of them through the run pool's two worker
+processes, the others one run after another in the test's process (the suite's workers keep
+both cores busy already, and a pool's fresh processes cost their imports each time).
 """
 
 from __future__ import annotations
@@ -14,8 +16,9 @@ from ispace_bringup.cli import build_parser
 
 from ispace_experiments import NAMES, experiment
 
-# [s] the issue's bound on a quick experiment (on the 2-core machine)
+# [s] the bound on a quick experiment (on the 2-core machine)
 QUICK_BOUND = 120.0
+POOLED = 'case1'  # the experiment run through the pool (three runs on two workers)
 
 
 def _cli(*argv: str) -> int:
@@ -26,10 +29,12 @@ def _cli(*argv: str) -> int:
 
 @pytest.mark.parametrize('name', NAMES)
 def test_quick_experiment_writes_its_table_plots_and_verdict(tmp_path: Path, name: str) -> None:
-    assert _cli(name, '--quick', '--out', str(tmp_path)) == 0
+    workers = 2 if name == POOLED else 1
+    assert _cli(name, '--quick', '--workers', str(workers), '--out', str(tmp_path)) == 0
     folder = tmp_path / name
     doc = json.loads((folder / 'result.json').read_text())
     assert doc['meta']['quick'] and doc['meta']['wall_s'] < QUICK_BOUND, doc['meta']
+    assert doc['meta']['workers'] == workers
     for file in doc['files']:
         assert (folder / file).is_file(), file
     assert any(f.endswith('.csv') for f in doc['files']), doc['files']
