@@ -23,6 +23,7 @@
 
   <exec_depend>python3-pytest</exec_depend>
   <test_depend>rosgraph_msgs</test_depend>
+  <test_depend>std_srvs</test_depend>
   <exec_depend>python3-hypothesis</exec_depend>
 
   <export>

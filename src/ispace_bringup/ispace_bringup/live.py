@@ -24,6 +24,7 @@ from typing import Any
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
+from ispace_common.executors import CallbackTimer, OrderedExecutor
 from ispace_common.frames import MAP_FRAME
 from ispace_common.params import ParameterError
 from ispace_common.qos import EVENT_QOS
@@ -35,7 +36,6 @@ from rclpy.parameter import Parameter
 from ispace_bringup.config import RunConfig, RunError, prepare_world, with_world_camera
 from ispace_bringup.core import QUIET, RunCore, bring_up
 from ispace_bringup.entries import Placed
-from ispace_bringup.executors import CallbackTimer, OrderedExecutor
 from ispace_bringup.graph import expand, place
 from ispace_bringup.placement import placement
 from ispace_bringup.run_parameters import node_parameters

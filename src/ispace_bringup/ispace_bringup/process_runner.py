@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import rclpy
+from ispace_common.executors import CallbackTimer
 from ispace_common.input_guard import DIAGNOSTICS_PERIOD as GUARD_PERIOD
 from ispace_common.lifecycle import ACTIVE
 from ispace_common.signals import stop_requested
@@ -37,7 +38,6 @@ from rclpy.executors import SingleThreadedExecutor
 from ispace_bringup.config import RunConfig
 from ispace_bringup.core import Launcher, Params, Remaps, RunCore
 from ispace_bringup.entries import topic_name
-from ispace_bringup.executors import CallbackTimer
 from ispace_bringup.graph import DIAGNOSTICS_PERIOD, RUN_OUTPUTS, expand, place
 from ispace_bringup.monitor import Monitor, monitor_node
 from ispace_bringup.placement import Grouping, Where, placement

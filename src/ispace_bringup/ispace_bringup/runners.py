@@ -21,6 +21,7 @@ from typing import Any
 import cv2
 import numpy as np
 import rclpy
+from ispace_common.executors import CallbackTimer, OrderedExecutor, deliver_latched
 from ispace_common.rclpy_shim import share_time_source
 from ispace_evaluation.latency import (
     capture_to_command,
@@ -40,7 +41,6 @@ from ispace_bringup.camera_array import workspace_picture
 from ispace_bringup.config import RunConfig, RunError
 from ispace_bringup.core import Params, RunCore, bring_up
 from ispace_bringup.entries import Placed
-from ispace_bringup.executors import CallbackTimer, OrderedExecutor, deliver_latched
 from ispace_bringup.graph import expand, place
 from ispace_bringup.monitor import Monitor, monitor_node
 from ispace_bringup.placement import placement

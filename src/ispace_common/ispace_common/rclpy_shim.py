@@ -7,6 +7,10 @@ and ``test/test_rclpy_shim.py`` fails as soon as an rclpy release moves it.
   so a thread can wait on one subscription and one guard condition without an executor.
 - :func:`share_time_source`: lets many nodes of one process follow a single ``/clock``
   subscription (the lockstep runner), instead of one per node.
+
+:class:`ispace_common.executors.OrderedExecutor` overrides rclpy's executor wait itself (its
+own module, since it is a whole method); ``test/test_executors.py`` checks it against
+rclpy's.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """A run's latency figures (no ROS imports): stage times, capture-to-command, keep-up.
 
-From the callback times of one process (:class:`~ispace_bringup.executors.CallbackTimer`)
+From the callback times of one process (:class:`~ispace_common.executors.CallbackTimer`)
 or the monitor's arrivals of each capture stamp at each stage; the summary's
 ``latency_ms``, ``latency_p90_ms``, ``frame_latency_ms``, ``capture_to_command_ms``,
 ``frames_keep_up`` and the planner's figures (README.md, "ispace run").

@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 import rclpy
-from ispace_bringup.executors import CallbackTimer, OrderedExecutor, deliver_latched
+from ispace_common.executors import CallbackTimer, OrderedExecutor, deliver_latched
 from ispace_common.qos import LATCHED_QOS
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor, TimeoutException
