@@ -284,7 +284,9 @@ def check_camera(config: RunConfig, world: World) -> None:
         raise RunError(f'--calibration: {exc}') from None
     if cal is None:
         raise RunError(f"--calibration {config.calibration}: not a camera's calibration (no "
-                       'camera_matrix; ispace calibrate writes one)')
+                       'camera_matrix; ispace calibrate writes one). An array of calibrated '
+                       "cameras is read by perception's calibration parameter; the sim "
+                       "renders arrays of ideal views only (--cameras, a world's cameras)")
     if world.camera is not None:
         size = (world.camera.model.width_px, world.camera.model.height_px)
     else:

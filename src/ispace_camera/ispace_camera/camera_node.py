@@ -150,6 +150,10 @@ class CameraNode(Node):
                 self.array = load_calibration(p['calibration'])
             except CalibrationError as exc:
                 raise ParameterError(f"parameter 'calibration': {exc}") from exc
+            if self.array.calibrated:
+                raise ParameterError("parameter 'calibration': the sim renders an array of "
+                                     'ideal views (homographies); a lens is rendered from '
+                                     "'position' and its siblings (one camera)")
         if p['source']:
             try:
                 self._source = open_source(p['source'], loop=p['loop'])

@@ -5,8 +5,13 @@ the workspace's bottom-left corner, x right, y up) to its image pixel (u right, 
 pixel's coordinates are those of its centre): [u, v, 1] ~ H [x, y, 1]. The views of an array
 travel as one image, tiled row-major: view ``i`` is the tile at row ``i // columns`` and
 column ``i % columns``, every tile of the views' common size. A calibration file is YAML
-(README.md, "Camera array"); ``load_calibration`` validates every field and raises
+(docs/worlds.md, "Camera array"); ``load_calibration`` validates every field and raises
 ``CalibrationError`` naming the first bad one.
+
+A view is either a homography alone (an ideal pinhole looking straight down: its pixels are
+undistorted) or a camera's calibration (``ispace_common.calibration``: lens, pose, the
+marker plane) with a name; then ``homography`` is its floor homography, to *undistorted*
+pixels. An array's views are all of one kind.
 """
 
 from __future__ import annotations
@@ -20,6 +25,13 @@ from typing import Any, cast
 import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
+
+from ispace_common.calibration import (
+    Calibration,
+    CalibrationFileError,
+    calibration_document,
+    parse_calibration,
+)
 
 # A marker is whole, with the detector's window (1.5 R) and a 0.5 R weight ramp, in at least
 # one view anywhere in an overlap band of 4 R + 2 cm (R = 0.12 m, the default body radius).
@@ -36,12 +48,17 @@ class CalibrationError(ValueError):
 
 @dataclass(frozen=True, kw_only=True)
 class CameraView:
-    """One camera: its image size and its ground-plane homography (map [m] -> pixel)."""
+    """One camera: its image size and its ground-plane homography (map [m] -> pixel).
+
+    :param calibration: the camera's lens and pose (None: an ideal pinhole, the homography
+        alone).
+    """
 
     name: str
     width_px: int
     height_px: int
     homography: Matrix3
+    calibration: Calibration | None = None
 
     def __post_init__(self) -> None:
         _check_view(self.name, self.width_px, self.height_px, self.homography, 'view')
@@ -93,6 +110,11 @@ class CameraArray:
 
     def __post_init__(self) -> None:
         _check_array(self.views, self.columns, '')
+
+    @property
+    def calibrated(self) -> bool:
+        """Whether the views are calibrated cameras (lens and pose), not homographies alone."""
+        return self.views[0].calibration is not None
 
     @property
     def rows(self) -> int:
@@ -205,7 +227,9 @@ def parse_cameras(doc: Any, width: float, height: float, where: str = 'cameras')
 def array_document(array: CameraArray) -> dict[str, Any]:
     """The calibration document of an array (what ``write_calibration`` writes)."""
     return {'columns': array.columns,
-            'views': [{'name': v.name, 'width_px': v.width_px, 'height_px': v.height_px,
+            'views': [{'name': v.name, **calibration_document(v.calibration)}
+                      if v.calibration is not None else
+                      {'name': v.name, 'width_px': v.width_px, 'height_px': v.height_px,
                        'homography': [list(row) for row in v.homography]}
                       for v in array.views]}
 
@@ -270,8 +294,26 @@ def _pixels(value: Any, where: str) -> int:
     return value
 
 
+def calibrated_view(name: str, cal: Calibration) -> CameraView:
+    """The view of a calibrated camera: its floor homography to undistorted pixels."""
+    h = cal.homography(0.0)
+    rows = tuple(tuple(float(c) for c in row) for row in h)
+    return CameraView(name=name, width_px=cal.width_px, height_px=cal.height_px,
+                      homography=cast('Matrix3', rows), calibration=cal)
+
+
 def _parse_view(item: Any, where: str) -> CameraView:
     data = _mapping(item, where)
+    if 'camera_matrix' in data:  # a camera's calibration with a name
+        name = data.get('name')
+        if not isinstance(name, str) or not name:
+            raise CalibrationError(f'{where}.name: expected a non-empty string, got '
+                                   f'{_short(name)}')
+        try:
+            cal = parse_calibration({k: v for k, v in data.items() if k != 'name'}, where)
+        except CalibrationFileError as exc:
+            raise CalibrationError(str(exc)) from None
+        return calibrated_view(name, cal)
     _reject_unknown(data, {'name', 'width_px', 'height_px', 'homography'}, f'{where}.')
     for key in ('name', 'width_px', 'height_px', 'homography'):
         if key not in data:
@@ -318,6 +360,15 @@ def _check_array(views: tuple[CameraView, ...], columns: Any, prefix: str) -> No
             raise CalibrationError(f'{prefix}views[{i}].name: {name!r} is used twice')
     first = views[0]
     for i, v in enumerate(views):
+        if (v.calibration is None) != (first.calibration is None):
+            raise CalibrationError(
+                f'{prefix}views[{i}]: every view must be of the kind of views[0] (a camera '
+                'calibration, with camera_matrix, or a homography alone)')
+        if v.calibration is not None and first.calibration is not None and (
+                v.calibration.cell_size != first.calibration.cell_size):
+            raise CalibrationError(
+                f'{prefix}views[{i}].cell_size: every view must have the cell of views[0] '
+                f'({first.calibration.cell_size} m), got {v.calibration.cell_size}')
         if (v.width_px, v.height_px) != (first.width_px, first.height_px):
             raise CalibrationError(
                 f'{prefix}views[{i}].width_px: every view must have the size of views[0] '

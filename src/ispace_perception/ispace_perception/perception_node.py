@@ -20,7 +20,9 @@ within ``sensing_radius``; the farther ones are cleared from the edge map) go ou
 With ``calibration`` a camera's calibration (``ispace calibrate``), the frame is warped onto
 the floor grid by ``ispace_perception.floor_frame.floor_frame``; a camera array's, its
 tiled views are fused onto the workspace grid by ``ispace_perception.mosaic.array_frame``
-(frames of another size are refused either way). Robots carrying tags (``markers``) are
+(ideal views) or ``ispace_perception.lens_array.lens_array_frame`` (calibrated views: the
+grid's cell is theirs unless ``grid_resolution`` says otherwise); frames of another size are
+refused either way. Robots carrying tags (``markers``) are
 found on the raw frame.
 """
 
@@ -69,6 +71,7 @@ from ispace_common import markers
 from ispace_perception.edge_map import process_frame
 from ispace_perception.floor_frame import FloorCamera, floor_camera, floor_frame, tag_frame
 from ispace_perception.kernels import warm_up
+from ispace_perception.lens_array import lens_array_frame, lens_cameras
 from ispace_perception.localise import RobotDetection
 from ispace_perception.mosaic import WorkspaceGrid, array_frame
 from ispace_perception.obstacle_discs import template_frame
@@ -88,9 +91,15 @@ class PerceptionNode(Node):
                                      extra_check=config_refusal)
         self.config, self.disc_config = detector_configs(self.values)
         self.array, self.grid, self.floor = self._cameras()
+        # a calibrated array's views (None: ideal views, or no array)
+        self.lens = (lens_cameras(self.array, self.grid, markers=str(self.values['markers']),
+                                  config=self.config)
+                     if self.array is not None and self.grid is not None
+                     and self.array.calibrated else None)
         # tags on the ideal camera's frame (a calibrated camera holds its own detector)
         self.tags = (tag_detector(str(self.values['markers']))
-                     if self.values['markers'] != 'discs' and self.floor is None else None)
+                     if self.values['markers'] != 'discs' and self.floor is None
+                     and self.lens is None else None)
         self.frames_received = 0
         self.frames_processed = 0
         self.frames_bad = 0
@@ -153,10 +162,17 @@ class PerceptionNode(Node):
                                          'gives the cell (its cell_size): must be 0')
                 return None, None, floor_camera(cal, width, height, markers=kind,
                                                 config=self.config)
-            if kind != 'discs':
-                raise ParameterError(f"parameter 'markers': {kind}: a camera array finds "
-                                     'disc markers only')
             array = load_calibration(v['calibration'])
+            if array.calibrated:  # tags only (floor_camera's refusals), cells of the views'
+                first = array.views[0].calibration
+                assert first is not None
+                res = float(v['grid_resolution']) or first.cell_size
+                grid = WorkspaceGrid(width=width, height=height, resolution=res)
+                lens_cameras(array, grid, markers=kind, config=self.config)
+                return array, grid, None
+            if kind != 'discs':
+                raise ParameterError(f"parameter 'markers': {kind}: an array of ideal views "
+                                     'finds disc markers only (calibrated views: tags)')
         except (CalibrationError, CalibrationFileError, ValueError) as exc:
             raise ParameterError(f"parameter 'calibration': {exc}") from exc
         res = float(v['grid_resolution']) or width / array.tiled_size[0]
@@ -254,6 +270,10 @@ class PerceptionNode(Node):
         if self.floor is not None:
             result = floor_frame(bgr, self.floor, marker_id=marker_id, config=self.config,
                                  last_seen=last)
+        elif self.lens is not None and self.array is not None and self.grid is not None:
+            result = lens_array_frame(bgr, self.array, self.lens, self.grid,
+                                      marker_id=marker_id, config=self.config, last_seen=last,
+                                      merge=str(self.values['merge']))
         elif self.tags is not None:
             result = tag_frame(bgr, resolution, self.tags, marker_id=marker_id,
                                config=self.config, last_seen=last)

@@ -77,11 +77,13 @@ PARAMS = (
           low=0.0, high=3600.0, read_only=True),
     Param('calibration', '', "Empty: the ideal top-down camera (a pixel is a cell). Else a "
           "camera's calibration file (ispace calibrate: the frame is warped onto its floor "
-          "grid) or a camera array's (the frame is its tiled views, fused into one grid); "
-          'detector edges only (docs/perception.md).', read_only=True),
+          "grid) or a camera array's (the frame is its tiled views, fused into one grid; "
+          'views with a lens are calibrations, their robots carry tags); detector edges only '
+          '(docs/perception.md).', read_only=True),
     Param('grid_resolution', 0.0, "With a camera array's calibration: cell size of the fused "
-          'edge map [m]; 0 = workspace_width / tiled image width. Otherwise must be 0 (a '
-          "pixel is a cell, or the camera calibration's cell_size).",
+          'edge map [m]; 0 = workspace_width / tiled image width (calibrated views: their '
+          "cell_size). Otherwise must be 0 (a pixel is a cell, or the camera calibration's "
+          'cell_size).',
           low=0.0, high=10.0, read_only=True),
     Param('merge', 'mean', 'Camera array: a marker seen in several views is their mean '
           'weighted by how far inside each view it is (mean), or the farthest inside '

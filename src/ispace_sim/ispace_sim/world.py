@@ -165,6 +165,10 @@ def parse_world(data: Any, *, default_name: str = 'world') -> World:
             cameras = parse_cameras(doc.data['cameras'], width, height)
         except CalibrationError as exc:
             raise WorldError(str(exc)) from None
+        if cameras.calibrated:
+            raise WorldError('cameras.views: the sim renders an array of ideal top-down views '
+                             '(homographies); a view with a lens is rendered as camera: (one '
+                             'camera)')
     camera = None
     if doc.get('camera', dict, None) is not None:
         if cameras is not None:

@@ -17,22 +17,18 @@ import numpy as np
 import pytest
 import yaml
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped
 from ispace_camera.perspective import render_camera
 from ispace_camera.render import RenderConfig, obstacle_mask
 from ispace_common.calibration import Calibration, write_calibration_file
 from ispace_common.conversions import array_to_image, occupancy_grid_to_array, pose_to_xyyaw
 from ispace_common.geometry import map_to_pixel
 from ispace_common.params import ParameterError
-from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
 from ispace_common.testing import spin_until
 from ispace_perception.edge_map import EdgeMapConfig
 from ispace_perception.floor_frame import floor_camera, floor_frame
 from ispace_perception.perception_node import PerceptionNode
 from ispace_sim.world import World, load_world, world_path
-from nav_msgs.msg import OccupancyGrid
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 CAMERA = {'width_px': 1280, 'height_px': 960, 'position': [2.0, 0.41, 3.0],
@@ -101,27 +97,14 @@ def test_the_floor_grid_gives_the_pose_and_the_obstacles_edges(markers: str,
     assert math.degrees(max(headings)) <= 3.0, headings  # one frame each (RMS: test_calibrate)
 
 
-def _perception(ros, params: list[Parameter]):  # type: ignore[no-untyped-def]
-    node = ros.add(PerceptionNode(context=ros.context, parameter_overrides=params))
-    helper = ros.node('helper')
-    grids: list[OccupancyGrid] = []
-    poses: list[PoseStamped] = []
-    helper.create_subscription(OccupancyGrid, 'edge_map', grids.append, LATCHED_QOS)
-    helper.create_subscription(PoseStamped, 'ugv_pose', poses.append, SENSOR_QOS)
-    pub = helper.create_publisher(Image, 'nc/camera/image_raw', SENSOR_QOS)
-    assert spin_until(ros.executor, lambda: pub.get_subscription_count() > 0
-                      and node.edge_pub.get_subscription_count() > 0, 5.0)
-    return node, pub, grids, poses
-
-
 @pytest.mark.parametrize('markers', ['aruco_4x4_50', 'apriltag_36h11'])
 def test_the_node_maps_a_calibrated_camera_s_frame_onto_the_floor(
-        ros, markers: str, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+        ros, perception_io, markers: str, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     world = _world(tmp_path, markers)
     cal_file = tmp_path / 'cal.yaml'
     write_calibration_file(cal_file, true_calibration(world))
     marker_id = 7
-    node, pub, grids, poses = _perception(ros, [
+    node, pub, grids, poses = perception_io([
         Parameter('calibration', value=str(cal_file)), Parameter('markers', value=markers),
         Parameter('marker_id', value=marker_id)])
     spec = world.camera

@@ -1,0 +1,101 @@
+"""An array of calibrated cameras (lens, tilt) fused onto one floor grid (no ROS imports).
+
+Each view of the array is a calibrated camera (``ispace_common.camera_array``: a camera's
+calibration per tile, tiles row-major). Its tile is undistorted and warped onto the
+workspace's floor grid in one remap (``floor_frame.FloorCamera``, cells of the grid), its
+edges are found there and kept where that view sees the floor away from its border
+(``usable``), and the views' edges are OR-ed. The own robot is cleared from each view's edges
+along its image in that view (each view sees its top with its own parallax) before the OR.
+Robots are found by their tags on each raw tile and mapped to the floor through that view's
+calibration at the marker plane's height; one id seen in several views is merged as on an
+array of ideal views (``mosaic.merge_detections``), a sighting's inset from its tile's border
+measured in body radii from the tag's own size in the tile (its side is ``TAG_SIDE`` x 2 R).
+Index convention: the floor grid's rows are top first (row 0 at y = the workspace's height).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+from ispace_common.camera_array import CameraArray
+from ispace_common.markers import TAG_SIDE
+from numpy.typing import NDArray
+
+from ispace_perception.edge_map import EdgeMapConfig, FrameResult, frame_result
+from ispace_perception.edges import detect_edges_bgr
+from ispace_perception.floor_frame import FloorCamera, clear_robot_image, floor_camera
+from ispace_perception.floor_warp import warp_to_floor
+from ispace_perception.localise import RobotDetection
+from ispace_perception.mosaic import ViewDetection, WorkspaceGrid, merge_detections
+from ispace_perception.tags import find_tags, tag_pose
+
+
+def lens_cameras(array: CameraArray, grid: WorkspaceGrid, *, markers: str,
+                 config: EdgeMapConfig) -> tuple[FloorCamera, ...]:
+    """The floor camera of every view of a calibrated array, on ``grid``'s cells.
+
+    :raises ValueError: an array of ideal views, disc markers, or a view not above the
+        marker plane (``floor_frame.floor_camera``'s refusals, naming the view).
+    """
+    if not array.calibrated:
+        raise ValueError('the camera array has no calibrated views (homographies alone): '
+                         'its frames are fused by mosaic.array_frame')
+    cams = []
+    for view in array.views:
+        assert view.calibration is not None
+        cal = replace(view.calibration, cell_size=grid.resolution)
+        try:
+            cams.append(floor_camera(cal, grid.width, grid.height, markers=markers,
+                                     config=config))
+        except ValueError as exc:
+            raise ValueError(f'view {view.name}: {exc}') from None
+    return tuple(cams)
+
+
+def view_tags(tile: NDArray[np.uint8], cam: FloorCamera) -> list[ViewDetection]:
+    """The tags in one raw tile, mapped to the marker plane [m] of frame map.
+
+    A sighting's ``inset`` is its distance from the tile's border in R, R in pixels taken
+    from the tag's side in the tile (``TAG_SIDE`` x 2 R).
+    """
+    grey = np.asarray(cv2.cvtColor(tile, cv2.COLOR_BGR2GRAY), np.uint8)
+    h, w = grey.shape
+    z = cam.calibration.marker_height
+    out = []
+    for s in find_tags(grey, cam.detector):
+        x, y, theta = tag_pose(cam.calibration.to_plane(s.corners, z))
+        side_px = float(np.linalg.norm(np.diff(s.corners, axis=0, append=s.corners[:1]),
+                                       axis=1).mean())
+        r_px = side_px / (2 * TAG_SIDE)  # [px] of R at the tag
+        u, v = s.corners.mean(axis=0)
+        border = min(u + 0.5, v + 0.5, w - 0.5 - u, h - 0.5 - v)  # [px]
+        out.append(ViewDetection(marker_id=s.marker_id, x=x, y=y, theta=theta, score=1.0,
+                                 inset=float(border) / r_px))
+    return out
+
+
+def lens_array_frame(tiled: NDArray[np.uint8], array: CameraArray,
+                     cams: tuple[FloorCamera, ...], grid: WorkspaceGrid, *, marker_id: int,
+                     config: EdgeMapConfig, last_seen: RobotDetection | None = None,
+                     merge: str = 'mean') -> FrameResult:
+    """``edge_map.process_frame`` for a tiled frame of a calibrated array, on ``grid``.
+
+    :param cams: ``lens_cameras(array, grid, ...)``, computed once.
+    :param last_seen: the UGV's last detection (grid pixels), cleared when it is not seen.
+    """
+    tiles = array.split(tiled)
+    body = config.markers.body_radius
+    found = [d for tile, cam in zip(tiles, cams, strict=True)
+             for d in view_tags(tile, cam)]
+    robots = merge_detections(found, grid=grid, body_radius=body, merge=merge)
+    own = next((r for r in robots if r.marker_id == marker_id), last_seen)
+    edges = np.zeros(grid.shape, np.bool_)
+    for tile, cam in zip(tiles, cams, strict=True):
+        seen = detect_edges_bgr(warp_to_floor(tile, cam.maps), config.edges) & cam.usable
+        if own is not None:
+            seen = clear_robot_image(seen, own, cam, config)
+        edges |= seen
+    return frame_result(edges, robots, resolution=grid.resolution, marker_id=marker_id,
+                        config=config, last_seen=last_seen)
