@@ -99,6 +99,9 @@ def _perception(s: NodeSetup) -> Parameters:
         'use_sim_time': s.sim_time, 'workspace_width': s.world.width,
         'workspace_height': s.world.height, 'marker_id': s.ugv.marker_id,
         'body_radius': s.ugv.body_radius, 'transport': s.config.transport}
+    ids = {r.marker_id: r.body_radius for r in s.world.robots}
+    if any(r != s.ugv.body_radius for r in ids.values()):  # the others' own sizes
+        params['robot_radii'] = [ids.get(k, 0.0) for k in range(max(ids) + 1)]
     if s.world.markers != 'discs':
         params['markers'] = s.world.markers
     if s.config.calibration is not None:

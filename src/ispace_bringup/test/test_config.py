@@ -53,6 +53,20 @@ def test_every_robot_of_a_world_gets_an_nc_of_its_own(tmp_path: Path) -> None:
         assert params[f'/ugv{k}/uplink']['output_topic'].startswith(f'/ugv{k}/nc/')
         assert np.hypot(robot.start[0] - (0.4 + 0.5 * k), robot.start[1] - 0.3) <= 0.02
     assert len({r.start for r in world.robots}) == 3  # each robot its own jitter
+    assert 'robot_radii' not in params['/ugv0/perception']  # one size: every robot's own
+
+
+def test_each_perception_knows_the_others_sizes(tmp_path: Path) -> None:
+    doc = yaml.safe_load(_world(tmp_path, 3).read_text())
+    doc['robots'][2]['body_radius'] = 0.16
+    doc['robots'][2]['goal'] = [1.4, 2.6]
+    path = tmp_path / 'sizes.yaml'
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    config = RunConfig(world=str(path))
+    _, world_file = prepare_world(config, tmp_path)
+    params = node_parameters(config, world_file)
+    for k in range(3):  # by marker id (here 0, 1, 2)
+        assert params[f'/ugv{k}/perception']['robot_radii'] == [0.12, 0.12, 0.16]
 
 
 @pytest.mark.parametrize(('change', 'words'), [

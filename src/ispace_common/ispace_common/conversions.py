@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import array
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -208,12 +208,12 @@ ROBOT_HEIGHT = 0.1  # [m] height of a robot's cylinder (display only)
 
 
 def robots_to_markers(robots: Sequence[tuple[int, float, float, float]], *, radius: float,
-                      header: Header) -> MarkerArray:
+                      header: Header, radii: Mapping[int, float] | None = None) -> MarkerArray:
     """Robots (marker id, x [m], y [m], yaw [rad]) as cylinders a viewer draws.
 
     The first marker is a DELETEALL, so a viewer forgets robots no longer listed; each robot
     is a CYLINDER in namespace ``robots`` with id = its marker id, scale.x = scale.y = its
-    diameter (``2 radius``) and its marker colour.
+    diameter (2 x its body radius: ``radii[id]``, else ``radius`` [m]) and its marker colour.
     """
     out = MarkerArray()
     out.markers.append(Marker(header=header, ns=ROBOTS_NS, action=Marker.DELETEALL))
@@ -221,7 +221,7 @@ def robots_to_markers(robots: Sequence[tuple[int, float, float, float]], *, radi
         m = Marker(header=header, ns=ROBOTS_NS, id=int(marker_id), type=Marker.CYLINDER,
                    action=Marker.ADD, pose=xyyaw_to_pose(x, y, yaw))
         m.pose.position.z = ROBOT_HEIGHT / 2
-        m.scale.x = m.scale.y = 2.0 * float(radius)
+        m.scale.x = m.scale.y = 2.0 * float((radii or {}).get(int(marker_id), radius))
         m.scale.z = ROBOT_HEIGHT
         b, g, r = MARKER_PALETTE_BGR[int(marker_id) % len(MARKER_PALETTE_BGR)]
         m.color = ColorRGBA(r=r / 255.0, g=g / 255.0, b=b / 255.0, a=1.0)

@@ -39,18 +39,31 @@ class EdgeMapConfig:
     :param sensing_radius: the other robots whose centre is farther than this from the own
         pose are cleared from the edge map and left out of ``FrameResult.others`` [m];
         0 keeps every robot.
+    :param robot_radii: the body radius [m] of the robot with marker id k at index k; 0, or
+        an id past the end, has the own ``markers.body_radius``.
     """
 
     edges: EdgeConfig = field(default_factory=EdgeConfig)
     markers: MarkerConfig = field(default_factory=MarkerConfig)
     footprint_margin: float = DEFAULT_FOOTPRINT_MARGIN  # [m]
     sensing_radius: float = 0.0  # [m], 0 = every robot
+    robot_radii: tuple[float, ...] = ()  # [m] by marker id
 
     def __post_init__(self) -> None:
         if not self.footprint_margin >= 0:
             raise ValueError(f'footprint_margin must be >= 0, got {self.footprint_margin}')
         if not self.sensing_radius >= 0:
             raise ValueError(f'sensing_radius must be >= 0, got {self.sensing_radius}')
+        if not all(r == 0.0 or 0.01 <= r <= 2.0 for r in self.robot_radii):
+            raise ValueError(f'robot_radii must be 0 or in [0.01, 2.0] m, got '
+                             f'{list(self.robot_radii)}')
+
+    def radius_of(self, marker_id: int) -> float:
+        """The body radius [m] of the robot with ``marker_id``."""
+        radii = self.robot_radii
+        if 0 <= marker_id < len(radii) and radii[marker_id] > 0:
+            return float(radii[marker_id])
+        return self.markers.body_radius
 
 
 def clear_disc(mask: NDArray[np.bool_], u: float, v: float, *,
@@ -149,8 +162,8 @@ def frame_result(edges: NDArray[np.bool_], robots: list[RobotDetection], *, reso
     edge_map = robot_edge_map(edges, centre, resolution=resolution, config=config)
     others, far = sensed(robots, centre, marker_id=marker_id,
                          sensing_radius=config.sensing_radius)
-    radius = (config.markers.body_radius + config.footprint_margin) / resolution
     for r in far:  # beyond the sensing radius: not an obstacle to this UGV
-        edge_map = clear_disc(edge_map, r.u, r.v, radius_px=radius)
+        edge_map = clear_disc(edge_map, r.u, r.v, radius_px=(
+            config.radius_of(r.marker_id) + config.footprint_margin) / resolution)
     return FrameResult(edge_map=edge_map, cells=occupancy_cells(edge_map), robots=robots,
                        own=own, others=others)

@@ -292,7 +292,8 @@ class PerceptionNode(Node):
         out_header = Header(frame_id=MAP_FRAME, stamp=header.stamp)
         self.others_pub.publish(robots_to_markers(
             [(r.marker_id, r.x, r.y, r.theta) for r in result.others],
-            radius=float(self.values['body_radius']), header=out_header))
+            radius=float(self.values['body_radius']), header=out_header,
+            radii={r.marker_id: self.config.radius_of(r.marker_id) for r in result.others}))
         grid = array_to_occupancy_grid(result.cells, resolution, header=out_header,
                                        stamp=header.stamp)
         self.edge_pub.publish(grid_to_compressed(grid, self.encoding) if self.encoding

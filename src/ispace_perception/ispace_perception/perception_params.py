@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -19,6 +20,13 @@ from ispace_perception.templates import TemplateConfig
 # The obstacle and pose detectors: the paper's LoG edges and marker centroids, or its Sec. V
 # baseline's template matching (obstacles as discs of safety_radius).
 DETECTORS = ('edges', 'templates')
+
+
+def _radii(values: Any) -> bool:
+    return len(values) <= markers.MAX_MARKER_ID + 1 and all(
+        math.isfinite(float(r)) and (float(r) == 0.0 or 0.01 <= float(r) <= 2.0)
+        for r in values)
+
 
 PARAMS = (
     Param('workspace_width', 4.0, 'Workspace width seen by the image [m]; resolution = '
@@ -62,6 +70,11 @@ PARAMS = (
     Param('sensing_radius', 0.0, 'Nearest-neighbour awareness: the other robots farther '
           'than this from the own pose are cleared from the edge map and left out of '
           'other_robots [m]; 0 = every robot.', low=0.0, high=1000.0),
+    Param('robot_radii', [0.0], 'The body radius [m] of the robot with marker id k at index '
+          'k: the size of each other robot on other_robots (the planner keeps clear of it) and '
+          'of its clearing beyond sensing_radius; 0, or an id past the end, is body_radius.',
+          check=_radii, check_text=f'at most {markers.MAX_MARKER_ID + 1} numbers, each 0 or in '
+          '[0.01, 2.0]'),
     Param('footprint_hold', 1.0, 'When the UGV is not found, its footprint is cleared at '
           'its last seen pose for this long [s of ROS time]; 0 = never.',
           low=0.0, high=60.0),
@@ -99,6 +112,7 @@ def edge_map_config(values: Mapping[str, Any]) -> EdgeMapConfig:
         markers=MarkerConfig(body_radius=float(values['body_radius'])),
         footprint_margin=float(values['footprint_margin']),
         sensing_radius=float(values['sensing_radius']),
+        robot_radii=tuple(float(r) for r in values['robot_radii']),
     )
 
 

@@ -9,6 +9,7 @@ import pytest
 from builtin_interfaces.msg import Time
 from ispace_camera.render import RenderConfig, render_overhead
 from ispace_common.conversions import array_to_image, markers_to_robots, robots_to_markers
+from ispace_common.params import ParameterError
 from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
 from ispace_common.testing import spin_until
 from ispace_perception.edge_map import EdgeMapConfig, process_frame
@@ -89,3 +90,27 @@ def test_node_publishes_the_sensed_robots_with_their_ids(ros):
     assert done[0].successful
     pub.publish(msg)
     assert spin_until(ros.executor, lambda: len(markers_to_robots(got[-1])) == 3, 5.0)
+
+
+def test_each_other_robot_has_its_own_size(ros):
+    config = EdgeMapConfig(robot_radii=(0.0, 0.2, 0.0, 0.15))
+    assert [config.radius_of(k) for k in range(5)] == [0.12, 0.2, 0.12, 0.15, 0.12]
+    with pytest.raises(ValueError, match='robot_radii'):
+        EdgeMapConfig(robot_radii=(0.0, 5.0))
+    with pytest.raises(ParameterError, match='robot_radii'):
+        PerceptionNode(context=ros.context, parameter_overrides=[
+            Parameter('robot_radii', value=[0.0, -0.1])])
+    ros.add(PerceptionNode(context=ros.context, parameter_overrides=[
+        Parameter('robot_radii', value=[0.0, 0.2, 0.0, 0.15])]))
+    helper = ros.node('helper')
+    got: list[MarkerArray] = []
+    helper.create_subscription(MarkerArray, 'other_robots', got.append, LATCHED_QOS)
+    pub = helper.create_publisher(Image, 'nc/camera/image_raw', SENSOR_QOS)
+    assert spin_until(ros.executor, lambda: pub.get_subscription_count() > 0, 5.0)
+    msg = array_to_image(_frame(), 'bgr8', header=Header(frame_id='camera', stamp=Time(sec=7)))
+    for _ in range(20):  # the first may race discovery
+        pub.publish(msg)
+        if spin_until(ros.executor, lambda: bool(got), 0.5):
+            break
+    sizes = {i: r for i, _, _, _, r in markers_to_robots(got[-1])}
+    assert sizes == pytest.approx({1: 0.2, 2: 0.12, 3: 0.15})  # the planner's discs
