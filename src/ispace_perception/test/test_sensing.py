@@ -70,19 +70,26 @@ def test_robots_round_trip_through_markers_and_bad_ones_raise():
         markers_to_robots(msg)
 
 
-def test_node_publishes_the_sensed_robots_with_their_ids(ros):
-    node = ros.add(PerceptionNode(context=ros.context, parameter_overrides=[
-        Parameter('sensing_radius', value=1.0)]))
+def _sensed(ros):
+    """A frame of the four robots sent to the node: its other_robots, the publisher, the frame."""
     helper = ros.node('helper')
     got: list[MarkerArray] = []
     helper.create_subscription(MarkerArray, 'other_robots', got.append, LATCHED_QOS)
     pub = helper.create_publisher(Image, 'nc/camera/image_raw', SENSOR_QOS)
     assert spin_until(ros.executor, lambda: pub.get_subscription_count() > 0, 5.0)
     msg = array_to_image(_frame(), 'bgr8', header=Header(frame_id='camera', stamp=Time(sec=7)))
-    for _ in range(20):  # best effort: the first may race discovery
+    for _ in range(20):  # the first may race discovery
         pub.publish(msg)
         if spin_until(ros.executor, lambda: bool(got), 0.5):
             break
+    assert got, 'no other_robots'
+    return got, pub, msg
+
+
+def test_node_publishes_the_sensed_robots_with_their_ids(ros):
+    node = ros.add(PerceptionNode(context=ros.context, parameter_overrides=[
+        Parameter('sensing_radius', value=1.0)]))
+    got, pub, msg = _sensed(ros)
     robots = markers_to_robots(got[-1])
     assert [r[0] for r in robots] == [1] and got[-1].markers[1].header.stamp.sec == 7
     assert math.hypot(robots[0][1] - 1.3, robots[0][2] - 1.5) < 0.02
@@ -102,15 +109,6 @@ def test_each_other_robot_has_its_own_size(ros):
             Parameter('robot_radii', value=[0.0, -0.1])])
     ros.add(PerceptionNode(context=ros.context, parameter_overrides=[
         Parameter('robot_radii', value=[0.0, 0.2, 0.0, 0.15])]))
-    helper = ros.node('helper')
-    got: list[MarkerArray] = []
-    helper.create_subscription(MarkerArray, 'other_robots', got.append, LATCHED_QOS)
-    pub = helper.create_publisher(Image, 'nc/camera/image_raw', SENSOR_QOS)
-    assert spin_until(ros.executor, lambda: pub.get_subscription_count() > 0, 5.0)
-    msg = array_to_image(_frame(), 'bgr8', header=Header(frame_id='camera', stamp=Time(sec=7)))
-    for _ in range(20):  # the first may race discovery
-        pub.publish(msg)
-        if spin_until(ros.executor, lambda: bool(got), 0.5):
-            break
+    got, _, _ = _sensed(ros)
     sizes = {i: r for i, _, _, _, r in markers_to_robots(got[-1])}
     assert sizes == pytest.approx({1: 0.2, 2: 0.12, 3: 0.15})  # the planner's discs
