@@ -12,7 +12,7 @@ beyond it are cleared like the own footprint (nearest-neighbour awareness, paper
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from ispace_common.geometry import image_to_grid
@@ -144,9 +144,30 @@ def process_frame(bgr: NDArray[np.uint8], resolution: float, *, marker_id: int,
         unreachable to the planner.
     """
     edges = detect_edges_bgr(bgr, config.edges)
-    robots = detect_robots(bgr, resolution, config=config.markers)
+    robots = detect_fleet(bgr, resolution, config=config)
     return frame_result(edges, robots, resolution=resolution, marker_id=marker_id,
                         config=config, last_seen=last_seen)
+
+
+def detect_fleet(bgr: NDArray[np.uint8], resolution: float, *,
+                 config: EdgeMapConfig) -> list[RobotDetection]:
+    """Every robot's disc marker, sorted by id, each looked for at its own size.
+
+    The disc detector looks for markers of one body radius (a body's blob must span 1.4 to
+    2.6 R); with ``robot_radii`` of several sizes it runs once per size and keeps, of each
+    pass, the ids of that size.
+    """
+    sizes = {config.radius_of(k) for k in range(len(config.robot_radii))}
+    sizes.add(config.markers.body_radius)
+    if len(sizes) == 1:
+        return detect_robots(bgr, resolution, config=config.markers)
+    found: dict[int, RobotDetection] = {}
+    for radius in sorted(sizes):
+        for d in detect_robots(bgr, resolution,
+                               config=replace(config.markers, body_radius=radius)):
+            if config.radius_of(d.marker_id) == radius:
+                found[d.marker_id] = d
+    return [found[k] for k in sorted(found)]
 
 
 def frame_result(edges: NDArray[np.bool_], robots: list[RobotDetection], *, resolution: float,

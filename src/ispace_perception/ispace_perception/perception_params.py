@@ -71,8 +71,9 @@ PARAMS = (
           'than this from the own pose are cleared from the edge map and left out of '
           'other_robots [m]; 0 = every robot.', low=0.0, high=1000.0),
     Param('robot_radii', [0.0], 'The body radius [m] of the robot with marker id k at index '
-          'k: the size of each other robot on other_robots (the planner keeps clear of it) and '
-          'of its clearing beyond sensing_radius; 0, or an id past the end, is body_radius.',
+          'k: the size its disc marker is looked for at, of each other robot on other_robots '
+          '(the planner keeps clear of it) and of its clearing beyond sensing_radius; 0, or an '
+          'id past the end, is body_radius.',
           check=_radii, check_text=f'at most {markers.MAX_MARKER_ID + 1} numbers, each 0 or in '
           '[0.01, 2.0]'),
     Param('footprint_hold', 1.0, 'When the UGV is not found, its footprint is cleared at '

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 from builtin_interfaces.msg import Time
 from ispace_camera.render import RenderConfig, render_overhead
 from ispace_common.conversions import array_to_image, markers_to_robots, robots_to_markers
@@ -14,7 +15,7 @@ from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
 from ispace_common.testing import spin_until
 from ispace_perception.edge_map import EdgeMapConfig, process_frame
 from ispace_perception.perception_node import PerceptionNode
-from ispace_sim.world import load_world
+from ispace_sim.world import parse_world, world_path
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
@@ -26,9 +27,12 @@ POSES = {'ugv0': (0.6, 1.5, 0.0), 'ugv1': (1.3, 1.5, 1.0), 'ugv2': (2.1, 1.5, 2.
          'ugv3': (2.9, 1.5, -1.0)}
 
 
-def _frame(seed=0):
-    world = load_world('antipodal4')  # four robots, marker ids 0 to 3
-    return render_overhead(world, POSES, config=RenderConfig(noise_std=2.0),
+def _frame(seed=0, radii=None):
+    """The four robots (marker ids 0 to 3) at POSES; ``radii``: their body radii [m]."""
+    doc = yaml.safe_load(world_path('antipodal4').read_text())
+    for robot, radius in zip(doc['robots'], radii or (), strict=False):
+        robot['body_radius'] = radius
+    return render_overhead(parse_world(doc), POSES, config=RenderConfig(noise_std=2.0),
                            rng=np.random.default_rng(seed))
 
 
@@ -70,14 +74,15 @@ def test_robots_round_trip_through_markers_and_bad_ones_raise():
         markers_to_robots(msg)
 
 
-def _sensed(ros):
-    """A frame of the four robots sent to the node: its other_robots, the publisher, the frame."""
+def _sensed(ros, frame=None):
+    """A frame (default ``_frame()``) sent to the node: its other_robots, the publisher, it."""
     helper = ros.node('helper')
     got: list[MarkerArray] = []
     helper.create_subscription(MarkerArray, 'other_robots', got.append, LATCHED_QOS)
     pub = helper.create_publisher(Image, 'nc/camera/image_raw', SENSOR_QOS)
     assert spin_until(ros.executor, lambda: pub.get_subscription_count() > 0, 5.0)
-    msg = array_to_image(_frame(), 'bgr8', header=Header(frame_id='camera', stamp=Time(sec=7)))
+    frame = _frame() if frame is None else frame
+    msg = array_to_image(frame, 'bgr8', header=Header(frame_id='camera', stamp=Time(sec=7)))
     for _ in range(20):  # the first may race discovery
         pub.publish(msg)
         if spin_until(ros.executor, lambda: bool(got), 0.5):
@@ -109,6 +114,18 @@ def test_each_other_robot_has_its_own_size(ros):
             Parameter('robot_radii', value=[0.0, -0.1])])
     ros.add(PerceptionNode(context=ros.context, parameter_overrides=[
         Parameter('robot_radii', value=[0.0, 0.2, 0.0, 0.15])]))
-    got, _, _ = _sensed(ros)
+    got, _, _ = _sensed(ros, _frame(radii=(0.12, 0.2, 0.12, 0.15)))
     sizes = {i: r for i, _, _, _, r in markers_to_robots(got[-1])}
     assert sizes == pytest.approx({1: 0.2, 2: 0.12, 3: 0.15})  # the planner's discs
+
+
+def test_disc_markers_of_other_sizes_are_found_at_their_own_size():
+    radii = (0.12, 0.16, 0.09, 0.2)
+    frame = _frame(radii=radii)
+    # at the own size alone the larger discs are not markers (measured: ugv1, ugv3 missed)
+    alone = process_frame(frame, RES, marker_id=0)
+    assert [r.marker_id for r in alone.robots] != [0, 1, 2, 3]
+    every = process_frame(frame, RES, marker_id=0, config=EdgeMapConfig(robot_radii=radii))
+    assert [r.marker_id for r in every.robots] == [0, 1, 2, 3]
+    for r, (x, y, _) in zip(every.robots, POSES.values(), strict=True):
+        assert math.hypot(r.x - x, r.y - y) < 0.02, r
