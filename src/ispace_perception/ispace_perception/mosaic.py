@@ -1,10 +1,11 @@
 """A camera array's tiled frame fused into one workspace grid (no ROS imports).
 
 Per view (``ispace_common.camera_array``): edges by ``edges.detect_edges_bgr`` and robots by
-``localise.detect_robots``, in the view's pixels. The edge maps are resampled onto the
-workspace grid (cell ``grid.resolution`` metres, image rows top first, the map origin at the
-grid's bottom-left corner) with ``cv2.warpPerspective`` (nearest neighbour; a view coarser
-than the grid is dilated first so a thin edge keeps no gap) and OR-ed. A view draws only
+``edge_map.detect_fleet`` (each marker at its own size), in the view's pixels. The edge maps
+are resampled onto the workspace grid (cell ``grid.resolution`` metres, image rows top
+first, the map origin at the grid's bottom-left corner) with ``cv2.warpPerspective``
+(nearest neighbour; a view coarser than the grid is dilated first so a thin edge keeps no
+gap) and OR-ed. A view draws only
 where its image is more than ``margin`` pixels (the filters' half support) from its
 border, where the LoG sees the image's edge; where no view is that far in (the workspace's
 own border) the view deepest in draws, as one camera would. A cell that no view
@@ -27,9 +28,9 @@ import numpy as np
 from ispace_common.camera_array import CameraArray, CameraView
 from numpy.typing import NDArray
 
-from ispace_perception.edge_map import EdgeMapConfig, FrameResult, frame_result
+from ispace_perception.edge_map import EdgeMapConfig, FrameResult, detect_fleet, frame_result
 from ispace_perception.edges import EdgeConfig, detect_edges_bgr, kernel_size
-from ispace_perception.localise import MarkerConfig, RobotDetection, detect_robots
+from ispace_perception.localise import RobotDetection
 
 MERGES = ('mean', 'farthest')
 WINDOW, RAMP = 1.5, 0.5  # [R] the detector's window beyond the centre; the weight's ramp
@@ -145,13 +146,13 @@ class ViewDetection:
 
 
 def view_robots(bgr: NDArray[np.uint8], view: CameraView,
-                config: MarkerConfig) -> list[ViewDetection]:
-    """The markers in one view's image, mapped to the map through its homography."""
+                config: EdgeMapConfig) -> list[ViewDetection]:
+    """The markers in one view's image (each at its own size), mapped to the map."""
     res = view.resolution()
-    r_px = config.body_radius / res
     out = []
-    for d in detect_robots(bgr, res, config=config):
+    for d in detect_fleet(bgr, res, config=config):
         x, y = view.to_map(d.u, d.v)
+        r_px = config.radius_of(d.marker_id) / res
         out.append(ViewDetection(marker_id=d.marker_id, x=float(x), y=float(y),
                                  theta=view.heading_to_map(d.u, d.v, d.theta), score=d.score,
                                  inset=view.border_distance(d.u, d.v) / r_px))
@@ -199,7 +200,7 @@ def array_frame(tiled: NDArray[np.uint8], array: CameraArray, grid: WorkspaceGri
     edges = fuse_edges([detect_edges_bgr(v, config.edges) for v in views], array, grid,
                        margin=margin)
     found = [d for img, view in zip(views, array.views, strict=True)
-             for d in view_robots(img, view, config.markers)]
+             for d in view_robots(img, view, config)]
     robots = merge_detections(found, grid=grid, body_radius=config.markers.body_radius,
                               merge=merge)
     return frame_result(edges, robots, resolution=grid.resolution, marker_id=marker_id,

@@ -11,7 +11,7 @@ from ispace_camera.camera_array import render_array
 from ispace_camera.render import RenderConfig, boundary_pixels, obstacle_mask, render_overhead
 from ispace_common.camera_array import CameraArray, grid_views
 from ispace_common.image_codec import jpeg_roundtrip
-from ispace_perception.edge_map import process_frame
+from ispace_perception.edge_map import EdgeMapConfig, process_frame
 from ispace_perception.edges import EdgeConfig
 from ispace_perception.mosaic import (
     WorkspaceGrid,
@@ -189,6 +189,22 @@ def test_array_pose_is_as_accurate_as_one_camera() -> None:
     rms = math.sqrt(float(np.mean(np.square(err_array))))
     assert rms < 0.5 * RES  # sub-pixel of a view
     assert rms < 1.5 * math.sqrt(float(np.mean(np.square(err_single))))
+
+
+def test_an_array_finds_robots_of_several_sizes_each_at_its_own() -> None:
+    doc: dict = {'workspace': {'width': 4.0, 'height': 3.0}, 'obstacles': [],
+                 'robots': [{'id': f'ugv{k}', 'marker_id': k, 'body_radius': r,
+                             'start': [0.6 + 1.4 * k, 1.0, 0.0]}
+                            for k, r in enumerate((0.12, 0.18, 0.09))]}
+    world = parse_world(doc)
+    poses = {'ugv0': (0.6, 1.0, 0.3), 'ugv1': (2.0, 1.6, -1.0), 'ugv2': (3.4, 2.2, 2.0)}
+    frame = _frame(world, poses, np.random.default_rng(4))
+    config = EdgeMapConfig(robot_radii=(0.12, 0.18, 0.09))
+    found = array_frame(frame, ARRAY, GRID, marker_id=0, config=config).robots
+    assert [r.marker_id for r in found] == [0, 1, 2]
+    for r in found:
+        x, y, _ = poses[f'ugv{r.marker_id}']
+        assert math.hypot(r.x - x, r.y - y) < 0.02, r
 
 
 def test_mosaic_image_is_the_workspace_seen_from_above() -> None:
