@@ -57,8 +57,8 @@ class _WaitPlan:
     nodes: list[_NodeEntities]
     kinds: tuple[list[tuple[Any, Any]], ...]
     wait_set: Any = None
-    capacity: tuple[int, ...] = (0, 0, 0, 0, 0, 0)  # subs, guards, timers, clients, services,
-    # events
+    # the wait set's room: subscriptions, guards, timers, clients, services, events
+    capacity: tuple[int, ...] = (0, 0, 0, 0, 0, 0)
 
 
 class OrderedExecutor(SingleThreadedExecutor):
