@@ -23,6 +23,7 @@
   <test_depend>ispace_camera</test_depend>
   <test_depend>ispace_sim</test_depend>
   <test_depend>builtin_interfaces</test_depend>
+  <test_depend>python3-yaml</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
