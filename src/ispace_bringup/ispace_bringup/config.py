@@ -14,8 +14,10 @@ import numpy as np
 import yaml
 from ispace_common.calibration import CalibrationFileError, camera_calibration
 from ispace_sim.world import World, WorldError, load_world, parse_world, world_path
+from ispace_sim.world_camera import check_tag_pixels
 
 from ispace_bringup import timing
+from ispace_bringup.camera_array import CameraSpecError, run_array
 from ispace_bringup.graph import CAMERA_WIDTH_PX
 from ispace_bringup.nc import nc_profile
 from ispace_bringup.outputs import OutputExistsError, check_output_folder
@@ -256,9 +258,15 @@ def check_camera(config: RunConfig, world: World) -> None:
         is not a camera's or not of the frames the camera sends; ``--calibration`` or tags
         with ``--cameras``.
     """
+    if config.cameras is not None and world.camera is not None and config.calibration is None:
+        raise RunError(f'--cameras: an array of ideal top-down views in place of the camera of '
+                       f'world {config.world} (camera:, a lens): not both')
     if world.markers != 'discs' and config.cameras is not None:
-        raise RunError(f'world {config.world}: markers {world.markers}: a camera array finds '
-                       'disc markers only (not with --cameras)')
+        try:
+            check_tag_pixels(world.markers, world.robots, None, world.width, world.height,
+                             cameras=run_array(config.cameras, world))
+        except (WorldError, CameraSpecError) as exc:
+            raise RunError(f'--cameras {config.cameras}: {exc}') from None
     if world.markers == 'discs' and (world.camera is not None
                                      or config.calibration is not None):
         raise RunError(f'world {config.world}: markers discs: perception reads disc markers on '

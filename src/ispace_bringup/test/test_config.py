@@ -204,5 +204,11 @@ def test_a_world_of_tagged_robots_on_the_ideal_camera_gives_perception_its_famil
     _, world_file = prepare_world(config, tmp_path)
     params = node_parameters(config, world_file)
     assert params['/ugv0/perception']['markers'] == 'aruco_4x4_50'
-    with pytest.raises(RunError, match='a camera array finds disc markers only'):
+    # an array of ideal views reads tags too (each view resolves the plate)
+    prepare_world(dataclasses.replace(config, cameras='2x2'), tmp_path)
+    # but it does not replace a world's lens
+    doc['camera'] = {'width_px': 1280, 'height_px': 960, 'position': [2.0, 1.5, 3.0],
+                     'look_at': [2.0, 1.5], 'fov_deg': 75.0}
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(RunError, match='--cameras: an array of ideal top-down views'):
         prepare_world(dataclasses.replace(config, cameras='2x2'), tmp_path)

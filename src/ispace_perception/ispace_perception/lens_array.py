@@ -16,11 +16,10 @@ Index convention: the floor grid's rows are top first (row 0 at y = the workspac
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import partial
 
-import cv2
 import numpy as np
 from ispace_common.camera_array import CameraArray
-from ispace_common.markers import TAG_SIDE
 from numpy.typing import NDArray
 
 from ispace_perception.edge_map import EdgeMapConfig, FrameResult, frame_result
@@ -28,8 +27,7 @@ from ispace_perception.edges import detect_edges_bgr
 from ispace_perception.floor_frame import FloorCamera, clear_robot_image, floor_camera
 from ispace_perception.floor_warp import warp_to_floor
 from ispace_perception.localise import RobotDetection
-from ispace_perception.mosaic import ViewDetection, WorkspaceGrid, merge_detections
-from ispace_perception.tags import find_tags, tag_pose
+from ispace_perception.mosaic import WorkspaceGrid, merge_detections, tag_sightings
 
 
 def lens_cameras(array: CameraArray, grid: WorkspaceGrid, *, markers: str,
@@ -54,28 +52,6 @@ def lens_cameras(array: CameraArray, grid: WorkspaceGrid, *, markers: str,
     return tuple(cams)
 
 
-def view_tags(tile: NDArray[np.uint8], cam: FloorCamera) -> list[ViewDetection]:
-    """The tags in one raw tile, mapped to the marker plane [m] of frame map.
-
-    A sighting's ``inset`` is its distance from the tile's border in R, R in pixels taken
-    from the tag's side in the tile (``TAG_SIDE`` x 2 R).
-    """
-    grey = np.asarray(cv2.cvtColor(tile, cv2.COLOR_BGR2GRAY), np.uint8)
-    h, w = grey.shape
-    z = cam.calibration.marker_height
-    out = []
-    for s in find_tags(grey, cam.detector):
-        x, y, theta = tag_pose(cam.calibration.to_plane(s.corners, z))
-        side_px = float(np.linalg.norm(np.diff(s.corners, axis=0, append=s.corners[:1]),
-                                       axis=1).mean())
-        r_px = side_px / (2 * TAG_SIDE)  # [px] of R at the tag
-        u, v = s.corners.mean(axis=0)
-        border = min(u + 0.5, v + 0.5, w - 0.5 - u, h - 0.5 - v)  # [px]
-        out.append(ViewDetection(marker_id=s.marker_id, x=x, y=y, theta=theta, score=1.0,
-                                 inset=float(border) / r_px))
-    return out
-
-
 def lens_array_frame(tiled: NDArray[np.uint8], array: CameraArray,
                      cams: tuple[FloorCamera, ...], grid: WorkspaceGrid, *, marker_id: int,
                      config: EdgeMapConfig, last_seen: RobotDetection | None = None,
@@ -88,7 +64,8 @@ def lens_array_frame(tiled: NDArray[np.uint8], array: CameraArray,
     tiles = array.split(tiled)
     body = config.markers.body_radius
     found = [d for tile, cam in zip(tiles, cams, strict=True)
-             for d in view_tags(tile, cam)]
+             for d in tag_sightings(tile, cam.detector, partial(
+                 cam.calibration.to_plane, z=cam.calibration.marker_height))]
     robots = merge_detections(found, grid=grid, body_radius=body, merge=merge)
     own = next((r for r in robots if r.marker_id == marker_id), last_seen)
     edges = np.zeros(grid.shape, np.bool_)

@@ -19,18 +19,21 @@ cleared in grid space by ``edge_map.frame_result``, as for one camera.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import TypeVar, cast
 
 import cv2
 import numpy as np
 from ispace_common.camera_array import CameraArray, CameraView
+from ispace_common.markers import TAG_SIDE
 from numpy.typing import NDArray
 
 from ispace_perception.edge_map import EdgeMapConfig, FrameResult, detect_fleet, frame_result
 from ispace_perception.edges import EdgeConfig, detect_edges_bgr, kernel_size
 from ispace_perception.localise import RobotDetection
+from ispace_perception.tags import find_tags, tag_pose
 
 MERGES = ('mean', 'farthest')
 WINDOW, RAMP = 1.5, 0.5  # [R] the detector's window beyond the centre; the weight's ramp
@@ -159,6 +162,29 @@ def view_robots(bgr: NDArray[np.uint8], view: CameraView,
     return out
 
 
+def tag_sightings(image: NDArray[np.uint8], detector: cv2.aruco.ArucoDetector,
+                  to_floor: Callable[[NDArray[np.float64]], NDArray[np.float64]]
+                  ) -> list[ViewDetection]:
+    """The tags in one view's BGR image, their corners mapped to the floor by ``to_floor``.
+
+    :param to_floor: a tag's corners [px] (4 x 2) to map points [m] (4 x 2).
+    A sighting's ``inset`` is its centre's distance from the image's border in R, R in
+    pixels taken from the tag's side in the image (``TAG_SIDE`` x 2 R).
+    """
+    grey = np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), np.uint8)
+    h, w = grey.shape
+    out = []
+    for s in find_tags(grey, detector):
+        x, y, theta = tag_pose(to_floor(s.corners))
+        side_px = float(np.linalg.norm(np.diff(s.corners, axis=0, append=s.corners[:1]),
+                                       axis=1).mean())
+        u, v = s.corners.mean(axis=0)
+        border = min(u + 0.5, v + 0.5, w - 0.5 - u, h - 0.5 - v)  # [px]
+        out.append(ViewDetection(marker_id=s.marker_id, x=x, y=y, theta=theta, score=1.0,
+                                 inset=float(border) / (side_px / (2 * TAG_SIDE))))
+    return out
+
+
 def merge_detections(found: list[ViewDetection], *, grid: WorkspaceGrid, body_radius: float,
                      merge: str = 'mean') -> list[RobotDetection]:
     """One detection per marker id, sorted by id; ``u``, ``v`` are grid image pixels.
@@ -190,21 +216,32 @@ def merge_detections(found: list[ViewDetection], *, grid: WorkspaceGrid, body_ra
 
 def array_frame(tiled: NDArray[np.uint8], array: CameraArray, grid: WorkspaceGrid, *,
                 marker_id: int, config: EdgeMapConfig = DEFAULT_CONFIG,
-                last_seen: RobotDetection | None = None, merge: str = 'mean') -> FrameResult:
+                last_seen: RobotDetection | None = None, merge: str = 'mean',
+                tags: cv2.aruco.ArucoDetector | None = None) -> FrameResult:
     """``edge_map.process_frame`` for a tiled frame of ``array``: the result on ``grid``.
 
     :param last_seen: the UGV's last detection (grid pixels), cleared when it is not seen.
+    :param tags: the robots' tag family's detector (None: disc markers).
     """
     views = array.split(tiled)
     margin = border_margin(config.edges)
     edges = fuse_edges([detect_edges_bgr(v, config.edges) for v in views], array, grid,
                        margin=margin)
-    found = [d for img, view in zip(views, array.views, strict=True)
-             for d in view_robots(img, view, config)]
+    if tags is None:
+        found = [d for img, view in zip(views, array.views, strict=True)
+                 for d in view_robots(img, view, config)]
+    else:
+        found = [d for img, view in zip(views, array.views, strict=True)
+                 for d in tag_sightings(img, tags, partial(_view_to_map, view))]
     robots = merge_detections(found, grid=grid, body_radius=config.markers.body_radius,
                               merge=merge)
     return frame_result(edges, robots, resolution=grid.resolution, marker_id=marker_id,
                         config=config, last_seen=last_seen)
+
+
+def _view_to_map(view: CameraView, pixels: NDArray[np.float64]) -> NDArray[np.float64]:
+    x, y = view.to_map(pixels[:, 0], pixels[:, 1])
+    return np.column_stack([x, y])
 
 
 def mosaic_image(tiled_bgr: NDArray[np.uint8], views: CameraArray, grid_shape: tuple[int, int],

@@ -170,9 +170,6 @@ class PerceptionNode(Node):
                 grid = WorkspaceGrid(width=width, height=height, resolution=res)
                 lens_cameras(array, grid, markers=kind, config=self.config)
                 return array, grid, None
-            if kind != 'discs':
-                raise ParameterError(f"parameter 'markers': {kind}: an array of ideal views "
-                                     'finds disc markers only (calibrated views: tags)')
         except (CalibrationError, CalibrationFileError, ValueError) as exc:
             raise ParameterError(f"parameter 'calibration': {exc}") from exc
         res = float(v['grid_resolution']) or width / array.tiled_size[0]
@@ -274,13 +271,13 @@ class PerceptionNode(Node):
             result = lens_array_frame(bgr, self.array, self.lens, self.grid,
                                       marker_id=marker_id, config=self.config, last_seen=last,
                                       merge=str(self.values['merge']))
-        elif self.tags is not None:
-            result = tag_frame(bgr, resolution, self.tags, marker_id=marker_id,
-                               config=self.config, last_seen=last)
         elif self.array is not None and self.grid is not None:
             result = array_frame(bgr, self.array, self.grid, marker_id=marker_id,
                                  config=self.config, last_seen=last,
-                                 merge=str(self.values['merge']))
+                                 merge=str(self.values['merge']), tags=self.tags)
+        elif self.tags is not None:
+            result = tag_frame(bgr, resolution, self.tags, marker_id=marker_id,
+                               config=self.config, last_seen=last)
         elif self.values['detector'] == 'templates':
             result = template_frame(bgr, resolution, marker_id=marker_id,
                                     config=self.disc_config, last_seen=last)

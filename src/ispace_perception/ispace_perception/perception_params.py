@@ -36,7 +36,8 @@ PARAMS = (
     Param('marker_id', 0, "Marker id of this UGV: a disc's palette index (< 5) or a tag's id.",
           low=0, high=markers.MAX_MARKER_ID, read_only=True),
     Param('markers', 'discs', 'How the robots are marked: disc markers, or a tag family found '
-          'on the raw frame (cv2.aruco).', choices=markers.MARKER_KINDS, read_only=True),
+          "on the raw frame (cv2.aruco; a camera array's: in each view).",
+          choices=markers.MARKER_KINDS, read_only=True),
     Param('transport', 'raw', 'Input: raw = image_topic (sensor_msgs/Image bgr8), '
           'compressed = image_topic/compressed (JPEG).', choices=('raw', 'compressed'),
           read_only=True),

@@ -20,7 +20,8 @@ from ispace_perception.mosaic import (
     fuse_edges,
     mosaic_image,
 )
-from ispace_sim.world import World, parse_world
+from ispace_perception.tags import tag_detector
+from ispace_sim.world import World, WorldError, parse_world
 
 ARRAY = grid_views(4.0, 3.0, 2, 2)
 RES = max(v.resolution() for v in ARRAY.views)  # one cell per view pixel
@@ -205,6 +206,35 @@ def test_an_array_finds_robots_of_several_sizes_each_at_its_own() -> None:
     for r in found:
         x, y, _ = poses[f'ugv{r.marker_id}']
         assert math.hypot(r.x - x, r.y - y) < 0.02, r
+
+
+def test_an_array_of_ideal_views_reads_tags_across_its_seams() -> None:
+    doc: dict = {'workspace': {'width': 4.0, 'height': 3.0}, 'obstacles': [],
+                 'markers': 'aruco_4x4_50', 'cameras': {'grid': [2, 2]},
+                 'robots': [{'id': f'ugv{k}', 'marker_id': 7 * k,
+                             'start': [0.6 + 1.4 * k, 1.0, 0.0]} for k in range(3)]}
+    world = parse_world(doc)
+    assert world.cameras is not None
+    array = world.cameras
+    grid = WorkspaceGrid(width=4.0, height=3.0,
+                         resolution=max(v.resolution() for v in array.views))
+    rng = np.random.default_rng(8)
+    detector = tag_detector('aruco_4x4_50')
+    for _ in range(4):  # the middle robot on or near the seams
+        poses = {'ugv0': (0.6, 0.7, float(rng.uniform(-3, 3))),
+                 'ugv1': (float(rng.uniform(1.8, 2.2)), float(rng.uniform(1.3, 1.7)),
+                          float(rng.uniform(-3, 3))),
+                 'ugv2': (3.4, 2.3, float(rng.uniform(-3, 3)))}
+        frame = jpeg_roundtrip(render_array(world, poses, array, config=CAMERA, rng=rng), 65)
+        found = array_frame(frame, array, grid, marker_id=0, tags=detector).robots
+        assert [r.marker_id for r in found] == [0, 7, 14]
+        for r, (x, y, theta) in zip(found, poses.values(), strict=True):
+            assert math.hypot(r.x - x, r.y - y) < 0.01, r
+            assert abs((r.theta - theta + math.pi) % (2 * math.pi) - math.pi) < 0.06, r
+    # one view alone gives too few pixels a module: the world is refused, saying so
+    doc['cameras'] = {'grid': [1, 1]}
+    with pytest.raises(WorldError, match='the camera array'):
+        parse_world(doc)
 
 
 def test_mosaic_image_is_the_workspace_seen_from_above() -> None:

@@ -176,7 +176,7 @@ def parse_world(data: Any, *, default_name: str = 'world') -> World:
                              'not both')
         camera = parse_camera(doc.section('camera'), width, height)
     if kind != 'discs':
-        check_tag_pixels(kind, robots, camera, width, height)
+        check_tag_pixels(kind, robots, camera, width, height, cameras=cameras)
     doc.reject_unknown()
     return World(name=name, width=width, height=height, floor_bgr=floor_bgr,
                  floor_texture=texture, obstacles=obstacles, robots=robots, cameras=cameras,

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from ispace_common.camera_array import CameraArray
 from ispace_common.camera_model import CameraModel
 from ispace_common.markers import MIN_PX_PER_MODULE, TAG_SIDE, tag_modules
 
@@ -43,16 +44,23 @@ IDEAL_CAMERA_WIDTH_PX = 320  # the ideal top-down camera of a world without came
 
 
 def check_tag_pixels(kind: str, robots: tuple[RobotSpec, ...], camera: CameraSpec | None,
-                      width: float, height: float) -> None:
+                      width: float, height: float, *,
+                      cameras: CameraArray | None = None) -> None:
     """Refuse tags that the camera sees with fewer than ``MIN_PX_PER_MODULE`` a module.
 
     The pixels a metre are the fewest over the workspace's corners at each robot's marker
-    height (the farthest places from a tilted camera).
+    height (the farthest places from a tilted camera); of an array of ideal views, its
+    coarsest view's.
     """
     for r in robots:
         modules = tag_modules(kind) + 2  # the tag and its one-module white margin
         module = TAG_SIDE * 2 * r.body_radius / modules  # [m]
-        if camera is None:
+        if cameras is not None:
+            view = cameras.views[0]
+            px_per_m = 1.0 / max(v.resolution() for v in cameras.views)
+            where = (f'the camera array ({len(cameras.views)} views of {view.width_px} x '
+                     f'{view.height_px} px)')
+        elif camera is None:
             px_per_m, where = IDEAL_CAMERA_WIDTH_PX / width, (
                 f'the ideal {IDEAL_CAMERA_WIDTH_PX} px wide top-down camera')
         else:
@@ -71,7 +79,8 @@ def check_tag_pixels(kind: str, robots: tuple[RobotSpec, ...], camera: CameraSpe
             raise WorldError(f'markers: the {kind} plate of {r.id} ({side:.3f} m, {modules} '
                              f'modules with its margin) gets {px:.1f} px a module from '
                              f'{where}; it needs {MIN_PX_PER_MODULE:g}: give the world a larger '
-                             'camera (camera: width_px, height_px) or bigger robots')
+                             'camera (camera: width_px, height_px; cameras: more views) or '
+                             'bigger robots')
 
 
 def parse_camera(f: Fields, width: float, height: float) -> CameraSpec:

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import yaml
 from ispace_bringup.system import RunConfig, run
+from ispace_sim.world import world_path
 
 
 def test_a_robot_crosses_the_seams_of_a_2x2_array_and_arrives(tmp_path: Path) -> None:
@@ -33,6 +34,17 @@ def test_a_robot_crosses_the_seams_of_a_2x2_array_and_arrives(tmp_path: Path) ->
                     usecols=(1, 2))
     assert xy[:, 0].min() < 1.5 and xy[:, 0].max() > 2.5
     assert xy[:, 1].min() < 1.0 and xy[:, 1].max() > 2.0
+
+
+def test_tagged_robots_through_a_world_s_array_arrive(tmp_path: Path) -> None:
+    doc = yaml.safe_load(world_path('default').read_text())
+    doc['markers'] = 'aruco_4x4_50'
+    doc['cameras'] = {'grid': [2, 2]}  # the views resolve the plates the one camera cannot
+    (tmp_path / 'tags.yaml').write_text(yaml.safe_dump(doc))
+    s = run(RunConfig(world=str(tmp_path / 'tags.yaml'), uplink_delay=0.15,
+                      downlink_delay=0.15, out=tmp_path / 'run'), log=lambda m: None)
+    assert s['reached'] and s['collisions'] == 0, s
+    assert s['min_clearance_cm'] >= 2.0 and s['max_error_cm'] < 5.0, s
 
 
 def test_a_bad_cameras_flag_exits_2_naming_it(tmp_path: Path) -> None:
