@@ -10,7 +10,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, Vector3
 from ispace_common.params import ParameterError
 from ispace_common.qos import COMMAND_QOS, SENSOR_QOS
-from ispace_common.testing import spin_for, spin_until
+from ispace_common.testing import spin_until
 from ispace_delay.delay_node import DelayNode
 from ispace_delay.link import Link, LinkConfig
 from rclpy.parameter import Parameter
@@ -226,7 +226,7 @@ def test_sim_time_release_is_on_the_due_tick_not_the_next(ros) -> None:
     clock_pub = ros.node('clock').create_publisher(ClockMsg, '/clock', 10)
     src = ros.node('src', parameter_overrides=sim_time)
     pub = src.create_publisher(Header, 'tick_in', 10)
-    ros.add(DelayNode(context=ros.context, parameter_overrides=[
+    relay = ros.add(DelayNode(context=ros.context, parameter_overrides=[
         *sim_time, Parameter('input_topic', value='tick_in'),
         Parameter('output_topic', value='tick_out'),
         Parameter('message_type', value='std_msgs/msg/Header'), Parameter('delay', value=0.3)]))
@@ -236,13 +236,22 @@ def test_sim_time_release_is_on_the_due_tick_not_the_next(ros) -> None:
         Header, 'tick_out',
         lambda m: got.append(sink.get_clock().now().nanoseconds * 1e-9 - stamp_to_sec(m.stamp)),
         10)
+    sent: list[int] = []  # the ticks a copy went in at
     for k in range(100):
-        clock_pub.publish(ClockMsg(clock=sec_to_stamp(k * 0.01)))
-        spin_for(ros.executor, 0.005)
+        stamp = sec_to_stamp(k * 0.01)
+        tick = stamp.sec * 10**9 + stamp.nanosec  # [ns]
+        clock_pub.publish(ClockMsg(clock=stamp))
+        due = sum(1 for j in sent if j + 30 <= k)
+        # every node on this tick, and every copy due by it out, before the next tick (not
+        # a wall-clock spin: a loaded machine only takes longer)
+        assert spin_until(ros.executor, lambda due=due, tick=tick: len(got) >= due and all(
+            n.get_clock().now().nanoseconds == tick for n in (src, relay, sink)), 10.0), (
+            k, due, len(got))
         if k % 10 == 3:
             pub.publish(Header(stamp=src.get_clock().now().to_msg()))
-            spin_for(ros.executor, 0.005)
-    assert len(got) >= 5
+            sent.append(k)
+            assert spin_until(ros.executor, lambda: relay.stats()['in'] >= len(sent), 10.0)
+    assert len(got) == 7  # the copies of ticks 3 to 63, due at 33 to 93
     assert got == pytest.approx([0.3] * len(got), abs=1e-6)
 
 
