@@ -58,6 +58,22 @@ def spin_until(
     return True
 
 
+def publish_until(executor: Executor, publisher: Any, msg: Any,
+                  condition: Callable[[], bool], *, tries: int = 20,
+                  wait: float = 0.5) -> bool:
+    """Publish ``msg`` and spin up to ``wait`` [s], again until ``condition()`` holds.
+
+    For a first message that may race discovery (the reader not matched yet).
+
+    :returns: whether the condition held within ``tries`` publications.
+    """
+    for _ in range(tries):
+        publisher.publish(msg)
+        if spin_until(executor, condition, wait):
+            return True
+    return False
+
+
 def spin_for(executor: Executor, duration: float, step: float = 0.01) -> None:
     """Spin ``executor`` for ``duration`` [s] of wall time."""
     deadline = time.monotonic() + duration

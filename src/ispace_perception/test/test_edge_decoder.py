@@ -9,7 +9,7 @@ from ispace_camera.render import RenderConfig, render_overhead
 from ispace_common.conversions import array_to_image, array_to_occupancy_grid
 from ispace_common.edge_msg import compressed_to_grid, grid_to_compressed
 from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
-from ispace_common.testing import spin_until
+from ispace_common.testing import publish_until, spin_until
 from ispace_perception.edge_decoder import EdgeDecoderNode
 from ispace_perception.perception_node import PerceptionNode
 from ispace_sim.world import load_world
@@ -75,11 +75,7 @@ def test_perception_at_the_site_sends_the_grid_it_would_publish_at_the_nc(ros):
     frame = render_overhead(load_world('default'), {'ugv0': (1.0, 1.0, 0.5)},
                             config=RenderConfig(noise_std=2.0))
     msg = array_to_image(frame, 'bgr8', header=Header(frame_id='camera', stamp=Time(sec=7)))
-    for _ in range(20):  # best effort: again until both have it
-        pub.publish(msg)
-        if spin_until(ros.executor, lambda: grids and encoded and poses, 0.5):
-            break
-    assert grids and encoded and poses
+    assert publish_until(ros.executor, pub, msg, lambda: bool(grids and encoded and poses))
     assert encoded[-1].format.startswith('ispace/edges-rle')
     assert len(encoded[-1].data) < len(grids[-1].data) / 20
     assert compressed_to_grid(encoded[-1]) == grids[-1]

@@ -12,7 +12,7 @@ from ispace_camera.render import RenderConfig, render_overhead
 from ispace_common.conversions import array_to_image, markers_to_robots, robots_to_markers
 from ispace_common.params import ParameterError
 from ispace_common.qos import LATCHED_QOS, SENSOR_QOS
-from ispace_common.testing import spin_until
+from ispace_common.testing import publish_until, spin_until
 from ispace_perception.edge_map import EdgeMapConfig, process_frame
 from ispace_perception.perception_node import PerceptionNode
 from ispace_sim.world import parse_world, world_path
@@ -83,11 +83,7 @@ def _sensed(ros, frame=None):
     assert spin_until(ros.executor, lambda: pub.get_subscription_count() > 0, 5.0)
     frame = _frame() if frame is None else frame
     msg = array_to_image(frame, 'bgr8', header=Header(frame_id='camera', stamp=Time(sec=7)))
-    for _ in range(20):  # the first may race discovery
-        pub.publish(msg)
-        if spin_until(ros.executor, lambda: bool(got), 0.5):
-            break
-    assert got, 'no other_robots'
+    assert publish_until(ros.executor, pub, msg, lambda: bool(got)), 'no other_robots'
     return got, pub, msg
 
 

@@ -23,7 +23,7 @@ from ispace_common.calibration import Calibration, write_calibration_file
 from ispace_common.conversions import array_to_image, occupancy_grid_to_array, pose_to_xyyaw
 from ispace_common.geometry import map_to_pixel
 from ispace_common.params import ParameterError
-from ispace_common.testing import spin_until
+from ispace_common.testing import publish_until, spin_until
 from ispace_perception.edge_map import EdgeMapConfig
 from ispace_perception.floor_frame import floor_camera, floor_frame
 from ispace_perception.perception_node import PerceptionNode
@@ -116,11 +116,7 @@ def test_the_node_maps_a_calibrated_camera_s_frame_onto_the_floor(
         width_px=1280, height_px=960, noise_std=spec.noise, blur_sigma=spec.blur_px),
         rng=np.random.default_rng(1))
     msg = array_to_image(frame, 'bgr8', header=Header(frame_id='camera', stamp=Time(sec=9)))
-    for _ in range(20):  # reliable, but the first may race discovery
-        pub.publish(msg)
-        if spin_until(ros.executor, lambda: grids and poses, 0.5):
-            break
-    assert grids and poses
+    assert publish_until(ros.executor, pub, msg, lambda: bool(grids and poses))
     grid = grids[-1]
     assert (grid.info.width, grid.info.height) == (320, 240)
     assert grid.info.resolution == pytest.approx(0.0125)

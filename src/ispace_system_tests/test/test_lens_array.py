@@ -32,7 +32,7 @@ from ispace_common.camera_array import (
 )
 from ispace_common.conversions import array_to_image, pose_to_xyyaw
 from ispace_common.params import ParameterError
-from ispace_common.testing import spin_until
+from ispace_common.testing import publish_until, spin_until
 from ispace_perception.edge_map import EdgeMapConfig
 from ispace_perception.lens_array import lens_array_frame, lens_cameras
 from ispace_perception.mosaic import WorkspaceGrid
@@ -174,11 +174,7 @@ def test_the_node_fuses_a_calibrated_array_s_tiled_frame(
     pose = (2.05, 1.4, -0.4)
     frame = _tiled(worlds, array, pose, np.random.default_rng(2))
     msg = array_to_image(frame, 'bgr8', header=Header(frame_id='camera', stamp=Time(sec=3)))
-    for _ in range(20):  # reliable, but the first may race discovery
-        pub.publish(msg)
-        if spin_until(ros.executor, lambda: grids and poses, 0.5):
-            break
-    assert grids and poses
+    assert publish_until(ros.executor, pub, msg, lambda: bool(grids and poses))
     assert (grids[-1].info.width, grids[-1].info.height) == (320, 240)
     x, y, yaw = pose_to_xyyaw(poses[-1].pose)
     assert math.hypot(x - pose[0], y - pose[1]) <= 0.01 and abs(yaw - pose[2]) <= 0.035
