@@ -37,8 +37,8 @@ from ispace_perception.edge_map import EdgeMapConfig, FrameResult, clear_disc, f
 from ispace_perception.edges import detect_edges_bgr
 from ispace_perception.floor_warp import FloorMaps, floor_maps, warp_to_floor
 from ispace_perception.localise import RobotDetection
-from ispace_perception.mosaic import border_margin
-from ispace_perception.tags import ToFloor, find_tags, tag_detector, tag_pose
+from ispace_perception.mosaic import border_margin, tag_sightings
+from ispace_perception.tags import ToFloor, tag_detector
 
 
 @dataclass(frozen=True)
@@ -100,12 +100,10 @@ def tag_robots(frame: NDArray[np.uint8], detector: cv2.aruco.ArucoDetector, to_f
     :param cell: the grid's cell [m]; ``rows`` its rows (row 0 at the top).
     """
     out = []
-    grey = np.asarray(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY), np.uint8)
-    for s in find_tags(grey, detector):
-        x, y, theta = tag_pose(to_floor(s.corners))
-        u, v = map_to_pixel(x, y, cell, rows)
-        out.append(RobotDetection(marker_id=s.marker_id, x=x, y=y, theta=theta, u=float(u),
-                                  v=float(v), score=1.0))
+    for s in tag_sightings(frame, detector, to_floor):
+        u, v = map_to_pixel(s.x, s.y, cell, rows)
+        out.append(RobotDetection(marker_id=s.marker_id, x=s.x, y=s.y, theta=s.theta,
+                                  u=float(u), v=float(v), score=s.score))
     return out
 
 

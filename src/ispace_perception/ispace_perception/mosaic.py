@@ -19,7 +19,6 @@ cleared in grid space by ``edge_map.frame_result``, as for one camera.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache, partial
 from typing import TypeVar, cast
@@ -33,7 +32,7 @@ from numpy.typing import NDArray
 from ispace_perception.edge_map import EdgeMapConfig, FrameResult, detect_fleet, frame_result
 from ispace_perception.edges import EdgeConfig, detect_edges_bgr, kernel_size
 from ispace_perception.localise import RobotDetection
-from ispace_perception.tags import find_tags, tag_pose
+from ispace_perception.tags import ToFloor, find_tags, tag_pose
 
 MERGES = ('mean', 'farthest')
 WINDOW, RAMP = 1.5, 0.5  # [R] the detector's window beyond the centre; the weight's ramp
@@ -163,8 +162,7 @@ def view_robots(bgr: NDArray[np.uint8], view: CameraView,
 
 
 def tag_sightings(image: NDArray[np.uint8], detector: cv2.aruco.ArucoDetector,
-                  to_floor: Callable[[NDArray[np.float64]], NDArray[np.float64]]
-                  ) -> list[ViewDetection]:
+                  to_floor: ToFloor) -> list[ViewDetection]:
     """The tags in one view's BGR image, their corners mapped to the floor by ``to_floor``.
 
     :param to_floor: a tag's corners [px] (4 x 2) to map points [m] (4 x 2).

@@ -90,12 +90,9 @@ class PerceptionNode(Node):
         self.values = declare_params(self, PARAMS, on_change=self._on_params,
                                      extra_check=config_refusal)
         self.config, self.disc_config = detector_configs(self.values)
-        self.array, self.grid, self.floor = self._cameras()
-        # a calibrated array's views (None: ideal views, or no array)
-        self.lens = (lens_cameras(self.array, self.grid, markers=str(self.values['markers']),
-                                  config=self.config)
-                     if self.array is not None and self.grid is not None
-                     and self.array.calibrated else None)
+        # the camera array (and, calibrated, its views' floor cameras) or the one calibrated
+        # camera of ``calibration``
+        self.array, self.grid, self.floor, self.lens = self._cameras()
         # tags on the ideal camera's frame (a calibrated camera holds its own detector)
         self.tags = (tag_detector(str(self.values['markers']))
                      if self.values['markers'] != 'discs' and self.floor is None
@@ -137,8 +134,13 @@ class PerceptionNode(Node):
         if self.values['stats_period'] > 0:
             self.create_timer(float(self.values['stats_period']), self._log_stats)
 
-    def _cameras(self) -> tuple[CameraArray | None, WorkspaceGrid | None, FloorCamera | None]:
-        """The camera array or the calibrated camera of ``calibration``, checked."""
+    def _cameras(self) -> tuple[CameraArray | None, WorkspaceGrid | None, FloorCamera | None,
+                                tuple[FloorCamera, ...] | None]:
+        """The camera array or the calibrated camera of ``calibration``, checked.
+
+        :returns: (array, its grid, the one calibrated camera, a calibrated array's views'
+            floor cameras); None where there is none.
+        """
         v = self.values
         kind, marker_id = str(v['markers']), int(v['marker_id'])
         if marker_id >= markers.marker_ids(kind):
@@ -150,7 +152,7 @@ class PerceptionNode(Node):
             if v['grid_resolution']:
                 raise ParameterError("parameter 'grid_resolution': needs a camera array's "
                                      'calibration (one camera: the image pixel is the cell)')
-            return None, None, None
+            return None, None, None, None
         if v['detector'] != 'edges':
             raise ParameterError("parameter 'calibration': needs detector 'edges'")
         width, height = float(v['workspace_width']), float(v['workspace_height'])
@@ -161,19 +163,19 @@ class PerceptionNode(Node):
                     raise ParameterError("parameter 'grid_resolution': a camera's calibration "
                                          'gives the cell (its cell_size): must be 0')
                 return None, None, floor_camera(cal, width, height, markers=kind,
-                                                config=self.config)
+                                                config=self.config), None
             array = load_calibration(v['calibration'])
             if array.calibrated:  # tags only (floor_camera's refusals), cells of the views'
                 first = array.views[0].calibration
                 assert first is not None
                 res = float(v['grid_resolution']) or first.cell_size
                 grid = WorkspaceGrid(width=width, height=height, resolution=res)
-                lens_cameras(array, grid, markers=kind, config=self.config)
-                return array, grid, None
+                return array, grid, None, lens_cameras(array, grid, markers=kind,
+                                                       config=self.config)
         except (CalibrationError, CalibrationFileError, ValueError) as exc:
             raise ParameterError(f"parameter 'calibration': {exc}") from exc
         res = float(v['grid_resolution']) or width / array.tiled_size[0]
-        return array, WorkspaceGrid(width=width, height=height, resolution=res), None
+        return array, WorkspaceGrid(width=width, height=height, resolution=res), None, None
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
         self.config, self.disc_config = detector_configs(values)
