@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 from ispace_common.calibration import CalibrationFileError, camera_calibration
+from ispace_common.other_robots import TRAFFIC_SCHEMES
 from ispace_sim.world import World, WorldError, load_world, parse_world, world_path
 from ispace_sim.world_camera import check_tag_pixels
 
@@ -91,6 +92,8 @@ class RunConfig:
     nc: str = 'ispace'
     # Each NC keeps only the other robots within this distance of its own [m]; 0: all.
     sensing_radius: float = 0.0
+    # How each NC keeps clear of the other robots: one of TRAFFIC_SCHEMES.
+    traffic: str = 'rules'
     # An overhead camera array, 'KxL' (K columns, L rows); None: the world's, else one camera.
     cameras: str | None = None
     # The site and the NC on two hosts joined by Zenoh (a processes run): 'netns', two network
@@ -115,6 +118,9 @@ class RunConfig:
         if self.split is not None and self.realtime:
             raise RunError('--split runs every node in a process of its own (paced to the '
                            'wall clock): not with --realtime, the in-process run')
+        if self.traffic not in TRAFFIC_SCHEMES:
+            raise RunError(f'--traffic must be one of {", ".join(TRAFFIC_SCHEMES)}, '
+                           f'got {self.traffic!r}')
         if not (math.isfinite(self.sensing_radius) and self.sensing_radius >= 0):
             raise RunError(f'--sensing-radius must be at least 0, got {self.sensing_radius}')
         try:

@@ -114,7 +114,8 @@ def _perception(s: NodeSetup) -> Parameters:
 def _planner(s: NodeSetup) -> Parameters:
     # the configuration space: edges grown by the robot's own size
     return {'use_sim_time': s.sim_time, 'body_radius': s.ugv.body_radius,
-            'marker_id': s.ugv.marker_id}  # its priority in the traffic rules
+            'marker_id': s.ugv.marker_id,  # its priority in the traffic rules
+            'traffic': s.config.traffic}
 
 
 def _control(s: NodeSetup) -> Parameters:
@@ -126,7 +127,8 @@ def _control(s: NodeSetup) -> Parameters:
         'max_wheel_accel': robot.max_wheel_accel,
         # the robot's watchdog, for the predictor (the sim's own value)
         'cmd_timeout': float(entry('sim').default('cmd_timeout')),
-        'max_linear_speed': robot.max_wheel_speed * robot.wheel_radius}
+        'max_linear_speed': robot.max_wheel_speed * robot.wheel_radius,
+        'traffic': c.traffic, 'body_radius': robot.body_radius}
     if c.compensation is not None:
         params['compensation'] = c.compensation
     params['use_stamped_cmd_vel'] = c.commands_stamped
@@ -177,7 +179,8 @@ GRAPH: tuple[Entry, ...] = (
           _control,
           inputs={'ugv_pose': '{ns}/ugv_pose', 'guidance_field': '{ns}/guidance_field',
                   'guidance_field/info': '{ns}/guidance_field/info',
-                  'goal_pose': '{ns}/goal_pose', 'plan': '{ns}/plan'},
+                  'goal_pose': '{ns}/goal_pose', 'plan': '{ns}/plan',
+                  'other_robots': '{ns}/other_robots'},
           outputs={'cmd_vel': '{ns}/nc/cmd_vel'},
           work=('ugv_pose',), managed=True),
     Entry('planner', 'ispace_planner.planner_node:PlannerNode', 'ispace-planner', 'ugv',

@@ -17,6 +17,8 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
+from ispace_common.other_robots import TRAFFIC_SCHEMES
+
 from ispace_bringup.config import SPLITS, RunConfig, RunError
 from ispace_bringup.nc import NC_NAMES
 from ispace_bringup.placement import GROUPINGS
@@ -25,7 +27,7 @@ from ispace_bringup.placement import GROUPINGS
 COMMANDS_GROUP = 'ispace.commands'
 # The loop options that mean nothing to a graph joined with --attach.
 _LOOP_ONLY = ('goal', 'start', 'delay', 'uplink_delay', 'downlink_delay', 'jitter', 'loss',
-              'nc', 'compensation', 'params', 'seed', 'camera_rate', 'goal_tolerance',
+              'nc', 'traffic', 'compensation', 'params', 'seed', 'camera_rate', 'goal_tolerance',
               'transport', 'record', 'command_latency', 'camera_noise', 'start_jitter',
               'sensing_radius', 'cameras', 'world_goals', 'visible', 'calibration')
 
@@ -108,6 +110,11 @@ def add_link_options(p: argparse.ArgumentParser) -> None:
                    help="the network controller: this project's (ispace), the paper's "
                         '(paper) or its Sec. V baseline (baseline); a preset of node '
                         'parameters that --params may change')
+    p.add_argument('--traffic', choices=TRAFFIC_SCHEMES, default='rules',
+                   help='how each NC keeps clear of the other robots: rules (swept discs in '
+                        'its field, keep right, yield: the default), filter (the field on the '
+                        'static workspace, a safety filter on the command) or none (only '
+                        "through the edge map's edges, the paper's)")
     p.add_argument('--compensation', choices=('none', 'gsm', 'predictor'),
                    help="delay compensation (default: the controller's)")
     p.add_argument('--params', help='ROS 2 parameter YAML for any node')
@@ -172,6 +179,7 @@ def loop_config(args: argparse.Namespace) -> RunConfig:
         transport=args.transport, record=Path(args.record) if args.record else None,
         command_latency=args.command_latency, camera_noise=args.camera_noise,
         start_jitter=args.start_jitter, nc=args.nc, sensing_radius=args.sensing_radius,
+        traffic=args.traffic,
         calibration=Path(args.calibration) if args.calibration else None,
         cameras=args.cameras, edge_at_site=getattr(args, 'edge_at_site', False), **extra)
 

@@ -139,7 +139,7 @@ def run_keys(config: RunConfig) -> dict[str, Any]:
         'seed': config.seed,
         'camera_noise': config.camera_noise_std,
         'start_jitter_m': config.start_jitter,
-        'sensing_radius_m': config.sensing_radius,
+        'sensing_radius_m': config.sensing_radius, 'traffic': config.traffic,
         'cameras': config.cameras,
         'calibration': None if config.calibration is None else str(config.calibration),
     }

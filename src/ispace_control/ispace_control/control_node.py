@@ -39,8 +39,10 @@ from std_msgs.msg import Float64, Header
 from ispace_control.control_params import PARAMS
 from ispace_control.controller import Controller, ControllerConfig
 from ispace_control.gsm import GainTable, load_gain_table
+from ispace_control.neighbours_input import NeighboursInput
 from ispace_control.plan_input import PlanInput
 from ispace_control.qcfpt import GuidanceField, TrackerConfig, outgoing_command
+from ispace_control.safety_filter import SafetyConfig
 
 # Period of the pose watchdog [s of ROS time].
 WATCHDOG_PERIOD = 0.1
@@ -92,6 +94,10 @@ class ControlNode(ManagedNode):
         # is subscribed in either mode, as the graph table says)
         plan = PlanInput(self)
         self.plan = plan if self._values['mode'] == 'path_tracking' else None
+        # the other robots, for the safety filter (subscribed in every scheme, as the graph
+        # table says; used with traffic filter)
+        neighbours = NeighboursInput(self)
+        self.neighbours = neighbours if self._values['traffic'] == 'filter' else None
         self.start_lifecycle(self._values['autostart'])
 
     def deactivated(self) -> None:
@@ -135,11 +141,18 @@ class ControlNode(ManagedNode):
                 "parameter 'command_latency': needs use_stamped_cmd_vel, the robot schedules "
                 'commands by their stamps'
             )
+        safety = None
+        if v['traffic'] == 'filter':
+            safety = SafetyConfig(
+                body_radius=v['body_radius'], margin=v['safety_margin'],
+                gamma=v['safety_gamma'], offset=v['safety_offset'],
+                sensing_range=v['safety_range'], keep_right=v['keep_right'],
+                keep_right_range=v['keep_right_range'])
         cfg = ControllerConfig(tracker=tracker, compensation=v['compensation'],
                                downlink_delay=v['downlink_delay'],
                                command_latency=v['command_latency'],
                                max_wheel_accel=v['max_wheel_accel'],
-                               cmd_timeout=v['cmd_timeout'])
+                               cmd_timeout=v['cmd_timeout'], safety=safety)
         return Controller(cfg, self._gain_tables.get(v['compensation']))
 
     def _on_params(self, values: NodeParams, changed: frozenset[str]) -> None:
@@ -147,6 +160,7 @@ class ControlNode(ManagedNode):
         self.controller = self._make_controller(values)
         self.controller.history = old.history  # keep the commands already sent
         self.controller.prev_abs_a = old.prev_abs_a
+        self.controller.filtered = old.filtered
 
     # -- inputs -----------------------------------------------------------------------
     @property
@@ -285,8 +299,11 @@ class ControlNode(ManagedNode):
                          f'(> {field_timeout} s): no planner?')
         else:
             guidance = self.field if self.plan is None else self.plan.path
-            step = self.controller.step((x, y, yaw), capture, now=now, guidance=guidance,
-                                        goal=self.goal)
+            others = self.neighbours
+            step = self.controller.step(
+                (x, y, yaw), capture, now=now, guidance=guidance, goal=self.goal,
+                others=others.robots if others is not None else (),
+                others_stamp=others.stamp if others is not None else 0.0)
             self._publish(msg, step.v, step.omega)
             out = step.tracker
             ref = PointStamped()

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from ispace_common.other_robots import TRAFFIC_SCHEMES
 from ispace_common.params import AUTOSTART, Param
 
 from ispace_control.controller import COMPENSATIONS
 from ispace_control.plan_input import MODES
 from ispace_control.qcfpt import LOOKAHEAD_RULES
+from ispace_control.safety_filter import SafetyConfig
+
+_S = SafetyConfig()
 
 PARAMS = (
     Param('dmax', 0.3, 'maximum look-ahead distance d_max [m] (eq. 11a)', low=0.02, high=5.0),
@@ -86,5 +90,24 @@ PARAMS = (
         "the operator's stop: while true every pose gives a zero command (the predictor "
         'knows the robot stands); false: track again',
     ),
+    Param('traffic', 'rules', 'filter: the safety filter (barrier functions on other_robots) '
+          "changes each command as little as keeps the robots apart; rules, none: the planner's "
+          'field alone keeps them apart (or nothing does)', choices=TRAFFIC_SCHEMES,
+          read_only=True),
+    Param('body_radius', _S.body_radius, "this UGV's body radius [m] (the safety filter)",
+          low=0.01, high=2.0),
+    Param('safety_margin', _S.margin, 'the safety filter keeps two bodies this far apart '
+          'beyond their radii [m]', low=0.0, high=1.0),
+    Param('safety_gamma', _S.gamma, "the safety filter's barrier rate [1/s]: how fast a robot "
+          'may close in on another (h decays at most as exp(-gamma t))', low=0.01, high=20.0),
+    Param('safety_offset', _S.offset, 'the point the safety filter steers, this far ahead of '
+          'the centre [m]', low=0.005, high=0.5),
+    Param('safety_range', _S.sensing_range, 'other robots farther than this are left out of '
+          'the safety filter [m]', low=0.05, high=100.0),
+    Param('keep_right', _S.keep_right, 'the safety filter adds a sideways speed to the right '
+          'of each near robot, this fraction of the nominal speed at safety_margin (a pair '
+          'passes on the right, a group circulates) [-]; 0: none', low=0.0, high=5.0),
+    Param('keep_right_range', _S.keep_right_range, 'the sideways part starts when two bodies '
+          'are this close, rim to rim beyond safety_margin [m]', low=0.0, high=5.0),
     AUTOSTART,
 )

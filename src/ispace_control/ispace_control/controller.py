@@ -20,7 +20,10 @@ at its slot, so the newer commands' predictions stay exact.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from ispace_control.gsm import GainTable
 from ispace_control.path_tracking import TrackPath, track_path
@@ -31,11 +34,19 @@ from ispace_control.predictor import (
     predict_with_history,
 )
 from ispace_control.qcfpt import (
+    MIN_FIELD_NORM,
     GuidanceField,
     TrackerConfig,
     TrackerOutput,
     clip_to_limits,
     track,
+)
+from ispace_control.safety_filter import (
+    Clearance,
+    Neighbour,
+    SafetyConfig,
+    filter_command,
+    predict,
 )
 
 COMPENSATIONS = ('none', 'gsm', 'predictor')
@@ -56,6 +67,8 @@ class ControllerConfig:
     :param cmd_timeout: the robot's watchdog [s] (it brakes this long after the last
         command when no other comes: lost frames or commands), which the predictor models;
         0: none.
+    :param safety: the safety filter among other robots (``ispace_control.safety_filter``);
+        None: none.
     """
 
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
@@ -64,6 +77,7 @@ class ControllerConfig:
     command_latency: float = 0.0
     max_wheel_accel: float = 0.0
     cmd_timeout: float = 0.0
+    safety: SafetyConfig | None = None
 
     def drive(self) -> Drive | None:
         """The drive the predictor models; None: commands act at once and hold."""
@@ -110,6 +124,18 @@ class Controller:
         self.history = CommandHistory()
         self.prev_abs_a: float | None = None
         self._drive = cfg.drive()
+        self.filtered = 0  # commands the safety filter changed
+        self._clearance_of: tuple[GuidanceField, Clearance] | None = None
+
+    def _clearance(self, guidance: GuidanceField | TrackPath) -> Clearance | None:
+        """The static workspace's clearance of a guidance field (kept for the same field)."""
+        if not isinstance(guidance, GuidanceField):
+            return None
+        if self._clearance_of is None or self._clearance_of[0] is not guidance:
+            blocked = np.hypot(guidance.vx, guidance.vy) < MIN_FIELD_NORM
+            self._clearance_of = (guidance, Clearance.of(
+                blocked, resolution=guidance.resolution, origin=guidance.origin))
+        return self._clearance_of[1]
 
     def reset(self) -> None:
         """Forget the look-ahead state and the command history (new goal or field)."""
@@ -137,8 +163,15 @@ class Controller:
         now: float,
         guidance: GuidanceField | TrackPath,
         goal: tuple[float, float] | None,
+        others: Sequence[Neighbour] = (),
+        others_stamp: float = 0.0,
     ) -> ControlStep:
-        """The command to send at ``now`` [s] for ``pose`` captured at ``capture_time`` [s]."""
+        """The command to send at ``now`` [s] for ``pose`` captured at ``capture_time`` [s].
+
+        :param others: the other robots the safety filter keeps clear of (with ``safety``),
+            as sensed at ``others_stamp`` [s]; they are moved along their velocities to when
+            the command acts.
+        """
         cfg = self.cfg
         use = pose
         if cfg.command_latency > 0.0:
@@ -179,5 +212,12 @@ class Controller:
             self.prev_abs_a = None
         # a gain above 1 must not lift the command over the robot's limits
         v, omega = clip_to_limits(out.v * gain, out.omega * gain, cfg=cfg.tracker)
+        if cfg.safety is not None and others:
+            effect = t_effect if cfg.command_latency > 0.0 else now + cfg.downlink_delay
+            f = filter_command(use, v, omega, predict(others, effect - others_stamp),
+                               cfg=cfg.safety, clearance=self._clearance(guidance))
+            if f.active:  # scaled back into the limits, the barriers still hold (0 does)
+                v, omega = clip_to_limits(f.v, f.omega, cfg=cfg.tracker)
+                self.filtered += 1
         self._record(now, capture_time, v, omega)
         return ControlStep(v=v, omega=omega, gain=gain, delay=delay, pose_used=use, tracker=out)

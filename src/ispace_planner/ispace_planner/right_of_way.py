@@ -5,9 +5,10 @@ the other robots' poses and marker ids (perception's ``other_robots``) the plann
 those edges by a model it controls, before growing the map by its own size:
 
 - each other robot is a capsule from its measured centre to where its motion (estimated
-  from its pose history, :class:`MotionEstimate`) takes it over ``lead`` seconds (the age of
-  the frame plus a look-ahead: what the link's delay hides), of radius its body radius plus
-  ``robot_margin``; so the least distance between two centres keeps that margin;
+  from its pose history, :class:`ispace_common.other_robots.MotionEstimate`) takes it over
+  ``lead`` seconds (the age of the frame plus a look-ahead: what the link's delay hides),
+  of radius its body radius plus ``robot_margin``; so the least distance between two
+  centres keeps that margin;
 - pass on the right: a short stub on the left side of each near robot as seen from this
   one, so two robots meeting head-on both keep right (it breaks the symmetry of swaps and
   makes antipodal groups circulate like a roundabout);
@@ -26,8 +27,7 @@ metres. With no other robot the configuration space is the plain one.
 from __future__ import annotations
 
 import math
-from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -143,6 +143,27 @@ def without_others(edges: NDArray[np.bool_], others: list[OtherRobot], *,
     out = edges
     for o in others:
         out = free_disc(out, (o.row, o.col), radius=o.radius + margin)
+    return out
+
+
+def standing_discs(edges: NDArray[np.bool_], others: list[OtherRobot], *, margin: float,
+                   speed: float, goal: Cell | None, keep_clear: float) -> NDArray[np.bool_]:
+    """``edges`` with a disc of radius + ``margin`` [cells] for each other robot that stands.
+
+    A robot stands when its speed is below ``speed`` [cells/s] (parked at its goal, or
+    stopped by another); one whose disc comes within ``keep_clear`` [cells] of ``goal`` is
+    left out (it will move off, and the goal stays a goal).
+    """
+    out = edges
+    for o in others:
+        if math.hypot(o.v_row, o.v_col) >= speed:
+            continue
+        rim = o.radius + margin
+        if goal is not None and math.hypot(o.row - goal[0], o.col - goal[1]) <= rim + keep_clear:
+            continue
+        if out is edges:
+            out = edges.copy()
+        capsule(out, (o.row, o.col), (o.row, o.col), rim)
     return out
 
 
@@ -328,36 +349,3 @@ class RightOfWay:
                     return self.retreat_point
         self.retreat_point = None
         return None
-
-
-@dataclass
-class MotionEstimate:
-    """Each other robot's velocity, from its poses over the last ``window`` seconds.
-
-    :param window: the span of poses kept [s]; ``min_span`` the least span that gives a
-        velocity (shorter: zero) [s]; a robot unseen for ``forget`` seconds is dropped.
-    """
-
-    window: float = 0.5
-    min_span: float = 0.15
-    forget: float = 1.0
-    _tracks: dict[int, deque[tuple[float, float, float]]] = field(default_factory=dict)
-
-    def update(self, t: float, robots: list[tuple[int, float, float]]) -> dict[
-            int, tuple[float, float]]:
-        """Take the robots (marker id, x, y) seen at time ``t`` [s]; their (vx, vy) [m/s]."""
-        out: dict[int, tuple[float, float]] = {}
-        for marker_id, x, y in robots:
-            track = self._tracks.setdefault(marker_id, deque())
-            if track and t < track[-1][0]:
-                track.clear()  # time went back (a new run, a replayed bag)
-            track.append((t, x, y))
-            while track and t - track[0][0] > self.window:
-                track.popleft()
-            t0, x0, y0 = track[0]
-            span = t - t0
-            out[marker_id] = ((x - x0) / span, (y - y0) / span) if span >= self.min_span else (
-                0.0, 0.0)
-        for marker_id in [k for k, tr in self._tracks.items() if t - tr[-1][0] > self.forget]:
-            del self._tracks[marker_id]
-        return out

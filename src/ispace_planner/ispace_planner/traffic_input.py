@@ -2,9 +2,9 @@
 
 Subscribes ``other_robots`` (visualization_msgs/MarkerArray from perception: a cylinder per
 other robot sensed, id = marker id, scale = diameter), keeps the newest list with each
-robot's velocity (``right_of_way.MotionEstimate``) and gives them to the planner in grid
-cells (``right_of_way.OtherRobot``). A list with a bad stamp or pose is refused on the
-node's :class:`~ispace_common.input_guard.InputGuard` and the last one kept.
+robot's velocity (:class:`ispace_common.other_robots.MotionEstimate`) and gives them to
+the planner in grid cells (``right_of_way.OtherRobot``). A list with a bad stamp or pose
+is refused on the node's :class:`~ispace_common.input_guard.InputGuard` and the last one kept.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from ispace_common.conversions import field_to_image, markers_to_robots, stamp_t
 from ispace_common.frames import MAP_FRAME
 from ispace_common.geometry import map_to_cell
 from ispace_common.markers import MAX_MARKER_ID
+from ispace_common.other_robots import TRAFFIC_SCHEMES, MotionEstimate
 from ispace_common.params import Param
 from ispace_common.qos import LATCHED_QOS
 from ispace_common.validation import InvalidInputError, check_stamp
@@ -25,17 +26,25 @@ from nav_msgs.msg import MapMetaData
 from std_msgs.msg import Bool, Header
 from visualization_msgs.msg import MarkerArray
 
+from ispace_planner.configuration_space import configuration_space
 from ispace_planner.right_of_way import (
-    MotionEstimate,
     OtherRobot,
     RightOfWay,
     TrafficConfig,
+    connected,
+    labels_of,
+    standing_discs,
 )
 
 OTHERS_MAX_AGE = 1.0  # [s] other robots farther than this from the map's frame are not used
 MAX_MAP_AGE = 2.0  # [s] the most map age the other robots' motion is extrapolated over
+STANDING_SPEED = 0.03  # [m/s] traffic filter: a robot slower than this is the field's obstacle
 
 TRAFFIC_PARAMS = (
+    Param('traffic', 'rules', 'How the other robots enter the field: rules (swept discs, '
+          'keep right, yield), filter (cleared: the field is the static workspace, control '
+          "filters the command) or none (only through the edge map's edges).",
+          choices=TRAFFIC_SCHEMES, read_only=True),
     Param('marker_id', 0, 'Marker id of this UGV: blocked by a robot of a lower id, it backs '
           'off (the lower id goes first).', low=0, high=MAX_MARKER_ID, read_only=True),
     Param('robot_margin', TrafficConfig.robot_margin, 'Another robot (other_robots) is an '
@@ -73,6 +82,7 @@ class OthersInput:
 
     def __init__(self, node: Any) -> None:
         self.node = node
+        self.scheme: str = node.values['traffic']
         self.traffic = RightOfWay(traffic_config(node.values))
         self.mode = 'goal'  # the traffic plan of the last solve (right_of_way.MODES)
         self.waits = 0  # maps on which the robots blocked every way (zero field)
@@ -100,15 +110,20 @@ class OthersInput:
         self.stamp = t
 
     def unchanged(self) -> bool:
-        """Whether the robots are those of the last plan (and it was not a wait)."""
-        return self.robots == self._planned and self.mode != 'wait'
+        """Whether the robots are those of the last plan (and it was not a wait).
+
+        With traffic ``none`` they never matter.
+        """
+        return self.scheme == 'none' or (self.robots == self._planned and self.mode != 'wait')
 
     def cells(self, info: MapMetaData, map_stamp: float) -> list[OtherRobot]:
         """The other robots on a map of ``info`` captured at ``map_stamp`` [s], in cells.
 
-        Empty when none were sensed within ``OTHERS_MAX_AGE`` of the map's frame.
+        Empty when none were sensed within ``OTHERS_MAX_AGE`` of the map's frame, and with
+        traffic ``none`` (the edge map as it is).
         """
-        if not self.robots or abs(map_stamp - self.stamp) > OTHERS_MAX_AGE:
+        if (self.scheme == 'none' or not self.robots
+                or abs(map_stamp - self.stamp) > OTHERS_MAX_AGE):
             return []
         res = info.resolution
         origin = (info.origin.position.x, info.origin.position.y)
@@ -119,14 +134,45 @@ class OthersInput:
                                   radius=radius / res, v_row=vy / res, v_col=vx / res))
         return out
 
+    def _standing(self, goal: tuple[int, int]) -> None:
+        """Traffic ``filter``: the robots that stand are obstacles of the field.
+
+        Parked robots, or robots stopped by others: the field leads round them; the moving
+        ones are the safety filter's. When they close every way to the goal, they are left
+        out (the goal is not unreachable: they will move).
+        """
+        n = self.node
+        others = n._other_robots()
+        if not others:
+            return
+        res = n.map_msg.info.resolution
+        growth, footprint = n._sizes()
+        edges = standing_discs(n.static_edges, others, margin=n.values['robot_margin'] / res,
+                               speed=STANDING_SPEED / res, goal=goal, keep_clear=growth + 1.0)
+        if edges is n.static_edges:
+            return
+        occupied = configuration_space(edges, growth=growth, robot=n._robot_cell(),
+                                       footprint=footprint)
+        own = n._robot_cell()
+        if own is None or connected(labels_of(occupied), own, goal):
+            n.occupied = occupied  # else they close every way: the filter's to wait for
+
     def target(self, goal: tuple[int, int]) -> tuple[int, int] | None:
         """The traffic rules' target (goal or yield waypoint); sets the node's ``occupied``.
+
+        Traffic ``filter`` and ``none``: the goal on the map without the rules.
 
         None: wait (the robots block every way to the goal): a zero field goes out (no plan
         with ``method: fm``), with ``goal_reachable`` true unless the goal is unreachable
         even without the robots.
         """
         n = self.node
+        if self.scheme != 'rules':  # the static workspace (filter) or the edge map (none)
+            self._planned = list(self.robots)
+            n.occupied = n.static_occupied
+            if self.scheme == 'filter':
+                self._standing(goal)
+            return goal
         others = n._other_robots()
         growth, footprint = n._sizes()
         now = n.get_clock().now().nanoseconds * 1e-9

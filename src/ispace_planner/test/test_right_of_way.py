@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
+from ispace_common.other_robots import MotionEstimate
 from ispace_planner.configuration_space import configuration_space
 from ispace_planner.right_of_way import (
-    MotionEstimate,
     OtherRobot,
     RightOfWay,
     TrafficConfig,
