@@ -16,6 +16,9 @@ from dataclasses import dataclass, field
 # safety filter keeps the distance: ispace_control.safety_filter), 'none' (the edge map as
 # it is: the others are obstacles only through their edges, the paper's Sec. VI.F).
 TRAFFIC_SCHEMES = ('rules', 'filter', 'none')
+# [m/s] traffic filter: a robot slower than this stands (parked, or stopped by another): it is
+# an obstacle of the planner's field, and the safety filter does not keep right of it.
+STANDING_SPEED = 0.03
 
 
 @dataclass

@@ -23,11 +23,15 @@ line towards it (``keep_right``), so a pair passes on the right and a group circ
 
 The sideways parts must not push a robot into the static workspace: with a
 :class:`Clearance` (the distance d from each cell to the cells the robot's centre may not
-take, the guidance field's blocked cells) the barrier h_s = d(p) - offset adds
+take, the guidance field's blocked cells) the barrier h_s = d(p) - offset - margin adds
 
-    grad d(p) . u >= -gamma h_s
+    grad d(p) . u >= min(grad d(p) . u_0, -gamma h_s)
 
-whenever another robot is in range (alone, the tracker on the field keeps the robot clear).
+whenever another robot is in range, u_0 the tracker's own u: the filter may not take the
+robot towards the obstacles faster than the tracker does (the field leads it through
+passages narrower than the margin) nor than the barrier allows. The margin keeps a pushed
+robot's body apart from the obstacles' as from another robot's: a body that touches a dark
+obstacle in the image merges with it and its marker is lost.
 
 Positions are where the robots will be when the command acts: the caller predicts its own
 pose, and ``predict`` moves the others along their estimated velocities over the same time
@@ -43,6 +47,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from ispace_common.geometry import bilinear, map_to_cell
+from ispace_common.other_robots import STANDING_SPEED
 from numpy.typing import NDArray
 
 FEASIBLE_EPS = 1e-9  # slack a candidate u may lack and still count as keeping a barrier
@@ -163,15 +168,19 @@ def _constraints(pose: tuple[float, float, float], others: Sequence[Neighbour],
     return rows, worst
 
 
-def _static_row(pose: tuple[float, float, float], clearance: Clearance,
-                cfg: SafetyConfig) -> tuple[float, float, float] | None:
-    """The static workspace's half-plane for the steered point, None when it is far."""
+def _static_row(pose: tuple[float, float, float], clearance: Clearance, cfg: SafetyConfig,
+                tracker: tuple[float, float]) -> tuple[float, float, float] | None:
+    """The static workspace's half-plane for the steered point, None when it is far.
+
+    :param tracker: the tracker's own u, which always keeps it.
+    """
     x, y, yaw = pose
     px, py = x + cfg.offset * math.cos(yaw), y + cfg.offset * math.sin(yaw)
     d, gx, gy = clearance.at(px, py)
-    if d > cfg.keep_right_range + cfg.offset or (gx == 0.0 and gy == 0.0):
+    if d > cfg.keep_right_range + cfg.offset + cfg.margin or (gx == 0.0 and gy == 0.0):
         return None
-    return gx, gy, -cfg.gamma * (d - cfg.offset)
+    barrier = -cfg.gamma * (d - cfg.offset - cfg.margin)
+    return gx, gy, min(gx * tracker[0] + gy * tracker[1], barrier)
 
 
 def _keeps(rows: Sequence[tuple[float, float, float]], u: tuple[float, float]) -> bool:
@@ -232,8 +241,9 @@ def _keep_right(pose: tuple[float, float, float], others: Sequence[Neighbour],
     speed times ``keep_right`` times its nearness (0 at the range, 1 at ``margin``) times how
     much the nominal velocity heads at it (the cosine, 0 when it points away), at right
     angles to the line towards it, to its right. Every robot of a group turns the same way,
-    so the group circulates like a roundabout instead of stopping nose to nose; a robot
-    that stands (at its goal) or moves away adds nothing.
+    so the group circulates like a roundabout instead of stopping nose to nose. A robot this
+    one moves away from adds nothing, nor does one that stands (slower than
+    ``STANDING_SPEED``: parked at its goal, or stopped): the planner's field leads round it.
     """
     speed = math.hypot(*nominal)
     if cfg.keep_right <= 0 or cfg.keep_right_range <= 0 or speed <= 0:
@@ -245,7 +255,8 @@ def _keep_right(pose: tuple[float, float, float], others: Sequence[Neighbour],
         gap = math.hypot(dx, dy)
         rim = gap - cfg.body_radius - o.radius - cfg.margin
         heading = (dx * nominal[0] + dy * nominal[1]) / (gap * speed) if gap > 0 else 0.0
-        if heading <= 0 or rim >= cfg.keep_right_range:
+        if heading <= 0 or rim >= cfg.keep_right_range or math.hypot(
+                o.vx, o.vy) < STANDING_SPEED:
             continue
         weight = min(1.0, 1.0 - rim / cfg.keep_right_range) * heading
         sx += weight * dy / gap  # the right of (dx, dy) is (dy, -dx)
@@ -266,13 +277,13 @@ def filter_command(pose: tuple[float, float, float], v: float, omega: float,
     rows, worst = _constraints(pose, others, cfg)
     if not rows:
         return Filtered(v, omega, False, math.inf)
-    static = _static_row(pose, clearance, cfg) if clearance is not None else None
-    if static is not None:
-        rows.append(static)
     yaw = pose[2]
     cos, sin = math.cos(yaw), math.sin(yaw)
     lateral = cfg.offset * omega
     nominal = (cos * v - sin * lateral, sin * v + cos * lateral)
+    static = _static_row(pose, clearance, cfg, nominal) if clearance is not None else None
+    if static is not None:
+        rows.append(static)
     side = _keep_right(pose, others, cfg, nominal=nominal)
     nominal = (nominal[0] + side[0], nominal[1] + side[1])
     u = _least_change(rows, nominal)

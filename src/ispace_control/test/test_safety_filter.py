@@ -107,10 +107,13 @@ def test_the_answer_is_the_least_change_that_keeps_the_barriers(seed):
 
 def test_keep_right_turns_a_head_on_meeting_to_the_right():
     cfg = SafetyConfig(keep_right=3.0, keep_right_range=1.0)
-    f = filter_command((0.0, 0.0, 0.0), 0.3, 0.0, [Neighbour(0.8, 0.0, 0.12)], cfg=cfg)
+    coming = Neighbour(0.8, 0.0, 0.12, -0.2, 0.0)
+    f = filter_command((0.0, 0.0, 0.0), 0.3, 0.0, [coming], cfg=cfg)
     assert f.active and f.omega < 0  # heading +x, its right is -y: a right (clockwise) turn
-    # one behind or beside-and-away adds nothing
-    f = filter_command((0.0, 0.0, 0.0), 0.3, 0.0, [Neighbour(-0.8, 0.0, 0.12)], cfg=cfg)
+    # one behind adds nothing, nor one that stands (the field leads round it)
+    f = filter_command((0.0, 0.0, 0.0), 0.3, 0.0, [Neighbour(-0.8, 0.0, 0.12, 0.2)], cfg=cfg)
+    assert not f.active
+    f = filter_command((0.0, 0.0, 0.0), 0.3, 0.0, [Neighbour(0.8, 0.0, 0.12)], cfg=cfg)
     assert not f.active
 
 
@@ -124,6 +127,7 @@ def _meet(cfg, starts, goals, *, steps=600, dt=0.05):
     least = math.inf
     lowest = [p[1] for p in poses]
     highest = [p[1] for p in poses]
+    velocity = [(0.0, 0.0)] * len(poses)
     for _ in range(steps):
         commands = []
         for i, (x, y, th) in enumerate(poses):
@@ -132,10 +136,13 @@ def _meet(cfg, starts, goals, *, steps=600, dt=0.05):
             err = math.atan2(math.sin(math.atan2(gy - y, gx - x) - th),
                              math.cos(math.atan2(gy - y, gx - x) - th))
             v = min(0.25, dist) * max(0.0, math.cos(err))
-            others = [Neighbour(p[0], p[1], 0.12) for j, p in enumerate(poses) if j != i]
+            others = [Neighbour(p[0], p[1], 0.12, *velocity[j])
+                      for j, p in enumerate(poses) if j != i]
             f = filter_command((x, y, th), v, 2.0 * err, others, cfg=cfg)
             scale = max(1.0, abs(f.v) / 0.45, abs(f.omega) / 4.5)
             commands.append((f.v / scale, f.omega / scale))
+        velocity = [(v * math.cos(p[2]), v * math.sin(p[2]))
+                    for p, (v, _) in zip(poses, commands, strict=True)]
         for p, (v, w) in zip(poses, commands, strict=True):
             p[0] += v * math.cos(p[2]) * dt
             p[1] += v * math.sin(p[2]) * dt
@@ -195,14 +202,15 @@ def test_the_workspace_barrier_keeps_a_sideways_push_off_a_wall():
     clearance = Clearance.of(blocked, resolution=0.01, origin=(0.0, 0.0))
     cfg = SafetyConfig(keep_right=3.0, keep_right_range=1.0)
     pose = (0.5, 0.42, 0.0)  # 4 cm above the blocked cells, the other ahead
-    others = [Neighbour(1.0, 0.45, 0.12)]
+    others = [Neighbour(1.0, 0.45, 0.12, -0.2)]
     free = filter_command(pose, 0.3, 0.0, others, cfg=cfg)
     kept = filter_command(pose, 0.3, 0.0, others, cfg=cfg, clearance=clearance)
     assert free.omega < 0  # the sideways part turns it right, towards the wall
     d, gx, gy = clearance.at(pose[0] + cfg.offset, pose[1])
-    for f in (kept,):
-        ux, uy = _u(pose, f.v, f.omega, cfg)
-        assert gx * ux + gy * uy >= -cfg.gamma * (d - cfg.offset) - 1e-9
+    ux, uy = _u(pose, kept.v, kept.omega, cfg)
+    tracker = _u(pose, 0.3, 0.0, cfg)  # along the wall: the filter may not close in on it
+    barrier = -cfg.gamma * (d - cfg.offset - cfg.margin)
+    assert gx * ux + gy * uy >= min(gx * tracker[0] + gy * tracker[1], barrier) - 1e-9
     assert kept.omega > free.omega
 
 

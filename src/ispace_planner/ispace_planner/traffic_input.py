@@ -18,7 +18,7 @@ from ispace_common.conversions import field_to_image, markers_to_robots, stamp_t
 from ispace_common.frames import MAP_FRAME
 from ispace_common.geometry import map_to_cell
 from ispace_common.markers import MAX_MARKER_ID
-from ispace_common.other_robots import TRAFFIC_SCHEMES, MotionEstimate
+from ispace_common.other_robots import STANDING_SPEED, TRAFFIC_SCHEMES, MotionEstimate
 from ispace_common.params import Param
 from ispace_common.qos import LATCHED_QOS
 from ispace_common.validation import InvalidInputError, check_stamp
@@ -38,7 +38,6 @@ from ispace_planner.right_of_way import (
 
 OTHERS_MAX_AGE = 1.0  # [s] other robots farther than this from the map's frame are not used
 MAX_MAP_AGE = 2.0  # [s] the most map age the other robots' motion is extrapolated over
-STANDING_SPEED = 0.03  # [m/s] traffic filter: a robot slower than this is the field's obstacle
 
 TRAFFIC_PARAMS = (
     Param('traffic', 'rules', 'How the other robots enter the field: rules (swept discs, '
