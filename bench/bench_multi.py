@@ -5,9 +5,11 @@ r"""Several UGVs in one workspace (issue #16's targets): makespan, lockstep spee
    which, over the full-awareness run, a UGV most often has exactly one other within it:
    ``experiments.multi.nearest_only_radius``; ``--sensing-radius`` fixes it), against the
    longest single-robot run of the same robots (each robot alone in the world, its
-   obstacles kept, written to the output folder). Targets: <= 2.0x and <= 3.0x.
-2. Lockstep speed: the 5-UGV worlds, one run at a time, sim seconds per wall second.
-   Target: >= 2.
+   obstacles kept, written to the output folder), for each ``--traffic`` scheme (default:
+   rules and filter, side by side; the single-robot runs are the same for both). Targets:
+   <= 2.0x and <= 3.0x.
+2. Lockstep speed: the 5-UGV worlds, one run at a time, sim seconds per wall second, for
+   each ``--traffic`` scheme. Target: >= 2.
 3. ``--realtime`` with 5 UGVs at 5 Hz: frames processed per frame taken
    (``frames_keep_up``) and the capture-to-command times, the medians of the run's first
    and second half (a growing backlog shows as a later half slower than the first).
@@ -16,12 +18,14 @@ Every run has the experiments' camera noise (4) and start jitter (2 cm) from its
 
     python bench/bench_multi.py                           # all three tables
     python bench/bench_multi.py --parts makespan --worlds antipodal5 crossing --seeds 2
+    python bench/bench_multi.py --parts makespan --traffic filter
     python bench/bench_multi.py --parts lockstep realtime
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import statistics
 import sys
@@ -105,7 +109,8 @@ def makespan(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     full, single = [], []
     for w in args.worlds:
         for seed in range(args.seeds):
-            full.append(_config(w, out / f'{w}_all_s{seed}', seed, args, sensing_radius=0.0))
+            full += [_config(w, out / f'{w}_{traffic}_all_s{seed}', seed, args,
+                             sensing_radius=0.0, traffic=traffic) for traffic in args.traffic]
             for r in load_world(w).robots:
                 single.append((w, _config(_alone(w, r.id, alone_dir), out / f'{w}_{r.id}_s{seed}',
                                           seed, args)))
@@ -113,24 +118,29 @@ def makespan(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     full_s, single_s = done[:len(full)], done[len(full):]
     nearest = []
     for w in args.worlds:
-        mine = [(c, s) for c, s in zip(full, full_s, strict=True) if c.world == w]
-        radius = args.sensing_radius or _radius(w, [s for _, s in mine], [c for c, _ in mine])
-        nearest += [replace(c, sensing_radius=radius,
-                            out=Path(str(c.out).replace('_all_', '_near_'))) for c, _ in mine]
+        for traffic in args.traffic:
+            mine = [(c, s) for c, s in zip(full, full_s, strict=True)
+                    if c.world == w and c.traffic == traffic]
+            radius = args.sensing_radius or _radius(w, [s for _, s in mine],
+                                                    [c for c, _ in mine])
+            nearest += [replace(c, sensing_radius=radius,
+                                out=Path(str(c.out).replace('_all_', '_near_')))
+                        for c, _ in mine]
     near_s = _runs(nearest, args.jobs)
     rows = []
     for w in args.worlds:
         longest = [max((s.get('makespan_s') or math.nan) for (sw, c), s
                        in zip(single, single_s, strict=True) if sw == w and c.seed == seed)
                    for seed in range(args.seeds)]
-        for label, configs, sums, target in (('all', full, full_s, MAKESPAN_RATIO),
-                                             ('nearest', nearest, near_s,
-                                              MAKESPAN_RATIO_NEAREST)):
-            mine = [(c, s) for c, s in zip(configs, sums, strict=True) if c.world == w]
+        for traffic, (label, configs, sums, target) in itertools.product(
+                args.traffic, (('all', full, full_s, MAKESPAN_RATIO),
+                               ('nearest', nearest, near_s, MAKESPAN_RATIO_NEAREST))):
+            mine = [(c, s) for c, s in zip(configs, sums, strict=True)
+                    if c.world == w and c.traffic == traffic]
             ratios = [(s.get('makespan_s') or math.nan) / longest[c.seed] for c, s in mine]
             met = all(math.isfinite(x) and x <= target for x in ratios)
             rows.append({
-                'world': w, 'UGVs': len(load_world(w).robots),
+                'world': w, 'UGVs': len(load_world(w).robots), 'traffic': traffic,
                 'awareness': 'all' if label == 'all' else f'{mine[0][0].sensing_radius:g} m',
                 'all arrived': f'{sum(bool(s.get("all_arrived")) for _, s in mine)}/{len(mine)}',
                 'makespan [s]': _fmt(_mean([s.get('makespan_s') for _, s in mine])),
@@ -149,9 +159,9 @@ def makespan(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
 def lockstep(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     """Part 2: the 5-UGV worlds in lockstep, one run at a time."""
     rows = []
-    for w in FIVE:
+    for w, traffic in itertools.product(FIVE, args.traffic):
         t0 = time.monotonic()
-        s = _runs([_config(w, out / f'speed_{w}', 0, args)], 1)[0]
+        s = _runs([_config(w, out / f'speed_{w}_{traffic}', 0, args, traffic=traffic)], 1)[0]
         outer = time.monotonic() - t0
         sim, wall = s.get('sim_time_s'), s.get('wall_time_s')
         speed = sim / wall if sim and wall else math.nan
@@ -160,7 +170,8 @@ def lockstep(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
         per_frame = (lat.get('perception') or 0.0) + (lat.get('planner') or 0.0)  # [ms]
         nc_share = (per_frame * len(s.get('robots') or {}) * (s.get('frames') or 0) / 1e3
                     / wall if wall else math.nan)
-        rows.append({'world': w, 'reason': s.get('reason'), 'sim [s]': _fmt(sim),
+        rows.append({'world': w, 'traffic': traffic, 'reason': s.get('reason'),
+                     'sim [s]': _fmt(sim),
                      'wall in run [s]': _fmt(wall), 'wall with start-up [s]': _fmt(outer),
                      'sim s per wall s': _fmt(speed, 2), 'target': f'>= {LOCKSTEP_SPEED:g}',
                      'met': 'yes' if speed >= LOCKSTEP_SPEED else 'no',
@@ -224,6 +235,9 @@ def main() -> int:
                    choices=['makespan', 'lockstep', 'realtime'])
     p.add_argument('--worlds', nargs='+', default=list(SCENARIO_NAMES))
     p.add_argument('--seeds', type=int, default=1)
+    p.add_argument('--traffic', nargs='+', default=['rules', 'filter'],
+                   choices=['rules', 'filter', 'none'],
+                   help='the traffic schemes of the makespan runs, side by side')
     p.add_argument('--jobs', type=int, default=2, help='makespan runs at once')
     p.add_argument('--time-limit', type=float, default=60.0, help='[s] of sim time')
     p.add_argument('--sensing-radius', type=float, default=0.0,

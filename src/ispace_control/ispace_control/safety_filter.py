@@ -70,7 +70,7 @@ class SafetyConfig:
 
     body_radius: float = 0.12
     margin: float = 0.06
-    offset: float = 0.05
+    offset: float = 0.15
     gamma: float = 4.0
     sensing_range: float = 1.5
     keep_right: float = 3.0

@@ -35,6 +35,7 @@ from ispace_experiments.common import (
     fmt,
     read_csv_columns,
 )
+from ispace_experiments.traffic_schemes import scheme_rows, scheme_runs
 
 FIG27_WORLDS = ('antipodal2', 'antipodal4', 'antipodal5', 'crossing', 'corridor2')
 FIG27_QUICK = ('crossing',)
@@ -55,7 +56,11 @@ NOTES = ("Fig. 29's sensing radius ({radius:g} m) is the one at which, over the 
          'runs, a UGV most often has exactly one other UGV within it (searched {low:g} '
          'to {high:g} m); the second table shows how many others the NCs then kept. '
          'Safe: the least distance between robot centres D_M >= 2 R + {gap:.0f} cm (R the '
-         'body radius). Camera noise and start jitter as in every experiment.')
+         'body radius). Camera noise and start jitter as in every experiment. The traffic '
+         "schemes (`ispace run --traffic`): rules, the planner's swept discs, keep right and "
+         'yield (the runs of the figures); filter, the field on the static workspace and the '
+         'safety filter on the command; each world and each of its robots alone once per '
+         'seed.')
 QUICK_NOTE = (' --quick: one seed, runs cut at {limit:g} s of sim time (before the UGVs can '
               'arrive: a test of the files, not of the claims), the fallback radius.')
 Paths = dict[str, NDArray[np.float64]]  # robot id -> (N, 2) [m] on a shared time base
@@ -303,6 +308,8 @@ def run(ctx: Context) -> Result:
     first = _batch(ctx, [{'figure': 'Fig. 28', 'world': FIG28_WORLD, **full},
                          *([nearest] if ctx.quick else []),
                          *({'figure': 'Fig. 27', 'world': w, **full} for w in worlds)])
+    fleets, alone = scheme_runs(ctx, [*worlds, *([] if ctx.quick else [FIG28_WORLD])],
+                                limit=QUICK_LIMIT if ctx.quick else TIME_LIMIT)
     fig27 = [r for r in first if r.condition['figure'] == 'Fig. 27']
     fig28 = [r for r in first if r.condition['figure'] == 'Fig. 28']
     if ctx.quick:
@@ -344,7 +351,8 @@ def run(ctx: Context) -> Result:
                              extra=f'; makespan {fmt(ratio)}x full awareness'))
     data = [ctx.write_csv('multi_runs.csv', [run_row(r) for r in runs]),
             ctx.write_csv('multi_robots.csv', robot_rows(runs)),
-            ctx.write_csv('multi_min_distance.csv', dm_rows(runs))]
+            ctx.write_csv('multi_min_distance.csv', dm_rows(runs)),
+            ctx.write_csv('multi_traffic_schemes.csv', scheme_rows(fleets, alone))]
     figures = [figure_27(ctx, fig27),
                figure_dm(ctx, fig28, title='Fig. 28: five UGVs, full awareness',
                          filename='fig28_min_distance.png'),
@@ -361,7 +369,9 @@ def run(ctx: Context) -> Result:
                   tables=[Table('per scenario (mean ± std over seeds)',
                                 condition_rows(runs, ['figure', 'world', 'awareness'])),
                           Table('what each NC kept of the others (every robot and sample)',
-                                aware_rows)],
+                                aware_rows),
+                          Table('the traffic schemes side by side (makespan over the longest '
+                                'single-robot run of the seed)', scheme_rows(fleets, alone))],
                   notes=NOTES.format(radius=radius, low=RADII[0], high=RADII[-1],
                                      gap=100 * SAFE_GAP)
                   + (QUICK_NOTE.format(limit=QUICK_LIMIT) if ctx.quick else ''))

@@ -9,6 +9,7 @@ is refused on the node's :class:`~ispace_common.input_guard.InputGuard` and the 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -27,6 +28,7 @@ from std_msgs.msg import Bool, Header
 from visualization_msgs.msg import MarkerArray
 
 from ispace_planner.configuration_space import configuration_space
+from ispace_planner.deadlock import Deadlock, DeadlockConfig, blocker_of, yield_cell
 from ispace_planner.right_of_way import (
     OtherRobot,
     RightOfWay,
@@ -83,6 +85,7 @@ class OthersInput:
         self.node = node
         self.scheme: str = node.values['traffic']
         self.traffic = RightOfWay(traffic_config(node.values))
+        self.deadlock = Deadlock(DeadlockConfig())  # traffic filter: who gives way
         self.mode = 'goal'  # the traffic plan of the last solve (right_of_way.MODES)
         self.waits = 0  # maps on which the robots blocked every way (zero field)
         self.motion = MotionEstimate()
@@ -156,6 +159,49 @@ class OthersInput:
         if own is None or connected(labels_of(occupied), own, goal):
             n.occupied = occupied  # else they close every way: the filter's to wait for
 
+    def _unlock(self, goal: tuple[int, int]) -> tuple[int, int]:
+        """Traffic ``filter``: the goal, or a yield waypoint while deadlocked.
+
+        Deadlocked next to a robot of a lower marker id, this one gives way
+        (``ispace_planner.deadlock``).
+        """
+        n = self.node
+        own = n._robot_cell()
+        if own is None:
+            return goal
+        res = n.map_msg.info.resolution
+        t = stamp_to_sec(n.map_msg.header.stamp)
+        distance = math.hypot(own[0] - goal[0], own[1] - goal[1]) * res
+        dl, others = self.deadlock, n._other_robots()
+        if dl.waypoint is not None:
+            if not (dl.release(t, own, others, res) or n.occupied[dl.waypoint]):
+                return dl.waypoint
+            dl.restart(t, distance)
+            self._say('goal', goal)
+            return goal
+        if not dl.update(t, distance, goal):
+            return goal
+        blocker = blocker_of(own, n.values['marker_id'], others, resolution=res,
+                             reach=dl.config.blocker_range)
+        if blocker is None:
+            return goal
+        _, footprint = n._sizes()
+        cell = yield_cell(~n.occupied, own, blocker, own_radius=footprint,
+                          margin=dl.config.margin / res, ahead=dl.config.clear_ahead / res)
+        if cell is None:
+            return goal
+        dl.waypoint, dl.blocker, dl.yielded_at = cell, blocker.marker_id, t
+        dl.yields += 1
+        self._say('yield', cell)
+        return cell
+
+    def _say(self, mode: str, target: tuple[int, int]) -> None:
+        """Log a change of the traffic plan's mode (and its waypoint)."""
+        if mode != self.mode:
+            self.node.get_logger().info(f'traffic: {self.mode} -> {mode}' + (
+                f' (waypoint cell {target})' if mode != 'goal' else ''))
+            self.mode = mode
+
     def target(self, goal: tuple[int, int]) -> tuple[int, int] | None:
         """The traffic rules' target (goal or yield waypoint); sets the node's ``occupied``.
 
@@ -171,6 +217,7 @@ class OthersInput:
             n.occupied = n.static_occupied
             if self.scheme == 'filter':
                 self._standing(goal)
+                return self._unlock(goal)
             return goal
         others = n._other_robots()
         growth, footprint = n._sizes()

@@ -66,6 +66,23 @@ def test_antipodal5_arrives_without_contact_and_keeps_its_distance(
     assert s['dropped_uplink'] == sum(r['dropped_uplink'] for r in s['robots'].values())
 
 
+
+@pytest.mark.parametrize(('world', 'n', 'uplink_delay', 'seed'),
+                         [('antipodal5', 5, 0.3, 1), ('corridor2', 2, 0.0, 2)])
+def test_the_safety_filter_brings_every_robot_through_without_contact(
+        tmp_path: Path, world: str, n: int, uplink_delay: float, seed: int) -> None:
+    """--traffic filter: the field on the static workspace, the barriers on the command.
+
+    antipodal5 meets at the centre (the group circulates); corridor2's one gap takes one
+    UGV at a time (the barriers hold them apart, the workspace's keeps them off the walls).
+    """
+    s = _run(tmp_path, world, seed, uplink_delay=uplink_delay, traffic='filter')
+    assert s['traffic'] == 'filter'
+    _assert_all_arrived_clear(s, n)
+    if world == 'antipodal5':  # open floor: the robots moving about leave the field as it
+        solves = s['planner_solves']  # was for many maps (with rules: none, they are in it)
+        assert solves['unchanged'] > 0.3 * sum(solves.values()), solves
+
 def _random_world(seed: int, robots: int) -> dict:
     """A 4 m x 3 m floor with 1 to 3 random obstacles and ``robots`` random starts and goals.
 
