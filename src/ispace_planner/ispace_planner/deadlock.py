@@ -109,4 +109,5 @@ def yield_cell(free: NDArray[np.bool_], own: tuple[float, float], blocker: Other
     if not off.any():
         return None
     flat = int(np.argmin(np.where(off, steps, np.iinfo(np.int32).max)))
-    return divmod(flat, free.shape[1])
+    row, col = divmod(flat, int(free.shape[1]))
+    return row, col
