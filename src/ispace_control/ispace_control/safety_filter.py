@@ -27,11 +27,12 @@ take, the guidance field's blocked cells) the barrier h_s = d(p) - offset - marg
 
     grad d(p) . u >= min(grad d(p) . u_0, -gamma h_s)
 
-whenever another robot is in range, u_0 the tracker's own u: the filter may not take the
+whenever another robot is in range, u_0 the tracker's own: the filter may not take the
 robot towards the obstacles faster than the tracker does (the field leads it through
 passages narrower than the margin) nor than the barrier allows. The margin keeps a pushed
 robot's body apart from the obstacles' as from another robot's: a body that touches a dark
-obstacle in the image merges with it and its marker is lost.
+obstacle in the image merges with it and its marker is lost. Near obstacles the sideways
+part loses its push towards them.
 
 Positions are where the robots will be when the command acts: the caller predicts its own
 pose, and ``predict`` moves the others along their estimated velocities over the same time
@@ -50,7 +51,9 @@ from ispace_common.geometry import bilinear, map_to_cell
 from ispace_common.other_robots import STANDING_SPEED
 from numpy.typing import NDArray
 
-FEASIBLE_EPS = 1e-9  # slack a candidate u may lack and still count as keeping a barrier
+FEASIBLE_EPS = 1e-9
+# [m] beyond margin + offset: how near the blocked cells the sideways part loses its push
+WALL_RANGE = 0.1  # slack a candidate u may lack and still count as keeping a barrier
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -172,15 +175,40 @@ def _static_row(pose: tuple[float, float, float], clearance: Clearance, cfg: Saf
                 tracker: tuple[float, float]) -> tuple[float, float, float] | None:
     """The static workspace's half-plane for the steered point, None when it is far.
 
+    Where the point is deep in the blocked cells (no gradient there) the centre's gradient
+    gives the way out.
+
     :param tracker: the tracker's own u, which always keeps it.
     """
     x, y, yaw = pose
     px, py = x + cfg.offset * math.cos(yaw), y + cfg.offset * math.sin(yaw)
     d, gx, gy = clearance.at(px, py)
-    if d > cfg.keep_right_range + cfg.offset + cfg.margin or (gx == 0.0 and gy == 0.0):
+    if d > cfg.keep_right_range + cfg.offset + cfg.margin:
         return None
+    if gx == 0.0 and gy == 0.0:
+        _, gx, gy = clearance.at(x, y)
+        if gx == 0.0 and gy == 0.0:
+            return None
     barrier = -cfg.gamma * (d - cfg.offset - cfg.margin)
     return gx, gy, min(gx * tracker[0] + gy * tracker[1], barrier)
+
+
+def _off_the_walls(side: tuple[float, float], pose: tuple[float, float, float],
+                   clearance: Clearance | None, cfg: SafetyConfig) -> tuple[float, float]:
+    """The sideways part without its push towards the obstacles, when they are near.
+
+    Near: within ``WALL_RANGE`` beyond what the workspace barrier keeps.
+    """
+    if clearance is None or side == (0.0, 0.0):
+        return side
+    d, gx, gy = clearance.at(pose[0], pose[1])
+    norm = math.hypot(gx, gy)
+    if d > WALL_RANGE + cfg.margin + cfg.offset or norm == 0.0:
+        return side
+    towards = (side[0] * gx + side[1] * gy) / norm
+    if towards >= 0:
+        return side
+    return side[0] - towards * gx / norm, side[1] - towards * gy / norm
 
 
 def _keeps(rows: Sequence[tuple[float, float, float]], u: tuple[float, float]) -> bool:
@@ -284,7 +312,7 @@ def filter_command(pose: tuple[float, float, float], v: float, omega: float,
     static = _static_row(pose, clearance, cfg, nominal) if clearance is not None else None
     if static is not None:
         rows.append(static)
-    side = _keep_right(pose, others, cfg, nominal=nominal)
+    side = _off_the_walls(_keep_right(pose, others, cfg, nominal=nominal), pose, clearance, cfg)
     nominal = (nominal[0] + side[0], nominal[1] + side[1])
     u = _least_change(rows, nominal)
     if u is None:

@@ -196,22 +196,28 @@ def test_clearance_is_the_distance_to_the_blocked_cells_and_its_gradient():
 
 
 def test_the_workspace_barrier_keeps_a_sideways_push_off_a_wall():
-    """Keeping right of a robot ahead must not drive this one into the wall on its right."""
+    """Keeping right of a robot ahead must not drive this one into the wall on its right.
+
+    The centre moves along its heading only: it may close in on the wall no faster than the
+    tracker's own command does (the field's passages may be narrower than the margin).
+    """
     blocked = np.zeros((100, 200), bool)
     blocked[:38, :] = True  # the centre may not go below y = 0.38 m (0.01 m per cell)
     clearance = Clearance.of(blocked, resolution=0.01, origin=(0.0, 0.0))
     cfg = SafetyConfig(keep_right=3.0, keep_right_range=1.0)
-    pose = (0.5, 0.42, 0.0)  # 4 cm above the blocked cells, the other ahead
-    others = [Neighbour(1.0, 0.45, 0.12, -0.2)]
+    pose = (0.5, 0.42, -0.3)  # 4.5 cm above the blocked cells, heading a little at them
+    others = [Neighbour(0.8, 0.55, 0.12, -0.2)]  # coming, ahead on the left
+    d, gx, gy = clearance.at(pose[0], pose[1])
+    assert d == pytest.approx(0.045, abs=1e-3) and gy == pytest.approx(1.0, abs=1e-3)
+
+    def closing(v):  # the centre's speed up the clearance's gradient [m/s]
+        return v * (gx * math.cos(pose[2]) + gy * math.sin(pose[2]))
+
     free = filter_command(pose, 0.3, 0.0, others, cfg=cfg)
     kept = filter_command(pose, 0.3, 0.0, others, cfg=cfg, clearance=clearance)
-    assert free.omega < 0  # the sideways part turns it right, towards the wall
-    d, gx, gy = clearance.at(pose[0] + cfg.offset, pose[1])
-    ux, uy = _u(pose, kept.v, kept.omega, cfg)
-    tracker = _u(pose, 0.3, 0.0, cfg)  # along the wall: the filter may not close in on it
-    barrier = -cfg.gamma * (d - cfg.offset - cfg.margin)
-    assert gx * ux + gy * uy >= min(gx * tracker[0] + gy * tracker[1], barrier) - 1e-9
-    assert kept.omega > free.omega
+    assert closing(free.v) < closing(0.3) - 0.03  # the push alone speeds it at the wall
+    assert closing(kept.v) >= closing(0.3) - 1e-9  # with the barrier: no faster than tracked
+    assert kept.active and kept.omega < 0  # it still keeps right
 
 
 def test_bad_settings_are_refused():

@@ -89,7 +89,12 @@ def yield_cell(free: NDArray[np.bool_], own: tuple[float, float], blocker: Other
                own_radius: float, margin: float, ahead: float) -> tuple[int, int] | None:
     """The nearest cell of ``free`` (by steps through it) off ``blocker``'s way, or None.
 
-    :param free: the cells this robot's centre may take, its own cell among them.
+    The steps start from the free cells under this robot's body, so a robot pressed
+    against an obstacle (its centre among the grown edges) still finds its way out, and
+    never into the obstacle's inside.
+
+    :param free: the cells a robot's centre may take (the grown edges blocked, no
+        footprint freed).
     :param own_radius: this robot's radius [cells]; ``margin`` and ``ahead`` likewise.
     """
     dr, dc = own[0] - blocker.row, own[1] - blocker.col
@@ -100,10 +105,10 @@ def yield_cell(free: NDArray[np.bool_], own: tuple[float, float], blocker: Other
     way = np.zeros_like(free)
     capsule(way, (blocker.row, blocker.col), end, blocker.radius + own_radius + margin)
     start = np.zeros_like(free)
-    r, c = round(own[0]), round(own[1])
-    if not (0 <= r < free.shape[0] and 0 <= c < free.shape[1]) or not free[r, c]:
+    capsule(start, own, own, own_radius)
+    start &= free
+    if not start.any():
         return None
-    start[r, c] = True
     steps = grid_ops.steps_from(np.ascontiguousarray(free), start)
     off = (steps >= 0) & ~way
     if not off.any():

@@ -86,6 +86,7 @@ class OthersInput:
         self.scheme: str = node.values['traffic']
         self.traffic = RightOfWay(traffic_config(node.values))
         self.deadlock = Deadlock(DeadlockConfig())  # traffic filter: who gives way
+        self._edges_for_field: Any = None  # traffic filter: the edges the field was solved on
         self.mode = 'goal'  # the traffic plan of the last solve (right_of_way.MODES)
         self.waits = 0  # maps on which the robots blocked every way (zero field)
         self.motion = MotionEstimate()
@@ -144,6 +145,7 @@ class OthersInput:
         out (the goal is not unreachable: they will move).
         """
         n = self.node
+        self._edges_for_field = n.static_edges
         others = n._other_robots()
         if not others:
             return
@@ -158,6 +160,7 @@ class OthersInput:
         own = n._robot_cell()
         if own is None or connected(labels_of(occupied), own, goal):
             n.occupied = occupied  # else they close every way: the filter's to wait for
+            self._edges_for_field = edges
 
     def _unlock(self, goal: tuple[int, int]) -> tuple[int, int]:
         """Traffic ``filter``: the goal, or a yield waypoint while deadlocked.
@@ -185,8 +188,13 @@ class OthersInput:
                              reach=dl.config.blocker_range)
         if blocker is None:
             return goal
-        _, footprint = n._sizes()
-        cell = yield_cell(~n.occupied, own, blocker, own_radius=footprint,
+        growth, footprint = n._sizes()
+        # where to: not where the others are (standing or not), the blocker's way aside
+        edges = standing_discs(self._edges_for_field, [o for o in others if o is not blocker],
+                               margin=n.values['robot_margin'] / res, speed=math.inf,
+                               goal=None, keep_clear=0.0)
+        free = ~configuration_space(edges, growth=growth)  # no footprint freed
+        cell = yield_cell(free, own, blocker, own_radius=footprint,
                           margin=dl.config.margin / res, ahead=dl.config.clear_ahead / res)
         if cell is None:
             return goal
