@@ -28,7 +28,8 @@ WORLDS_DIR = Path(__file__).resolve().parent.parent / 'worlds'
 # The single-robot worlds (every one-UGV experiment and test runs these) and the
 # multi-robot scenario worlds (paper Sec. VI.F; README 'World files').
 WORLD_NAMES = ('default', 'barrier', 'cluttered', 'corridor', 'empty')
-SCENARIO_NAMES = ('antipodal2', 'antipodal4', 'antipodal5', 'crossing', 'corridor2', 'fig28')
+SCENARIO_NAMES = ('antipodal2', 'antipodal4', 'antipodal5', 'crossing', 'corridor2', 'fig28',
+                  'hall')
 # The longest side of a workspace [m]: the camera renders it into a few thousand pixels.
 MAX_SIDE = 1000.0
 
