@@ -56,6 +56,24 @@ def test_every_robot_of_a_world_gets_an_nc_of_its_own(tmp_path: Path) -> None:
     assert 'robot_radii' not in params['/ugv0/perception']  # one size: every robot's own
 
 
+def test_the_traffic_scheme_reaches_every_planner_and_control(tmp_path: Path) -> None:
+    doc = yaml.safe_load(_world(tmp_path, 3).read_text())
+    doc['robots'][1]['body_radius'] = 0.16
+    path = tmp_path / 'sizes.yaml'
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    config = RunConfig(world=str(path), traffic='filter')
+    _, world_file = prepare_world(config, tmp_path)
+    params = node_parameters(config, world_file)
+    for k, radius in enumerate((0.12, 0.16, 0.12)):
+        assert params[f'/ugv{k}/planner']['traffic'] == 'filter'
+        assert params[f'/ugv{k}/control']['traffic'] == 'filter'
+        assert params[f'/ugv{k}/control']['body_radius'] == radius  # the filter's own size
+    assert node_parameters(RunConfig(world=str(path)), world_file)[
+        '/ugv0/control']['traffic'] == 'rules'
+    with pytest.raises(RunError, match='--traffic'):
+        RunConfig(traffic='ballet')
+
+
 def test_each_perception_knows_the_others_sizes(tmp_path: Path) -> None:
     doc = yaml.safe_load(_world(tmp_path, 3).read_text())
     doc['robots'][2]['body_radius'] = 0.16
