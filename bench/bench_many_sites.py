@@ -9,6 +9,8 @@ capture-to-command p50/p90/p99 (each command's stamp against its site's sim time
 arrival, 10 ms /clock resolution), frames commanded vs sent, and cores used by each kind
 of process (/proc/<pid>/stat). Here the sites share the NC host's two cores: their cores
 are shown apart, and ``others`` is what the rest of this machine used in the window.
+``--json PATH`` writes every row (``n``, ``p50``, ``p99``, ``ok``, ``frames_keep_up``: frames
+commanded per frame sent, ...); ``--groups robot`` runs each NC as one process.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from ispace_bringup.placement import GROUPINGS
 from ispace_sim.world import load_world
 from ispace_zenoh.many_sites import Fleet
 from ispace_zenoh.many_sites_probe import measure
@@ -33,9 +36,13 @@ def _row(r: dict) -> str:
     if not r['ok']:
         return f'| {r["n"]} | failed: {r["reason"]} (after {r["start_s"]} s) |'
     k = r['cores_by_kind']
-    nc = ' / '.join(f'{k.get("nc/" + name, 0.0):.2f}' for name in NC_KINDS)
-    site = ' / '.join(f'{k.get("site/" + name, 0.0):.2f}' for name in ('sim', 'camera',
-                                                                       'bridge'))
+    if 'nc/nc' in k:  # --groups robot: each NC's nodes are one process, its bridge another
+        nc = f'group {k["nc/nc"]:.2f} / bridge {k.get("nc/bridge", 0.0):.2f}'
+        site = f'group {k.get("site/site", 0.0):.2f} / bridge {k.get("site/bridge", 0.0):.2f}'
+    else:
+        nc = ' / '.join(f'{k.get("nc/" + name, 0.0):.2f}' for name in NC_KINDS)
+        site = ' / '.join(f'{k.get("site/" + name, 0.0):.2f}' for name in ('sim', 'camera',
+                                                                           'bridge'))
     return (f'| {r["n"]} | {r["p50"]} | {r["p90"]} | {r["p99"]} | {r["max"]} | '
             f'{r["frames_commanded"]}/{r["frames_sent"]} | {r["cores_nc_host"]:.2f} | '
             f'{nc} | {k.get("router", 0.0):.2f} | {r["cores_sites"]:.2f} ({site}) | '
@@ -51,6 +58,9 @@ def main() -> int:
     p.add_argument('--json', type=Path, help='also write every row here')
     p.add_argument('--clock-period', type=float,
                    help="[s] of the sims' /clock (default: the run's, 0.01)")
+    p.add_argument('--groups', choices=GROUPINGS, default='node',
+                   help="how each site's and each NC's nodes share processes (ispace run "
+                        '--groups): node, one each; robot, one per NC and one per site')
     p.add_argument('--keep-going', action='store_true',
                    help='measure every count, also after the p99 passed the bound')
     args = p.parse_args()
@@ -66,10 +76,13 @@ def main() -> int:
     for n in args.counts:
         t0 = time.monotonic()
         with tempfile.TemporaryDirectory(prefix='many_sites_') as tmp:
-            with Fleet(n, Path(tmp), world=args.world,
-                       clock_period=args.clock_period) as fleet:
+            with Fleet(n, Path(tmp), world=args.world, clock_period=args.clock_period,
+                       grouping=args.groups) as fleet:
                 r = measure(fleet, goal, window=args.window)
         r['run_s'] = round(time.monotonic() - t0, 1)
+        r['groups'] = args.groups
+        if r['ok']:  # frames the NCs answered per frame the sites sent
+            r['frames_keep_up'] = round(r['frames_commanded'] / max(r['frames_sent'], 1), 3)
         rows.append(r)
         print(_row(r), flush=True)
         if args.json:

@@ -103,10 +103,10 @@ def build_group(spec: Sequence[tuple[Placed, dict[str, Any], dict[str, str]]],
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``ispace-group``: spin the nodes of ``--spec FILE`` until a signal."""
     import rclpy
+    from ispace_common.executors import OrderedExecutor
     from ispace_common.params import ParameterError
     from ispace_common.signals import stop_on_signals, stop_requested
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
     parser = argparse.ArgumentParser(prog='ispace-group', description=__doc__.split('\n')[0])
     parser.add_argument('--spec', required=True, type=Path, help="the group's nodes (YAML)")
@@ -119,7 +119,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     context = Context()
     rclpy.init(args=[], context=context)
-    executor = SingleThreadedExecutor(context=context)
+    # the kept wait set: one tick of /clock wakes every node of the group's waits
+    executor = OrderedExecutor(context=context)
     nodes: list[Any] = []
     try:
         with stop_on_signals():

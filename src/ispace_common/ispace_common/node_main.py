@@ -6,9 +6,10 @@ import sys
 from collections.abc import Callable, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from ispace_common.executors import OrderedExecutor
 from ispace_common.params import ParameterError
 
 
@@ -24,7 +25,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         print(f'error: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    executor = OrderedExecutor()  # the kept wait set: each /clock tick wakes a wait
     executor.add_node(node)
     try:
         executor.spin()
