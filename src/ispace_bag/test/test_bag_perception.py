@@ -96,9 +96,12 @@ def test_replay_into_perception_and_planner_reproduces_maps_and_fields(
     ros.add(PerceptionNode(context=ros.context, namespace='replay'))
     ros.add(PlannerNode(context=ros.context, namespace='replay'))
     replayed = Outputs(ros, 'replay')
+    # at a quarter of the recorded pace: each frame was recorded as soon as the one before
+    # was processed, and perception keeps the newest frame only, so a slower replay under
+    # load would drop one
     player = ros.add(Player(recorder.output, topics=[IMAGE, GOAL], context=ros.context,
-                            remap={IMAGE: '/replay/nc/camera/image_raw',
-                                   GOAL: '/replay/goal_pose'}))
+                            rate=0.25, remap={IMAGE: '/replay/nc/camera/image_raw',
+                                              GOAL: '/replay/goal_pose'}))
     assert spin_until(ros.executor, lambda: player.count_subscribers(
         '/replay/nc/camera/image_raw') == 1 and player.count_subscribers(
         '/replay/goal_pose') == 1, 5.0)
