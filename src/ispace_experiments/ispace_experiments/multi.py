@@ -62,7 +62,8 @@ NOTES = ("Fig. 29's sensing radius ({radius:g} m) is the one at which, over the 
          'safety filter on the command; each world and each of its robots alone once per '
          'seed.')
 QUICK_NOTE = (' --quick: one seed, runs cut at {limit:g} s of sim time (before the UGVs can '
-              'arrive: a test of the files, not of the claims), the fallback radius.')
+              'arrive: a test of the files, not of the claims), the fallback radius, no '
+              'single-robot runs (so no ratios).')
 Paths = dict[str, NDArray[np.float64]]  # robot id -> (N, 2) [m] on a shared time base
 
 
@@ -308,9 +309,12 @@ def run(ctx: Context) -> Result:
     first = _batch(ctx, [{'figure': 'Fig. 28', 'world': FIG28_WORLD, **full},
                          *([nearest] if ctx.quick else []),
                          *({'figure': 'Fig. 27', 'world': w, **full} for w in worlds)])
-    fleets, alone = scheme_runs(ctx, [*worlds, *([] if ctx.quick else [FIG28_WORLD])],
-                                limit=QUICK_LIMIT if ctx.quick else TIME_LIMIT)
     fig27 = [r for r in first if r.condition['figure'] == 'Fig. 27']
+    # the schemes side by side: the full-awareness runs above are rules' (the default)
+    fleets, alone = scheme_runs(ctx, [*worlds, *([] if ctx.quick else [FIG28_WORLD])],
+                                limit=QUICK_LIMIT if ctx.quick else TIME_LIMIT,
+                                reuse=[r for r in first if r.condition['figure'] != 'Fig. 29'],
+                                alone=not ctx.quick)
     fig28 = [r for r in first if r.condition['figure'] == 'Fig. 28']
     if ctx.quick:
         radius = FALLBACK_RADIUS

@@ -35,26 +35,39 @@ def alone_world(world: str, robot_id: str, folder: Path) -> Path:
 
 
 def scheme_runs(ctx: Context, worlds: Sequence[str], *, limit: float = TIME_LIMIT,
-                schemes: Sequence[str] = SCHEMES) -> tuple[list[Run], list[Run]]:
+                schemes: Sequence[str] = SCHEMES, reuse: Sequence[Run] = (),
+                alone: bool = True) -> tuple[list[Run], list[Run]]:
     """Every world with each scheme, and each of its robots alone, once per seed.
 
+    :param reuse: runs already made (a world's with every NC aware of every robot, at this
+        ``limit``), taken for their scheme instead of running it again.
+    :param alone: run each robot alone too (without: no ratios; a cut run has none).
     :returns: (the fleets' runs, condition: world and traffic; the single-robot runs,
         condition: world and robot).
     """
+    made = {(r.condition['world'], r.config.traffic, r.seed): r for r in reuse
+            if r.config.sensing_radius == 0 and r.config.time_limit == limit}
+    kept = [Run({'world': w, 'traffic': t}, seed, made[w, t, seed].config,
+                made[w, t, seed].summary)
+            for w in worlds for t in schemes for seed in ctx.seeds if (w, t, seed) in made]
     fleets = [({'world': w, 'traffic': t}, seed) for w in worlds for t in schemes
-              for seed in ctx.seeds]
-    alone = [({'world': w, 'robot': r.id}, seed) for w in worlds for r in load_world(w).robots
-             for seed in ctx.seeds]
+              for seed in ctx.seeds if (w, t, seed) not in made]
+    singles = [({'world': w, 'robot': r.id}, seed) for w in (worlds if alone else ())
+               for r in load_world(w).robots for seed in ctx.seeds]
     folder = ctx.out / 'worlds'
     configs = [ctx.config(f"{c['world']}_{c['traffic']}_s{seed}", seed=seed, world=c['world'],
                           traffic=c['traffic'], time_limit=limit) for c, seed in fleets]
     configs += [ctx.config(f"{c['world']}_{c['robot']}_alone_s{seed}", seed=seed,
                            world=str(alone_world(c['world'], c['robot'], folder)),
-                           time_limit=limit) for c, seed in alone]
+                           time_limit=limit) for c, seed in singles]
     summaries = ctx.runs(configs)
     runs = [Run(c, seed, cfg, s) for (c, seed), cfg, s
-            in zip([*fleets, *alone], configs, summaries, strict=True)]
-    return runs[:len(fleets)], runs[len(fleets):]
+            in zip([*fleets, *singles], configs, summaries, strict=True)]
+    order = {(w, t, seed): k for k, (w, t, seed) in enumerate(
+        (w, t, seed) for w in worlds for t in schemes for seed in ctx.seeds)}
+    fleet_runs = sorted([*kept, *runs[:len(fleets)]], key=lambda r: order[
+        r.condition['world'], r.condition['traffic'], r.seed])
+    return fleet_runs, runs[len(fleets):]
 
 
 def _count(runs: Sequence[Run], key: str) -> int:
