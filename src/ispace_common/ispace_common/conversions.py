@@ -30,6 +30,7 @@ from ispace_common.validation import (
     check_encoding,
     check_grid_info,
     check_image_layout,
+    check_stamp,
 )
 
 # encoding -> (numpy dtype, channels)
@@ -246,3 +247,17 @@ def markers_to_robots(msg: MarkerArray) -> list[tuple[int, float, float, float, 
                              'is not a finite pose with a positive radius')
         out.append((int(m.id), x, y, yaw, radius))
     return out
+
+
+def stamped_robots(msg: MarkerArray, *, topic: str = 'other_robots'
+                   ) -> tuple[float, list[tuple[int, float, float, float, float]]]:
+    """The capture time [s] of a robot list and its robots (:func:`markers_to_robots`).
+
+    The list's time is its first marker's stamp (an empty list's is 0).
+
+    :raises InvalidInputError: a bad stamp (named by ``topic``).
+    :raises ValueError: a robot marker with a bad pose or radius.
+    """
+    stamp = msg.markers[0].header.stamp if msg.markers else Time()
+    check_stamp(topic, stamp.sec, stamp.nanosec)
+    return stamp_to_sec(stamp), markers_to_robots(msg)

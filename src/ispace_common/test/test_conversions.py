@@ -17,13 +17,17 @@ from ispace_common.conversions import (
     make_pose_stamped,
     occupancy_grid_to_array,
     pose_to_xyyaw,
+    robots_to_markers,
     same_grid,
     sec_to_stamp,
     stamp_to_sec,
+    stamped_robots,
     xyyaw_to_pose,
 )
+from ispace_common.validation import InvalidInputError
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
 
 
 def test_image_round_trip_for_every_encoding() -> None:
@@ -117,3 +121,14 @@ def test_pose_round_trip_and_stamps() -> None:
     for t in (0.0, 1e-9, 3.999999999, 1234.5):
         assert stamp_to_sec(sec_to_stamp(t)) == pytest.approx(t, abs=1e-9)
     assert sec_to_stamp(2.9999999999).sec == 3  # rounded, nanosec never 1e9
+
+
+def test_stamped_robots_gives_the_list_s_capture_time_and_its_robots():
+    header = Header(stamp=sec_to_stamp(12.5), frame_id='map')
+    msg = robots_to_markers([(3, 1.0, 2.0, 0.5)], radius=0.12, header=header)
+    t, robots = stamped_robots(msg)
+    assert t == 12.5 and [(i, x, y, r) for i, x, y, _, r in robots] == [(3, 1.0, 2.0, 0.12)]
+    assert stamped_robots(MarkerArray()) == (0.0, [])  # an empty list: no time, no robot
+    msg.markers[0].header.stamp.nanosec = 2_000_000_000  # not a stamp
+    with pytest.raises(InvalidInputError, match='other_robots'):
+        stamped_robots(msg)

@@ -160,7 +160,6 @@ class ControlNode(ManagedNode):
         self.controller = self._make_controller(values)
         self.controller.history = old.history  # keep the commands already sent
         self.controller.prev_abs_a = old.prev_abs_a
-        self.controller.filtered = old.filtered
 
     # -- inputs -----------------------------------------------------------------------
     @property

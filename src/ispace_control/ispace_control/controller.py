@@ -124,7 +124,6 @@ class Controller:
         self.history = CommandHistory()
         self.prev_abs_a: float | None = None
         self._drive = cfg.drive()
-        self.filtered = 0  # commands the safety filter changed
         self._clearance_of: tuple[GuidanceField, Clearance] | None = None
 
     def _clearance(self, guidance: GuidanceField | TrackPath) -> Clearance | None:
@@ -218,6 +217,5 @@ class Controller:
                                cfg=cfg.safety, clearance=self._clearance(guidance))
             if f.active:  # scaled back into the limits, the barriers still hold (0 does)
                 v, omega = clip_to_limits(f.v, f.omega, cfg=cfg.tracker)
-                self.filtered += 1
         self._record(now, capture_time, v, omega)
         return ControlStep(v=v, omega=omega, gain=gain, delay=delay, pose_used=use, tracker=out)

@@ -12,11 +12,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from builtin_interfaces.msg import Time
-from ispace_common.conversions import markers_to_robots, stamp_to_sec
+from ispace_common.conversions import stamped_robots
 from ispace_common.other_robots import MotionEstimate
 from ispace_common.qos import LATCHED_QOS
-from ispace_common.validation import InvalidInputError, check_stamp
+from ispace_common.validation import InvalidInputError
 from visualization_msgs.msg import MarkerArray
 
 from ispace_control.safety_filter import Neighbour
@@ -33,21 +32,16 @@ class NeighboursInput:
         self.motion = MotionEstimate()
         self.robots: list[Neighbour] = []
         self.stamp = 0.0  # [s] capture time of the frame they were sensed in
-        self.received = 0
         # latched as the planner subscribes it: the newest list is what the filter needs
         node.create_subscription(MarkerArray, 'other_robots', self.on_others, LATCHED_QOS)
 
     def on_others(self, msg: MarkerArray) -> None:
         """Take the other robots sensed in one frame (the first marker's stamp is its)."""
         try:
-            stamp = msg.markers[0].header.stamp if msg.markers else Time()
-            check_stamp('other_robots', stamp.sec, stamp.nanosec)
-            robots = markers_to_robots(msg)
+            t, robots = stamped_robots(msg)
         except (InvalidInputError, ValueError) as exc:
             self.node.guard.reject('other_robots', 'bad_robots', str(exc))
             return
-        self.received += 1
-        t = stamp_to_sec(stamp)
         v = self.motion.update(t, [(i, x, y) for i, x, y, _, _ in robots])
         self.robots = [Neighbour(x, y, r, *v[i]) for i, x, y, _, r in robots]
         self.stamp = t

@@ -52,7 +52,6 @@ class Deadlock:
     waypoint: tuple[int, int] | None = None  # where it yields to, while it yields
     blocker: int | None = None  # the marker id it yields to
     yielded_at: float = 0.0  # when the yield began [s]
-    yields: int = 0  # yields so far
 
     def update(self, t: float, distance: float, goal: tuple[int, int]) -> bool:
         """Take the distance [m] to ``goal`` at time ``t`` [s]; whether it is deadlocked."""

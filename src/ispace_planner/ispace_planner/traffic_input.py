@@ -14,16 +14,16 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from builtin_interfaces.msg import Time
-from ispace_common.conversions import field_to_image, markers_to_robots, stamp_to_sec
+from ispace_common.conversions import field_to_image, stamp_to_sec, stamped_robots
 from ispace_common.frames import MAP_FRAME
 from ispace_common.geometry import map_to_cell
 from ispace_common.markers import MAX_MARKER_ID
 from ispace_common.other_robots import STANDING_SPEED, TRAFFIC_SCHEMES, MotionEstimate
 from ispace_common.params import Param
 from ispace_common.qos import LATCHED_QOS
-from ispace_common.validation import InvalidInputError, check_stamp
+from ispace_common.validation import InvalidInputError
 from nav_msgs.msg import MapMetaData
+from numpy.typing import NDArray
 from std_msgs.msg import Bool, Header
 from visualization_msgs.msg import MarkerArray
 
@@ -86,7 +86,6 @@ class OthersInput:
         self.scheme: str = node.values['traffic']
         self.traffic = RightOfWay(traffic_config(node.values))
         self.deadlock = Deadlock(DeadlockConfig())  # traffic filter: who gives way
-        self._edges_for_field: Any = None  # traffic filter: the edges the field was solved on
         self.mode = 'goal'  # the traffic plan of the last solve (right_of_way.MODES)
         self.waits = 0  # maps on which the robots blocked every way (zero field)
         self.motion = MotionEstimate()
@@ -100,14 +99,11 @@ class OthersInput:
     def on_others(self, msg: MarkerArray) -> None:
         """Take the other robots sensed in one frame (the first marker's stamp is its)."""
         try:
-            stamp = msg.markers[0].header.stamp if msg.markers else Time()
-            check_stamp('other_robots', stamp.sec, stamp.nanosec)
-            robots = markers_to_robots(msg)
+            t, robots = stamped_robots(msg)
         except (InvalidInputError, ValueError) as exc:
             self.node.guard.reject('other_robots', 'bad_robots', str(exc))
             return
         self.received += 1
-        t = stamp_to_sec(stamp)
         v = self.motion.update(t, [(i, x, y) for i, x, y, _, _ in robots])
         self.robots = [(i, x, y, r, *v[i]) for i, x, y, _, r in robots]
         self.stamp = t
@@ -137,36 +133,40 @@ class OthersInput:
                                   radius=radius / res, v_row=vy / res, v_col=vx / res))
         return out
 
-    def _standing(self, goal: tuple[int, int]) -> None:
+    def _standing(self, goal: tuple[int, int]) -> NDArray[np.bool_]:
         """Traffic ``filter``: the robots that stand are obstacles of the field.
 
         Parked robots, or robots stopped by others: the field leads round them; the moving
         ones are the safety filter's. When they close every way to the goal, they are left
         out (the goal is not unreachable: they will move).
+
+        :returns: the edges the field is solved on.
         """
         n = self.node
-        self._edges_for_field = n.static_edges
+        static: NDArray[np.bool_] = n.static_edges
         others = n._other_robots()
         if not others:
-            return
+            return static
         res = n.map_msg.info.resolution
         growth, footprint = n._sizes()
-        edges = standing_discs(n.static_edges, others, margin=n.values['robot_margin'] / res,
+        edges = standing_discs(static, others, margin=n.values['robot_margin'] / res,
                                speed=STANDING_SPEED / res, goal=goal, keep_clear=growth + 1.0)
-        if edges is n.static_edges:
-            return
-        occupied = configuration_space(edges, growth=growth, robot=n._robot_cell(),
-                                       footprint=footprint)
+        if edges is static:
+            return static
         own = n._robot_cell()
-        if own is None or connected(labels_of(occupied), own, goal):
-            n.occupied = occupied  # else they close every way: the filter's to wait for
-            self._edges_for_field = edges
+        occupied = configuration_space(edges, growth=growth, robot=own, footprint=footprint)
+        if own is not None and not connected(labels_of(occupied), own, goal):
+            return static  # they close every way: the filter's to wait for
+        n.occupied = occupied
+        return edges
 
-    def _unlock(self, goal: tuple[int, int]) -> tuple[int, int]:
+    def _unlock(self, goal: tuple[int, int], edges: NDArray[np.bool_]) -> tuple[int, int]:
         """Traffic ``filter``: the goal, or a yield waypoint while deadlocked.
 
         Deadlocked next to a robot of a lower marker id, this one gives way
         (``ispace_planner.deadlock``).
+
+        :param edges: the edges the field is solved on (:meth:`_standing`).
         """
         n = self.node
         own = n._robot_cell()
@@ -180,7 +180,7 @@ class OthersInput:
             if not (dl.release(t, own, others, res) or n.occupied[dl.waypoint]):
                 return dl.waypoint
             dl.restart(t, distance)
-            self._say('goal', goal)
+            self._say('goal', goal, goal)
             return goal
         if not dl.update(t, distance, goal):
             return goal
@@ -190,24 +190,23 @@ class OthersInput:
             return goal
         growth, footprint = n._sizes()
         # where to: not where the others are (standing or not), the blocker's way aside
-        edges = standing_discs(self._edges_for_field, [o for o in others if o is not blocker],
+        drawn = standing_discs(edges, [o for o in others if o is not blocker],
                                margin=n.values['robot_margin'] / res, speed=math.inf,
                                goal=None, keep_clear=0.0)
-        free = ~configuration_space(edges, growth=growth)  # no footprint freed
+        free = ~configuration_space(drawn, growth=growth)  # no footprint freed
         cell = yield_cell(free, own, blocker, own_radius=footprint,
                           margin=dl.config.margin / res, ahead=dl.config.clear_ahead / res)
         if cell is None:
             return goal
         dl.waypoint, dl.blocker, dl.yielded_at = cell, blocker.marker_id, t
-        dl.yields += 1
-        self._say('yield', cell)
+        self._say('yield', cell, goal)
         return cell
 
-    def _say(self, mode: str, target: tuple[int, int]) -> None:
-        """Log a change of the traffic plan's mode (and its waypoint)."""
+    def _say(self, mode: str, target: tuple[int, int] | None, goal: tuple[int, int]) -> None:
+        """Log a change of the traffic plan's mode (and its target when not the goal)."""
         if mode != self.mode:
             self.node.get_logger().info(f'traffic: {self.mode} -> {mode}' + (
-                f' (waypoint cell {target})' if mode != 'goal' else ''))
+                f' (waypoint cell {target})' if target != goal else ''))
             self.mode = mode
 
     def target(self, goal: tuple[int, int]) -> tuple[int, int] | None:
@@ -224,8 +223,7 @@ class OthersInput:
             self._planned = list(self.robots)
             n.occupied = n.static_occupied
             if self.scheme == 'filter':
-                self._standing(goal)
-                return self._unlock(goal)
+                return self._unlock(goal, self._standing(goal))
             return goal
         others = n._other_robots()
         growth, footprint = n._sizes()
@@ -238,10 +236,7 @@ class OthersInput:
             resolution=n.map_msg.info.resolution, growth=growth, footprint=footprint,
             own_id=n.values['marker_id'])
         n.occupied = plan.occupied
-        if plan.mode != self.mode:
-            n.get_logger().info(f'traffic: {self.mode} -> {plan.mode}' + (
-                f' (waypoint cell {plan.target})' if plan.target != goal else ''))
-            self.mode = plan.mode
+        self._say(plan.mode, plan.target, goal)
         if plan.target is not None:
             return plan.target
         self.waits += 1
