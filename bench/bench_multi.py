@@ -1,4 +1,4 @@
-r"""Several UGVs in one workspace (issue #16's targets): makespan, lockstep speed, real time.
+r"""Several UGVs in one workspace: makespan, lockstep speed, real time (the fleet targets).
 
 1. Makespan: each scenario world (``ispace worlds``) run with every NC aware of every other
    UGV, then with each NC keeping only the others within a sensing radius (the radius at

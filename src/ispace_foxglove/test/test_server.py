@@ -217,7 +217,10 @@ def test_message_size_caps_close_with_a_reason(served, foxglove_client):
     huge = foxglove_client(server.port)  # beyond twice the cap: cut before it is buffered
     with contextlib.suppress(ConnectionClosed):  # the server may close before it is sent
         huge.publish(1, bytes(3 << 20))
-    assert _closed(huge).rcvd.code == 1009
+    # The server answers 1009 and closes while the client still sends: its kernel then
+    # resets the connection, which may overtake the close frame (TCP, not the server).
+    rcvd = _closed(huge).rcvd
+    assert rcvd is None or rcvd.code == 1009
     assert [e[2] for e in recorder.of('refused')] == ['too_large'] * 3
     assert _until(lambda: server.client_states() == [])
 

@@ -133,6 +133,36 @@ class FrameResult:
     others: list[RobotDetection] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class FrameFeatures:
+    """What one frame shows every UGV alike: its edges and every robot on it.
+
+    :param edges: the edge pixels, rows top first (the image's, or a floor grid's).
+    :param robots: every robot found, by marker id; ``u``, ``v`` are pixels of ``edges``.
+    :param views: a calibrated camera array's edges per view on the grid (each view clears
+        the own robot along its own parallax before they are OR-ed); else empty.
+    """
+
+    edges: NDArray[np.bool_]
+    robots: tuple[RobotDetection, ...]
+    views: tuple[NDArray[np.bool_], ...] = ()
+
+    def freeze(self) -> None:
+        """Make the arrays read-only (before other UGVs' nodes take them)."""
+        for a in (self.edges, *self.views):
+            a.flags.writeable = False
+
+
+def frame_features(bgr: NDArray[np.uint8], resolution: float, *,
+                   config: EdgeMapConfig = EdgeMapConfig()) -> FrameFeatures:
+    """The edges and the disc-marked robots of one BGR frame of the ideal camera.
+
+    :param resolution: metres per pixel (workspace width / image width).
+    """
+    return FrameFeatures(detect_edges_bgr(bgr, config.edges),
+                         tuple(detect_fleet(bgr, resolution, config=config)))
+
+
 def process_frame(bgr: NDArray[np.uint8], resolution: float, *, marker_id: int,
                   config: EdgeMapConfig = EdgeMapConfig(),
                   last_seen: RobotDetection | None = None) -> FrameResult:
@@ -143,9 +173,8 @@ def process_frame(bgr: NDArray[np.uint8], resolution: float, *, marker_id: int,
         this frame: its own outline would otherwise enclose it and make every goal look
         unreachable to the planner.
     """
-    edges = detect_edges_bgr(bgr, config.edges)
-    robots = detect_fleet(bgr, resolution, config=config)
-    return frame_result(edges, robots, resolution=resolution, marker_id=marker_id,
+    f = frame_features(bgr, resolution, config=config)
+    return frame_result(f.edges, list(f.robots), resolution=resolution, marker_id=marker_id,
                         config=config, last_seen=last_seen)
 
 

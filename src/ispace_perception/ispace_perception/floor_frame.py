@@ -33,7 +33,13 @@ from ispace_common.geometry import map_to_pixel, pixel_to_map
 from ispace_common.markers import TAG_FAMILIES
 from numpy.typing import NDArray
 
-from ispace_perception.edge_map import EdgeMapConfig, FrameResult, clear_disc, frame_result
+from ispace_perception.edge_map import (
+    EdgeMapConfig,
+    FrameFeatures,
+    FrameResult,
+    clear_disc,
+    frame_result,
+)
 from ispace_perception.edges import detect_edges_bgr
 from ispace_perception.floor_warp import FloorMaps, floor_maps, warp_to_floor
 from ispace_perception.localise import RobotDetection
@@ -114,16 +120,25 @@ def tag_frame(frame: NDArray[np.uint8], resolution: float, detector: cv2.aruco.A
 
     :param resolution: metres per pixel; a pixel is a cell of the edge map.
     """
+    f = tag_features(frame, resolution, detector, config=config)
+    return frame_result(f.edges, list(f.robots), resolution=resolution, marker_id=marker_id,
+                        config=config, last_seen=last_seen)
+
+
+def tag_features(frame: NDArray[np.uint8], resolution: float,
+                 detector: cv2.aruco.ArucoDetector, *, config: EdgeMapConfig) -> FrameFeatures:
+    """The edges and the tagged robots of one frame of the ideal top-down camera.
+
+    :param resolution: metres per pixel; a pixel is a cell of the edge map.
+    """
     rows = frame.shape[0]
 
     def to_floor(corners: NDArray[np.float64]) -> NDArray[np.float64]:
         x, y = pixel_to_map(corners[:, 0], corners[:, 1], resolution, rows)
         return np.column_stack([x, y])
 
-    edges = detect_edges_bgr(frame, config.edges)
-    robots = tag_robots(frame, detector, to_floor, resolution, rows)
-    return frame_result(edges, robots, resolution=resolution, marker_id=marker_id,
-                        config=config, last_seen=last_seen)
+    return FrameFeatures(detect_edges_bgr(frame, config.edges),
+                         tuple(tag_robots(frame, detector, to_floor, resolution, rows)))
 
 
 def clear_robot_image(edges: NDArray[np.bool_], robot: RobotDetection, cam: FloorCamera,
@@ -152,11 +167,29 @@ def floor_frame(frame: NDArray[np.uint8], cam: FloorCamera, *, marker_id: int,
     :param last_seen: the UGV's last detection (floor-grid pixels), cleared when it is not
         seen in this frame.
     """
+    return floor_result(floor_features(frame, cam, config=config), cam, marker_id=marker_id,
+                        config=config, last_seen=last_seen)
+
+
+def floor_features(frame: NDArray[np.uint8], cam: FloorCamera, *,
+                   config: EdgeMapConfig) -> FrameFeatures:
+    """The edges on the floor grid and the tagged robots of one calibrated camera's frame."""
     floor = warp_to_floor(frame, cam.maps)
     edges = detect_edges_bgr(floor, config.edges) & cam.usable
     z = cam.calibration.marker_height
     robots = tag_robots(frame, cam.detector, lambda c: cam.calibration.to_plane(c, z),
                         cam.cell_size, cam.maps.map_u.shape[0])
+    return FrameFeatures(edges, tuple(robots))
+
+
+def floor_result(features: FrameFeatures, cam: FloorCamera, *, marker_id: int,
+                 config: EdgeMapConfig,
+                 last_seen: RobotDetection | None = None) -> FrameResult:
+    """UGV ``marker_id``'s result of a calibrated camera's frame features (floor grid).
+
+    :param last_seen: as in :func:`floor_frame`.
+    """
+    edges, robots = features.edges, list(features.robots)
     own = next((r for r in robots if r.marker_id == marker_id), last_seen)
     if own is not None:
         edges = clear_robot_image(edges, own, cam, config)

@@ -22,7 +22,7 @@ import numpy as np
 from ispace_common.camera_array import CameraArray
 from numpy.typing import NDArray
 
-from ispace_perception.edge_map import EdgeMapConfig, FrameResult, frame_result
+from ispace_perception.edge_map import EdgeMapConfig, FrameFeatures, FrameResult, frame_result
 from ispace_perception.edges import detect_edges_bgr
 from ispace_perception.floor_frame import FloorCamera, clear_robot_image, floor_camera
 from ispace_perception.floor_warp import warp_to_floor
@@ -61,18 +61,42 @@ def lens_array_frame(tiled: NDArray[np.uint8], array: CameraArray,
     :param cams: ``lens_cameras(array, grid, ...)``, computed once.
     :param last_seen: the UGV's last detection (grid pixels), cleared when it is not seen.
     """
+    features = lens_array_features(tiled, array, cams, grid, config=config, merge=merge)
+    return lens_array_result(features, cams, grid, marker_id=marker_id, config=config,
+                             last_seen=last_seen)
+
+
+def lens_array_features(tiled: NDArray[np.uint8], array: CameraArray,
+                        cams: tuple[FloorCamera, ...], grid: WorkspaceGrid, *,
+                        config: EdgeMapConfig, merge: str = 'mean') -> FrameFeatures:
+    """Each view's edges on ``grid`` (``views``; ``edges`` their OR) and the merged robots."""
     tiles = array.split(tiled)
-    body = config.markers.body_radius
     found = [d for tile, cam in zip(tiles, cams, strict=True)
              for d in tag_sightings(tile, cam.detector, partial(
                  cam.calibration.to_plane, z=cam.calibration.marker_height))]
-    robots = merge_detections(found, grid=grid, body_radius=body, merge=merge)
-    own = next((r for r in robots if r.marker_id == marker_id), last_seen)
+    robots = merge_detections(found, grid=grid, body_radius=config.markers.body_radius,
+                              merge=merge)
+    views = tuple(detect_edges_bgr(warp_to_floor(tile, cam.maps), config.edges) & cam.usable
+                  for tile, cam in zip(tiles, cams, strict=True))
     edges = np.zeros(grid.shape, np.bool_)
-    for tile, cam in zip(tiles, cams, strict=True):
-        seen = detect_edges_bgr(warp_to_floor(tile, cam.maps), config.edges) & cam.usable
-        if own is not None:
-            seen = clear_robot_image(seen, own, cam, config)
+    for seen in views:
         edges |= seen
+    return FrameFeatures(edges, tuple(robots), views)
+
+
+def lens_array_result(features: FrameFeatures, cams: tuple[FloorCamera, ...],
+                      grid: WorkspaceGrid, *, marker_id: int, config: EdgeMapConfig,
+                      last_seen: RobotDetection | None = None) -> FrameResult:
+    """UGV ``marker_id``'s result of a calibrated array's frame features, on ``grid``.
+
+    :param last_seen: as in :func:`lens_array_frame`.
+    """
+    robots = list(features.robots)
+    own = next((r for r in robots if r.marker_id == marker_id), last_seen)
+    edges = features.edges
+    if own is not None:
+        edges = np.zeros(grid.shape, np.bool_)
+        for seen, cam in zip(features.views, cams, strict=True):
+            edges |= clear_robot_image(seen, own, cam, config)
     return frame_result(edges, robots, resolution=grid.resolution, marker_id=marker_id,
                         config=config, last_seen=last_seen)

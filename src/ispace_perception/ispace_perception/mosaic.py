@@ -29,7 +29,13 @@ from ispace_common.camera_array import CameraArray, CameraView
 from ispace_common.markers import TAG_SIDE
 from numpy.typing import NDArray
 
-from ispace_perception.edge_map import EdgeMapConfig, FrameResult, detect_fleet, frame_result
+from ispace_perception.edge_map import (
+    EdgeMapConfig,
+    FrameFeatures,
+    FrameResult,
+    detect_fleet,
+    frame_result,
+)
 from ispace_perception.edges import EdgeConfig, detect_edges_bgr, kernel_size
 from ispace_perception.localise import RobotDetection
 from ispace_perception.tags import ToFloor, find_tags, tag_pose
@@ -221,6 +227,18 @@ def array_frame(tiled: NDArray[np.uint8], array: CameraArray, grid: WorkspaceGri
     :param last_seen: the UGV's last detection (grid pixels), cleared when it is not seen.
     :param tags: the robots' tag family's detector (None: disc markers).
     """
+    f = array_features(tiled, array, grid, config=config, merge=merge, tags=tags)
+    return frame_result(f.edges, list(f.robots), resolution=grid.resolution,
+                        marker_id=marker_id, config=config, last_seen=last_seen)
+
+
+def array_features(tiled: NDArray[np.uint8], array: CameraArray, grid: WorkspaceGrid, *,
+                   config: EdgeMapConfig = DEFAULT_CONFIG, merge: str = 'mean',
+                   tags: cv2.aruco.ArucoDetector | None = None) -> FrameFeatures:
+    """The fused edges on ``grid`` and the merged robots of a tiled frame of ``array``.
+
+    :param tags: as in :func:`array_frame`.
+    """
     views = array.split(tiled)
     margin = border_margin(config.edges)
     edges = fuse_edges([detect_edges_bgr(v, config.edges) for v in views], array, grid,
@@ -233,8 +251,7 @@ def array_frame(tiled: NDArray[np.uint8], array: CameraArray, grid: WorkspaceGri
                  for d in tag_sightings(img, tags, partial(_view_to_map, view))]
     robots = merge_detections(found, grid=grid, body_radius=config.markers.body_radius,
                               merge=merge)
-    return frame_result(edges, robots, resolution=grid.resolution, marker_id=marker_id,
-                        config=config, last_seen=last_seen)
+    return FrameFeatures(edges, tuple(robots))
 
 
 def _view_to_map(view: CameraView, pixels: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import cv2
@@ -68,17 +69,26 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from ispace_common import markers
-from ispace_perception.edge_map import process_frame
-from ispace_perception.floor_frame import FloorCamera, floor_camera, floor_frame, tag_frame
+from ispace_perception.edge_map import FrameFeatures, frame_features, frame_result
+from ispace_perception.floor_frame import (
+    FloorCamera,
+    floor_camera,
+    floor_features,
+    floor_result,
+    tag_features,
+)
 from ispace_perception.kernels import warm_up
-from ispace_perception.lens_array import lens_array_frame, lens_cameras
+from ispace_perception.lens_array import lens_array_features, lens_array_result, lens_cameras
 from ispace_perception.localise import RobotDetection
-from ispace_perception.mosaic import WorkspaceGrid, array_frame
+from ispace_perception.mosaic import WorkspaceGrid, array_features
 from ispace_perception.obstacle_discs import template_frame
 from ispace_perception.perception_params import PARAMS, config_refusal, detector_configs
+from ispace_perception.shared_frames import PROCESS_FRAMES, FrameKey, Payload
 from ispace_perception.tags import tag_detector
 
 RAW_ENCODINGS = ('bgr8', 'rgb8', 'mono8')  # converted to BGR
+# A frame's features (edges and robots), or the frame itself for the baseline's detector.
+_Features = FrameFeatures | NDArray[np.uint8]
 MIN_SIDE, MAX_SIDE = 16, 4096  # [px] the frames taken (the camera's width_px range)
 
 
@@ -101,6 +111,7 @@ class PerceptionNode(Node):
         self.frames_processed = 0
         self.frames_bad = 0
         self.pose_missing = 0
+        self.frames_shared = 0  # frames whose features another node of the process computed
         self._last_own: RobotDetection | None = None  # the UGV's last detection
         self._last_own_t = 0.0  # its frame's capture stamp [s]
         self.last_process_time = 0.0  # [s] wall time of the last frame's callback
@@ -184,7 +195,7 @@ class PerceptionNode(Node):
         """The frame counters, for the node's ``diagnostics``."""
         return {'frames_received': self.frames_received,
                 'frames_processed': self.frames_processed, 'frames_bad': self.frames_bad,
-                'pose_missing': self.pose_missing}
+                'pose_missing': self.pose_missing, 'frames_shared': self.frames_shared}
 
     def _log_stats(self) -> None:
         self.get_logger().info(
@@ -225,11 +236,16 @@ class PerceptionNode(Node):
         except InvalidInputError as exc:
             self._refuse(self.image_topic, exc)
             return
-        if msg.encoding == 'rgb8':
-            pixels = cv2.cvtColor(pixels, cv2.COLOR_RGB2BGR)
-        elif msg.encoding == 'mono8':
-            pixels = cv2.cvtColor(pixels, cv2.COLOR_GRAY2BGR)
-        self.process(pixels, msg.header)
+
+        def bgr() -> NDArray[np.uint8]:
+            if msg.encoding == 'rgb8':
+                return cv2.cvtColor(pixels, cv2.COLOR_RGB2BGR)
+            if msg.encoding == 'mono8':
+                return cv2.cvtColor(pixels, cv2.COLOR_GRAY2BGR)
+            return pixels
+
+        key = (msg.encoding, int(msg.width), int(msg.height), int(msg.step))
+        self._process(self._features_of(key, msg.data, bgr), msg.header)
         self.last_process_time = time.perf_counter() - start
 
     def on_compressed(self, msg: CompressedImage) -> None:
@@ -240,52 +256,98 @@ class PerceptionNode(Node):
         try:
             try:
                 self._check_frame(*peek_size(msg.data), msg.header)
-                pixels = decode_bgr(msg.data)
+                features = self._shared(('compressed',), msg.data)
+                pixels = decode_bgr(msg.data) if features is None else None
             except InvalidInputError:
                 raise
             except ValueError as exc:
                 raise InvalidInputError(UNDECODABLE, f'compressed image (format '
                                                      f'{msg.format!r}): {exc}') from None
-            self._check_frame(pixels.shape[1], pixels.shape[0], msg.header)
+            if pixels is not None:
+                self._check_frame(pixels.shape[1], pixels.shape[0], msg.header)
+                features = self._features_of(('compressed',), msg.data, lambda: pixels)
         except InvalidInputError as exc:
             self._refuse(topic, exc)
             return
-        self.process(pixels, msg.header)
+        self._process(features, msg.header)
         self.last_process_time = time.perf_counter() - start
+
+    def _shared(self, key: tuple[object, ...], data: Payload) -> _Features | None:
+        """Another node's features of this very frame (``share_frames``), or None."""
+        if not self.values['share_frames'] or self.values['detector'] != 'edges':
+            return None
+        found = PROCESS_FRAMES.get(FrameKey.of((*key, self._settings()), data))
+        if found is not None:
+            self.frames_shared += 1
+        return found
+
+    def _features_of(self, key: tuple[object, ...], data: Payload,
+                     bgr: Callable[[], NDArray[np.uint8]]) -> _Features:
+        """The frame's features: shared when another node of the process computed them.
+
+        :param key: what besides the payload ``data`` says how it decodes (the raw
+            encoding and size); ``bgr`` gives the decoded frame when they are computed here.
+        """
+        if self.values['detector'] != 'edges':  # the baseline's map is the UGV's own
+            return bgr()
+        if not self.values['share_frames']:
+            return self._features(bgr())
+        features, shared = PROCESS_FRAMES.get_or_compute(
+            FrameKey.of((*key, self._settings()), data), lambda: self._features(bgr()))
+        self.frames_shared += shared
+        return features
+
+    def _settings(self) -> tuple[object, ...]:
+        """What a frame's features follow from besides the frame (see ``shared_frames``)."""
+        v, c = self.values, self.config
+        return (v['calibration'], v['workspace_width'], v['workspace_height'],
+                v['grid_resolution'], v['merge'], v['markers'], c.edges, c.markers,
+                c.robot_radii)
+
+    def _features(self, bgr: NDArray[np.uint8]) -> FrameFeatures:
+        """What the frame shows every UGV alike: edges and robots, on the edge map's grid."""
+        if self.floor is not None:
+            return floor_features(bgr, self.floor, config=self.config)
+        if self.lens is not None and self.array is not None and self.grid is not None:
+            return lens_array_features(bgr, self.array, self.lens, self.grid,
+                                       config=self.config, merge=str(self.values['merge']))
+        if self.array is not None and self.grid is not None:
+            return array_features(bgr, self.array, self.grid, config=self.config,
+                                  merge=str(self.values['merge']), tags=self.tags)
+        resolution = float(self.values['workspace_width']) / bgr.shape[1]
+        if self.tags is not None:
+            return tag_features(bgr, resolution, self.tags, config=self.config)
+        return frame_features(bgr, resolution, config=self.config)
 
     def process(self, bgr: NDArray[np.uint8], header: Header) -> None:
         """Edge map and poses of one BGR frame, published with the frame's stamp."""
-        width = bgr.shape[1]
-        resolution = float(self.values['workspace_width']) / width
-        if self.grid is not None:
-            resolution = self.grid.resolution
-        elif self.floor is not None:
-            resolution = self.floor.cell_size
+        self._process(self._features(bgr) if self.values['detector'] == 'edges' else bgr,
+                      header)
+
+    def _process(self, frame: _Features, header: Header) -> None:
+        """This UGV's edge map and poses from a frame's features (the baseline: its frame)."""
         now = stamp_to_sec(header.stamp)
         hold = float(self.values['footprint_hold'])
         last = self._last_own if (self._last_own is not None
                                   and 0.0 <= now - self._last_own_t <= hold) else None
         marker_id = int(self.values['marker_id'])
-        if self.floor is not None:
-            result = floor_frame(bgr, self.floor, marker_id=marker_id, config=self.config,
-                                 last_seen=last)
-        elif self.lens is not None and self.array is not None and self.grid is not None:
-            result = lens_array_frame(bgr, self.array, self.lens, self.grid,
-                                      marker_id=marker_id, config=self.config, last_seen=last,
-                                      merge=str(self.values['merge']))
-        elif self.array is not None and self.grid is not None:
-            result = array_frame(bgr, self.array, self.grid, marker_id=marker_id,
-                                 config=self.config, last_seen=last,
-                                 merge=str(self.values['merge']), tags=self.tags)
-        elif self.tags is not None:
-            result = tag_frame(bgr, resolution, self.tags, marker_id=marker_id,
-                               config=self.config, last_seen=last)
-        elif self.values['detector'] == 'templates':
-            result = template_frame(bgr, resolution, marker_id=marker_id,
+        if not isinstance(frame, FrameFeatures):
+            resolution = float(self.values['workspace_width']) / frame.shape[1]
+            result = template_frame(frame, resolution, marker_id=marker_id,
                                     config=self.disc_config, last_seen=last)
+        elif self.floor is not None:
+            resolution = self.floor.cell_size
+            result = floor_result(frame, self.floor, marker_id=marker_id, config=self.config,
+                                  last_seen=last)
+        elif self.lens is not None and self.grid is not None:
+            resolution = self.grid.resolution
+            result = lens_array_result(frame, self.lens, self.grid, marker_id=marker_id,
+                                       config=self.config, last_seen=last)
         else:
-            result = process_frame(bgr, resolution, marker_id=marker_id, config=self.config,
-                                   last_seen=last)
+            resolution = (self.grid.resolution if self.grid is not None else
+                          float(self.values['workspace_width']) / frame.edges.shape[1])
+            result = frame_result(frame.edges, list(frame.robots), resolution=resolution,
+                                  marker_id=marker_id, config=self.config, last_seen=last)
         if result.own is not None:
             self._last_own, self._last_own_t = result.own, now
         out_header = Header(frame_id=MAP_FRAME, stamp=header.stamp)

@@ -100,6 +100,10 @@ PARAMS = (
           "cell_size). Otherwise must be 0 (a pixel is a cell, or the camera calibration's "
           'cell_size).',
           low=0.0, high=10.0, read_only=True),
+    Param('share_frames', True, "Compute a frame's edges and robots once for every "
+          'perception node of the process that gets the same frame with the same camera and '
+          "detector settings (a site's NCs in one process); each still clears its own "
+          'footprint. detector edges only.'),
     Param('merge', 'mean', 'Camera array: a marker seen in several views is their mean '
           'weighted by how far inside each view it is (mean), or the farthest inside '
           '(farthest).', choices=MERGES),
