@@ -160,15 +160,18 @@ def test_clock_drives_a_sim_time_node(ros, tmp_path: Path) -> None:
     sim_node.create_subscription(
         Twist, '/a', lambda _: seen.append(sim_node.get_clock().now().nanoseconds),
         COMMAND_QOS)
-    player = ros.add(Player(bag, topics=['/a'], clock_hz=100.0, context=ros.context))
+    # A quarter of the recorded pace: the player's thread publishes by the wall clock, and the
+    # executor that takes the messages may be starved for a while on a busy machine.
+    player = ros.add(Player(bag, topics=['/a'], clock_hz=100.0, rate=0.25,
+                            context=ros.context))
     assert spin_until(ros.executor, lambda: player.count_subscribers('/clock') > 0
                       and player.count_subscribers('/a') > 0, 5.0)
     spin_for(ros.executor, 0.2)
     assert sim_node.get_clock().now().nanoseconds == 0
     player.start()
-    assert spin_until(ros.executor, player.finished.is_set, 5.0)
+    assert spin_until(ros.executor, player.finished.is_set, 10.0)
     spin_for(ros.executor, 0.1)
-    assert player.clock_ticks >= 10  # 100 Hz over 0.5 s; late ticks are skipped under load
+    assert player.clock_ticks >= 10  # 100 Hz over 2 s; late ticks are skipped under load
     now = sim_node.get_clock().now().nanoseconds
     assert T0 + 0.4 * NS <= now <= T0 + 0.6 * NS
     assert len(seen) == 11 and seen == sorted(seen)

@@ -1,4 +1,4 @@
-"""The three network controllers a run can use (``ispace run --nc``), as node parameters.
+"""The network controllers a run can use (``ispace run --nc``), as node parameters.
 
 An NC is a preset: the parameters it gives the NC nodes (perception, planner, control) and
 whether its commands are stamped (TwistStamped with the robot's playout buffer and copies
@@ -15,8 +15,11 @@ be run (template matching with the harmonic field, say).
   the paper's tracker parameters, GSM its only delay compensation, plain Twists applied
   on arrival.
 - ``baseline``: the paper's Sec. V comparison: template matching for the obstacles and the
-  UGV, obstacles as discs of r_safe, a fast marching path re-planned when the map
-  changes, path tracking along it; otherwise as ``paper``.
+  UGV, obstacles as discs of r_safe, a fast marching path planned once per goal before the
+  UGV moves (Sec. V.D(3)), path tracking along it; otherwise as ``paper``.
+- ``baseline-replan``: ``baseline`` with the path planned again from the robot's newest
+  pose on every changed map (a goal seeker with a fast marching planner: stronger than the
+  paper's baseline, and not what its Figs. 17, 22 and 23 test).
 """
 
 from __future__ import annotations
@@ -52,6 +55,11 @@ _PAPER_CONTROL: Mapping[str, Any] = {
     'lookahead_rule': 'probe', 'compensation': 'gsm',
 }
 
+# The baseline's tracker: d_max of the iSpace robots' second set (the curve to a reference d0
+# along a bending path cuts its corners by about d0^2 / (8 R), more than r_safe leaves at
+# 0.775 m: collisions on default).
+_BASELINE_CONTROL: Mapping[str, Any] = {**_PAPER_CONTROL, 'mode': 'path_tracking', 'dmax': 0.2}
+
 NC_PROFILES: Mapping[str, NcProfile] = {
     'ispace': NcProfile(
         'ispace', "this project's NC: colour LoG, configuration-space field, predictor, "
@@ -66,13 +74,17 @@ NC_PROFILES: Mapping[str, NcProfile] = {
         params={'perception': {'channels': 'max'}, 'planner': {'method': 'mg'},
                 'control': dict(_PAPER_CONTROL)}),
     'baseline': NcProfile(
-        'baseline', "the paper's Sec. V baseline: template matching, fast marching, path "
-        'tracking, GSM, plain Twists', stamped_commands=False,
-        params={'perception': {'detector': 'templates'}, 'planner': {'method': 'fm'},
-                # d_max of the iSpace robots' second set: the curve to a reference d0 along
-                # a bending path cuts its corners by about d0^2 / (8 R), more than r_safe
-                # leaves at 0.775 m (collisions on default)
-                'control': {**_PAPER_CONTROL, 'mode': 'path_tracking', 'dmax': 0.2}}),
+        'baseline', "the paper's Sec. V baseline: template matching, a fast marching path "
+        'planned once per goal, path tracking, GSM, plain Twists', stamped_commands=False,
+        params={'perception': {'detector': 'templates'},
+                'planner': {'method': 'fm', 'fm_replan': 'goal'},
+                'control': dict(_BASELINE_CONTROL)}),
+    'baseline-replan': NcProfile(
+        'baseline-replan', 'the baseline with its fast marching path planned again on every '
+        'changed map, from the newest pose', stamped_commands=False,
+        params={'perception': {'detector': 'templates'},
+                'planner': {'method': 'fm', 'fm_replan': 'map'},
+                'control': dict(_BASELINE_CONTROL)}),
 }
 NC_NAMES = tuple(NC_PROFILES)
 

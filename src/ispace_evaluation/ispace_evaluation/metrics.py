@@ -209,16 +209,19 @@ def distance_to_polygon(points: ArrayLike, vertices: ArrayLike) -> Points:
     return np.where(inside, 0.0, dist)
 
 
-def obstacle_distance(points: ArrayLike, world: World) -> Points:
+def obstacle_distance(points: ArrayLike, world: World, *, walls: bool = True) -> Points:
     """Distance [m] from each point to the nearest obstacle of ``world`` or floor edge.
 
     The true geometry: rectangles and polygons by their corners, circles by centre and
     radius, and the workspace's walls, whose faces are the floor's edges (negative outside
     the floor).
+
+    :param walls: count the walls (else the obstacles only; inf with none).
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     x, y = pts[:, 0], pts[:, 1]
-    best = np.minimum.reduce([x, world.width - x, y, world.height - y])
+    best = (np.minimum.reduce([x, world.width - x, y, world.height - y]) if walls
+            else np.full(len(pts), np.inf))
     for ob in world.obstacles:
         if ob.kind == 'circle':
             d = np.linalg.norm(pts - np.asarray(ob.center), axis=1) - ob.radius

@@ -21,6 +21,7 @@ _MODULES = {
     'case2': 'case2',
     'curvature': 'curvature',
     'fm_vs_hpf': 'fm-vs-hpf',
+    'recovery': 'recovery',
     'reversal': 'reversal',
     'unreachable': 'unreachable',
     'lighting': 'lighting',

@@ -20,7 +20,9 @@ on the same configuration space and publishes the path descended from the robot'
 pose on ``plan`` (nav_msgs/Path, frame ``map``, latched, stamped with the map's capture; a
 byte-identical map sends the last plan again with its stamp), ``goal_reachable`` as for the
 field. Control in path-tracking mode needs no field, and a field of -grad(T) would not be the
-paper's baseline.
+paper's baseline. With ``fm_replan: goal`` (the paper's baseline) the path is planned once
+per goal, from the first pose, and every later map sends that same path again with the
+map's stamp: what the map shows afterwards changes nothing.
 
 With other robots (``other_robots``: poses and marker ids) the configuration space and the
 target come from the traffic rules (``right_of_way``, glue in ``traffic_input``): swept
@@ -91,6 +93,7 @@ class PlannerNode(ManagedNode):
         # like the field: a controller that joins late needs the last one at once
         self.plan_pub = self.create_publisher(Path, 'plan', LATCHED_QOS)
         self.plan_msg: Path | None = None  # the last plan published
+        self.plan_goal: tuple[int, int] | None = None  # the goal cell it leads to
         self.travel: np.ndarray | None = None  # fm: the last travel time [cells]
         self.plans = 0
         # edge maps are latched by perception; goals are events. The other robots come just
@@ -307,6 +310,13 @@ class PlannerNode(ManagedNode):
         if goal is None:
             return
         if self.fm:
+            if (self.values['fm_replan'] == 'goal' and self.plan_msg is not None
+                    and self.plan_goal == goal):  # planned once for this goal: kept
+                if topic == 'edge_map':  # the plan stands for this map too (freshness)
+                    self.plan_msg.header.stamp = self.map_msg.header.stamp
+                    self.plan_pub.publish(self.plan_msg)
+                self.publish_reachable()
+                return
             self._plan_fm(goal, topic)
             return
         warm = self.field if self.field is not None and self.field.goal == goal else None
@@ -340,6 +350,7 @@ class PlannerNode(ManagedNode):
                                  origin=(info.origin.position.x, info.origin.position.y))
             header = Header(stamp=self.map_msg.header.stamp, frame_id=MAP_FRAME)
             self.plan_msg = points_to_path(np.column_stack([xs, ys]), header)
+            self.plan_goal = goal
             self.plan_pub.publish(self.plan_msg)
             self.plans += 1
         self.publish_reachable(force=True)

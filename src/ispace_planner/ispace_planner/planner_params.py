@@ -12,11 +12,16 @@ from ispace_planner.traffic_input import TRAFFIC_PARAMS
 
 # The baseline planner (paper Sec. V.C): a fast marching path on ``plan``, no field.
 FM = 'fm'
+FM_REPLANS = ('map', 'goal')
 
 PARAMS = (
     Param('method', 'mg', "Field solver: multigrid CG on 1 - phi, or the paper's SOR; fm: "
           'the baseline, a fast marching path (nav_msgs/Path on plan) and no field.',
           choices=(*METHODS, FM)),
+    Param('fm_replan', 'map', 'fm: when the path is planned: map = again on every changed '
+          "edge map, from the robot's newest pose; goal = once per goal, before the UGV moves "
+          "(the paper's Sec. V.D(3): the robot then tracks that path whatever the map shows).",
+          choices=FM_REPLANS),
     Param('tolerance', 1e-13, 'CG stopping rule: relative residual of the linear system.',
           low=1e-16, high=1e-4),
     Param('laplace_tolerance', 1e-6,

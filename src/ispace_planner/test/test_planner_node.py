@@ -12,7 +12,7 @@ from ispace_common.conversions import (
     sec_to_stamp,
 )
 from ispace_common.qos import EVENT_QOS, LATCHED_QOS
-from ispace_common.testing import spin_until
+from ispace_common.testing import publish_until, spin_until
 from ispace_planner.planner_node import PlannerNode
 from nav_msgs.msg import MapMetaData
 from sensor_msgs.msg import Image
@@ -234,6 +234,38 @@ def test_fm_method_publishes_a_path_around_the_obstacle_and_replans(ros):
     new = path_to_points(plans[-1])
     assert plans[-1].header.stamp.sec == 4 and (new[:, 1] / RES - 0.5).max() < 12
     assert len(new) < len(pts)
+
+
+def test_fm_planned_once_per_goal_keeps_its_path_whatever_the_map_shows(ros):
+    from ispace_common.conversions import path_to_points
+    from nav_msgs.msg import Path
+
+    planner, probe = setup(ros, {**POINT_ROBOT, 'method': 'fm', 'fm_replan': 'goal'})
+    plans: list[Path] = []
+    probe.node.create_subscription(Path, 'plan', plans.append, LATCHED_QOS)
+    wall = np.zeros((48, 64), np.int8)
+    wall[0:40, 30:33] = 100
+    probe.pose_pub.publish(make_pose_stamped(*_xy(10, 10), 0.0, Header(frame_id='map')))
+    assert spin_until(ros.executor, lambda: planner.robot_xy is not None, 5.0)
+    probe.send_map(wall, t=3.0)
+    probe.send_goal(*_xy(10, 55))
+    assert spin_until(ros.executor, lambda: plans and probe.reach, 10.0)
+    first = path_to_points(plans[-1])
+    solves = planner.solves
+    # the wall opens and the robot moves on: the same path again, stamped with the new map
+    wall[0:8, 30:33] = 0
+    moved = make_pose_stamped(*_xy(20, 20), 0.0, Header(frame_id='map'))
+    assert publish_until(ros.executor, probe.pose_pub, moved,
+                         lambda: np.allclose(planner.robot_xy, _xy(20, 20)))
+    probe.send_map(wall, t=4.0)
+    assert spin_until(ros.executor, lambda: plans[-1].header.stamp.sec == 4, 10.0)
+    assert np.array_equal(path_to_points(plans[-1]), first) and planner.solves == solves
+    # a new goal is planned again, once, from where the robot is now
+    n = len(plans)
+    probe.send_goal(*_xy(40, 10))
+    assert spin_until(ros.executor, lambda: len(plans) > n, 10.0)
+    assert planner.solves == solves + 1
+    assert np.allclose(path_to_points(plans[-1])[0], _xy(20, 20))
 
 
 def test_inactive_it_takes_maps_and_goals_publishes_nothing_and_solves_on_activation(ros):

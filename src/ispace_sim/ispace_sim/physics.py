@@ -16,12 +16,13 @@ import pymunk
 from ispace_common.geometry import wrap_angle
 from ispace_common.kinematics import body_velocity, clip_wheel_speeds, wheel_speeds
 
-from ispace_sim.world import RobotSpec, World
+from ispace_sim.world import SHOVE_REACH, RobotSpec, World
 
 _ROBOT_TYPE = 1
 _OBSTACLE_TYPE = 2
 _WALL_TYPE = 3
 _WALL_THICKNESS = 0.05  # [m], the workspace boundary walls, outside the floor
+SHOVE_STEP = 0.01  # [m] a shove's slide is checked for contacts this often
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,6 +52,23 @@ class CollisionEvent:
     point: tuple[float, float]  # [m]
 
 
+@dataclass(frozen=True, kw_only=True)
+class ShoveEvent:
+    """A UGV pushed sideways by the world's script (or from outside).
+
+    :param asked: the displacement asked for, to the robot's left [m] (negative: right).
+    :param moved: the displacement applied [m]: less when the full one would overlap an
+        obstacle, a wall or another robot (it stops short of touching).
+    """
+
+    time: float  # [s] sim time
+    robot_id: str
+    start: tuple[float, float]  # [m]
+    end: tuple[float, float]  # [m]
+    asked: float
+    moved: float
+
+
 @dataclass
 class _Robot:
     spec: RobotSpec
@@ -70,6 +88,9 @@ class Simulation:
         self.time = 0.0  # [s]
         self.steps = 0
         self.events: list[CollisionEvent] = []
+        self.shoves: list[ShoveEvent] = []
+        # the world's shoves yet to happen, by robot
+        self._scripted = {r.id: list(r.shoves) for r in world.robots if r.shoves}
         self.collision_count = 0
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
@@ -150,6 +171,50 @@ class Simulation:
         robot.command = (float(v), float(omega))
         robot.command_time = self.time
 
+    def shove(self, robot_id: str, left: float) -> ShoveEvent:
+        """Displace a UGV by ``left`` metres to its left (negative: right), heading kept.
+
+        The UGV slides that way, in steps of ``SHOVE_STEP``, until the next step would
+        overlap an obstacle, a wall or another robot or leave the floor, and is set down
+        where it last fitted (to 1 mm); its wheels keep turning, as a robot pushed by hand
+        would. Nothing is jumped over.
+        """
+        if not math.isfinite(left):
+            raise ValueError(f'non-finite shove {left} for {robot_id}')
+        robot = self.robots[robot_id]
+        body = robot.body
+        shape = next(iter(body.shapes))
+        x0, y0 = body.position
+        nx, ny = -math.sin(body.angle), math.cos(body.angle)
+        r, w, h = robot.spec.body_radius, self.world.width, self.world.height
+
+        def fits(d: float) -> bool:
+            x, y = x0 + nx * d, y0 + ny * d
+            if not (r <= x <= w - r and r <= y <= h - r):
+                return False
+            self._place(robot, x, y)
+            return not any(hit.shape is not shape for hit in self.space.shape_query(shape))
+
+        sign, lo = math.copysign(1.0, left), 0.0
+        while abs(lo) < abs(left):
+            hi = sign * min(abs(lo) + SHOVE_STEP, abs(left))
+            if fits(hi):
+                lo = hi
+                continue
+            while abs(hi - lo) > 1e-3:  # the last fit is lo, the first overlap hi
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+            break
+        self._place(robot, x0 + nx * lo, y0 + ny * lo)
+        event = ShoveEvent(time=self.time, robot_id=robot_id, start=(x0, y0),
+                           end=(x0 + nx * lo, y0 + ny * lo), asked=float(left), moved=lo)
+        self.shoves.append(event)
+        return event
+
+    def _place(self, robot: _Robot, x: float, y: float) -> None:
+        robot.body.position = robot.control.position = (x, y)
+        self.space.reindex_shapes_for_body(robot.body)
+
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps."""
         dt = self.config.time_step
@@ -159,6 +224,17 @@ class Simulation:
             self.space.step(dt)
             self.steps += 1
             self.time = self.steps * dt
+            if self._scripted:
+                self._scripted_shoves()
+
+    def _scripted_shoves(self) -> None:
+        """The world's shoves whose place a robot has just reached (each happens once)."""
+        for rid, pending in self._scripted.items():
+            x, y = self.robots[rid].body.position
+            for shove in [s for s in pending if math.dist((x, y), s.at) <= SHOVE_REACH]:
+                pending.remove(shove)
+                self.shove(rid, shove.left)
+        self._scripted = {rid: p for rid, p in self._scripted.items() if p}
 
     def _drive(self, robot: _Robot, dt: float) -> None:
         spec = robot.spec

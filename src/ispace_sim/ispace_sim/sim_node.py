@@ -99,6 +99,7 @@ class SimNode(Node):
         self._gt_every = max(1, round(1.0 / (p['ground_truth_rate'] * p['time_step'])))
         self.clock_every = max(1, round(p['clock_period'] / p['time_step']))
         self._reported_events = 0
+        self._reported_shoves = 0
         self._counts = dict.fromkeys(self.sim.robots, 0)
         self._robot_counts = dict.fromkeys(self.sim.robots, 0)  # of those, with a robot
         self._last_stamp: dict[str, int] = {}  # [ns] newest TwistStamped applied, per robot
@@ -267,6 +268,13 @@ class SimNode(Node):
             if self.sim.steps % self._gt_every == 0:
                 self._publish_state()
         self._publish_collisions()
+        if len(self.sim.shoves) > self._reported_shoves:
+            for ev in self.sim.shoves[self._reported_shoves:]:
+                self.get_logger().info(
+                    f'{ev.robot_id} shoved {ev.moved:+.3f} m to its left (asked {ev.asked:+.3f})'
+                    f' at t = {ev.time:.2f} s: ({ev.start[0]:.3f}, {ev.start[1]:.3f}) -> '
+                    f'({ev.end[0]:.3f}, {ev.end[1]:.3f}) m')
+            self._reported_shoves = len(self.sim.shoves)
 
     def _publish_state(self) -> None:
         stamp = sec_to_stamp(self.sim.time)

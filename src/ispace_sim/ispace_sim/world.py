@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import KW_ONLY, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -51,6 +51,22 @@ class Obstacle:
     height: float = 0.2  # [m] above the floor (the camera sees its top and sides)
 
 
+class Shove(NamedTuple):
+    """A scripted push of a robot (the paper's Fig. 17: off its path near an obstacle).
+
+    When the robot's centre first comes within ``SHOVE_REACH`` of ``at``, the simulator
+    displaces it ``left`` metres to its left (negative: right), once.
+    """
+
+    at: tuple[float, float]  # [m]
+    left: float  # [m]
+
+
+# [m] how near a robot's centre comes to a shove's place for the shove to happen
+SHOVE_REACH = 0.1
+MAX_SHOVE = 1.0  # [m] the largest scripted shove
+
+
 @dataclass(frozen=True)
 class RobotSpec:
     """A differential-drive UGV (paper Fig. 5, eq. 1)."""
@@ -67,6 +83,7 @@ class RobotSpec:
     mass: float = 2.0  # [kg]
     goal: tuple[float, float] | None = None  # a default goal for runs [m]
     marker_height: float = 0.10  # [m] of the top that carries the marker, above the floor
+    shoves: tuple[Shove, ...] = ()  # the pushes the simulator gives it, in order
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -303,8 +320,26 @@ def _parse_robot(item: Any, where: str, index: int, width: float, height: float,
         mass=f.number('mass', low=0.01, high=1e3, default=2.0),
         goal=goal_xy,
         marker_height=f.number('marker_height', low=0.0, high=2.0, default=0.10),
+        shoves=_parse_shoves(f.get('shoves', list, []), f'{where}.shoves', width, height),
     )
     f.reject_unknown()
     return spec
+
+
+def _parse_shoves(items: list[Any], where: str, width: float,
+                  height: float) -> tuple[Shove, ...]:
+    out = []
+    for k, item in enumerate(items):
+        f = Fields(item, f'{where}[{k}]')
+        at = as_point(f.get('at', list), f'{where}[{k}].at')
+        if not (0.0 <= at[0] <= width and 0.0 <= at[1] <= height):
+            raise WorldError(f'{where}[{k}].at: {at} is outside the {width} x {height} m '
+                             'workspace')
+        left = f.number('left', low=-MAX_SHOVE, high=MAX_SHOVE)
+        if left == 0.0:
+            raise WorldError(f'{where}[{k}].left: 0 moves nothing')
+        f.reject_unknown()
+        out.append(Shove(at, left))
+    return tuple(out)
 
 

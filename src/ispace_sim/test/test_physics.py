@@ -5,7 +5,7 @@ import math
 
 import pytest
 from ispace_sim.physics import SimConfig, Simulation
-from ispace_sim.world import World, load_world
+from ispace_sim.world import SHOVE_REACH, Shove, World, load_world
 
 
 def _empty_world(**robot_changes: object) -> World:
@@ -63,3 +63,38 @@ def test_non_finite_command_is_refused() -> None:
     sim = Simulation(_empty_world())
     with pytest.raises(ValueError, match='non-finite'):
         sim.set_command('ugv0', v=math.nan, omega=0.0)
+
+
+def test_a_shove_moves_the_robot_sideways_and_stops_short_of_what_it_would_hit() -> None:
+    world = load_world('barrier')  # wall face at x = 1.95 m
+    robot = dataclasses.replace(world.robots[0], start=(1.0, 1.5, math.pi / 2))  # facing +y
+    sim = Simulation(dataclasses.replace(world, robots=(robot,)))
+    x0, y0, theta0 = sim.pose('ugv0')
+    ev = sim.shove('ugv0', -0.2)  # to its right: +x
+    x, y, theta = sim.pose('ugv0')
+    assert (x, y, theta) == pytest.approx((x0 + 0.2, y0, theta0), abs=1e-9)
+    assert ev.moved == pytest.approx(-0.2) and ev.end == pytest.approx((x, y))
+    ev = sim.shove('ugv0', -2.0)  # toward the barrier: set down before touching it
+    face = 1.95 - robot.body_radius
+    assert face - 0.002 <= sim.pose('ugv0')[0] <= face
+    assert -2.0 < ev.moved < -0.5 and ev.asked == -2.0
+    sim.step(20)
+    assert sim.collision_count == 0
+    ev = sim.shove('ugv0', 5.0)  # back left: stops at the workspace's wall, jumps nothing
+    assert sim.pose('ugv0')[0] == pytest.approx(robot.body_radius, abs=0.002)
+    with pytest.raises(ValueError, match='non-finite'):
+        sim.shove('ugv0', math.nan)
+
+
+def test_the_world_s_shoves_happen_once_where_the_robot_comes() -> None:
+    robot = dataclasses.replace(load_world('empty').robots[0], start=(0.5, 1.0, 0.0),
+                                shoves=(Shove((1.0, 1.0), 0.15), Shove((3.0, 2.9), 0.1)))
+    sim = Simulation(dataclasses.replace(load_world('empty'), robots=(robot,)))
+    while sim.time < 2.5:
+        sim.set_command('ugv0', v=0.3, omega=0.0)
+        sim.step()
+    assert len(sim.shoves) == 1  # the second place is never reached
+    ev = sim.shoves[0]
+    assert math.dist(ev.start, (1.0, 1.0)) <= SHOVE_REACH + 0.002
+    assert ev.end[1] - ev.start[1] == pytest.approx(0.15, abs=1e-3)
+    assert sim.pose('ugv0')[1] == pytest.approx(1.15, abs=0.01)

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from ispace_sim.world import WORLD_NAMES, WorldError, load_world, parse_world
+from ispace_sim.world import WORLD_NAMES, Shove, WorldError, load_world, parse_world
 
 MINIMAL = {
     'workspace': {'width': 4.0, 'height': 3.0},
@@ -58,6 +58,11 @@ def test_polygons_are_made_counter_clockwise() -> None:
         (('robots', 0, 'wheel_radius'), 'big', 'robots[0].wheel_radius'),
         (('robots', 0, 'max_wheel_speed'), float('nan'), 'robots[0].max_wheel_speed'),
         (('robots', 0, 'wheel_radiuss'), 0.03, 'robots[0].wheel_radiuss: unknown field'),
+        (('robots', 0, 'shoves'), [{'at': [9.0, 1.0], 'left': 0.1}], 'robots[0].shoves[0].at'),
+        (('robots', 0, 'shoves'), [{'at': [1.0, 1.0], 'left': 1.5}],
+         'robots[0].shoves[0].left'),
+        (('robots', 0, 'shoves'), [{'at': [1.0, 1.0], 'left': 0.0}], 'moves nothing'),
+        (('robots', 0, 'shoves'), [{'at': [1.0, 1.0]}], 'robots[0].shoves[0].left: missing'),
     ],
 )
 def test_bad_world_names_the_field(tmp_path: Path, path: tuple, value: object,
@@ -201,3 +206,11 @@ def test_world_markers_carry_the_heights_and_the_marker_family() -> None:
     assert back.markers == 'apriltag_36h11' and back.robots[0].marker_id == 40
     assert [o.height for o in back.obstacles] == pytest.approx([0.7, 0.05])
     assert back.robots[0].marker_height == pytest.approx(0.2)
+
+
+def test_a_robot_s_shoves_are_read_in_order() -> None:
+    doc = yaml.safe_load(yaml.safe_dump(MINIMAL))
+    doc['robots'][0]['shoves'] = [{'at': [2.0, 1.5], 'left': -0.12}, {'at': [3, 2], 'left': 0.2}]
+    robot = parse_world(doc).robots[0]
+    assert robot.shoves == (Shove((2.0, 1.5), -0.12), Shove((3.0, 2.0), 0.2))
+    assert parse_world(MINIMAL).robots[0].shoves == ()
