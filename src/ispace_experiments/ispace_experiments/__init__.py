@@ -27,7 +27,9 @@ _MODULES = {
     'lighting': 'lighting',
     'multi': 'multi',
     'cost': 'cost',
+    'cost_scaling': 'cost-scaling',
     'sor': 'sor',
+    'sec7': 'sec7',
 }
 NAMES = tuple(_MODULES.values())
 

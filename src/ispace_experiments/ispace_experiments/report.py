@@ -41,7 +41,9 @@ def experiment_markdown(exp: Experiment, result: Result, *, prefix: str = '',
         parts += ['', 'Data: ' + ', '.join(f'[{d}]({prefix}{d})' for d in result.data)]
     if result.notes:
         parts += ['', result.notes]
-    parts += ['', f'{meta["runs"]} runs, seeds {meta["seeds"]}, '
+    n = int(meta['seeds'])
+    seeds = 'seed 0' if n == 1 else f'{n} seeds (0 to {n - 1})'
+    parts += ['', f'{meta["runs"]} runs, {seeds} per condition, '
               f'{"quick" if meta["quick"] else "full"}, {meta["wall_s"]:.0f} s wall '
               f'(`{meta["command"]}`).']
     return '\n'.join(parts) + '\n'
