@@ -136,7 +136,7 @@ def _plot(ctx: Context, runs: list[Run], worlds: tuple[str, ...], ncs: tuple[str
     """Per world: each NC's first-seed run without (dotted) and with the shoves of ``size``."""
     fig, axes = figure_axes(1, len(worlds), width=5.2, height=4.2)
     seed = min(r.seed for r in runs)
-    for ax, world in zip(np.atleast_1d(axes), worlds, strict=True):
+    for ax, world in zip(np.ravel(axes), worlds, strict=True):
         draw_world(ax, world)
         for i, nc in enumerate(ncs):
             for cm, style in ((0, ':'), (round(100 * size), '-')):
