@@ -41,8 +41,9 @@ NCS = (GOAL_SEEKING, PATH_TRACKING, 'baseline-replan')
 QUICK_NCS = (GOAL_SEEKING, PATH_TRACKING)
 WORLDS = ('default', 'cluttered')
 QUICK_WORLDS = ('default',)
-SHOVES = (0.08, 0.15)  # [m] the sizes of the shoves (the issue's 5 to 20 cm)
-QUICK_SHOVES = (0.12,)
+# The shoves of a run: which way from the obstacle of each pass, and how far [m] (5 to 20 cm).
+SHOVES = (('toward', 0.08), ('toward', 0.15), ('away', 0.15))
+QUICK_SHOVES = (('toward', 0.12),)
 PLACES = 3  # shoves per run, at the path's closest passes by an obstacle
 LEAD = 0.3  # [m] of path before the closest pass: where the shove happens
 SPACING = 0.6  # [m] of path at least between two places
@@ -62,18 +63,19 @@ def path_length(path: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def shove_places(path: NDArray[np.float64], world: World, *, size: float,
-                 count: int = PLACES) -> list[dict[str, Any]]:
+                 toward: bool = True, count: int = PLACES) -> list[dict[str, Any]]:
     """Where and which way to shove a UGV off ``path``: before its closest passes.
 
     The path's points are ranked by their distance to the nearest obstacle (the walls
     left out: a corner to cut is an obstacle's); the closest pass under ``NEAR`` (with
     ``LEAD`` of path before it) is taken, then the next one at least ``SPACING`` of path
     from those taken, up to ``count``. Each shove is ``LEAD`` of path before its pass,
-    toward the side the nearer obstacle lies on.
+    toward the side the nearer obstacle lies on (or away from it).
 
-    :param size: the shove [m] (> 0; its sign is chosen here), less where it would bring
-        the body within ``GAP`` of the obstacle (a place with less than ``MIN_SHOVE`` of
-        room is left out).
+    :param size: the shove [m] (> 0; its sign is chosen here); toward the obstacle, less
+        where it would bring the body within ``GAP`` of it (a place with less than
+        ``MIN_SHOVE`` of room is left out).
+    :param toward: toward the obstacle of the pass, else away from it.
     :returns: the world's ``shoves`` entries, in path order (``at``, ``left``).
     """
     if len(path) < 3:
@@ -99,20 +101,20 @@ def shove_places(path: NDArray[np.float64], world: World, *, size: float,
                                             world, walls=False)
         # toward the obstacle, but never closer to it than GAP
         room = float(obstacle_distance(at[None], world, walls=False)[0]) - radius - GAP
-        moved = min(size, room)
+        moved = min(size, room) if toward else size
+        side = 1.0 if (d_left < d_right) == toward else -1.0
         if moved >= MIN_SHOVE:
             out.append({'at': [round(float(at[0]), 4), round(float(at[1]), 4)],
-                        'left': round(moved if d_left < d_right else -moved, 4)})
+                        'left': round(side * moved, 4)})
     return out
 
 
 def shoved_world(name: str, shoves: list[dict[str, Any]], folder: Path) -> Path:
-    """A copy of packaged world ``name`` whose first robot gets ``shoves``; its file."""
+    """A copy of packaged world ``name`` whose first robot gets ``shoves``, in ``folder``."""
     doc = yaml.safe_load(world_path(name).read_text())
     doc['robots'][0]['shoves'] = shoves
     folder.mkdir(parents=True, exist_ok=True)
-    size = abs(shoves[0]['left']) if shoves else 0.0
-    path = folder / f'{name}_shove{round(100 * size)}.yaml'
+    path = folder / f'{name}.yaml'
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
 
@@ -131,27 +133,29 @@ def _runs(ctx: Context, configs: list[tuple[dict[str, Any], int, Any]]) -> list[
 
 
 def _plot(ctx: Context, runs: list[Run], worlds: tuple[str, ...], ncs: tuple[str, ...],
-          places: dict[tuple[str, str, int, float], list[dict[str, Any]]],
-          size: float) -> str:
-    """Per world: each NC's first-seed run without (dotted) and with the shoves of ``size``."""
+          places: dict[tuple[str, str, int, str, float], list[dict[str, Any]]],
+          shove: tuple[str, float]) -> str:
+    """Per world: each NC's first-seed run without (dotted) and with one shove condition."""
+    way, size = shove
     fig, axes = figure_axes(1, len(worlds), width=5.2, height=4.2)
     seed = min(r.seed for r in runs)
     for ax, world in zip(np.ravel(axes), worlds, strict=True):
         draw_world(ax, world)
         for i, nc in enumerate(ncs):
-            for cm, style in ((0, ':'), (round(100 * size), '-')):
-                shown = [r for r in select(runs, world=world, nc=nc, shove_cm=cm)
-                         if r.seed == seed]
+            for cond, style in ((('-', 0), ':'), ((way, round(100 * size)), '-')):
+                shown = [r for r in select(runs, world=world, nc=nc, shove=cond[0],
+                                           shove_cm=cond[1]) if r.seed == seed]
                 tr = trajectory(shown[0]) if shown else {}
                 if not tr:
                     continue
                 label = (f'{NC_LABELS.get(nc, nc)}, shoved: {shown[0].summary["reason"]}, '
-                         f'{shown[0].summary.get("collisions", 0)} collisions' if cm else None)
+                         f'{shown[0].summary.get("collisions", 0)} collisions'
+                         if cond[1] else None)
                 ax.plot(tr['x'], tr['y'], style, color=f'C{i}', lw=1.0, label=label)
-            for p in places.get((world, nc, seed, size), []):
+            for p in places.get((world, nc, seed, way, size), []):
                 ax.plot(*p['at'], 'x', color=f'C{i}', ms=7)
-        ax.set_title(f'{world}: shoves up to {100 * size:.0f} cm (x), dotted: unshoved',
-                     fontsize=9)
+        ax.set_title(f'{world}: shoves of {100 * size:.0f} cm {way} the obstacle (x), '
+                     'dotted: unshoved', fontsize=8)
         ax.legend(fontsize=6, loc='upper left')
     fig.suptitle('Pushed off the path near an obstacle: goal seeking against path tracking')
     return ctx.save_figure(fig, 'fig17_recovery.png')
@@ -167,100 +171,136 @@ def _figures(rs: list[Run]) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class Outcome:
-    """One NC's shoved runs: arrivals, collisions, and the least clearance they cost.
+    """One NC's runs of one condition: arrivals, collisions, least clearance.
 
-    :param lost: mean least clearance of its unshoved runs minus that of its shoved ones
-        [cm] (negative: it kept farther from the obstacles when shoved).
+    :param lost: its unshoved runs' mean least clearance minus this condition's [cm]
+        (negative: it kept farther from the obstacles when shoved).
     """
 
     runs: int
     arrived: int
     hits: int
-    clearance: float  # [cm] mean least clearance of the shoved runs
+    clearance: float  # [cm] mean least clearance
     lost: float  # [cm]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One world and shove condition: goal seeking's outcome and path tracking's."""
+
+    world: str
+    way: str
+    cm: int
+    seek: Outcome
+    track: Outcome
+
+    @property
+    def tracking_worse(self) -> bool:
+        """More collisions for path tracking, or as many and more clearance lost."""
+        return self.track.hits > self.seek.hits or (
+            self.track.hits == self.seek.hits and self.track.lost > self.seek.lost)
 
     @property
     def text(self) -> str:
-        """The outcome in the claim's words."""
-        return (f'{self.arrived}/{self.runs} arrived, {self.hits} collisions, least clearance '
-                f'{self.clearance:.1f} cm (mean; {self.lost:+.1f} cm lost to the shoves)')
+        """'default toward 8 cm +2.0 / -1.3' (clearance lost, tracking / seeking [cm])."""
+        return (f'{self.world} {self.way} {self.cm} cm {self.track.lost:+.1f} / '
+                f'{self.seek.lost:+.1f}')
 
 
-def _outcome(runs: list[Run], nc: str) -> Outcome:
-    mine = [r for r in runs if r.condition['nc'] == nc]
-    pushed = [r for r in mine if r.condition['shove_cm'] > 0]
-    plain = [r for r in mine if r.condition['shove_cm'] == 0]
-
+def _outcome(runs: list[Run], plain: list[Run]) -> Outcome:
     def clear(rs: list[Run]) -> float:
         return float(np.nanmean([r.value('min_clearance_cm') for r in rs]))
 
-    return Outcome(runs=len(pushed), arrived=arrivals(pushed),
-                   hits=sum(int(r.summary.get('collisions') or 0) for r in pushed),
-                   clearance=clear(pushed), lost=clear(plain) - clear(pushed))
+    return Outcome(runs=len(runs), arrived=arrivals(runs),
+                   hits=sum(int(r.summary.get('collisions') or 0) for r in runs),
+                   clearance=clear(runs), lost=clear(plain) - clear(runs))
 
 
-def run(ctx: Context) -> Result:
-    """The NCs without and with shoves; the claim: goal seeking recovers clear, tracking less."""
-    worlds = QUICK_WORLDS if ctx.quick else WORLDS
-    ncs = QUICK_NCS if ctx.quick else NCS
-    sizes = QUICK_SHOVES if ctx.quick else SHOVES
-    plain = [({'world': w, 'nc': nc, 'shove_cm': 0}, seed,
-              ctx.config(f'{w}_{nc}_plain_s{seed}', seed=seed, world=w, nc=nc,
-                         time_limit=TIME_LIMIT))
-             for w in worlds for nc in ncs for seed in ctx.seeds]
-    runs = _runs(ctx, plain)
-    places: dict[tuple[str, str, int, float], list[dict[str, Any]]] = {}
-    shoved = []
-    for r in list(runs):  # lockstep: a shoved run drives as its plain run up to a shove
+def _shoved_runs(ctx: Context, plain: list[Run],
+                 shoves: tuple[tuple[str, float], ...]) -> tuple[list[Run], dict[Any, Any]]:
+    """Each plain run again with each shove condition at its own closest passes."""
+    places: dict[tuple[str, str, int, str, float], list[dict[str, Any]]] = {}
+    configs = []
+    for r in plain:  # lockstep: a shoved run drives as its plain run up to a shove
         w, nc = r.condition['world'], r.condition['nc']
         tr = trajectory(r)
         driven = np.stack([tr['x'], tr['y']], axis=1) if tr else np.zeros((0, 2))
-        for size in sizes:
-            key = (w, nc, r.seed, size)
-            places[key] = shove_places(driven, load_world(w), size=size)
-            label = f'{w}_{nc}_shove{round(100 * size)}_s{r.seed}'
+        for way, size in shoves:
+            key = (w, nc, r.seed, way, size)
+            places[key] = shove_places(driven, load_world(w), size=size,
+                                       toward=way == 'toward')
+            label = f'{w}_{nc}_{way}{round(100 * size)}_s{r.seed}'
             file = shoved_world(w, places[key], ctx.out / 'worlds' / label)
-            shoved.append(({'world': w, 'nc': nc, 'shove_cm': round(100 * size)}, r.seed,
-                           ctx.config(label, seed=r.seed, world=str(file), nc=nc,
-                                      time_limit=TIME_LIMIT)))
-    runs += _runs(ctx, shoved)
+            configs.append(({'world': w, 'nc': nc, 'shove': way,
+                             'shove_cm': round(100 * size)}, r.seed,
+                            ctx.config(label, seed=r.seed, world=str(file), nc=nc,
+                                       time_limit=TIME_LIMIT)))
+    return _runs(ctx, configs), places
+
+
+def run(ctx: Context) -> Result:
+    """The NCs without and with shoves; the claims: goal seeking recovers, tracking less well."""
+    worlds = QUICK_WORLDS if ctx.quick else WORLDS
+    ncs = QUICK_NCS if ctx.quick else NCS
+    shoves = QUICK_SHOVES if ctx.quick else SHOVES
+    plain = _runs(ctx, [({'world': w, 'nc': nc, 'shove': '-', 'shove_cm': 0}, seed,
+                         ctx.config(f'{w}_{nc}_plain_s{seed}', seed=seed, world=w, nc=nc,
+                                    time_limit=TIME_LIMIT))
+                        for w in worlds for nc in ncs for seed in ctx.seeds])
+    pushed, places = _shoved_runs(ctx, plain, shoves)
+    runs = plain + pushed
     rows = run_rows(runs, shoves_seen=lambda r: shoves_seen(trajectory(r)))
     data = ctx.write_csv('recovery.csv', rows)
-    table = [{'world': w, 'nc': nc, 'shove [cm]': c, **_figures(rs)}
-             for w in worlds for c in (0, *(round(100 * s) for s in sizes)) for nc in ncs
-             if (rs := select(runs, world=w, nc=nc, shove_cm=c))]
-    pushed = [r for r in runs if r.condition['shove_cm'] > 0]
-    seek, track = (_outcome(runs, nc) for nc in (GOAL_SEEKING, PATH_TRACKING))
-    claims = [Claim(
-        quantity='shoved toward an obstacle off its path: goal seeking (HPF) against path '
-                 'tracking (FM planned once)',
-        ours=f'goal seeking {seek.text}; path tracking {track.text}',
-        paper='path tracking heads back to the old path and may hit the corner; goal '
-              'seeking is pushed away from the obstacle',
-        figure='Fig. 17',
-        agrees=(seek.arrived == seek.runs and seek.hits == 0
-                and (track.hits > seek.hits or track.lost > seek.lost)))]
+    conditions = [('-', 0), *((way, round(100 * size)) for way, size in shoves)]
+    table = [{'world': w, 'nc': nc, 'shove': way, 'shove [cm]': cm, **_figures(rs)}
+             for w in worlds for way, cm in conditions for nc in ncs
+             if (rs := select(runs, world=w, nc=nc, shove=way, shove_cm=cm))]
+    cells = [Cell(w, way, cm, *(_outcome(select(pushed, world=w, nc=nc, shove=way,
+                                                shove_cm=cm), select(plain, world=w, nc=nc))
+                                   for nc in (GOAL_SEEKING, PATH_TRACKING)))
+             for w in worlds for way, cm in conditions[1:]]
+    seek_runs = [r for r in pushed if r.condition['nc'] == GOAL_SEEKING]
+    seek_hits = sum(c.seek.hits for c in cells)
+    track_hits = sum(c.track.hits for c in cells)
+    worse = [c for c in cells if c.tracking_worse]
+    claims = [
+        Claim(quantity='goal seeking (HPF) shoved off its path near an obstacle',
+              ours=(f'{arrivals(seek_runs)}/{len(seek_runs)} arrived, {seek_hits} '
+                    'collisions'),
+              paper='the field at the new position drives it away from the obstacle: it '
+                    'recovers', figure='Fig. 17',
+              agrees=arrivals(seek_runs) == len(seek_runs) and seek_hits == 0),
+        Claim(quantity='path tracking (FM planned once) against goal seeking, same shoves',
+              ours=(f'path tracking fares worse (more collisions, or as many and more '
+                    f'clearance lost) in {len(worse)} of {len(cells)} world and shove cells, '
+                    f'{track_hits} collisions in all; clearance lost, tracking / seeking: '
+                    + '; '.join(c.text for c in cells)),
+              paper='path tracking heads back to the old path and may hit the corner of '
+                    'the obstacle', figure='Fig. 17',
+              agrees=len(worse) == len(cells)),
+    ]
     n_places = sum(len(p) for p in places.values())
-    summary = (f'each NC shoved up to {", ".join(f"{100 * s:.0f}" for s in sizes)} cm toward '
-               f'the obstacle before its own closest passes ({n_places} places in '
-               f'{len(pushed)} runs, {sum(shoves_seen(trajectory(r)) for r in pushed)} '
-               f'shoves happened): goal seeking {seek.hits} collisions, least clearance '
-               f'{seek.lost:+.1f} cm lost to the shoves; path tracking {track.hits}, '
-               f'{track.lost:+.1f} cm')
+    which = ', '.join(f'{100 * size:.0f} cm {way}' for way, size in shoves)
+    summary = (f'shoved ({which} the obstacle) before its own closest passes ({n_places} '
+               f'places in {len(pushed)} runs, '
+               f'{sum(shoves_seen(trajectory(r)) for r in pushed)} shoves happened), goal '
+               f'seeking arrived every time with {seek_hits} collisions; path tracking had '
+               f'{track_hits} and fared worse in {len(worse)} of {len(cells)} cells')
     notes = ("Places: on each NC's own unshoved run of the same seed (lockstep: the shoved "
              'run drives the same way up to its first shove), the up to '
              f'{PLACES} closest passes by an obstacle (under {100 * NEAR:.0f} cm, '
              f'{SPACING:g} m of path apart); each shove {LEAD:g} m of path before its pass, '
-             'sideways toward the obstacle but never closer to it than '
-             f'{100 * GAP:.0f} cm, when the UGV first comes within 10 cm of the place (a '
-             'later place off the path it takes after a shove may never be reached). '
-             "`baseline` is the paper's: its fast marching path planned once, before the "
-             'UGV moves; `baseline-replan` plans again from where it is on every map (a goal '
-             'seeker with a fast marching planner). Shoves seen: ground-truth jumps over '
-             f'{100 * JUMP:.0f} cm.')
+             'sideways toward the obstacle (never closer to it than '
+             f'{100 * GAP:.0f} cm) or away from it, when the UGV first comes within 10 cm '
+             'of the place (a later place off the path it takes after a shove may never be '
+             "reached). `baseline` is the paper's: its fast marching path planned once, "
+             'before the UGV moves; `baseline-replan` plans again from where it is on every '
+             'map (a goal seeker with a fast marching planner). Clearance lost: the mean '
+             'least clearance of the unshoved runs minus that of the shoved. Shoves seen: '
+             f'ground-truth jumps over {100 * JUMP:.0f} cm.')
     return Result(claims=claims, summary=summary,
-                  tables=[Table('per world, NC and shove', table)],
-                  figures=[_plot(ctx, runs, worlds, ncs, places, max(sizes))], data=[data],
+                  tables=[Table('per world, shove and NC', table)],
+                  figures=[_plot(ctx, runs, worlds, ncs, places, shoves[-1])], data=[data],
                   notes=notes)
 
 

@@ -39,6 +39,8 @@ def test_the_shove_is_before_the_closest_pass_and_toward_the_obstacle(disc_y, si
     (x, y), left = places[0]['at'], places[0]['left']
     assert x == pytest.approx(2.0 - LEAD, abs=0.011) and y == pytest.approx(1.5)
     assert left == pytest.approx(side * 0.08)  # +y is the path's left
+    (away,) = shove_places(_line(1.5), world, size=0.3, toward=False)  # away: not capped
+    assert away['at'] == places[0]['at'] and away['left'] == pytest.approx(-side * 0.3)
 
 
 def test_a_shove_never_brings_the_body_within_the_gap_of_the_obstacle():

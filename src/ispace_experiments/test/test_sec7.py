@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from ispace_experiments.sec7 import world_figures
 
 
