@@ -44,6 +44,7 @@ QUICK_WORLDS = ('default',)
 # The shoves of a run: which way from the obstacle of each pass, and how far [m] (5 to 20 cm).
 SHOVES = (('toward', 0.08), ('toward', 0.15), ('away', 0.15))
 QUICK_SHOVES = (('toward', 0.12),)
+WAYS = {'toward': 'toward', 'away': 'away from'}  # in the report's words
 PLACES = 3  # shoves per run, at the path's closest passes by an obstacle
 LEAD = 0.3  # [m] of path before the closest pass: where the shove happens
 SPACING = 0.6  # [m] of path at least between two places
@@ -154,7 +155,7 @@ def _plot(ctx: Context, runs: list[Run], worlds: tuple[str, ...], ncs: tuple[str
                 ax.plot(tr['x'], tr['y'], style, color=f'C{i}', lw=1.0, label=label)
             for p in places.get((world, nc, seed, way, size), []):
                 ax.plot(*p['at'], 'x', color=f'C{i}', ms=7)
-        ax.set_title(f'{world}: shoves of {100 * size:.0f} cm {way} the obstacle (x), '
+        ax.set_title(f'{world}: shoves of {100 * size:.0f} cm {WAYS[way]} the obstacle (x), '
                      'dotted: unshoved', fontsize=8)
         ax.legend(fontsize=6, loc='upper left')
     fig.suptitle('Pushed off the path near an obstacle: goal seeking against path tracking')
@@ -280,7 +281,7 @@ def run(ctx: Context) -> Result:
               agrees=len(worse) == len(cells)),
     ]
     n_places = sum(len(p) for p in places.values())
-    which = ', '.join(f'{100 * size:.0f} cm {way}' for way, size in shoves)
+    which = ', '.join(f'{100 * size:.0f} cm {WAYS[way]}' for way, size in shoves)
     summary = (f'shoved ({which} the obstacle) before its own closest passes ({n_places} '
                f'places in {len(pushed)} runs, '
                f'{sum(shoves_seen(trajectory(r)) for r in pushed)} shoves happened), goal '
