@@ -116,7 +116,7 @@ def _trend_claim(runs: list[Run], delay: float, steps: tuple[int, ...], metric: 
 
 
 def _dynamic_claim(runs: list[Run], delay: float, steps: tuple[int, ...]) -> Claim:
-    """Fig. 14: whether the dynamic look-ahead beats fixed ones on both time and error."""
+    """Fig. 14: whether the dynamic look-ahead beats every fixed one on both time and error."""
     dyn = select(runs, delay_s=delay, delta_l=DYNAMIC)
     t_dyn, e_dyn = float(np.mean([_time(r) for r in dyn])), mean_of(dyn, 'mean_error_cm')
     beaten, beating = [], []
@@ -130,7 +130,7 @@ def _dynamic_claim(runs: list[Run], delay: float, steps: tuple[int, ...]) -> Cla
             f'delta_L {beaten or "none"}, worse on both than {beating or "none"}')
     return Claim(quantity=f'dynamic against fixed look-ahead at {delay:g} s delay',
                  ours=ours, paper='dynamic improves both the time and the error',
-                 figure='Fig. 14', agrees=bool(beaten) and not beating)
+                 figure='Fig. 14', agrees=len(beaten) == len(steps))
 
 
 def _plot_paths(ctx: Context, runs: list[Run], delays: tuple[float, ...],
@@ -228,8 +228,8 @@ def run(ctx: Context) -> Result:
                                                     'does not grow clearly')
                      + ' and the time ' + ('falls' if falls.agrees else 'does not fall')
                      + ' with delta_L, and the dynamic look-ahead '
-                     + ('beats the fixed ones on both' if dyn.agrees else
-                        'is not better on both than the fixed ones'))
+                     + ('beats every fixed one on both' if dyn.agrees else
+                        'is not better on both than every fixed one'))
     summary = '; '.join(parts)
     notes = (f'Route: `{WORLD}` from its start to {QUICK_GOAL if ctx.quick else GOAL} m, '
              '`--nc paper`, Case 5 camera noise and start jitter per seed. delta_L fixed by '

@@ -1,8 +1,8 @@
 """Fig. 25: a goal behind a barrier; the field is flat around the UGV, which stays put.
 
 Runs every NC on the ``barrier`` world (the workspace cut in two, the goal on the far
-side) from each seed's jittered start, and reports how far the UGV moved before the
-planner said the goal is unreachable.
+side) from each seed's jittered start, and reports how far the UGV moved up to ``WATCH``
+seconds after the planner said the goal is unreachable.
 """
 
 from __future__ import annotations
@@ -13,12 +13,16 @@ from ispace_experiments.base import Claim, Context, Experiment, Result, Table, m
 
 # A UGV that moved less than this [m] stayed where it was (the camera's pose noise aside).
 STILL = 0.02  # [m]
+# [s] of sim time the UGV is watched after the planner reports the goal unreachable (the
+# run's unreachable_hold): long enough that a slow drift would show.
+WATCH = 20.0
 
 
 def run(ctx: Context) -> Result:
     """The barrier run of each NC and seed; the claim: no NC moves the UGV."""
     ncs = ('paper',) if ctx.quick else NC_NAMES
-    configs = [ctx.config(f'{nc}_s{seed}', seed=seed, world='barrier', nc=nc, time_limit=20.0)
+    configs = [ctx.config(f'{nc}_s{seed}', seed=seed, world='barrier', nc=nc,
+                          time_limit=WATCH + 10.0, unreachable_hold=WATCH)
                for nc in ncs for seed in ctx.seeds]
     summaries = ctx.runs(configs)
     rows = [{'nc': c.nc, 'seed': c.seed, 'unreachable': s['unreachable'],
