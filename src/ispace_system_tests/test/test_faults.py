@@ -262,8 +262,11 @@ def test_killed_processes_stop_the_robot_and_respawn_arrives(tmp_path: Path) -> 
         assert row['rest_s'] <= cause + playout + BRAKING + 1.0, (name, row)
     # The relays' counters (over both lives of each) and the stamps' figures.
     assert summary['dropped_uplink'] > 0 and summary['dropped_downlink'] > 0, summary
+    # The loop delay is in every command's age; the rest of its p50 is the processes' own
+    # lag, sim time of a run paced to the wall: it grows with the machine's load (610 ms was
+    # seen beside a busy machine), so the bound above only catches stamps gone wrong.
     c2c = summary['capture_to_command_ms']
-    assert c2c['n'] > 0 and 200.0 <= c2c['p50'] <= 200.0 + 300.0, c2c
+    assert c2c['n'] > 0 and 200.0 <= c2c['p50'] <= 200.0 + 1000.0, c2c
     for key in ('uplink', 'perception', 'planner', 'control', 'downlink', 'total'):
         assert summary['latency_ms'][key] is not None, summary['latency_ms']
     # --record: the bag is complete and readable (rosbags), with the whole run in it.
