@@ -60,6 +60,15 @@ _PAPER_CONTROL: Mapping[str, Any] = {
 # 0.775 m: collisions on default).
 _BASELINE_CONTROL: Mapping[str, Any] = {**_PAPER_CONTROL, 'mode': 'path_tracking', 'dmax': 0.2}
 
+
+def _baseline(name: str, text: str, *, replan: str) -> NcProfile:
+    """A baseline NC: templates, a fast marching path (planned per ``fm_replan``), tracking."""
+    return NcProfile(name, text, stamped_commands=False,
+                     params={'perception': {'detector': 'templates'},
+                             'planner': {'method': 'fm', 'fm_replan': replan},
+                             'control': dict(_BASELINE_CONTROL)})
+
+
 NC_PROFILES: Mapping[str, NcProfile] = {
     'ispace': NcProfile(
         'ispace', "this project's NC: colour LoG, configuration-space field, predictor, "
@@ -73,18 +82,12 @@ NC_PROFILES: Mapping[str, NcProfile] = {
         # channels: gray in a parameter file gives the literal detector.
         params={'perception': {'channels': 'max'}, 'planner': {'method': 'mg'},
                 'control': dict(_PAPER_CONTROL)}),
-    'baseline': NcProfile(
+    'baseline': _baseline(
         'baseline', "the paper's Sec. V baseline: template matching, a fast marching path "
-        'planned once per goal, path tracking, GSM, plain Twists', stamped_commands=False,
-        params={'perception': {'detector': 'templates'},
-                'planner': {'method': 'fm', 'fm_replan': 'goal'},
-                'control': dict(_BASELINE_CONTROL)}),
-    'baseline-replan': NcProfile(
+        'planned once per goal, path tracking, GSM, plain Twists', replan='goal'),
+    'baseline-replan': _baseline(
         'baseline-replan', 'the baseline with its fast marching path planned again on every '
-        'changed map, from the newest pose', stamped_commands=False,
-        params={'perception': {'detector': 'templates'},
-                'planner': {'method': 'fm', 'fm_replan': 'map'},
-                'control': dict(_BASELINE_CONTROL)}),
+        'changed map, from the newest pose', replan='map'),
 }
 NC_NAMES = tuple(NC_PROFILES)
 

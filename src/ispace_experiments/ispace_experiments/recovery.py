@@ -162,12 +162,12 @@ def _plot(ctx: Context, runs: list[Run], worlds: tuple[str, ...], ncs: tuple[str
     return ctx.save_figure(fig, 'fig17_recovery.png')
 
 
-def _figures(rs: list[Run]) -> dict[str, Any]:
+def _figures(rs: list[Run], seen: dict[Path, int]) -> dict[str, Any]:
     return {'arrived': f'{arrivals(rs)}/{len(rs)}',
             'collisions': sum(int(r.summary.get('collisions') or 0) for r in rs),
             'min clearance [cm]': spread(r.value('min_clearance_cm') for r in rs),
             'total time [s]': spread((r.value('total_time_s') for r in rs), digits=1),
-            'shoves seen': sum(shoves_seen(trajectory(r)) for r in rs)}
+            'shoves seen': sum(seen[r.out] for r in rs)}
 
 
 @dataclass(frozen=True)
@@ -250,10 +250,11 @@ def run(ctx: Context) -> Result:
                         for w in worlds for nc in ncs for seed in ctx.seeds])
     pushed, places = _shoved_runs(ctx, plain, shoves)
     runs = plain + pushed
-    rows = run_rows(runs, shoves_seen=lambda r: shoves_seen(trajectory(r)))
+    seen = {r.out: shoves_seen(trajectory(r)) for r in runs}  # each run's file read once
+    rows = run_rows(runs, shoves_seen=lambda r: seen[r.out])
     data = ctx.write_csv('recovery.csv', rows)
     conditions = [('-', 0), *((way, round(100 * size)) for way, size in shoves)]
-    table = [{'world': w, 'nc': nc, 'shove': way, 'shove [cm]': cm, **_figures(rs)}
+    table = [{'world': w, 'nc': nc, 'shove': way, 'shove [cm]': cm, **_figures(rs, seen)}
              for w in worlds for way, cm in conditions for nc in ncs
              if (rs := select(runs, world=w, nc=nc, shove=way, shove_cm=cm))]
     cells = [Cell(w, way, cm, *(_outcome(select(pushed, world=w, nc=nc, shove=way,
@@ -284,7 +285,7 @@ def run(ctx: Context) -> Result:
     which = ', '.join(f'{100 * size:.0f} cm {WAYS[way]}' for way, size in shoves)
     summary = (f'shoved ({which} the obstacle) before its own closest passes ({n_places} '
                f'places in {len(pushed)} runs, '
-               f'{sum(shoves_seen(trajectory(r)) for r in pushed)} shoves happened), goal '
+               f'{sum(seen[r.out] for r in pushed)} shoves happened), goal '
                f'seeking arrived every time with {seek_hits} collisions; path tracking had '
                f'{track_hits} and fared worse in {len(worse)} of {len(cells)} cells')
     notes = ("Places: on each NC's own unshoved run of the same seed (lockstep: the shoved "

@@ -54,7 +54,7 @@ def world_figures(name: str, seed: int) -> dict[str, Any]:
                             rng=np.random.default_rng(seed))
     features = frame_features(frame, res)
     robot = world.robots[0]
-    own = frame_result(features.edges, list(features.robots), resolution=res,
+    own = frame_result(features.edges, features.robots, resolution=res,
                        marker_id=robot.marker_id, config=EdgeMapConfig())
     cells = occupancy_cells(own.edge_map)  # grid rows, bottom first
     grid = array_to_occupancy_grid(cells, res)

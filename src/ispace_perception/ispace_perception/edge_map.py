@@ -12,6 +12,7 @@ beyond it are cleared like the own footprint (nearest-neighbour awareness, paper
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -174,7 +175,7 @@ def process_frame(bgr: NDArray[np.uint8], resolution: float, *, marker_id: int,
         unreachable to the planner.
     """
     f = frame_features(bgr, resolution, config=config)
-    return frame_result(f.edges, list(f.robots), resolution=resolution, marker_id=marker_id,
+    return frame_result(f.edges, f.robots, resolution=resolution, marker_id=marker_id,
                         config=config, last_seen=last_seen)
 
 
@@ -199,14 +200,15 @@ def detect_fleet(bgr: NDArray[np.uint8], resolution: float, *,
     return [found[k] for k in sorted(found)]
 
 
-def frame_result(edges: NDArray[np.bool_], robots: list[RobotDetection], *, resolution: float,
-                 marker_id: int, config: EdgeMapConfig,
+def frame_result(edges: NDArray[np.bool_], robots: Sequence[RobotDetection], *,
+                 resolution: float, marker_id: int, config: EdgeMapConfig,
                  last_seen: RobotDetection | None = None) -> FrameResult:
     """The FrameResult of UGV ``marker_id`` from a frame's edges and robots.
 
     :param robots: their ``u``, ``v`` are pixels of ``edges`` (image rows), each
         ``resolution`` metres; ``last_seen`` as in :func:`process_frame`.
     """
+    robots = list(robots)
     own = next((r for r in robots if r.marker_id == marker_id), None)
     centre = own if own is not None else last_seen
     edge_map = robot_edge_map(edges, centre, resolution=resolution, config=config)

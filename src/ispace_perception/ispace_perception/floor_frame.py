@@ -121,7 +121,7 @@ def tag_frame(frame: NDArray[np.uint8], resolution: float, detector: cv2.aruco.A
     :param resolution: metres per pixel; a pixel is a cell of the edge map.
     """
     f = tag_features(frame, resolution, detector, config=config)
-    return frame_result(f.edges, list(f.robots), resolution=resolution, marker_id=marker_id,
+    return frame_result(f.edges, f.robots, resolution=resolution, marker_id=marker_id,
                         config=config, last_seen=last_seen)
 
 
@@ -189,7 +189,7 @@ def floor_result(features: FrameFeatures, cam: FloorCamera, *, marker_id: int,
 
     :param last_seen: as in :func:`floor_frame`.
     """
-    edges, robots = features.edges, list(features.robots)
+    edges, robots = features.edges, features.robots
     own = next((r for r in robots if r.marker_id == marker_id), last_seen)
     if own is not None:
         edges = clear_robot_image(edges, own, cam, config)

@@ -91,7 +91,7 @@ def lens_array_result(features: FrameFeatures, cams: tuple[FloorCamera, ...],
 
     :param last_seen: as in :func:`lens_array_frame`.
     """
-    robots = list(features.robots)
+    robots = features.robots
     own = next((r for r in robots if r.marker_id == marker_id), last_seen)
     edges = features.edges
     if own is not None:

@@ -228,7 +228,7 @@ def array_frame(tiled: NDArray[np.uint8], array: CameraArray, grid: WorkspaceGri
     :param tags: the robots' tag family's detector (None: disc markers).
     """
     f = array_features(tiled, array, grid, config=config, merge=merge, tags=tags)
-    return frame_result(f.edges, list(f.robots), resolution=grid.resolution,
+    return frame_result(f.edges, f.robots, resolution=grid.resolution,
                         marker_id=marker_id, config=config, last_seen=last_seen)
 
 

@@ -244,8 +244,9 @@ class PerceptionNode(Node):
                 return cv2.cvtColor(pixels, cv2.COLOR_GRAY2BGR)
             return pixels
 
-        key = (msg.encoding, int(msg.width), int(msg.height), int(msg.step))
-        self._process(self._features_of(key, msg.data, bgr), msg.header)
+        key = self._frame_key((msg.encoding, int(msg.width), int(msg.height), int(msg.step)),
+                              msg.data)
+        self._process(self._features_of(key, bgr), msg.header)
         self.last_process_time = time.perf_counter() - start
 
     def on_compressed(self, msg: CompressedImage) -> None:
@@ -256,7 +257,9 @@ class PerceptionNode(Node):
         try:
             try:
                 self._check_frame(*peek_size(msg.data), msg.header)
-                features = self._shared(('compressed',), msg.data)
+                key = self._frame_key(('compressed',), msg.data)
+                features = PROCESS_FRAMES.get(key) if key is not None else None
+                self.frames_shared += features is not None
                 pixels = decode_bgr(msg.data) if features is None else None
             except InvalidInputError:
                 raise
@@ -265,35 +268,35 @@ class PerceptionNode(Node):
                                                      f'{msg.format!r}): {exc}') from None
             if pixels is not None:
                 self._check_frame(pixels.shape[1], pixels.shape[0], msg.header)
-                features = self._features_of(('compressed',), msg.data, lambda: pixels)
+                features = self._features_of(key, lambda: pixels)
         except InvalidInputError as exc:
             self._refuse(topic, exc)
             return
         self._process(features, msg.header)
         self.last_process_time = time.perf_counter() - start
 
-    def _shared(self, key: tuple[object, ...], data: Payload) -> _Features | None:
-        """Another node's features of this very frame (``share_frames``), or None."""
+    def _frame_key(self, kind: tuple[object, ...], data: Payload) -> FrameKey | None:
+        """The frame's key in the process's store, or None when this node does not share.
+
+        :param kind: what besides the payload ``data`` says how it decodes (the raw
+            encoding and size).
+        """
         if not self.values['share_frames'] or self.values['detector'] != 'edges':
             return None
-        found = PROCESS_FRAMES.get(FrameKey.of((*key, self._settings()), data))
-        if found is not None:
-            self.frames_shared += 1
-        return found
+        return FrameKey.of((*kind, self._settings()), data)
 
-    def _features_of(self, key: tuple[object, ...], data: Payload,
+    def _features_of(self, key: FrameKey | None,
                      bgr: Callable[[], NDArray[np.uint8]]) -> _Features:
         """The frame's features: shared when another node of the process computed them.
 
-        :param key: what besides the payload ``data`` says how it decodes (the raw
-            encoding and size); ``bgr`` gives the decoded frame when they are computed here.
+        :param key: the frame's ``_frame_key``; ``bgr`` gives the decoded frame when the
+            features are computed here.
         """
         if self.values['detector'] != 'edges':  # the baseline's map is the UGV's own
             return bgr()
-        if not self.values['share_frames']:
+        if key is None:
             return self._features(bgr())
-        features, shared = PROCESS_FRAMES.get_or_compute(
-            FrameKey.of((*key, self._settings()), data), lambda: self._features(bgr()))
+        features, shared = PROCESS_FRAMES.get_or_compute(key, lambda: self._features(bgr()))
         self.frames_shared += shared
         return features
 
@@ -319,11 +322,6 @@ class PerceptionNode(Node):
             return tag_features(bgr, resolution, self.tags, config=self.config)
         return frame_features(bgr, resolution, config=self.config)
 
-    def process(self, bgr: NDArray[np.uint8], header: Header) -> None:
-        """Edge map and poses of one BGR frame, published with the frame's stamp."""
-        self._process(self._features(bgr) if self.values['detector'] == 'edges' else bgr,
-                      header)
-
     def _process(self, frame: _Features, header: Header) -> None:
         """This UGV's edge map and poses from a frame's features (the baseline: its frame)."""
         now = stamp_to_sec(header.stamp)
@@ -346,7 +344,7 @@ class PerceptionNode(Node):
         else:
             resolution = (self.grid.resolution if self.grid is not None else
                           float(self.values['workspace_width']) / frame.edges.shape[1])
-            result = frame_result(frame.edges, list(frame.robots), resolution=resolution,
+            result = frame_result(frame.edges, frame.robots, resolution=resolution,
                                   marker_id=marker_id, config=self.config, last_seen=last)
         if result.own is not None:
             self._last_own, self._last_own_t = result.own, now

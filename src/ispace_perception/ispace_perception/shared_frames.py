@@ -36,20 +36,23 @@ class FrameKey:
 
     :param kind: the settings the features follow from (hashable).
     :param data: the message's payload, as bytes.
+    :param crc: its CRC32 (:meth:`of` computes it).
     """
 
     kind: Hashable
     data: bytes
+    crc: int  # zlib.crc32 of data, computed once
 
     @classmethod
     def of(cls, kind: Hashable, data: Payload) -> FrameKey:
         """The key of a message payload ``data`` under settings ``kind``."""
-        return cls(kind, bytes(data))
+        payload = bytes(data)
+        return cls(kind, payload, zlib.crc32(payload))
 
     @property
     def slot(self) -> tuple[Hashable, int, int]:
         """Where the entry is looked up (the bytes are then compared in full)."""
-        return self.kind, len(self.data), zlib.crc32(self.data)
+        return self.kind, len(self.data), self.crc
 
 
 class SharedFrames:
